@@ -1,0 +1,1 @@
+"""Flight code of the Multi-Body HALE aircraft (estimation, control laws, modes)."""
