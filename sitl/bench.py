@@ -1,0 +1,102 @@
+"""Benchmarks (``mba bench ...``): print a table, or one JSON object with ``--json``.
+
+Speed is measured here, never asserted in tests.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from numba import njit
+
+from . import multibody as mb
+from .airframe import load_airframe, with_overrides
+from .plant import Plant, PlantState
+
+
+@njit(cache=True)
+def _udot_loop(n, mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, T):
+    acc = 0.0
+    for _ in range(n):
+        acc += mb._udot(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, T)[0]
+    return acc
+
+
+def formation_variant(base, n: int):
+    """The airframe with n aircraft; the outer aircraft keep their dihedral (crank at the outer joints)."""
+    over = {"formation.n_aircraft": n, "formation.main_aircraft": (n - 1) // 2 + 1,
+            "formation.right_pitch_reference": min(n, (n - 1) // 2 + 2),
+            "formation.gps_aircraft": [(n - 1) // 2 + 1]}
+    if n >= 3:
+        over["wing.crank_semispan_fraction"] = (n - 2) / n
+    else:
+        over["wing.outer_dihedral_deg"] = 0.0
+    return with_overrides(base, over)
+
+
+def _best_time_s(fn, repeat: int = 5) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_plant(airframe: str = "hale10", sizes=(1, 3, 10), sim_s: float = 20.0) -> list[dict]:
+    """Generalized-acceleration evaluation time and RK4 real-time factor at 100 Hz for each N."""
+    rows = []
+    rng = np.random.default_rng(0)
+    base = load_airframe(airframe)
+    for n in sizes:
+        af = formation_variant(base, n)
+        plant = Plant.from_airframe(af)
+        f = plant.formation
+        q, u = f.reference_state(velocity_body_m_s=(base.design_point.airspeed_m_s, 0.0, 0.0))
+        q[7:] = rng.normal(0.0, 0.05, f.n_q - 7)
+        u[3:] = rng.normal(0.0, 0.05, f.n_u - 3)
+        F = mb.gravity_loads(f, q)
+        T = np.zeros((n, 3))
+        mb.generalized_accelerations(f, q, u, F, T)
+        calls = 20000
+        _udot_loop(1, *f._all(), q, u, F, T)
+        kernel_us = _best_time_s(lambda: _udot_loop(calls, *f._all(), q, u, F, T)) / calls * 1e6
+        py_us = _best_time_s(lambda: [mb.generalized_accelerations(f, q, u, F, T) for _ in range(2000)]) / 2000 * 1e6
+        # the engines carry the weight's longitudinal share: a representative, non-trivial step
+        state = PlantState(0.0, q.copy(), u.copy(), np.full(n, 50.0))
+        dt = 0.01
+        steps = int(sim_s / dt)
+        plant.step(state, dt, 50.0)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            state = plant.step(state, dt, 50.0)
+        wall = time.perf_counter() - t0
+        rows.append({"N": n, "eval_us": round(py_us, 2), "eval_kernel_us": round(kernel_us, 2),
+                     "rk4_step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
+    return rows
+
+
+def print_table(title: str, rows: list[dict]) -> None:
+    keys = list(rows[0])
+    widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
+    print(title)
+    print("  ".join(k.rjust(w) for k, w in zip(keys, widths)))
+    for r in rows:
+        print("  ".join(str(r[k]).rjust(w) for k, w in zip(keys, widths)))
+
+
+def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
+    """Entry point of ``mba bench``."""
+    results = {}
+    if what in ("plant", "all"):
+        results["plant"] = bench_plant(airframe)
+    if as_json:
+        print(json.dumps({"rows": results["plant"]} if what == "plant" else results))
+    else:
+        for name, rows in results.items():
+            print_table(f"mba bench {name} (airframe {airframe}; eval_us = one generalized-acceleration "
+                        "evaluation from Python, eval_kernel_us = inside compiled code; rtf = simulated / wall "
+                        "time of 100 Hz RK4 with gravity and engines)", rows)
+    return 0
