@@ -48,7 +48,7 @@ INTEGRATOR_PROPERTIES = (
 
 
 class RigidBody(NamedTuple):
-    """A JSBSim aircraft of this folder and the mass properties its XML encodes.
+    """A JSBSim aircraft of tests/data/jsbsim/aircraft and the mass properties its XML encodes.
 
     ``inertia_kg_m2`` is the inertia tensor about the CG in body axes (kg m^2); its off-diagonal
     elements are minus the products of inertia, e.g. ``inertia[0, 2] = -Ixz``, ``Ixz = int x z dm``.

@@ -1,10 +1,10 @@
 <?xml version="1.0"?>
-<!-- One rigid body for the N = 1 comparison of sitl.multibody (tests/test_jsbsim_single.py):
-     409 kg, Ixx 12000, Iyy 2200, Izz 14000 kg m^2, CG at the structural origin. No aerodynamics, no
-     propulsion, no ground contacts; the only loads are gravity and the body-axis force and moment
-     of <external_reactions>, whose components are written each step by tests/jsbsim_rigid_body.py:
-     external_reactions/force/{x,y,z} (lbf, magnitude 1) and external_reactions/moment/{l,m,n}
-     (lbf ft, magnitude-lbsft 1). -->
+<!-- Rigid body for the N = 1 comparison of sitl.multibody (tests/test_jsbsim_single.py): 409 kg,
+     Ixx 12000, Iyy 2200, Izz 14000 kg m^2, no products of inertia,
+     CG at the structural origin. No aerodynamics, no propulsion, no ground contacts: the only loads
+     are gravity and the body-axis force and moment of <external_reactions>, whose components
+     tests/jsbsim_rigid_body.py writes every frame: external_reactions/force/{x,y,z} (lbf, with
+     magnitude 1) and external_reactions/moment/{l,m,n} (lbf ft, with magnitude-lbsft 1). -->
 <fdm_config name="rigid" version="2.0" release="BETA">
   <fileheader>
     <author>mba-sitl tests</author>

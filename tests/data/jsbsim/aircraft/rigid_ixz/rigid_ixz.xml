@@ -1,10 +1,10 @@
 <?xml version="1.0"?>
-<!-- One rigid body for the N = 1 comparison of sitl.multibody (tests/test_jsbsim_single.py):
-     409 kg, Ixx 12000, Iyy 2200, Izz 14000 kg m^2, CG at the structural origin. No aerodynamics, no
-     propulsion, no ground contacts; the only loads are gravity and the body-axis force and moment
-     of <external_reactions>, whose components are written each step by tests/jsbsim_rigid_body.py:
-     external_reactions/force/{x,y,z} (lbf, magnitude 1) and external_reactions/moment/{l,m,n}
-     (lbf ft, magnitude-lbsft 1). -->
+<!-- Rigid body for the N = 1 comparison of sitl.multibody (tests/test_jsbsim_single.py): 409 kg,
+     Ixx 12000, Iyy 2200, Izz 14000 kg m^2 and the product of inertia Ixz = int x z dm = +1500 kg m^2,
+     CG at the structural origin. No aerodynamics, no propulsion, no ground contacts: the only loads
+     are gravity and the body-axis force and moment of <external_reactions>, whose components
+     tests/jsbsim_rigid_body.py writes every frame: external_reactions/force/{x,y,z} (lbf, with
+     magnitude 1) and external_reactions/moment/{l,m,n} (lbf ft, with magnitude-lbsft 1). -->
 <fdm_config name="rigid_ixz" version="2.0" release="BETA">
   <fileheader>
     <author>mba-sitl tests</author>
@@ -25,7 +25,9 @@
     <ixx unit="SLUG*FT2"> 8850.745791327186 </ixx>
     <iyy unit="SLUG*FT2"> 1622.6367284099842 </iyy>
     <izz unit="SLUG*FT2"> 10325.870089881717 </izz>
-    <ixz unit="SLUG*FT2"> 1106.3432239158983 </ixz>
+    <!-- JSBSim's ixz (default negated_crossproduct_inertia="true") is the inertia-tensor element
+         J_xz = -int x z dm of the body axes: -1500 kg m^2 here. -->
+    <ixz unit="SLUG*FT2"> -1106.3432239158983 </ixz>
     <emptywt unit="KG"> 409 </emptywt>
     <location name="CG" unit="IN"> <x> 0 </x> <y> 0 </y> <z> 0 </z> </location>
   </mass_balance>
