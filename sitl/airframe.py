@@ -87,6 +87,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "span_m": Key("float", "m", "horizontal tail span", **_POSITIVE),
         "arm_m": Key("float", "m", "tail quarter chord behind the wing quarter chord", **_POSITIVE),
         "elevator_chord_fraction": Key("float", "-", "elevator chord / tail chord", **_FRACTION),
+        "height_m": Key("float", "m", "tail plane (and fin root) above the wing plane", ge=0.0, le=100.0),
     },
     "vertical_tail": {
         "area_m2": Key("float", "m^2", "vertical tail area", **_POSITIVE),
@@ -218,6 +219,7 @@ class HorizontalTail:
     span_m: float
     arm_m: float
     elevator_chord_fraction: float
+    height_m: float
 
 
 @dataclass(frozen=True)
