@@ -3,7 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+
+import numpy as np
+
+
+def _airframe(args):
+    from .airframe import load_airframe
+
+    return load_airframe(args.airframe)
 
 
 def _bench(args) -> int:
@@ -12,22 +21,93 @@ def _bench(args) -> int:
     return bench.run(args.what, args.json, args.airframe)
 
 
+def _aero(args) -> int:
+    from .aero_report import format_coefficients, rigid_coefficients
+
+    r = rigid_coefficients(_airframe(args), np.radians(args.alpha), np.radians(args.beta))
+    print(json.dumps(r) if args.json else format_coefficients(r))
+    return 0
+
+
+def _trim(args) -> int:
+    from .trim import format_trim_table, trim
+
+    t = trim(_airframe(args))
+    print(json.dumps(t.as_dict()) if args.json else format_trim_table(t))
+    return 0
+
+
+def _linearize(args) -> int:
+    from .linearize import eigen_summary, linearize, save_npz
+
+    lm = linearize(_airframe(args))
+    if args.out:
+        save_npz(lm, args.out)
+    e = lm.eigenvalues
+    summary = {"states": list(lm.reduced.state_labels), "inputs": list(lm.reduced.input_labels),
+               "outputs": list(lm.reduced.output_labels),
+               "eigenvalues": [[float(x.real), float(x.imag)] for x in e], **eigen_summary(e),
+               "full_states": list(lm.full.state_labels)}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.airframe}: {lm.reduced.nstates} states (+{lm.full.nstates - lm.reduced.nstates} navigation), "
+              f"{lm.reduced.ninputs} inputs, {lm.reduced.noutputs} outputs")
+        print({k: v for k, v in summary.items() if k.startswith("n_")})
+        if args.out:
+            print(f"written {args.out}")
+    return 0
+
+
+def _modes(args) -> int:
+    from .linearize import eigen_summary, linearize
+    from .modes import analyse, format_mode_table, plot_modes
+
+    af = _airframe(args)
+    lm = linearize(af)
+    modes = analyse(lm.reduced.A, list(lm.reduced.state_labels), af.n, af.root_index, af.design_point.airspeed_m_s)
+    files = plot_modes(modes, lm.eigenvalues, args.plot, af.name) if args.plot else []
+    if args.json:
+        print(json.dumps({"modes": [m.as_dict() for m in modes], **eigen_summary(lm.eigenvalues), "plots": files}))
+    else:
+        print(format_mode_table(modes))
+        print(eigen_summary(lm.eigenvalues))
+        if files:
+            print(f"{len(files)} plots in {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("bench", help="benchmarks: print a table (or JSON)")
+
+    def cmd(name, func, help_):
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("--airframe", default="hale10", help="airframe name in params/airframes or a TOML path")
+        s.add_argument("--json", action="store_true", help="print one JSON object")
+        s.set_defaults(func=func)
+        return s
+
+    b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
     b.add_argument("what", nargs="?", default="all", choices=["plant", "all"])
-    b.add_argument("--airframe", default="hale10")
-    b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.set_defaults(func=_bench)
+    a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
+    a.add_argument("--alpha", type=float, required=True, help="angle of attack (deg)")
+    a.add_argument("--beta", type=float, default=0.0, help="sideslip (deg)")
+    cmd("trim", _trim, "trim in straight level flight at the design point")
+    lz = cmd("linearize", _linearize, "linear model about trim")
+    lz.add_argument("--out", help="write the model to this .npz file")
+    md = cmd("modes", _modes, "modal analysis of the linear model")
+    md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .airframe import AirframeError
+
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:  # bad input: a clear message, no traceback
+    except (AirframeError, FileNotFoundError) as exc:  # bad input: a clear message, no traceback
         print(f"mba {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
