@@ -660,3 +660,27 @@ def momenta(formation: Formation, q, u):
         P += formation.mass[k] * vn
         H += np.cross(pos[k], formation.mass[k] * vn) + C[k] @ (formation.inertia[k] @ w[k])
     return P, H
+
+
+@njit(cache=True)
+def _accelerations(parent, order, slot, r_pj, r_cj, cols, ncols, q, u, udot):
+    R, C, v, w, V, W, abar, albar = _partials_and_bias(parent, order, slot, r_pj, r_cj, cols, ncols, q, u)
+    n_b = parent.shape[0]
+    a = abar.copy()
+    al = albar.copy()
+    for k in range(n_b):
+        for cc in range(ncols[k]):
+            c = cols[k, cc]
+            for i in range(3):
+                a[k, i] += V[k, i, c] * udot[c]
+                al[k, i] += W[k, i, c] * udot[c]
+    return a, al
+
+
+def body_accelerations(formation: Formation, q, u, udot):
+    """Inertial acceleration of every CG (m/s^2) and angular acceleration (rad/s^2), each in its body axes.
+
+    ``a_k = V_k udot + abar_k``; an accelerometer at the CG measures ``a_k - C_k^T [0, 0, g]``.
+    """
+    return _accelerations(*formation._topo(), formation.cols, formation.ncols, np.asarray(q, float),
+                          np.asarray(u, float), np.asarray(udot, float))

@@ -208,3 +208,25 @@ def test_bad_formation_is_refused():
         mb.Formation.from_arrays([-1.0], np.eye(3)[None], [[0, -1, 0]], [[0, 1, 0]])
     with pytest.raises(ValueError, match="positive definite"):
         mb.Formation.from_arrays([1.0], -np.eye(3)[None], [[0, -1, 0]], [[0, 1, 0]])
+
+
+def test_body_accelerations_match_the_derivative_of_the_ned_velocity():
+    """a_k (body axes) equals d/dt of C_k v_k (NED), by central differences along the motion."""
+    rng = np.random.default_rng(8)
+    f = random_formation(rng, 3)
+    q, u = random_state(rng, f, rate_scale=0.3)
+    F, T = rng.normal(0, 200, (3, 3)), rng.normal(0, 200, (3, 3))
+    ud = mb.generalized_accelerations(f, q, u, F, T)
+    a, alpha = mb.body_accelerations(f, q, u, ud)
+    h = 1e-4
+
+    def v_ned(sign):
+        qs, us = mb.rk4_step(f, q, u, F, T, sign * h)
+        C = mb.body_attitudes(f, qs)
+        v, w = mb.body_velocities(f, qs, us)
+        return np.einsum("kij,kj->ki", C, v), np.einsum("kij,kj->ki", C, w)
+
+    (vp, wp), (vm, wm) = v_ned(1.0), v_ned(-1.0)
+    C = mb.body_attitudes(f, q)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", C, a), (vp - vm) / (2 * h), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", C, alpha), (wp - wm) / (2 * h), rtol=1e-6, atol=1e-6)
