@@ -577,16 +577,29 @@ def body_attitudes(formation: Formation, q) -> np.ndarray:
     return C
 
 
+@njit(cache=True)
+def _positions(parent, order, slot, r_pj, r_cj, q):
+    R, C, v, w = _kinematics(parent, order, slot, r_pj, r_cj, q, np.zeros(6 + 2 * (parent.shape[0] - 1)))
+    pos = np.empty((parent.shape[0], 3))
+    pos[order[0]] = q[0:3]
+    for idx in range(1, parent.shape[0]):
+        k = order[idx]
+        p = parent[k]
+        a = _mat_vec(C[p], _vec(r_pj, k))
+        b = _mat_vec(C[k], _vec(r_cj, k))
+        for i in range(3):
+            pos[k, i] = pos[p, i] + a[i] - b[i]
+    return pos, C
+
+
 def body_positions(formation: Formation, q) -> np.ndarray:
     """NED position of every aircraft's CG (N,3) m: p_C = p_P + C_P r_PJ - C_C r_CJ."""
-    q = np.asarray(q, float)
-    C = body_attitudes(formation, q)
-    pos = np.empty((formation.n, 3))
-    pos[formation.root] = q[0:3]
-    for k in formation.order[1:]:
-        p = formation.parent[k]
-        pos[k] = pos[p] + C[p] @ formation.r_pj[k] - C[k] @ formation.r_cj[k]
-    return pos
+    return _positions(*formation._topo(), np.asarray(q, float))[0]
+
+
+def body_poses(formation: Formation, q):
+    """(NED CG positions (N,3) m, DCMs body -> NED (N,3,3)) of every aircraft in one call."""
+    return _positions(*formation._topo(), np.asarray(q, float))
 
 
 def body_velocities(formation: Formation, q, u):

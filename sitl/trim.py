@@ -9,7 +9,7 @@ left and right flap: 3 N + 2. The roll joints are free, so each aircraft's lift 
 weight and act near its CG; symmetric flaps alone leave that nearly singular (the joint roll balances
 then almost fix the total lift), so both flaps of every aircraft are free and the system is
 underdetermined. It is solved by Gauss-Newton with a central-difference Jacobian and minimum-norm steps
-(limited to 5 deg) from zero deflections at the alpha where lift balances weight: the trim closest to the undeflected
+(limited to 20 deg, halved until the residual falls) from zero deflections at the alpha where lift balances weight: the trim closest to the undeflected
 formation. Tolerance: every acceleration below 1e-12 (g or rad/s^2); required weight residual 1e-8.
 """
 
@@ -84,7 +84,7 @@ def _controls(n: int, elevator, flap_left, flap_right, thrust) -> np.ndarray:
 
 
 def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | None = None,
-         airspeed_m_s: float | None = None, tol: float = 1e-12, max_iter: int = 30) -> TrimResult:
+         airspeed_m_s: float | None = None, tol: float = 1e-12, max_iter: int = 80) -> TrimResult:
     """Trim the formation in straight level flight (defaults: the airframe's design point)."""
     model = model or FlightModel(af)
     n = af.n
@@ -131,10 +131,19 @@ def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | Non
             J[:, j] = (residual(zp) - residual(zm)) / 2e-6
         # minimum-norm Gauss-Newton step (underdetermined: the trim closest to the start), limited
         step = np.linalg.lstsq(J, -r, rcond=1e-10)[0]
-        step *= min(1.0, np.radians(5.0) / max(np.max(np.abs(step)), 1e-300))
+        step *= min(1.0, np.radians(20.0) / max(np.max(np.abs(step)), 1e-300))
+        norm0 = np.linalg.norm(r)
+        for _ in range(30):  # backtracking: accept the first step that reduces the residual
+            r_new = residual(z + step)
+            if np.linalg.norm(r_new) < norm0:
+                break
+            step = 0.5 * step
         z = z + step
-        if np.max(np.abs(residual(z))) < tol:
+        if np.max(np.abs(r_new)) < tol:
             break
+    else:
+        raise RuntimeError(f"trim of {af.name} did not converge in {max_iter} iterations "
+                           f"(largest acceleration {np.max(np.abs(residual(z))):.3g})")
     alpha, thrust, elev, fl, fr = unpack(z)
     flap = 0.5 * (fl + fr)
     q, u = _state(model, alpha, V, h)

@@ -1,0 +1,290 @@
+"""The SITL executive: one fixed-step driver of the plant's models (JSBSim style).
+
+Models, each with one job: actuators (:mod:`sitl.actuators`), wind (:mod:`sitl.wind`), aerodynamics
+(:mod:`sitl.vlm` through :mod:`sitl.aerodynamics`), gravity and thrust, the multibody equations
+(:mod:`sitl.multibody`), the atmosphere (:mod:`sitl.atmosphere`) and the sensors (:mod:`sitl.sensors`).
+Scenario events (:mod:`sitl.scenario`) are applied at the first step at or after their time.
+
+One step of ``dt_s`` (default 0.01 s):
+
+1. the actuators advance exactly over the step in two halves, giving the surface angles and thrusts at
+   the start, middle and end of the step;
+2. the wind is sampled at every vortex-lattice collocation point at the start and the middle of the
+   step (points moved on with their velocity);
+3. classical RK4 of the multibody state with the loads re-evaluated at every stage (stage 1: start
+   controls and wind; stages 2, 3: middle; stage 4: end controls, middle wind), compiled into numba
+   kernels; the root quaternion is renormalised.
+
+Stage 1 is the exact state derivative at the start of the step; it is computed once, at the end of the
+previous step, and gives the truth at that time (accelerations for the accelerometers, joint loads,
+local airspeeds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import multibody as mb
+from . import vlm
+from .actuators import ActuatorBank, index_of
+from .airframe import Airframe
+from .atmosphere import density_kg_m3
+from .flightmodel import FlightModel
+from .scenario import Scenario
+from .sensors import GeodeticReference, SensorSuite, Truth
+from .trim import trim
+from .wind import DrydenTurbulence, TravellingGust, WindField, intensity
+
+
+# --------------------------------------------------------------------------- compiled plant step
+@njit(cache=True)
+def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
+           owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+           clmax, clmin, n_owner, q, u, delta, wind_ned, rho, g):
+    """qdot, udot, applied force and torque (body axes), strip c_l and the air speed of every panel."""
+    R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
+    n_p = owner.shape[0]
+    wb = np.empty((n_p, 3))
+    for i in range(n_p):
+        k = owner[i]
+        for j in range(3):
+            wb[i, j] = C[k, 0, j] * wind_ned[i, 0] + C[k, 1, j] * wind_ned[i, 1] + C[k, 2, j] * wind_ned[i, 2]
+    force, moment, f_ind, gamma, cl, flag = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
+                                                      e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
+                                                      v, w, wb, delta, rho)
+    n_b = mass.shape[0]
+    F = force.copy()
+    for k in range(n_b):
+        for j in range(3):
+            F[k, j] += mass[k] * g * C[k, 2, j]  # weight in body axes, m C^T [0, 0, g]
+        F[k, 0] += delta[5 * k + 4]  # thrust along body x through the CG
+    udot = mb._udot(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, moment)
+    return mb._qdot(q, u), udot, F, moment, cl, flag, wb
+
+
+@njit(cache=True)
+def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt):
+    """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end."""
+    (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
+    (owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
+     clmin, n_owner) = vlm_args
+    q2 = q + 0.5 * dt * q1d
+    u2 = u + 0.5 * dt * u1d
+    q2d, u2d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     strip_chord, clmax, clmin, n_owner, q2, u2, d1, w1, rho, g)
+    q3 = q + 0.5 * dt * q2d
+    u3 = u + 0.5 * dt * u2d
+    q3d, u3d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     strip_chord, clmax, clmin, n_owner, q3, u3, d1, w1, rho, g)
+    q4 = q + dt * q3d
+    u4 = u + dt * u3d
+    q4d, u4d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     strip_chord, clmax, clmin, n_owner, q4, u4, d2, w1, rho, g)
+    qn = q + dt / 6.0 * (q1d + 2.0 * q2d + 2.0 * q3d + q4d)
+    un = u + dt / 6.0 * (u1d + 2.0 * u2d + 2.0 * u3d + u4d)
+    qn[3:7] /= math.sqrt(qn[3] ** 2 + qn[4] ** 2 + qn[5] ** 2 + qn[6] ** 2)
+    return qn, un
+
+
+# --------------------------------------------------------------------------- executive
+@dataclass
+class StepTruth:
+    """Ground truth at the start of a step (SI; body axes unless named)."""
+
+    t_s: float
+    q: np.ndarray
+    u: np.ndarray
+    udot: np.ndarray
+    force_body_n: np.ndarray
+    torque_body_n_m: np.ndarray
+    joint_force_n: np.ndarray
+    joint_moment_n_m: np.ndarray
+    controls: np.ndarray
+    strip_cl: np.ndarray
+    strip_airspeed_m_s: np.ndarray
+    airspeed_m_s: np.ndarray
+    wind_ned_cg_m_s: np.ndarray
+
+
+class Simulator:
+    """The nonlinear plant of an airframe with actuators, wind, scenario events and sensors."""
+
+    def __init__(self, af: Airframe, seed: int = 0, scenario: Scenario | None = None, dt_s: float = 0.01,
+                 home=GeodeticReference(math.radians(40.0), 0.0, 0.0)):
+        self.airframe = af
+        self.dt_s = float(dt_s)
+        self.seed = int(seed)
+        self.scenario = scenario
+        self.model = FlightModel(af)
+        self.formation = self.model.formation
+        self.lattice = self.model.aero.lattice
+        self.trim = trim(af, self.model)
+        self.actuators = ActuatorBank.from_airframe(af)
+        self.actuators.reset(self.trim.controls)
+        self.q = self.trim.q.copy()
+        self.u = self.trim.u.copy()
+        self.t_s = 0.0
+        self.step_count = 0
+        self.g_m_s2 = self.model.g_m_s2
+        self.home = GeodeticReference(home.lat_rad, home.lon_rad, af.design_point.altitude_m)
+        self.q[0:3] = 0.0  # NED origin at the home point, altitude in home.alt_m
+        self._alt0 = af.design_point.altitude_m
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(2)[1])
+        self.wind = self._build_wind(rng)
+        self.sensors = SensorSuite.from_airframe(af, seed=self.seed)
+        self._events = list(scenario.events) if scenario else []
+        self._mb_args = self.formation._all()
+        lat = self.lattice
+        lat.precompute()
+        self._vlm_args = (lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
+                          lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
+                          lat.strip_cl_max, lat.strip_cl_min, lat.n_owners)
+        self._wing_strips = np.array([lat.surfaces[s].name.startswith("wing") for s in lat.strip_surface])
+        self.applied_events: list[tuple[float, str]] = []
+        self.truth = self._evaluate_truth()
+
+    # ------------------------------------------------------------------ construction
+    def _panel_points_ned(self, q) -> np.ndarray:
+        pos, C = mb.body_poses(self.formation, q)
+        lat = self.lattice
+        return pos[lat.owner] + np.einsum("nij,nj->ni", C[lat.owner], lat.coll)
+
+    def _build_wind(self, rng) -> WindField:
+        s = self.scenario
+        steady = s.steady_wind_ned_m_s if s else (0.0, 0.0, 0.0)
+        if s is None:
+            return WindField(steady)
+        C = mb.body_attitudes(self.formation, self.q)
+        v_ground = C[self.formation.root] @ self.u[0:3] + np.asarray(steady)
+        path = v_ground / np.linalg.norm(v_ground)
+        pts = self._panel_points_ned(self.q)
+        gusts, windows, sigma = [], [], None
+        on_t = None
+        for ev in s.events:
+            if ev.type == "gust":
+                sel = np.isin(self.lattice.owner, ev.params["aircraft"])
+                lead = pts[sel][np.argmax(pts[sel] @ path)]  # the chosen aircraft's foremost panel point
+                gusts.append(TravellingGust(ev.params["amplitude_m_s"], ev.params["length_m"], ev.t_s,
+                                            tuple(lead + v_ground * ev.t_s), tuple(path),
+                                            ev.params["direction_ned"], ev.params["aircraft"]))
+            elif ev.type == "turbulence_on":
+                lv = ev.params["level"]
+                level_sigma = intensity(self._alt0, lv) if isinstance(lv, str) else float(lv)
+                if sigma is not None and level_sigma != sigma:
+                    raise ValueError(f"{s.source}:{ev.line}: one turbulence level per scenario "
+                                     f"({sigma} m/s already, {level_sigma} m/s here)")
+                sigma = level_sigma
+                on_t = ev.t_s if on_t is None else on_t
+            elif ev.type == "turbulence_off" and on_t is not None:
+                windows.append((on_t, ev.t_s))
+                on_t = None
+        if on_t is not None:
+            windows.append((on_t, math.inf))
+        turb = None
+        if windows and sigma and sigma > 0.0:
+            heading = math.atan2(path[1], path[0])
+            turb = DrydenTurbulence(sigma, rng, origin_ned=tuple(self.q[0:3]), heading_rad=heading)
+        return WindField(steady, gusts, turb, windows or ((-math.inf, math.inf),))
+
+    # ------------------------------------------------------------------ events
+    def _apply_events(self) -> None:
+        while self._events and self._events[0].t_s <= self.t_s + 1e-9:
+            ev = self._events.pop(0)
+            p = ev.params
+            if ev.type == "sensor_freeze":
+                self.sensors.freeze(p["sensor"], p["aircraft"])
+            elif ev.type == "sensor_dropout":
+                self.sensors.dropout(p["sensor"], p["aircraft"])
+            elif ev.type == "sensor_clear":
+                self.sensors.clear(p["sensor"], p["aircraft"])
+            elif ev.type == "sensor_bias":
+                val = p["value"]
+                self.sensors.bias_step(p["sensor"], p["aircraft"], val[0] if len(val) == 1 else np.array(val))
+            elif ev.type == "actuator_stuck":
+                self.actuators.stick(index_of(p["channel"]), p.get("value_rad"))
+            elif ev.type == "actuator_free":
+                self.actuators.unstick(index_of(p["channel"]))
+            self.applied_events.append((self.t_s, ev.type))
+
+    # ------------------------------------------------------------------ stepping
+    def _wind_at(self, t_s, q, u, dt_ahead=0.0):
+        pos, C = mb.body_poses(self.formation, q)
+        if dt_ahead:  # move the points on with their CG's velocity (rotation over dt/2 neglected)
+            v, w = mb.body_velocities(self.formation, q, u)
+            pos = pos + dt_ahead * np.einsum("kij,kj->ki", C, v)
+        lat = self.lattice
+        pts = pos[lat.owner] + np.einsum("nij,nj->ni", C[lat.owner], lat.coll)
+        return np.ascontiguousarray(self.wind.wind_ned(t_s, pts, lat.owner))
+
+    def _evaluate_truth(self) -> StepTruth:
+        """Truth at the current time from a zero-length look at the stage-1 derivative."""
+        c = self.actuators.positions()
+        w0 = self._wind_at(self.t_s, self.q, self.u)
+        rho = density_kg_m3(self._alt0 - self.q[2])
+        qd, ud, F, T, cl, flag, wb = _stage(*self._mb_args, *self._vlm_args, self.q, self.u, c, w0, rho, self.g_m_s2)
+        self._stage1 = (qd, ud, c)
+        return self._truth_record(ud, F, T, cl, wb, c, w0)
+
+    def _truth_record(self, ud, F, T, cl, wb, controls, wind_ned) -> StepTruth:
+        f = self.formation
+        FJ, MJ = mb.joint_loads(f, self.q, self.u, ud, F, T)
+        v, w = mb.body_velocities(f, self.q, self.u)
+        lat = self.lattice
+        wo, ro = w[lat.owner], lat.mid
+        vm = v[lat.owner] - wb
+        vm[:, 0] += wo[:, 1] * ro[:, 2] - wo[:, 2] * ro[:, 1]
+        vm[:, 1] += wo[:, 2] * ro[:, 0] - wo[:, 0] * ro[:, 2]
+        vm[:, 2] += wo[:, 0] * ro[:, 1] - wo[:, 1] * ro[:, 0]
+        speed = np.sqrt(np.einsum("ij,ij->i", vm, vm))
+        strip_speed = np.add.reduceat(speed, lat.strip_ptr[:-1]) / np.diff(lat.strip_ptr)
+        counts = np.bincount(lat.owner, minlength=f.n)
+        wind_cg = np.stack([np.bincount(lat.owner, weights=wind_ned[:, j], minlength=f.n) for j in range(3)], 1)
+        wind_cg /= counts[:, None]
+        C = mb.body_attitudes(f, self.q)
+        airspeed = np.linalg.norm(v - np.einsum("kji,kj->ki", C, wind_cg), axis=1)
+        return StepTruth(self.t_s, self.q.copy(), self.u.copy(), ud, F, T, FJ, MJ, controls.copy(), cl.copy(),
+                         strip_speed, airspeed, wind_cg)
+
+    def sensor_truth(self) -> Truth:
+        """The sensors' view of the current truth (specific force = inertial acceleration - gravity)."""
+        f = self.formation
+        tr = self.truth
+        pos, C = mb.body_poses(f, self.q)
+        v, w = mb.body_velocities(f, self.q, self.u)
+        a, _ = mb.body_accelerations(f, self.q, self.u, tr.udot)
+        grav = self.g_m_s2 * C[:, 2, :]
+        return Truth(t_s=self.t_s, position_ned_m=pos, velocity_ned_m_s=np.einsum("kij,kj->ki", C, v),
+                     dcm_body_to_ned=C, omega_body_rad_s=w, specific_force_body_m_s2=a - grav,
+                     airspeed_m_s=tr.airspeed_m_s, joint_angles_rad=self.q[7:].copy(), home=self.home)
+
+    def sample_sensors(self):
+        return self.sensors.sample(self.sensor_truth())
+
+    def step(self, commands) -> StepTruth:
+        """Advance one step with the actuator commands (5 N,) held; returns the truth at the new time."""
+        commands = np.asarray(commands, float)
+        if commands.shape != (5 * self.airframe.n,) or not np.all(np.isfinite(commands)):
+            raise ValueError(f"actuator commands must be {5 * self.airframe.n} finite values")
+        self._apply_events()
+        dt = self.dt_s
+        q1d, u1d, c_truth = self._stage1
+        if not np.array_equal(c_truth, self.actuators.positions()):  # an event moved a surface
+            self.truth = self._evaluate_truth()
+            q1d, u1d, _ = self._stage1
+        d1 = self.actuators.step(dt / 2, commands).copy()
+        d2 = self.actuators.step(dt / 2, commands).copy()
+        w1 = self._wind_at(self.t_s + dt / 2, self.q, self.u, dt / 2)
+        rho = density_kg_m3(self._alt0 - self.q[2])
+        self.q, self.u = _rk4_plant(self._mb_args, self._vlm_args, self.q, self.u, q1d, u1d, d1, d2, w1,
+                                    rho, self.g_m_s2, dt)
+        self.step_count += 1
+        self.t_s = self.step_count * dt
+        self.truth = self._evaluate_truth()
+        return self.truth
