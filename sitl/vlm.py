@@ -1,0 +1,841 @@
+"""Vortex-lattice method (VLM) for formations of rigid aircraft, with a frozen-geometry fast path.
+
+Geometry is plain data (:class:`LiftingSurface`), the analysis takes geometry plus an operating point
+and returns named results in SI units (:class:`VLMResult`). Every aircraft ("owner") has its own body
+axes (x forward, y right, z down, origin at its CG, ``docs/conventions.md``); surfaces are given in
+their owner's axes and the owners are placed in a common frame by the CG offsets of the reference
+configuration (all body axes parallel).
+
+Model
+-----
+*Mean surface and panels.* Each surface is a planar trapezoid spanned by its leading-edge line
+(root -> tip) and chords laid off aft along the owner's -x axis. It is cut into ``n_span`` strips and
+``n_chord`` panels per strip. Incidence, twist, camber and control deflections do **not** move the
+panels: as in AVL and in the paper (Sect. 2.2, "rotation of the normal vectors") they rotate the
+panel normals that enter the flow-tangency condition ("normal-wash" thin-wing formulation).
+
+*Singularities and wake.* Panel j carries a horseshoe vortex of strength Gamma_j: a bound segment A_j->B_j
+on the panel quarter-chord line, legs from A_j and B_j along the surface (owner -x) to the trailing edge
+(TA_j, TB_j), and from there semi-infinite legs along ``wake_dir`` (default -x of the common frame, i.e.
+downstream along body x of the reference configuration). In the reference geometry the legs are straight
+lines from A_j, B_j (the classical planar horseshoe). The wake is fixed: not aligned with the actual free
+stream, no roll-up, no unsteady shedding (quasi-steady loads). Velocities follow Biot-Savart (Katz &
+Plotkin 2001, Eq. 10.115; a semi-infinite leg from T along unit d gives
+v = Gamma/(4 pi) (d x r)/(|d x r|^2 + rc^2) (1 + d.r/|r|), r = P - T). Core ``rc``: ``core_fraction`` x
+the source strip width (default 0, only a 0/0 guard), plus, on the semi-infinite legs only,
+``wake_core_growth`` (default 0.1) x the distance beyond half a local chord behind the trailing edge.
+The growing core stands in for the diffusion of the real wake and keeps a tail that sits in the wake of
+a discretised wing from feeling the individual legs (without it, C_m of a formation whose tails lie in the
+wing plane jumps by a few per cent with the spanwise panel layout); it does not act on any point within
+half a chord behind a trailing edge, so single surfaces and wing-to-wing interaction are unaffected.
+
+*Tangency* at the collocation point c_i: 3/4 panel chord, at the span station eta(t_mid) where eta(t) is
+the surface's spacing law and t_mid the parameter mid-point of the strip (the mid-angle of a cosine
+spacing, as in Multhopp's method; the strip mid-point for uniform spacing). With cosine spacing this
+converges very fast: a rectangular wing's lift slope changes by 0.01 % from 10 to 20 strips, while
+uniform spacing (mid-strip collocation) is still 0.4 % off with 160.
+
+    sum_j A_ij Gamma_j = v_i . n_i(delta),      A_ij = w_j(c_i) . n0_i
+
+with v_i = v_body + omega x r_i - wind the velocity of the point relative to the air (owner axes), the
+free stream seen by the panel U_i = -v_i, w_j(P) the velocity induced by a unit horseshoe j, n0_i the
+geometric normal of the flat panel and n_i(delta) the normal rotated exactly (Rodrigues) first about the
+strip's bound-vortex direction by incidence + twist - alpha_0 (or the local parabolic camber slope), then
+about the hinge line by gain * delta[channel] for control panels. A does not depend on the angles,
+so it is assembled and LU-factorised once.
+
+*Forces* by Kutta-Joukowski at the force point m_i on the bound vortex, at the same span station as the
+collocation point (the midpoint for uniform spacing):
+
+    F_i = rho Gamma_i (U_i + w_ind(m_i)) x l_i,    l_i = B_i - A_i,
+
+U_i evaluated with the owner kinematics at m_i, w_ind the velocity induced there by all horseshoes
+(bound segments and trailing legs; the panel's own bound segment induces nothing on itself). This is the
+near-field force including induced drag and induced side force. Since only the components of w_ind
+normal to l_i contribute, w_ind x l = (w.e1)(e1 x l) + (w.e2)(e2 x l) with e1 = n0, e2 = l^ x n0: exact.
+Zero-lift drag of owner k, C_D0,k q S_k, is spread over its panels (surfaces with ``cd0_share``) by
+area, each share along the local free stream U_i:  D_i = -1/2 rho cd0_k S_k (A_i / A_k) |v_i| v_i.
+Moments are taken about each owner's CG with the lever arm to m_i (the paper uses the collocation point).
+The wind is taken per panel, the same at c_i and m_i.
+
+*Control surfaces.* With ``n_chord >= 2`` a panel edge is put on the hinge line (1 - E of the chord,
+round(E n_chord) >= 1 panels behind it) and the normals of those panels are rotated about the hinge line.
+The lumped-vortex flap effectiveness converges slowly (log singularity at the hinge; 2-D and high-AR 3-D
+values agree: E = 0.25 gives 0.50 with 2 chordwise panels, 0.58 with 8, 0.59 with 16, thin-airfoil
+theory 0.609), so by default (``control_calibrated``) the rotation angle is gain * delta * tau_thin /
+tau_lattice, which restores the thin-airfoil flap lift for any chordwise count while keeping the flap
+load aft. With ``n_chord == 1`` the hinge is not resolved: the single panel's normal is rotated by
+tau_thin * gain * delta, exact thin-airfoil lift but no flap pitching moment about c/4.
+
+*Fast path.* With the frozen reference geometry everything above is linear in b = (v_i . n_i(delta)):
+Gamma = A^-1 b, (w.e1)_i = Wn A^-1 b, (w.e2)_i = Wt A^-1 b. The stacked matrix
+K = [A^-1; Wn A^-1; Wt A^-1] (3n x n) is precomputed from the LU factors, so one step is one dense
+product (3 n^2 multiply-adds) plus O(n) work, in one numba kernel (:func:`evaluate`).
+:func:`solve_full` re-assembles everything in the actually displaced geometry (per-owner rotation and
+CG position) as the slow reference; at zero displacement both agree to round-off.
+
+*Strips.* Local section lift coefficient c_l = 2 Gamma_strip / (|v| c) with Gamma_strip the sum of the
+strip's panel circulations (positive = force along the lift-positive normal), |v| the strip-mean local
+air speed at the bound vortices and c the local chord; ``near_stall`` flags c_l > 0.9 cl_max or
+c_l < 0.9 cl_min.
+
+Orientation rule: the lift-positive normal n0 = (aft chord direction) x (bound-vortex direction) points up
+(-z) for a mostly horizontal surface and right (+y) for a mostly vertical one; a surface given the other
+way round is re-ordered internally. Positive incidence / twist / -alpha_0 / deflection therefore always
+raise the force along n0: nose up and trailing edge down for wings and tails, trailing edge left (side
+force to the right) for a fin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+FOUR_PI = 4.0 * math.pi
+
+
+# --------------------------------------------------------------------------- geometry
+@dataclass
+class LiftingSurface:
+    """A planar trapezoidal (or rectangular) lifting surface in its owner's body axes.
+
+    Lengths in m, angles in rad. ``root_le``/``tip_le`` are the leading-edge points (relative to the
+    owner's CG, owner body axes x fwd, y right, z down); the chords are laid off aft along -x. A vertical
+    tail is just root and tip points differing in z.
+    """
+
+    root_le: Sequence[float]
+    tip_le: Sequence[float]
+    root_chord: float
+    tip_chord: float
+    incidence: float = 0.0
+    """rotation of the normals about the span axis at the root, rad (positive raises the lift)"""
+    twist: float = 0.0
+    """additional incidence at the tip relative to the root, linear in span fraction, rad"""
+    n_chord: int = 1
+    n_span: int = 4
+    spacing: str = "uniform"
+    """spanwise spacing: 'uniform', 'cosine' (both ends clustered), 'sine_tip', 'sine_root'"""
+    control_chord_fraction: float = 0.0
+    """control-surface chord / local chord (hinge line at 1 - fraction); 0: none"""
+    control_channel: int = -1
+    """index into the control vector delta that deflects this surface, -1: none"""
+    control_gain: float = 1.0
+    """deflection angle = gain * delta[channel] (use -1 to reverse a channel's sense)"""
+    control_calibrated: bool = True
+    """scale the deflection by tau_thin(E) / tau_lattice(E), so that the chordwise lattice reproduces the
+    thin-airfoil flap lift (2-D lumped-vortex value; with one chordwise panel this is tau_thin itself)"""
+    zero_lift_angle: float = 0.0
+    """section zero-lift angle alpha_0, rad (cambered sections: negative)"""
+    camber: str = "flat"
+    """'flat': every normal tilted by -alpha_0 (paper); 'parabolic': local slope of a parabolic mean
+    line with the same alpha_0 (adds the section's C_m0 = pi alpha_0 / 2)"""
+    chord_law: str = "linear"
+    """'linear' (trapezoid) or 'elliptic': c = root_chord sqrt(1 - eta^2) (tip_chord ignored) with a straight
+    quarter-chord line (root_chord/4 behind root_le, parallel to the leading-edge line) (for validation cases)"""
+    cl_max: float = math.inf
+    cl_min: float = -math.inf
+    cd0_share: bool = True
+    """carries a share (by area) of its owner's zero-lift drag"""
+    name: str = ""
+
+    @property
+    def area(self) -> float:
+        """Planform area of the trapezoid (m^2)."""
+        d = np.asarray(self.tip_le, float) - np.asarray(self.root_le, float)
+        if self.chord_law == "elliptic":
+            return 0.25 * math.pi * self.root_chord * math.hypot(d[1], d[2])
+        return 0.5 * (self.root_chord + self.tip_chord) * math.hypot(d[1], d[2])
+
+
+def _stations(n: int, spacing: str) -> np.ndarray:
+    return _spacing_map(np.linspace(0.0, 1.0, n + 1), spacing)
+
+
+def _spacing_map(t: np.ndarray, spacing: str) -> np.ndarray:
+    """Span fraction eta(t) of the parameter t in [0, 1] for a spacing law."""
+    if spacing == "uniform":
+        return t
+    if spacing == "cosine":
+        return 0.5 * (1.0 - np.cos(np.pi * t))
+    if spacing == "sine_tip":
+        return np.sin(0.5 * np.pi * t)
+    if spacing == "sine_root":
+        return 1.0 - np.cos(0.5 * np.pi * t)
+    raise ValueError(f"unknown spanwise spacing {spacing!r}")
+
+
+def flap_effectiveness(fraction: float) -> float:
+    """Thin-airfoil flap effectiveness tau = d alpha_eff / d delta for a flap of chord fraction E:
+    tau = 1 - (theta_f - sin theta_f)/pi, cos theta_f = 2 E - 1."""
+    th = math.acos(2.0 * fraction - 1.0)
+    return 1.0 - (th - math.sin(th)) / math.pi
+
+
+def lumped_flap_effectiveness(xi: np.ndarray, first: int) -> float:
+    """2-D flap effectiveness of a chordwise lumped-vortex lattice with panel edges ``xi`` (chord
+    fractions) whose panels first.. are deflected: vortices at 1/4, collocation at 3/4 of each panel,
+    sum_j Gamma_j / (2 pi (xc_i - xv_j)) = theta_i V, tau = sum Gamma(flap) / sum Gamma(alpha)."""
+    d = np.diff(xi)
+    xv, xc = xi[:-1] + 0.25 * d, xi[:-1] + 0.75 * d
+    A = 1.0 / (2.0 * math.pi * (xc[:, None] - xv[None, :]))
+    rhs = np.zeros(d.size)
+    rhs[first:] = 1.0
+    return float(np.linalg.solve(A, rhs).sum() / np.linalg.solve(A, np.ones(d.size)).sum())
+
+
+def _chord_stations(n_chord: int, fraction: float) -> tuple[np.ndarray, int]:
+    """Chordwise panel edges (chord fractions) and the index of the first control panel (n_chord if
+    none). The hinge line is a panel edge when n_chord >= 2."""
+    if fraction <= 0.0 or n_chord == 1:
+        return np.linspace(0.0, 1.0, n_chord + 1), n_chord
+    nf = min(n_chord - 1, max(1, int(round(fraction * n_chord))))
+    main = np.linspace(0.0, 1.0 - fraction, n_chord - nf + 1)
+    flap = np.linspace(1.0 - fraction, 1.0, nf + 1)
+    return np.concatenate([main, flap[1:]]), n_chord - nf
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation of rows of v about unit rows of axis by angle (rad)."""
+    c = np.cos(angle)[:, None]
+    s = np.sin(angle)[:, None]
+    return v * c + np.cross(axis, v) * s + axis * np.sum(axis * v, axis=1)[:, None] * (1.0 - c)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _panel_surface(surf: LiftingSurface) -> dict[str, np.ndarray]:
+    """Panels of one surface in its owner's axes (no owner offset)."""
+    if surf.n_chord < 1 or surf.n_span < 1:
+        raise ValueError(f"surface {surf.name!r}: n_chord and n_span must be >= 1")
+    root = np.asarray(surf.root_le, float)
+    tip = np.asarray(surf.tip_le, float)
+    eta = _stations(surf.n_span, surf.spacing)
+    # collocation stations at the image of the parameter mid-points (the mid-angle for cosine spacing,
+    # as in Multhopp / semicircle quadrature): converges much faster than mid-strip for clustered grids
+    eta_c = _spacing_map((np.arange(surf.n_span) + 0.5) / surf.n_span, surf.spacing)
+    le = root[None, :] + eta[:, None] * (tip - root)[None, :]
+    if surf.chord_law == "linear":
+        chord = surf.root_chord + eta * (surf.tip_chord - surf.root_chord)
+    elif surf.chord_law == "elliptic":
+        chord = surf.root_chord * np.sqrt(np.clip(1.0 - eta * eta, 0.0, None))
+        qc = le[:, 0] - 0.25 * surf.root_chord  # straight quarter-chord line (chords run aft, -x)
+        le[:, 0] = qc + 0.25 * chord
+    else:
+        raise ValueError(f"unknown chord law {surf.chord_law!r}")
+    inc = surf.incidence + eta * surf.twist
+    aft = np.array([-1.0, 0.0, 0.0])
+    # orientation rule (module docstring): lift-positive normal up for horizontal, right for vertical
+    n_try = np.cross(aft, tip - root)
+    if np.linalg.norm(n_try) == 0.0:
+        raise ValueError(f"surface {surf.name!r}: leading edge parallel to x")
+    flip = (n_try[2] > 0.0) if abs(n_try[2]) >= abs(n_try[1]) else (n_try[1] < 0.0)
+    if flip:
+        eta, le, chord, inc, eta_c = eta[::-1], le[::-1], chord[::-1], inc[::-1], eta_c[::-1]
+    xi, first_cs = _chord_stations(surf.n_chord, surf.control_chord_fraction)
+    has_cs = surf.control_channel >= 0 and surf.control_chord_fraction > 0.0
+    ns, nc = surf.n_span, surf.n_chord
+
+    def point(k, x):  # point on the mean surface at span station k, chord fraction x
+        return le[k] + x * chord[k] * aft
+
+    P1, P2, P3, P4 = (np.empty((ns, nc, 3)) for _ in range(4))
+    for k in range(ns):
+        for m in range(nc):
+            P1[k, m] = point(k, xi[m])
+            P2[k, m] = point(k + 1, xi[m])
+            P3[k, m] = point(k + 1, xi[m + 1])
+            P4[k, m] = point(k, xi[m + 1])
+    P1, P2, P3, P4 = (p.reshape(-1, 3) for p in (P1, P2, P3, P4))
+    A = P1 + 0.25 * (P4 - P1)
+    B = P2 + 0.25 * (P3 - P2)
+    # trailing-edge points of the strip edges: the trailing legs follow the surface to the trailing edge
+    TA = np.repeat(le[:-1] + chord[:-1, None] * aft, nc, axis=0)
+    TB = np.repeat(le[1:] + chord[1:, None] * aft, nc, axis=0)
+    f = np.repeat((eta_c - eta[:-1]) / (eta[1:] - eta[:-1]), nc)[:, None]
+    coll = (1.0 - f) * (P1 + 0.75 * (P4 - P1)) + f * (P2 + 0.75 * (P3 - P2))
+    cross = np.cross(P3 - P1, P2 - P4)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    n0 = _unit(cross)
+    l_vec = B - A
+    l_hat = _unit(l_vec)
+    # base rotation of the normals (incidence + twist, camber), about the bound-vortex direction
+    inc_strip = 0.5 * (inc[:-1] + inc[1:])
+    xi_c = 0.5 * (xi[:-1] + xi[1:]) + 0.25 * np.diff(xi)  # collocation chord fraction of each panel
+    if surf.camber == "flat":
+        cam = np.full(nc, -surf.zero_lift_angle)
+    elif surf.camber == "parabolic":
+        # thin airfoil: z = 4 h x (1 - x), alpha_0 = -2 h, local nose-up slope -dz/dx = 2 alpha_0 (1 - 2 x)
+        cam = 2.0 * surf.zero_lift_angle * (1.0 - 2.0 * xi_c)
+    else:
+        raise ValueError(f"unknown camber model {surf.camber!r}")
+    base = (inc_strip[:, None] + cam[None, :]).reshape(-1)
+    nb = _rotate(n0, l_hat, base)
+    # control surfaces: hinge axis and gain (with one chordwise panel: thin-airfoil effectiveness tau)
+    ctrl = np.full(ns * nc, -1, dtype=np.int64)
+    gain = np.zeros(ns * nc)
+    hinge = l_hat.copy()
+    if has_cs:
+        E = surf.control_chord_fraction
+        h_pts = np.array([point(k, 1.0 - E) for k in range(ns + 1)])
+        h_dir = _unit(h_pts[1:] - h_pts[:-1])
+        cs = np.zeros((ns, nc), bool)
+        if nc == 1:
+            cs[:, 0] = True
+            g = surf.control_gain * flap_effectiveness(E)
+        else:
+            cs[:, first_cs:] = True
+            g = surf.control_gain
+            if surf.control_calibrated:
+                g *= flap_effectiveness(E) / lumped_flap_effectiveness(xi, first_cs)
+        cs = cs.reshape(-1)
+        ctrl[cs] = surf.control_channel
+        gain[cs] = g
+        hinge = np.repeat(h_dir, nc, axis=0)
+    # strip chord at the collocation station (strip c_l = 2 Gamma / (|v| c) is evaluated there)
+    if surf.chord_law == "elliptic":
+        strip_chord = surf.root_chord * np.sqrt(np.clip(1.0 - eta_c * eta_c, 0.0, None))
+    else:
+        strip_chord = surf.root_chord + eta_c * (surf.tip_chord - surf.root_chord)
+    return dict(A=A, B=B, TA=TA, TB=TB, coll=coll, mid=A + f * (B - A), area=area, n0=n0, nb=nb, l=l_vec,
+                hinge=hinge, ctrl=ctrl, gain=gain, strip_chord=strip_chord, n_span=ns, n_chord=nc,
+                strip_eta=0.5 * (eta[:-1] + eta[1:]))
+
+
+# --------------------------------------------------------------------------- Biot-Savart kernels
+@njit(cache=True, inline="always")
+def _seg(px, py, pz, ax, ay, az, bx, by, bz, rc2):
+    """Velocity at P of a unit vortex segment A->B (Katz & Plotkin Eq. 10.115, optional core)."""
+    r1x, r1y, r1z = px - ax, py - ay, pz - az
+    r2x, r2y, r2z = px - bx, py - by, pz - bz
+    cx = r1y * r2z - r1z * r2y
+    cy = r1z * r2x - r1x * r2z
+    cz = r1x * r2y - r1y * r2x
+    r0x, r0y, r0z = bx - ax, by - ay, bz - az
+    r0sq = r0x * r0x + r0y * r0y + r0z * r0z
+    den = cx * cx + cy * cy + cz * cz + rc2 * r0sq
+    r1 = math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z)
+    r2 = math.sqrt(r2x * r2x + r2y * r2y + r2z * r2z)
+    if den <= 1e-24 * r0sq * r0sq or r1 == 0.0 or r2 == 0.0:
+        return 0.0, 0.0, 0.0
+    k = (r0x * (r1x / r1 - r2x / r2) + r0y * (r1y / r1 - r2y / r2) + r0z * (r1z / r1 - r2z / r2)) / (FOUR_PI * den)
+    return k * cx, k * cy, k * cz
+
+
+@njit(cache=True, inline="always")
+def _semi(px, py, pz, ax, ay, az, dx, dy, dz, rc2, scale2, growth, free_len):
+    """Velocity at P of a unit semi-infinite vortex from A along unit d (vorticity along d); the core
+    radius grows by ``growth`` per metre beyond ``free_len`` downstream of A."""
+    rx, ry, rz = px - ax, py - ay, pz - az
+    r = math.sqrt(rx * rx + ry * ry + rz * rz)
+    cx = dy * rz - dz * ry
+    cy = dz * rx - dx * rz
+    cz = dx * ry - dy * rx
+    s = dx * rx + dy * ry + dz * rz - free_len
+    grown = growth * s if s > 0.0 else 0.0
+    den = cx * cx + cy * cy + cz * cz + rc2 + grown * grown
+    if r == 0.0 or den <= 1e-24 * scale2:
+        return 0.0, 0.0, 0.0
+    k = (1.0 + (dx * rx + dy * ry + dz * rz) / r) / (FOUR_PI * den)
+    return k * cx, k * cy, k * cz
+
+
+@njit(cache=True)
+def _influence(points, dirs, A, B, TA, TB, wake, rc2, growth, free_len):
+    """M[i, j] = (velocity at points[i] induced by unit horseshoe j) . dirs[i]   (1/m).
+
+    Horseshoe j: infinity -> TA_j -> A_j -> B_j -> TB_j -> infinity, the semi-infinite legs along the unit
+    vector ``wake``; in the reference geometry (wake along the chords) TA->A and B->TB are collinear with
+    the legs, so this is the classical horseshoe with straight trailing legs from A and B."""
+    m = points.shape[0]
+    n = A.shape[0]
+    out = np.empty((m, n))
+    dx, dy, dz = wake[0], wake[1], wake[2]
+    for i in range(m):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        ex, ey, ez = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        for j in range(n):
+            ax, ay, az = A[j, 0], A[j, 1], A[j, 2]
+            bx, by, bz = B[j, 0], B[j, 1], B[j, 2]
+            tax, tay, taz = TA[j, 0], TA[j, 1], TA[j, 2]
+            tbx, tby, tbz = TB[j, 0], TB[j, 1], TB[j, 2]
+            s2 = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
+            r = rc2[j]
+            u1, v1, w1 = _semi(px, py, pz, tax, tay, taz, dx, dy, dz, r, s2, growth, free_len[j])
+            u2, v2, w2 = _seg(px, py, pz, tax, tay, taz, ax, ay, az, r)
+            u3, v3, w3 = _seg(px, py, pz, ax, ay, az, bx, by, bz, r)
+            u4, v4, w4 = _seg(px, py, pz, bx, by, bz, tbx, tby, tbz, r)
+            u5, v5, w5 = _semi(px, py, pz, tbx, tby, tbz, dx, dy, dz, r, s2, growth, free_len[j])
+            out[i, j] = (ex * (u2 + u3 + u4 + u5 - u1) + ey * (v2 + v3 + v4 + v5 - v1)
+                         + ez * (w2 + w3 + w4 + w5 - w1))
+    return out
+
+
+# --------------------------------------------------------------------------- lattice
+class Lattice:
+    """Horseshoe-vortex lattice of a formation, assembled once in the reference geometry.
+
+    Parameters
+    ----------
+    surfaces : sequence of (LiftingSurface, owner index) pairs
+    offsets : (N, 3) m, CG of every owner in the common frame of the reference configuration
+    s_ref : (N,) m^2 or scalar, reference area of each owner for its zero-lift drag (default: area of
+        its surfaces with ``cd0_share``)
+    cd0 : (N,) or scalar, zero-lift drag coefficient of each owner (default 0)
+    wake_dir : unit vector, direction of the trailing legs (downstream) in the common frame (default -x)
+    core_fraction : vortex core radius / source strip width (default 0)
+    wake_core_growth : growth of the core radius of the semi-infinite legs per metre beyond half a chord
+        behind the trailing edge (default 0.1; module docstring)
+    precompute : build the fast-path matrix K (costs an n^3 inverse; skip for very fine lattices, which
+        then use the LU factors in :func:`evaluate`)
+
+    Attributes (n panels, N owners, S strips; per-panel vectors in the owner's body axes, m)
+    ----------
+    owner (n,); coll, mid, A, B, TA, TB (n, 3): collocation point, Kutta-Joukowski force point on the bound
+    vortex, bound-vortex end points and their trailing-edge points, relative to the owner CG; l (n, 3)
+    bound vortex B - A; n0 (n, 3) geometric normals; n_base (n, 3) normals with incidence and camber;
+    area (n,) m^2; ctrl (n,) channel or -1; gain (n,) rad per unit delta; strip (n,) strip index;
+    strip_ptr (S+1,) panel ranges (the panels of a strip are contiguous, leading edge first);
+    strip_surface, strip_owner, strip_chord, strip_width, strip_eta (S,), strip_mid (S, 3);
+    surfaces, surface_owner; n_panels, n_strips, n_owners, n_controls; s_ref, cd0 (N,);
+    aic (n, n) influence matrix, lu its scipy LU factors.
+    """
+
+    def __init__(self, surfaces, offsets, s_ref=None, cd0=0.0, wake_dir=(-1.0, 0.0, 0.0),
+                 core_fraction=0.0, wake_core_growth=0.1, precompute=True):
+        surfaces = list(surfaces)
+        self.surfaces = [s for s, _ in surfaces]
+        self.surface_owner = np.array([k for _, k in surfaces], dtype=np.int64)
+        self.offsets = np.atleast_2d(np.asarray(offsets, float)).copy()
+        N = self.offsets.shape[0]
+        self.n_owners = N
+        self.wake_dir = _unit(np.asarray(wake_dir, float))
+        self.core_fraction = float(core_fraction)
+        self.wake_core_growth = float(wake_core_growth)
+        keys = ("A", "B", "TA", "TB", "coll", "mid", "area", "n0", "nb", "l", "hinge", "ctrl", "gain")
+        parts = {k: [] for k in keys}
+        owner, strip, share = [], [], []
+        strip_ptr, s_surface, s_owner, s_chord, s_eta, s_clmax, s_clmin = [0], [], [], [], [], [], []
+        n_strip = 0
+        for isurf, (surf, k) in enumerate(surfaces):
+            if not 0 <= k < N:
+                raise ValueError(f"surface {surf.name!r}: owner {k} outside 0..{N - 1}")
+            p = _panel_surface(surf)
+            for key in keys:
+                parts[key].append(p[key])
+            npan = p["A"].shape[0]
+            owner.append(np.full(npan, k, dtype=np.int64))
+            share.append(np.full(npan, bool(surf.cd0_share)))
+            strip.append(n_strip + np.repeat(np.arange(p["n_span"]), p["n_chord"]))
+            for _ in range(p["n_span"]):
+                strip_ptr.append(strip_ptr[-1] + p["n_chord"])
+            s_surface += [isurf] * p["n_span"]
+            s_owner += [k] * p["n_span"]
+            s_chord.append(p["strip_chord"])
+            s_eta.append(p["strip_eta"])
+            s_clmax += [surf.cl_max] * p["n_span"]
+            s_clmin += [surf.cl_min] * p["n_span"]
+            n_strip += p["n_span"]
+        cat = {k: np.ascontiguousarray(np.concatenate(v)) for k, v in parts.items()}
+        self.A, self.B, self.coll, self.mid = cat["A"], cat["B"], cat["coll"], cat["mid"]
+        self.TA, self.TB = cat["TA"], cat["TB"]
+        self.area, self.n0, self.l = cat["area"], cat["n0"], cat["l"]
+        self.n_base, self.hinge = cat["nb"], cat["hinge"]
+        self.ctrl, self.gain = cat["ctrl"].astype(np.int64), cat["gain"]
+        self.owner = np.concatenate(owner)
+        self.strip = np.concatenate(strip).astype(np.int64)
+        self.strip_ptr = np.asarray(strip_ptr, dtype=np.int64)
+        self.strip_surface = np.asarray(s_surface, dtype=np.int64)
+        self.strip_owner = np.asarray(s_owner, dtype=np.int64)
+        self.strip_chord = np.concatenate(s_chord)
+        self.strip_eta = np.concatenate(s_eta)
+        self.strip_cl_max = np.asarray(s_clmax, float)
+        self.strip_cl_min = np.asarray(s_clmin, float)
+        self._free_len = np.ascontiguousarray(0.5 * self.strip_chord[self.strip])
+        self.strip_width = np.array([np.linalg.norm(self.l[self.strip_ptr[s]]) for s in range(n_strip)])
+        self.strip_mid = np.array([self.mid[self.strip_ptr[s]:self.strip_ptr[s + 1]].mean(axis=0)
+                                   for s in range(n_strip)]).reshape(-1, 3)
+        self.n_panels = self.A.shape[0]
+        self.n_strips = n_strip
+        self.n_controls = int(self.ctrl.max()) + 1 if self.n_panels else 0
+        # rotated-normal pieces for the exact hinge rotation n = nb cos + (h x nb) sin + h (h.nb)(1 - cos)
+        self._hxn = np.ascontiguousarray(np.cross(self.hinge, self.n_base))
+        self._hhn = np.ascontiguousarray(self.hinge * np.sum(self.hinge * self.n_base, axis=1)[:, None])
+        # force directions: e1 = n0, e2 = l^ x n0; KJ pieces e1 x l, e2 x l
+        self.e1 = self.n0
+        self.e2 = np.ascontiguousarray(np.cross(_unit(self.l), self.n0))
+        self._e1xl = np.ascontiguousarray(np.cross(self.e1, self.l))
+        self._e2xl = np.ascontiguousarray(np.cross(self.e2, self.l))
+        # zero-lift drag weights: cd0_k S_k A_i / A_k  (m^2)
+        share = np.concatenate(share)
+        self.cd0 = np.broadcast_to(np.asarray(cd0, float), (N,)).copy()
+        a_share = np.where(share, self.area, 0.0)
+        a_owner = np.bincount(self.owner, weights=a_share, minlength=N)
+        self.s_ref = a_owner.copy() if s_ref is None else np.broadcast_to(np.asarray(s_ref, float), (N,)).copy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = np.where(a_owner[self.owner] > 0, a_share / a_owner[self.owner], 0.0)
+        self._cd0w = self.cd0[self.owner] * self.s_ref[self.owner] * w
+        # assembly in the reference geometry
+        A_mat, Wn, Wt = _assemble(self, np.repeat(np.eye(3)[None], N, axis=0), self.offsets, self.wake_dir)
+        self.aic = A_mat
+        self.lu = scipy.linalg.lu_factor(A_mat)
+        self._Wn, self._Wt = Wn, Wt
+        self._K = None
+        if precompute:
+            self.precompute()
+
+    def precompute(self):
+        """Build K = [A^-1; Wn A^-1; Wt A^-1] (3n x n) for the fast path from the LU factors."""
+        if self._K is None:
+            n = self.n_panels
+            Ainv = scipy.linalg.lu_solve(self.lu, np.eye(n))
+            self._K = np.ascontiguousarray(np.vstack([Ainv, self._Wn @ Ainv, self._Wt @ Ainv]))
+        return self._K
+
+    def owner_area(self) -> np.ndarray:
+        """Total panel area of every owner (N,) m^2."""
+        return np.bincount(self.owner, weights=self.area, minlength=self.n_owners)
+
+    def points_common(self, rotations=None, positions=None, which="coll") -> np.ndarray:
+        """Panel points ('coll' or 'mid') in the common frame, for owner rotations (N,3,3) body -> common
+        and CG positions (N,3) (default: the reference configuration). Use it to sample a wind field."""
+        R = _default_rot(self, rotations)
+        p = self.offsets if positions is None else np.asarray(positions, float)
+        loc = getattr(self, which)
+        return p[self.owner] + np.einsum("nij,nj->ni", R[self.owner], loc)
+
+    def wind_to_body(self, wind_common, rotations) -> np.ndarray:
+        """Rotate per-panel wind vectors (n,3) from the common frame into the owner's body axes."""
+        R = np.asarray(rotations, float)
+        return np.einsum("nji,nj->ni", R[self.owner], np.asarray(wind_common, float))
+
+    def min_leg_clearance(self) -> float:
+        """Smallest distance, relative to the strip width, from a collocation point to a trailing leg of
+        another surface that passes it downstream (values << 0.5 warn of spurious induced velocities)."""
+        P = self.offsets[self.owner] + self.coll
+        ends = np.vstack([self.offsets[self.owner] + self.TA, self.offsets[self.owner] + self.TB])
+        surf_of_panel = np.repeat(self.strip_surface, np.diff(self.strip_ptr))
+        src_surf = np.concatenate([surf_of_panel, surf_of_panel])
+        width = np.concatenate([np.linalg.norm(self.l, axis=1)] * 2)
+        d = self.wake_dir
+        best = np.inf
+        for i in range(P.shape[0]):
+            r = P[i] - ends
+            ahead = r @ d > 0.0
+            other = src_surf != surf_of_panel[i]
+            h = np.linalg.norm(r - np.outer(r @ d, d), axis=1)
+            mask = ahead & other
+            if mask.any():
+                best = min(best, float(np.min(h[mask] / width[mask])))
+        return best
+
+
+def _default_rot(lat, rotations):
+    if rotations is None:
+        return np.repeat(np.eye(3)[None], lat.n_owners, axis=0)
+    return np.asarray(rotations, float)
+
+
+def _assemble(lat: Lattice, R, p, wake):
+    """Influence matrices in a geometry with owner rotations R (N,3,3) body->common, CG positions p."""
+    Ro = R[lat.owner]
+
+    def tr(v, with_pos):
+        out = np.einsum("nij,nj->ni", Ro, v)
+        return np.ascontiguousarray(out + p[lat.owner] if with_pos else out)
+
+    A, B, coll, mid = tr(lat.A, True), tr(lat.B, True), tr(lat.coll, True), tr(lat.mid, True)
+    TA, TB = tr(lat.TA, True), tr(lat.TB, True)
+    n0, e2 = tr(lat.n0, False), tr(lat.e2, False)
+    rc2 = (lat.core_fraction * np.linalg.norm(lat.l, axis=1)) ** 2
+    wake = np.ascontiguousarray(_unit(np.asarray(wake, float)))
+    g, fl = lat.wake_core_growth, lat._free_len
+    A_mat = _influence(coll, n0, A, B, TA, TB, wake, rc2, g, fl)
+    Wn = _influence(mid, n0, A, B, TA, TB, wake, rc2, g, fl)
+    Wt = _influence(mid, e2, A, B, TA, TB, wake, rc2, g, fl)
+    return A_mat, Wn, Wt
+
+
+# --------------------------------------------------------------------------- results
+class VLMResult(NamedTuple):
+    """Loads of one evaluation (owner body axes, SI)."""
+
+    force_body: np.ndarray
+    """(N, 3) N, aerodynamic force on every owner (incl. zero-lift drag)"""
+    moment_body: np.ndarray
+    """(N, 3) N m, aerodynamic moment about every owner's CG"""
+    gamma: np.ndarray
+    """(n,) m^2/s, panel circulations (positive: force along the lift-positive normal)"""
+    strip_cl: np.ndarray
+    """(S,) section lift coefficient of every strip, 2 Gamma_strip / (|v| c)"""
+    near_stall: np.ndarray
+    """(S,) bool, strip c_l above 0.9 cl_max (or below 0.9 cl_min)"""
+    force_induced_body: np.ndarray
+    """(N, 3) N, part of force_body due to the induced velocity at the bound vortices"""
+
+
+# --------------------------------------------------------------------------- per-step kernels
+@njit(cache=True, inline="always")
+def _air(vb, om, r0, r1, r2, wx, wy, wz):
+    """v_air = v_body + omega x r - wind."""
+    return (vb[0] + om[1] * r2 - om[2] * r1 - wx,
+            vb[1] + om[2] * r0 - om[0] * r2 - wy,
+            vb[2] + om[0] * r1 - om[1] * r0 - wz)
+
+
+@njit(cache=True)
+def _velocities(owner, coll, mid, v_body, omega, wind):
+    n = owner.shape[0]
+    vc = np.empty((n, 3))
+    vm = np.empty((n, 3))
+    for i in range(n):
+        o = owner[i]
+        a = _air(v_body[o], omega[o], coll[i, 0], coll[i, 1], coll[i, 2], wind[i, 0], wind[i, 1], wind[i, 2])
+        b = _air(v_body[o], omega[o], mid[i, 0], mid[i, 1], mid[i, 2], wind[i, 0], wind[i, 1], wind[i, 2])
+        vc[i, 0], vc[i, 1], vc[i, 2] = a
+        vm[i, 0], vm[i, 1], vm[i, 2] = b
+    return vc, vm
+
+
+@njit(cache=True)
+def _rhs(vc, nb, hxn, hhn, ctrl, gain, delta):
+    """b_i = v_i . n_i(delta), exact rotation of the normal about the hinge line."""
+    n = vc.shape[0]
+    b = np.empty(n)
+    for i in range(n):
+        d0 = vc[i, 0] * nb[i, 0] + vc[i, 1] * nb[i, 1] + vc[i, 2] * nb[i, 2]
+        ch = ctrl[i]
+        if ch >= 0:
+            th = gain[i] * delta[ch]
+            c, s = math.cos(th), math.sin(th)
+            d1 = vc[i, 0] * hxn[i, 0] + vc[i, 1] * hxn[i, 1] + vc[i, 2] * hxn[i, 2]
+            d2 = vc[i, 0] * hhn[i, 0] + vc[i, 1] * hhn[i, 1] + vc[i, 2] * hhn[i, 2]
+            b[i] = c * d0 + s * d1 + (1.0 - c) * d2
+        else:
+            b[i] = d0
+    return b
+
+
+@njit(cache=True, fastmath=True)
+def _matvec(K, b):
+    m, n = K.shape
+    out = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += K[i, j] * b[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
+           vm, gamma, wn, wt, rho):
+    n = owner.shape[0]
+    force = np.zeros((n_owner, 3))
+    moment = np.zeros((n_owner, 3))
+    f_ind = np.zeros((n_owner, 3))
+    for i in range(n):
+        o = owner[i]
+        ux, uy, uz = -vm[i, 0], -vm[i, 1], -vm[i, 2]  # free stream at the bound vortex
+        g = rho * gamma[i]
+        # rho Gamma (U x l)
+        fx = g * (uy * l[i, 2] - uz * l[i, 1])
+        fy = g * (uz * l[i, 0] - ux * l[i, 2])
+        fz = g * (ux * l[i, 1] - uy * l[i, 0])
+        # rho Gamma (w_ind x l) = rho Gamma [(w.e1)(e1 x l) + (w.e2)(e2 x l)]
+        ix = g * (wn[i] * e1xl[i, 0] + wt[i] * e2xl[i, 0])
+        iy = g * (wn[i] * e1xl[i, 1] + wt[i] * e2xl[i, 1])
+        iz = g * (wn[i] * e1xl[i, 2] + wt[i] * e2xl[i, 2])
+        # zero-lift drag share along the local free stream
+        sp = math.sqrt(ux * ux + uy * uy + uz * uz)
+        k = 0.5 * rho * cd0w[i] * sp
+        fx += ix + k * ux
+        fy += iy + k * uy
+        fz += iz + k * uz
+        f_ind[o, 0] += ix
+        f_ind[o, 1] += iy
+        f_ind[o, 2] += iz
+        force[o, 0] += fx
+        force[o, 1] += fy
+        force[o, 2] += fz
+        rx, ry, rz = mid[i, 0], mid[i, 1], mid[i, 2]
+        moment[o, 0] += ry * fz - rz * fy
+        moment[o, 1] += rz * fx - rx * fz
+        moment[o, 2] += rx * fy - ry * fx
+    ns = strip_chord.shape[0]
+    cl = np.empty(ns)
+    flag = np.zeros(ns, dtype=np.bool_)
+    for s in range(ns):
+        gs = 0.0
+        vx = vy = vz = 0.0
+        for i in range(strip_ptr[s], strip_ptr[s + 1]):
+            gs += gamma[i]
+            vx += vm[i, 0]
+            vy += vm[i, 1]
+            vz += vm[i, 2]
+        m = strip_ptr[s + 1] - strip_ptr[s]
+        sp = math.sqrt(vx * vx + vy * vy + vz * vz) / m
+        c = 2.0 * gs / (sp * strip_chord[s]) if sp > 0.0 else 0.0
+        cl[s] = c
+        flag[s] = (c > 0.9 * clmax[s]) or (c < 0.9 * clmin[s])
+    return force, moment, f_ind, cl, flag
+
+
+@njit(cache=True)
+def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+          clmax, clmin, n_owner, v_body, omega, wind, delta, rho):
+    """One frozen-geometry evaluation: velocities, RHS, K b, Kutta-Joukowski loads."""
+    vc, vm = _velocities(owner, coll, mid, v_body, omega, wind)
+    b = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
+    sol = _matvec(K, b)
+    n = owner.shape[0]
+    gamma = sol[:n]
+    force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
+                                            clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
+    return force, moment, f_ind, gamma, cl, flag
+
+
+@njit(cache=True)
+def _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+                     clmax, clmin, n_owner, vc, vm, delta, rho):
+    b = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
+    sol = _matvec(K, b)
+    n = owner.shape[0]
+    gamma = sol[:n]
+    force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
+                                            clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
+    return force, moment, f_ind, gamma, cl, flag
+
+
+# --------------------------------------------------------------------------- public evaluation
+def _wind(lat: Lattice, wind):
+    if wind is None:
+        return np.zeros((lat.n_panels, 3))
+    w = np.asarray(wind, float)
+    if w.shape == (3,):
+        return np.ascontiguousarray(np.broadcast_to(w, (lat.n_panels, 3)))
+    return np.ascontiguousarray(w)
+
+
+def _delta(lat: Lattice, delta):
+    if delta is None:
+        return np.zeros(max(lat.n_controls, 1))
+    d = np.asarray(delta, float)
+    if d.shape[0] < lat.n_controls:
+        raise ValueError(f"delta has {d.shape[0]} entries, the lattice uses {lat.n_controls} channels")
+    return d
+
+
+def panel_air_velocity(lat: Lattice, v_body, omega_body, wind_body=None):
+    """Velocity of every collocation point and bound-vortex midpoint relative to the air (n,3) m/s,
+    owner body axes: v = v_body[owner] + omega_body[owner] x r - wind (wind per panel, owner axes)."""
+    return _velocities(lat.owner, lat.coll, lat.mid, np.ascontiguousarray(v_body, dtype=float),
+                       np.ascontiguousarray(omega_body, dtype=float), _wind(lat, wind_body))
+
+
+def _result(out):
+    force, moment, f_ind, gamma, cl, flag = out
+    return VLMResult(force, moment, gamma, cl, flag, f_ind)
+
+
+def evaluate(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1.225) -> VLMResult:
+    """Aerodynamic loads with the frozen reference geometry (fast path).
+
+    v_body, omega_body : (N, 3) CG velocity relative to the earth (m/s) and angular velocity (rad/s) of
+        every owner in its body axes; wind_body : (n, 3) wind velocity at every panel in its owner's body
+        axes (m/s), (3,) for uniform, or None; delta : control vector (rad); rho : air density (kg/m^3).
+    """
+    vb = np.ascontiguousarray(v_body, dtype=float)
+    om = np.ascontiguousarray(omega_body, dtype=float)
+    if lat._K is None:
+        vc, vm = panel_air_velocity(lat, vb, om, wind_body)
+        return evaluate_velocities(lat, vc, vm, delta, rho)
+    return _result(_step(lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
+                         lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
+                         lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, vb, om, _wind(lat, wind_body),
+                         _delta(lat, delta), float(rho)))
+
+
+def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> VLMResult:
+    """As :func:`evaluate`, from the air-relative velocities (n,3) of the collocation points and of the
+    bound-vortex midpoints in the owners' body axes (see :func:`panel_air_velocity`)."""
+    vc = np.ascontiguousarray(v_coll, dtype=float)
+    vm = np.ascontiguousarray(v_mid, dtype=float)
+    d = _delta(lat, delta)
+    if lat._K is not None:
+        return _result(_step_velocities(lat.owner, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
+                                        lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr,
+                                        lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
+                                        vc, vm, d, float(rho)))
+    b = _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d)
+    gamma = scipy.linalg.lu_solve(lat.lu, b)
+    return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, lat._Wn @ gamma,
+                           lat._Wt @ gamma, rho))
+
+
+def _finish(lat, mid, l, e1xl, e2xl, vm, gamma, wn, wt, rho):
+    force, moment, f_ind, cl, flag = _loads(lat.owner, mid, l, e1xl, e2xl, lat._cd0w, lat.strip_ptr,
+                                            lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
+                                            np.ascontiguousarray(vm), gamma, wn, wt, float(rho))
+    return force, moment, f_ind, gamma, cl, flag
+
+
+def solve_full(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1.225, rotations=None,
+               positions=None, wake_dir=None) -> VLMResult:
+    """Slow reference: re-assemble and solve in the displaced geometry.
+
+    rotations : (N, 3, 3) owner body -> common frame (default identity); positions : (N, 3) m, owner CGs in
+    the common frame (default the reference offsets); wake_dir : trailing-leg direction in the common
+    frame (default the lattice's). Other inputs and the result exactly as in :func:`evaluate` (owner body
+    axes); at the reference geometry both agree to round-off.
+    """
+    R = _default_rot(lat, rotations)
+    p = lat.offsets if positions is None else np.asarray(positions, float)
+    wake = lat.wake_dir if wake_dir is None else wake_dir
+    A_mat, Wn, Wt = _assemble(lat, R, p, wake)
+    vc, vm = panel_air_velocity(lat, v_body, omega_body, wind_body)
+    # the tangency and KJ terms are frame invariant: normals, velocities and l rotate together with the
+    # owner, so they are evaluated in owner axes; only the influence matrices see the displacement
+    b = _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, _delta(lat, delta))
+    gamma = np.linalg.solve(A_mat, b)
+    return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, Wn @ gamma, Wt @ gamma, rho))
+
+
+def frozen_geometry_error(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1.225,
+                          rotations=None, positions=None, wake_dir=None) -> dict[str, float]:
+    """Difference between the frozen fast path and the re-assembled reference at a displaced geometry.
+
+    Returns max over owners of |dF| / max|F| and |dM| / max|M| (norms over the 3 components), and the
+    largest strip c_l difference; also both results under 'frozen' and 'full'."""
+    fr = evaluate(lat, v_body, omega_body, wind_body, delta, rho)
+    fu = solve_full(lat, v_body, omega_body, wind_body, delta, rho, rotations, positions, wake_dir)
+    fscale = np.max(np.linalg.norm(fu.force_body, axis=1))
+    mscale = np.max(np.linalg.norm(fu.moment_body, axis=1))
+    return {
+        "force": float(np.max(np.linalg.norm(fr.force_body - fu.force_body, axis=1)) / fscale),
+        "moment": float(np.max(np.linalg.norm(fr.moment_body - fu.moment_body, axis=1)) / mscale),
+        "strip_cl": float(np.max(np.abs(fr.strip_cl - fu.strip_cl))),
+        "frozen": fr,
+        "full": fu,
+    }
+
+
+def warmup() -> None:
+    """Compile (or load from cache) every numba kernel on a tiny lattice."""
+    s = LiftingSurface((0.0, -1.0, 0.0), (0.0, 1.0, 0.0), 0.3, 0.3, n_chord=2, n_span=2,
+                       control_chord_fraction=0.25, control_channel=0)
+    lat = Lattice([(s, 0)], np.zeros((1, 3)), cd0=0.01)
+    v = np.array([[10.0, 0.0, 1.0]])
+    w = np.zeros((1, 3))
+    evaluate(lat, v, w, None, np.array([0.01]), 1.2)
+    vc, vm = panel_air_velocity(lat, v, w)
+    evaluate_velocities(lat, vc, vm, np.array([0.01]), 1.2)
+    solve_full(lat, v, w, None, np.array([0.01]), 1.2)
