@@ -78,6 +78,33 @@ def bench_plant(airframe: str = "hale10", sizes=(1, 3, 10), sim_s: float = 20.0)
     return rows
 
 
+def bench_aero(airframe: str = "hale10") -> list[dict]:
+    """One evaluation of all formation forces (vortex lattice, frozen geometry) for the airframe."""
+    from .aerodynamics import FormationAero
+    from .atmosphere import density_kg_m3
+    from .plant import formation_from_airframe
+    from .simulator import Simulator, _stage
+
+    af = load_airframe(airframe)
+    f = formation_from_airframe(af)
+    aero = FormationAero(af, f)
+    V = af.design_point.airspeed_m_s
+    q, u = f.reference_state(euler_rad=(0.0, 0.05, 0.0), velocity_body_m_s=(V, 0.0, 0.05 * V))
+    rho = density_kg_m3(af.design_point.altitude_m)
+    c = np.zeros(5 * af.n)
+    v, w = mb.body_velocities(f, q, u)
+    aero.evaluate_body(v, w, c, rho)
+    n_call = 5000
+    t_eval = _best_time_s(lambda: [aero.evaluate_body(v, w, c, rho) for _ in range(n_call)]) / n_call
+    sim = Simulator(af)
+    cmd = sim.trim.controls
+    sim.step(cmd)
+    n_step = 300
+    t_step = _best_time_s(lambda: [sim.step(cmd) for _ in range(n_step)], repeat=3) / n_step
+    return [{"N": af.n, "panels": aero.n_panels, "aero_eval_us": round(t_eval * 1e6, 2),
+             "sim_step_us": round(t_step * 1e6, 1), "sim_rtf": round(sim.dt_s / t_step, 1)}]
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -92,11 +119,16 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
     results = {}
     if what in ("plant", "all"):
         results["plant"] = bench_plant(airframe)
+        results["aero"] = bench_aero(airframe)
     if as_json:
-        print(json.dumps({"rows": results["plant"]} if what == "plant" else results))
+        print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
+        titles = {"plant": "multibody (eval_us = one generalized-acceleration evaluation from Python, "
+                           "eval_kernel_us = inside compiled code; rtf = simulated / wall time of 100 Hz RK4 "
+                           "with gravity and engines)",
+                  "aero": "aerodynamics and full plant (aero_eval_us = all formation forces, frozen lattice; "
+                          "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
+                          "the lattice at every stage, truth)"}
         for name, rows in results.items():
-            print_table(f"mba bench {name} (airframe {airframe}; eval_us = one generalized-acceleration "
-                        "evaluation from Python, eval_kernel_us = inside compiled code; rtf = simulated / wall "
-                        "time of 100 Hz RK4 with gravity and engines)", rows)
+            print_table(f"mba bench {name}, airframe {airframe}: {titles[name]}", rows)
     return 0

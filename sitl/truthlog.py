@@ -1,0 +1,99 @@
+"""Ground-truth log of a SITL run: every state, control and load at the physics rate.
+
+File format: one NumPy ``.npz`` (``numpy.load``), written to a temporary file and renamed when the run
+ends, with these arrays (K samples, N aircraft, S lattice strips, SI units):
+
+| key | shape | content |
+| --- | --- | --- |
+| ``t_s`` | (K,) | simulation time (s) |
+| ``q`` | (K, 7 + 2(N-1)) | generalized coordinates (docs/conventions.md) |
+| ``u`` | (K, 6 + 2(N-1)) | generalized speeds |
+| ``udot`` | (K, 6 + 2(N-1)) | their time derivatives |
+| ``euler_rad`` | (K, N, 3) | roll, pitch, yaw of every aircraft (3-2-1) |
+| ``position_ned_m`` | (K, N, 3) | CG of every aircraft |
+| ``airspeed_m_s`` | (K, N) | true airspeed at every CG |
+| ``controls`` | (K, 5N) | actual actuator positions (rad; thrust N), order of ``control_names`` |
+| ``commands`` | (K, 5N) | commands received for the step that follows |
+| ``force_body_n``, ``torque_body_n_m`` | (K, N, 3) | total applied loads per aircraft (body axes) |
+| ``joint_force_n``, ``joint_moment_n_m`` | (K, N, 3) | load from the parent on every aircraft at its joint (its axes) |
+| ``strip_cl`` | (K, S) | section lift coefficient of every strip |
+| ``strip_airspeed_m_s`` | (K, S) | local airspeed of every strip |
+| ``wind_ned_m_s`` | (K, N, 3) | mean wind over every aircraft's panels |
+| ``strip_owner``, ``strip_is_wing`` | (S,) | aircraft index and wing flag of every strip |
+| ``control_names`` | (5N,) | channel names |
+| ``config_json`` | () | JSON: airframe name, config hash, seed, dt, scenario source and events |
+
+Determinism: in lockstep the same seed, scenario and command sequence give a bit-identical file's arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import multibody as mb
+
+
+class TruthLog:
+    """Collects :class:`sitl.simulator.StepTruth` records and writes them as documented above."""
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.rows: dict[str, list] = {k: [] for k in (
+            "t_s", "q", "u", "udot", "euler_rad", "position_ned_m", "airspeed_m_s", "controls", "commands",
+            "force_body_n", "torque_body_n_m", "joint_force_n", "joint_moment_n_m", "strip_cl",
+            "strip_airspeed_m_s", "wind_ned_m_s")}
+
+    def record(self, truth, commands) -> None:
+        f = self.sim.formation
+        pos, C = mb.body_poses(f, truth.q)
+        r = self.rows
+        r["t_s"].append(truth.t_s)
+        r["q"].append(truth.q)
+        r["u"].append(truth.u)
+        r["udot"].append(truth.udot)
+        r["euler_rad"].append(mb.euler_321(C))
+        r["position_ned_m"].append(pos)
+        r["airspeed_m_s"].append(truth.airspeed_m_s)
+        r["controls"].append(truth.controls)
+        r["commands"].append(np.asarray(commands, float))
+        r["force_body_n"].append(truth.force_body_n)
+        r["torque_body_n_m"].append(truth.torque_body_n_m)
+        r["joint_force_n"].append(truth.joint_force_n)
+        r["joint_moment_n_m"].append(truth.joint_moment_n_m)
+        r["strip_cl"].append(truth.strip_cl)
+        r["strip_airspeed_m_s"].append(truth.strip_airspeed_m_s)
+        r["wind_ned_m_s"].append(truth.wind_ned_cg_m_s)
+
+    def arrays(self) -> dict:
+        out = {k: np.asarray(v) for k, v in self.rows.items()}
+        sim = self.sim
+        lat = sim.lattice
+        out["strip_owner"] = lat.strip_owner.copy()
+        out["strip_is_wing"] = sim._wing_strips.copy()
+        out["control_names"] = np.array(sim.model.control_names)
+        sc = sim.scenario
+        config = {"airframe": sim.airframe.name, "config_hash": sim.airframe.config_hash, "seed": sim.seed,
+                  "dt_s": sim.dt_s, "scenario": None if sc is None else sc.source,
+                  "events": [] if sc is None else [[e.t_s, e.type, {k: (list(v) if isinstance(v, tuple) else v)
+                                                                  for k, v in e.params.items()}] for e in sc.events]}
+        out["config_json"] = np.array(json.dumps(config))
+        return out
+
+    def save(self, path) -> Path:
+        """Write the log atomically (temporary file in the same folder, then rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **self.arrays())
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return path
