@@ -6,8 +6,8 @@ Geometry of aircraft k in its body axes (origin at its CG; x fwd, y right, z dow
   the chord), leading edge ``cg_chord_fraction * chord`` ahead of the CG, in a plane through the CG rolled
   by ``wing_roll_rad[k]`` about body x (the outer aircraft's dihedral), section zero-lift angle by tilting
   the normals (paper Sect. 2.2);
-- horizontal tail: rectangle of ``area/span`` chord, quarter chord ``arm_m`` behind the wing quarter chord,
-  ``height_m`` above the wing plane, elevator of ``elevator_chord_fraction`` chord;
+- horizontal tail: two rectangular halves of ``area/span`` chord, quarter chord ``arm_m`` behind the wing
+  quarter chord, ``height_m`` above the wing plane, elevator of ``elevator_chord_fraction`` chord;
 - vertical tail: rectangle of ``area/height`` chord rising ``height_m`` from the tail plane, same arm,
   rudder of ``rudder_chord_fraction`` chord.
 
@@ -50,14 +50,21 @@ def control_index(k: int, channel: int) -> int:
 
 @dataclass(frozen=True)
 class PanelCounts:
-    """Panels per surface: chordwise and spanwise, per wing half, horizontal tail and fin."""
+    """Panels per surface (defaults from the convergence study, ``tools/vlm_convergence.py``).
 
+    Wing halves: ``wing_span_half`` x ``wing_chord``, uniform so that they meet the neighbour's panels at
+    the joints (``tip_span`` on the two halves at the formation tips, sine spacing towards the tip;
+    0: as the others). Tailplane halves ``htail_span_half`` x ``htail_chord``, cosine (clustered at the fin
+    junction, where the tailplane is the fin's end plate). Fin ``vtail_span`` x ``vtail_chord``, cosine.
+    """
+
+    wing_span_half: int = 4
     wing_chord: int = 2
-    wing_span_half: int = 5
+    tip_span: int = 0
+    htail_span_half: int = 2
     htail_chord: int = 1
-    htail_span: int = 2
+    vtail_span: int = 3
     vtail_chord: int = 1
-    vtail_span: int = 1
 
 
 def aircraft_surfaces(af: Airframe, k: int, wing_roll_rad: float, counts: PanelCounts):
@@ -67,36 +74,42 @@ def aircraft_surfaces(af: Airframe, k: int, wing_roll_rad: float, counts: PanelC
     x_le = af.mass.cg_chord_fraction * c
     half = w.span_m / 2.0
     span_dir = np.array([0.0, math.cos(wing_roll_rad), math.sin(wing_roll_rad)])
-    root = np.array([x_le, 0.0, 0.0])
-    common = dict(root_chord=c, tip_chord=c, n_chord=counts.wing_chord, n_span=counts.wing_span_half,
-                  control_chord_fraction=w.flap_chord_fraction, zero_lift_angle=w.zero_lift_angle_rad,
-                  cl_max=w.cl_max, cd0_share=True)
-    left = vlm.LiftingSurface(root_le=root - half * span_dir, tip_le=root, name=f"wing_left_{k + 1}",
-                              control_channel=control_index(k, FLAP_L), **common)
-    right = vlm.LiftingSurface(root_le=root, tip_le=root + half * span_dir, name=f"wing_right_{k + 1}",
-                               control_channel=control_index(k, FLAP_R), **common)
+    centre = np.array([x_le, 0.0, 0.0])
+    surfaces = []
+    for side, sign, channel in (("left", -1.0, FLAP_L), ("right", 1.0, FLAP_R)):
+        outer = (k == 0 and side == "left") or (k == af.n - 1 and side == "right")
+        surfaces.append(vlm.LiftingSurface(
+            root_le=centre, tip_le=centre + sign * half * span_dir, root_chord=c, tip_chord=c,
+            n_chord=counts.wing_chord,
+            n_span=(counts.tip_span or counts.wing_span_half) if outer else counts.wing_span_half,
+            spacing="sine_tip" if outer else "uniform", control_chord_fraction=w.flap_chord_fraction,
+            control_channel=control_index(k, channel), zero_lift_angle=w.zero_lift_angle_rad, cl_max=w.cl_max,
+            cd0_share=True, name=f"wing_{side}_{k + 1}"))
     x_qc_wing = x_le - 0.25 * c
     c_ht = ht.area_m2 / ht.span_m
     x_le_ht = x_qc_wing - ht.arm_m + 0.25 * c_ht
     z_ht = -ht.height_m
-    htail = vlm.LiftingSurface(root_le=(x_le_ht, -ht.span_m / 2, z_ht), tip_le=(x_le_ht, ht.span_m / 2, z_ht),
-                               root_chord=c_ht, tip_chord=c_ht, n_chord=counts.htail_chord,
-                               n_span=counts.htail_span, control_chord_fraction=ht.elevator_chord_fraction,
-                               control_channel=control_index(k, ELEVATOR), cd0_share=False,
-                               name=f"htail_{k + 1}")
+    for side, sign in (("left", -1.0), ("right", 1.0)):
+        surfaces.append(vlm.LiftingSurface(
+            root_le=(x_le_ht, 0.0, z_ht), tip_le=(x_le_ht, sign * ht.span_m / 2, z_ht), root_chord=c_ht,
+            tip_chord=c_ht, n_chord=counts.htail_chord, n_span=counts.htail_span_half, spacing="cosine",
+            control_chord_fraction=ht.elevator_chord_fraction, control_channel=control_index(k, ELEVATOR),
+            cd0_share=False, name=f"htail_{side}_{k + 1}"))
     c_vt = vt.area_m2 / vt.height_m
     x_le_vt = x_qc_wing - vt.arm_m + 0.25 * c_vt
-    fin = vlm.LiftingSurface(root_le=(x_le_vt, 0.0, z_ht), tip_le=(x_le_vt, 0.0, z_ht - vt.height_m),
-                             root_chord=c_vt, tip_chord=c_vt, n_chord=counts.vtail_chord,
-                             n_span=counts.vtail_span, control_chord_fraction=vt.rudder_chord_fraction,
-                             control_channel=control_index(k, RUDDER), cd0_share=False, name=f"fin_{k + 1}")
-    return [left, right, htail, fin]
+    surfaces.append(vlm.LiftingSurface(
+        root_le=(x_le_vt, 0.0, z_ht), tip_le=(x_le_vt, 0.0, z_ht - vt.height_m), root_chord=c_vt, tip_chord=c_vt,
+        n_chord=counts.vtail_chord, n_span=counts.vtail_span, spacing="cosine",
+        control_chord_fraction=vt.rudder_chord_fraction, control_channel=control_index(k, RUDDER),
+        cd0_share=False, name=f"fin_{k + 1}"))
+    return surfaces
 
 
 class FormationAero:
     """Vortex lattice of the formation of an airframe, with per-step evaluation from the multibody state."""
 
-    def __init__(self, af: Airframe, formation: mb.Formation, counts: PanelCounts | None = None):
+    def __init__(self, af: Airframe, formation: mb.Formation, counts: PanelCounts | None = None,
+                 precompute: bool = True):
         self.airframe = af
         self.formation = formation
         self.counts = counts or PanelCounts()
@@ -106,7 +119,7 @@ class FormationAero:
         self.offsets_m = mb.body_positions(formation, q_ref)
         s_wing = af.wing.span_m * af.wing.chord_m
         self.s_wing_m2 = s_wing
-        self.lattice = vlm.Lattice(surfaces, self.offsets_m, s_ref=s_wing, cd0=af.wing.cd0)
+        self.lattice = vlm.Lattice(surfaces, self.offsets_m, s_ref=s_wing, cd0=af.wing.cd0, precompute=precompute)
         self.n_controls = 5 * af.n
 
     @property

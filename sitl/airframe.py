@@ -74,7 +74,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sweep_deg": Key("float", "deg", "wing sweep", gt=-60.0, lt=60.0),
         "zero_lift_angle_deg": Key("float", "deg", "zero-lift angle of attack of the section", ge=-20.0, le=20.0),
         "cl_max": Key("float", "-", "maximum lift coefficient", gt=0.0, le=5.0),
-        "cd0": Key("float", "-", "zero-lift drag coefficient", gt=0.0, lt=1.0),
+        "cd0": Key("float", "-", "zero-lift drag coefficient", ge=0.0, lt=1.0),
         "flap_chord_fraction": Key("float", "-", "flap (aileron) chord / wing chord, flap over the half span",
                                    **_FRACTION),
         "outer_dihedral_deg": Key("float", "deg", "dihedral of the outer aircraft (1 and N), tip up",

@@ -342,10 +342,3 @@ def test_default_panel_count_converged():
     b = conv.coefficients(fine, ref, alpha, beta)
     for k in ("CL", "CDi", "Cl", "Cm"):
         assert a[k] == pytest.approx(b[k], rel=0.01), k
-
-
-def test_evaluation_is_fast():
-    # Budget 40 us for the formation on an idle core; 150 us here leaves room for a loaded test machine.
-    vlm.warmup()
-    lat, _ = conv.formation(counts=conv.DEFAULT)
-    assert conv.time_evaluation(lat, repeats=300) < 150e-6

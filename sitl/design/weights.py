@@ -1,0 +1,110 @@
+"""Design weights of the mixed-sensitivity problem (paper Eqs. 27, 28, 30), as named StateSpace.
+
+Every scalar weight is a minimal realisation (one state per first-order factor); MIMO weights are
+diagonal, built by :func:`diagonal`.
+
+Sensitivity weight, Eq. 27:  w_S = (s/M + w_BW) / (s + w_BW a),  a = A_eff.
+    DC gain 1/a, high-frequency gain 1/M. With ||w_S S||_inf <= 1 the steady error is <= a and the
+    sensitivity peak <= M. The paper prints A = 100 (Table 2, "target error"). Two readings:
+    'inverse' (default): a = 1/A = 0.01, the Skogestad-Postlethwaite form w_P = (s/M + w_B)/(s + w_B A)
+        with A << 1: DC gain 100, steady error <= 1 %.
+    'as_printed': a = A = 100: DC gain 0.01, i.e. a permitted steady error of 100 x the normalised
+        maximum error - in effect no low-frequency performance demand at all.
+Control weight, Eq. 28:  W_u = (s/w_act + 1)^2 / (10 (s/(10 w_act) + 1)^2),  w_act = 18.95 rad/s.
+    DC gain 0.1, high-frequency gain 10; rises above the actuator bandwidth. Proper, two states.
+Additive uncertainty weight, Eq. 30:  w_a = (s/0.05) / ((s/0.05 + 1)(s + 1)).  Two states.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import control as ct
+import numpy as np
+import scipy.linalg as sla
+
+from .normalise import lookup
+
+OMEGA_ACTUATOR = 18.95
+"""Actuator bandwidth of every surface (rad/s), paper Sect. 3.2.1."""
+
+PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    (r"[pq]_\d+|r|d(phi|theta)_\d+", (10.0, 1.15, 100.0)),
+    (r"theta_(left|right)|V", (5.0, 1.1, 100.0)),
+)
+"""Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
+
+A_READINGS = ("inverse", "as_printed")
+
+ParamTable = Mapping[str, tuple[float, float, float]] | Sequence[tuple[str, tuple[float, float, float]]]
+
+
+def effective_a(a: float, a_reading: str = "inverse") -> float:
+    """The constant a in the denominator s + w_BW a of Eq. 27: 1/A ('inverse') or A ('as_printed')."""
+    if a_reading not in A_READINGS:
+        raise ValueError(f"a_reading must be one of {A_READINGS}, got {a_reading!r}")
+    return 1.0 / a if a_reading == "inverse" else a
+
+
+def steady_error_bound(a: float, a_reading: str = "inverse") -> float:
+    """Steady error bound 1/|w_S(0)| = a implied by ||w_S S|| <= 1 (normalised units)."""
+    return effective_a(a, a_reading)
+
+
+def _siso(num: Sequence[float], den: Sequence[float], name: str, inp: str, out: str) -> ct.StateSpace:
+    """Minimal SISO realisation of num/den (coprime, proper) with named signals."""
+    sys = ct.tf2ss(num, den)
+    n = sys.nstates
+    return ct.ss(sys.A, sys.B, sys.C, sys.D, inputs=[inp], outputs=[out],
+                 states=[f"{name}_x{j}" for j in range(n)], name=name)
+
+
+def sensitivity_weight(w_bw: float, m: float, a: float, a_reading: str = "inverse",
+                       inp: str = "e", out: str = "zS") -> ct.StateSpace:
+    """Eq. 27: w_S = (s/M + w_BW)/(s + w_BW a), a = effective_a(A, a_reading). One state."""
+    a_eff = effective_a(a, a_reading)
+    return _siso([1.0 / m, w_bw], [1.0, w_bw * a_eff], f"wS_{inp}", inp, out)
+
+
+def control_weight(w_act: float = OMEGA_ACTUATOR, inp: str = "u", out: str = "zu") -> ct.StateSpace:
+    """Eq. 28: W_u = (s/w_act + 1)^2 / (10 (s/(10 w_act) + 1)^2); DC gain 0.1, HF gain 10. Two states."""
+    num = np.polymul([1.0 / w_act, 1.0], [1.0 / w_act, 1.0])
+    den = 10.0 * np.polymul([0.1 / w_act, 1.0], [0.1 / w_act, 1.0])
+    return _siso(num, den, f"wu_{inp}", inp, out)
+
+
+def additive_weight(gain: float = 1.0, w_low: float = 0.05, w_high: float = 1.0,
+                    inp: str = "u", out: str = "zA") -> ct.StateSpace:
+    """Eq. 30 (times ``gain``): w_a = gain (s/w_low) / ((s/w_low + 1)(s/w_high + 1)). Two states."""
+    num = [gain / w_low, 0.0]
+    den = np.polymul([1.0 / w_low, 1.0], [1.0 / w_high, 1.0])
+    return _siso(num, den, f"wa_{inp}", inp, out)
+
+
+def diagonal(weights: Sequence[ct.StateSpace], name: str = "W") -> ct.StateSpace:
+    """Block-diagonal MIMO weight diag(w_1, ..., w_n); signal and state names taken from the parts."""
+    return ct.ss(sla.block_diag(*(w.A for w in weights)), sla.block_diag(*(w.B for w in weights)),
+                 sla.block_diag(*(w.C for w in weights)), sla.block_diag(*(w.D for w in weights)),
+                 inputs=[w.input_labels[0] for w in weights],
+                 outputs=[w.output_labels[0] for w in weights],
+                 states=[s for w in weights for s in w.state_labels], name=name)
+
+
+def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None,
+                        a_reading: str = "inverse") -> ct.StateSpace:
+    """Diagonal W_S over ``outputs`` (inputs e_<y>, outputs zS_<y>); per-output (w_BW, M, A) from
+    ``params`` (dict or rules, default Table 2 :data:`PAPER_SENSITIVITY`)."""
+    table = PAPER_SENSITIVITY if params is None else params
+    rows = [tuple(lookup(y, table)) for y in outputs]
+    return diagonal([sensitivity_weight(*p, a_reading=a_reading, inp=f"e_{y}", out=f"zS_{y}")
+                     for y, p in zip(outputs, rows)], name="W_S")
+
+
+def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR) -> ct.StateSpace:
+    """Diagonal W_u over ``controls`` (inputs u names, outputs zu_<u>), Eq. 28 on every channel."""
+    return diagonal([control_weight(w_act, inp=u, out=f"zu_{u}") for u in controls], name="W_u")
+
+
+def additive_weights(inputs: Sequence[str], gain: float = 1.0) -> ct.StateSpace:
+    """Diagonal W_A = w_a I over the uncertain ``inputs`` (outputs zA_<u>), Eq. 30 times ``gain``."""
+    return diagonal([additive_weight(gain, inp=u, out=f"zA_{u}") for u in inputs], name="W_A")

@@ -1,0 +1,44 @@
+"""The project's MAVLink 2 dialect: ``common.xml`` plus the MBA messages of ``mba.xml``.
+
+``dialect`` is the module mavgen generated from ``mba.xml`` (``mba_dialect.py``, committed; regenerate
+with ``python -m sitl.mavlink.generate``). Project messages (ids 42200-42206):
+
+- ``MBA_FRAME`` (SITL -> autopilot): closes a frame of sensor messages (frame_no, time_usec, msg_count,
+  attempt);
+- ``MBA_ACTUATOR_COMMANDS`` (autopilot -> SITL): the 5 N commands answering a frame;
+- ``MBA_JOINT_ENCODERS`` (SITL -> autopilot): the 2 (N - 1) joint angles;
+- ``MBA_TRUTH`` (SITL -> logs and tests): ground truth of one aircraft, never for the estimator;
+- ``MBA_FORMATION_SHAPE``, ``MBA_LOOP_TIMING`` (autopilot -> GCS): formation shape and loop timing;
+- ``MBA_SIM_EVENT`` (control channel -> SITL): gusts, turbulence, sensor and actuator faults.
+
+Standard messages used by the link: ``HIL_SENSOR`` and ``HIL_GPS`` (``id`` = aircraft index 0..N-1) and
+``HIL_STATE_QUATERNION`` (truth of the root aircraft).
+
+Identities on the link: both ends are system ``SYSTEM_ID`` (one vehicle); the SITL speaks as component
+``SITL_COMPONENT_ID`` (MAV_COMP_ID_PERIPHERAL: it stands in for the sensor and servo hardware) and the
+autopilot as ``AUTOPILOT_COMPONENT_ID`` (MAV_COMP_ID_AUTOPILOT1).
+"""
+
+from . import mba_dialect as dialect
+
+SYSTEM_ID = 1
+"""MAVLink system id of the vehicle (SITL and autopilot alike)."""
+SITL_COMPONENT_ID = dialect.MAV_COMP_ID_PERIPHERAL
+"""Component id of the SITL process (158)."""
+AUTOPILOT_COMPONENT_ID = dialect.MAV_COMP_ID_AUTOPILOT1
+"""Component id of the autopilot process (1)."""
+
+PROJECT_MESSAGES = ("MBA_FRAME", "MBA_ACTUATOR_COMMANDS", "MBA_JOINT_ENCODERS", "MBA_TRUTH",
+                    "MBA_FORMATION_SHAPE", "MBA_LOOP_TIMING", "MBA_SIM_EVENT")
+"""Names of the messages ``mba.xml`` adds to ``common.xml``."""
+
+
+def array_length(cls, field: str) -> int:
+    """Length of array ``field`` of a message class (0 for a scalar); ``array_lengths`` is in wire order."""
+    return cls.array_lengths[cls.ordered_fieldnames.index(field)]
+
+
+MAX_CHANNELS = array_length(dialect.MAVLink_mba_actuator_commands_message, "commands")
+"""Capacity of MBA_ACTUATOR_COMMANDS.commands: 5 channels x 10 aircraft."""
+MAX_JOINT_ANGLES = array_length(dialect.MAVLink_mba_joint_encoders_message, "angles")
+"""Capacity of MBA_JOINT_ENCODERS.angles: 2 angles x 9 joints."""
