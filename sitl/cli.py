@@ -77,6 +77,12 @@ def _modes(args) -> int:
     return 0
 
 
+def _sitl(args) -> int:
+    from .process import main_from_args
+
+    return main_from_args(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
@@ -96,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmd("trim", _trim, "trim in straight level flight at the design point")
     lz = cmd("linearize", _linearize, "linear model about trim")
     lz.add_argument("--out", help="write the model to this .npz file")
+    from .process import add_arguments
+
+    add_arguments(cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"))
     md = cmd("modes", _modes, "modal analysis of the linear model")
     md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
     return p
@@ -103,11 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from .airframe import AirframeError
+    from .scenario import ScenarioError
 
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AirframeError, FileNotFoundError) as exc:  # bad input: a clear message, no traceback
+    except (AirframeError, ScenarioError, FileNotFoundError) as exc:  # bad input: a clear message, no traceback
         print(f"mba {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -265,6 +265,8 @@ class Simulator:
                      airspeed_m_s=tr.airspeed_m_s, joint_angles_rad=self.q[7:].copy(), home=self.home)
 
     def sample_sensors(self):
+        """Sensor samples due now (events due at this time act first, so a fault shows from its time)."""
+        self._apply_events()
         return self.sensors.sample(self.sensor_truth())
 
     def step(self, commands) -> StepTruth:

@@ -1,0 +1,314 @@
+"""``mba sitl``: the plant as its own process, talking MAVLink 2 to the autopilot over UDP (127.0.0.1).
+
+Every physics step (100 Hz) is one frame. The SITL sends the sensor samples due at the frame's time
+(standard HIL_SENSOR per aircraft with ``id`` = aircraft index, HIL_GPS from the GPS aircraft,
+MBA_JOINT_ENCODERS), the ground truth (HIL_STATE_QUATERNION of the main aircraft, MBA_TRUTH of every
+aircraft: for logs and tests, not for the estimator) and MBA_FRAME, which closes the frame. The
+autopilot answers with MBA_ACTUATOR_COMMANDS for that frame.
+
+- lockstep (default): physics advances only when the commands for the last frame have arrived; lost
+  frames are re-sent and counted, answers for old frames counted and ignored, and an absent or stopped
+  autopilot ends the run with a clear message after ``--timeout`` s instead of a deadlock.
+- real time: paced to the wall clock times ``--speedup``; the latest commands are used, the last ones
+  held when none arrived; steps that fall behind are counted and reported.
+
+Control channel: MBA_SIM_EVENT messages on ``--control`` (default 127.0.0.1:9004) inject sensor and
+actuator faults at a given simulation time (gusts and turbulence come from the scenario file, whose wind
+field is built before the run).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import socket
+import sys
+import time
+
+import numpy as np
+
+from . import multibody as mb
+from .actuators import channel_names
+from .airframe import Airframe
+from .link import HOST, LinkTimeout, SitlLink
+from .mavlink import dialect
+from .scenario import SENSORS, Event, Scenario
+from .airframe import GAUSS_T
+from .sensors import fields_updated
+from .simulator import Simulator
+from .truthlog import TruthLog
+
+CONTROL_PORT = 9004
+_EVENT_NAMES = {1: "gust", 2: "turbulence_on", 3: "turbulence_off", 4: "sensor_freeze", 5: "sensor_bias",
+                6: "sensor_dropout", 7: "sensor_clear", 8: "actuator_stuck", 9: "actuator_free"}
+
+
+def sensor_messages(mav, sim: Simulator, samples) -> list:
+    """MAVLink messages for the sensor samples due now (SI converted to the MAVLink fields' units)."""
+    n = sim.airframe.n
+    t_us = int(round(sim.t_s * 1e6))
+    out = []
+    upd = fields_updated(samples, n)
+    if np.any(upd):
+        z3 = np.zeros((n, 3))
+        gyro = samples.gyro.value if samples.gyro else z3
+        acc = samples.accel.value if samples.accel else z3
+        mag = samples.mag.value / GAUSS_T if samples.mag else z3
+        p_hpa = samples.baro.pressure_pa / 100.0 if samples.baro else np.zeros(n)
+        p_alt = samples.baro.pressure_alt_m if samples.baro else np.zeros(n)
+        dp_hpa = samples.airspeed.diff_pressure_pa / 100.0 if samples.airspeed else np.zeros(n)
+        temp_c = samples.temperature.temperature_k - 273.15 if samples.temperature else np.zeros(n)
+        for k in range(n):
+            if upd[k]:
+                out.append(mav.hil_sensor_encode(
+                    t_us, *map(float, acc[k]), *map(float, gyro[k]), *map(float, mag[k]), float(p_hpa[k]),
+                    float(dp_hpa[k]), float(p_alt[k]), float(temp_c[k]), int(upd[k]), k))
+    g = samples.gps
+    if g is not None:
+        for k in np.flatnonzero(g.valid):
+            v = g.velocity_ned_m_s[k]
+            speed = float(np.hypot(v[0], v[1]))
+            cog = (math.degrees(math.atan2(v[1], v[0])) % 360.0) * 100.0
+            out.append(mav.hil_gps_encode(
+                t_us, int(g.fix_type[k]), int(round(math.degrees(g.lat_rad[k]) * 1e7)),
+                int(round(math.degrees(g.lon_rad[k]) * 1e7)), int(round(g.alt_m[k] * 1000.0)),
+                int(min(g.eph_m[k] * 100.0, 65535)), int(min(g.epv_m[k] * 100.0, 65535)),
+                int(round(speed * 100.0)), int(round(v[0] * 100.0)), int(round(v[1] * 100.0)),
+                int(round(v[2] * 100.0)), int(round(cog)) % 36000, int(g.satellites[k]), int(k), 0))
+    e = samples.encoder
+    if e is not None and e.valid.all():
+        ang = np.zeros(18, dtype=np.float32)
+        ang[:e.angles_rad.size] = e.angles_rad[:18]
+        out.append(mav.mba_joint_encoders_encode(t_us, ang.tolist(), int(min(e.angles_rad.size, 18))))
+    return out
+
+
+def truth_messages(mav, sim: Simulator) -> list:
+    """HIL_STATE_QUATERNION of the main aircraft and MBA_TRUTH of every aircraft."""
+    f = sim.formation
+    t_us = int(round(sim.t_s * 1e6))
+    pos, C = mb.body_poses(f, sim.q)
+    v, w = mb.body_velocities(f, sim.q, sim.u)
+    vn = np.einsum("kij,kj->ki", C, v)
+    wind_b = np.einsum("kji,kj->ki", C, sim.truth.wind_ned_cg_m_s)
+    va = v - wind_b
+    out = []
+    for k in range(f.n):
+        qk = _dcm_to_quat(C[k])
+        alpha = math.atan2(va[k, 2], va[k, 0])
+        beta = math.asin(max(-1.0, min(1.0, va[k, 1] / max(np.linalg.norm(va[k]), 1e-9))))
+        out.append(mav.mba_truth_encode(t_us, k, qk.tolist(), *map(float, w[k]), *map(float, pos[k]),
+                                        *map(float, vn[k]), float(sim.truth.airspeed_m_s[k]), alpha, beta))
+    m = f.root
+    lat, lon, alt = _geodetic(sim, pos[m])
+    a, _ = mb.body_accelerations(f, sim.q, sim.u, sim.truth.udot)
+    out.append(mav.hil_state_quaternion_encode(
+        t_us, _dcm_to_quat(C[m]).tolist(), *map(float, w[m]), int(round(math.degrees(lat) * 1e7)),
+        int(round(math.degrees(lon) * 1e7)), int(round(alt * 1000.0)), *[int(round(x * 100.0)) for x in vn[m]],
+        int(round(sim.truth.airspeed_m_s[m] * 100.0)), int(round(np.linalg.norm(vn[m]) * 100.0)),
+        *[int(round(x / 9.80665 * 1000.0)) for x in (a[m] - 9.80665 * C[m, 2, :])]))
+    return out
+
+
+def _geodetic(sim, p_ned):
+    from .sensors import geodetic_from_ned
+
+    lat, lon, alt = geodetic_from_ned(sim.home, np.asarray(p_ned)[None, :])
+    return float(np.ravel(lat)[0]), float(np.ravel(lon)[0]), float(np.ravel(alt)[0])
+
+
+def _dcm_to_quat(C) -> np.ndarray:
+    """Quaternion (scalar first) of a body -> NED DCM (Shepperd's method)."""
+    tr = np.trace(C)
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [0.25 * s, (C[2, 1] - C[1, 2]) / s, (C[0, 2] - C[2, 0]) / s, (C[1, 0] - C[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(C)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + C[i, i] - C[j, j] - C[k, k])
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (C[k, j] - C[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (C[j, i] + C[i, j]) / s
+        q[1 + k] = (C[k, i] + C[i, k]) / s
+    q = np.array(q)
+    return q if q[0] >= 0 else -q
+
+
+class ControlChannel:
+    """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
+
+    def __init__(self, port: int, n_aircraft: int):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((HOST, port))
+        self.sock.setblocking(False)
+        self.mav = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
+        self.mav.robust_parsing = True
+        self.n = n_aircraft
+        self.rejected = 0
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def poll(self) -> list[Event]:
+        events = []
+        while True:
+            try:
+                data = self.sock.recv(65535)
+            except BlockingIOError:
+                return events
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # malformed datagram: counted, never fatal
+                self.rejected += 1
+                continue
+            for m in msgs:
+                ev = self._event(m)
+                if ev is None:
+                    self.rejected += 1
+                else:
+                    events.append(ev)
+
+    def _event(self, m) -> Event | None:
+        if m.get_type() != "MBA_SIM_EVENT":
+            return None
+        kind = _EVENT_NAMES.get(m.event)
+        if kind is None or not kind.startswith(("sensor_", "actuator_")) or not 0 <= m.aircraft < self.n:
+            return None
+        t = m.start_time_usec / 1e6
+        if kind.startswith("sensor_"):
+            if not 0 <= m.channel < len(SENSORS):
+                return None
+            p = {"sensor": SENSORS[m.channel], "aircraft": int(m.aircraft)}
+            if kind == "sensor_bias":
+                p["value"] = [float(x) for x in m.params[:3]]
+        else:
+            if not 0 <= m.channel < 5:
+                return None
+            p = {"channel": channel_names(self.n)[5 * m.aircraft + m.channel]}
+            if kind == "actuator_stuck" and math.isfinite(m.params[0]) and m.params[1] > 0.5:
+                p["value_rad"] = float(m.params[0])
+        return Event(t, kind, p, 0)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
+        scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
+        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
+        log_path: str | None = None, log=print) -> dict:
+    """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
+    sim = Simulator(af, seed=seed, scenario=scenario)
+    duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
+    truth_log = TruthLog(sim)
+    stop = {"flag": False}
+
+    def _stop(*_):
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
+        0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
+    control = ControlChannel(control_port, af.n)
+    mav = link.mav
+    commands = sim.trim.controls.copy()
+    behind = 0
+    reason = "duration reached"
+    t_wall0 = time.monotonic()
+    log(f"mba sitl: {af.name}, {'lockstep' if lockstep else f'real time x{speedup:g}'}, seed {seed}, "
+        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}")
+    try:
+        frame = 0
+        while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
+            for ev in control.poll():
+                sim._events.append(ev)
+                sim._events.sort(key=lambda e: e.t_s)
+            samples = sim.sample_sensors()
+            msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim)
+            t_us = int(round(sim.t_s * 1e6))
+            link.send_frame(frame, t_us, msgs)
+            if lockstep:
+                try:
+                    cm = link.wait_commands(frame)
+                except LinkTimeout as exc:
+                    reason = str(exc)
+                    break
+                commands = _commands(cm, af.n, commands)
+            else:
+                cm = link.poll_commands()
+                if cm is not None:
+                    commands = _commands(cm, af.n, commands)
+                target = t_wall0 + (sim.t_s + sim.dt_s) / speedup
+                lag = target - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+                elif lag < -sim.dt_s / speedup:
+                    behind += 1
+                    if behind in (1, 10, 100, 1000) or behind % 10000 == 0:
+                        log(f"mba sitl: cannot keep up with x{speedup:g}: {behind} steps late "
+                            f"({-lag * 1000:.1f} ms behind)")
+            truth_log.record(sim.truth, commands)
+            sim.step(commands)
+            frame += 1
+        if stop["flag"]:
+            reason = "stopped by signal"
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        link.close()
+        control.close()
+    stats = {"reason": reason, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
+             "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
+             "control_rejected": control.rejected, "events": sim.applied_events}
+    if log_path:
+        truth_log.save(log_path)
+        stats["log"] = str(log_path)
+    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
+    return stats
+
+
+def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
+    c = np.asarray(msg.commands[:5 * n], dtype=float)
+    if c.size != 5 * n or not np.all(np.isfinite(c)):
+        return previous  # malformed: keep the last good commands
+    return c
+
+
+def main_from_args(args) -> int:
+    from .airframe import load_airframe
+    from .aerodynamics import control_names
+    from .scenario import load_scenario
+
+    af = load_airframe(args.airframe)
+    scen = load_scenario(args.scenario, af.n, control_names(af.n)) if args.scenario else None
+    seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
+    stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
+                duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
+                control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
+                log=lambda s: print(s, file=sys.stderr, flush=True))
+    return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
+
+
+def _addr(text: str):
+    host, _, port = text.rpartition(":")
+    return (host or HOST, int(port))
+
+
+def add_arguments(p) -> None:
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="physics waits for the autopilot (default)")
+    mode.add_argument("--realtime", action="store_true", help="paced to the wall clock times --speedup")
+    p.add_argument("--speedup", type=float, default=1.0, help="real-time pacing factor")
+    p.add_argument("--seed", type=int, default=None, help="random seed (sensors, turbulence)")
+    p.add_argument("--scenario", help="scenario TOML file (events, wind)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: scenario's, "
+                   "else until the autopilot stops)")
+    p.add_argument("--bind", default=f"{HOST}:9002", help="SITL link address")
+    p.add_argument("--autopilot", default=f"{HOST}:9003", help="autopilot link address")
+    p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
+    p.add_argument("--log", help="write the ground-truth log (.npz) here")
+

@@ -1,0 +1,148 @@
+"""The SITL as a process: lockstep determinism, scheduled faults in the sensor stream, clear failures.
+
+Every test starts ``mba sitl`` with ports on 127.0.0.1 picked for it, talks to it through the project's
+AutopilotLink (a stand-in autopilot that answers with the trim controls) and stops it by its PID.
+"""
+
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sitl.airframe import load_airframe
+from sitl.link import AutopilotLink
+from sitl.trim import trim
+
+AF = load_airframe("demo3")
+TRIM = trim(AF).controls
+
+SCENARIO = """name = "test"
+[wind]
+east_m_s = 2.0
+
+[[event]]
+t_s = 0.5
+type = "turbulence_on"
+level = 1.0
+
+[[event]]
+t_s = 1.0
+type = "gust"
+aircraft = [1]
+amplitude_m_s = 2.0
+length_m = 6.25
+
+[[event]]
+t_s = 2.0
+type = "sensor_dropout"
+sensor = "gps"
+aircraft = 2
+"""
+
+
+def free_ports(n):
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def start_sitl(tmp_path, *extra):
+    sitl_port, ap_port, ctl_port = free_ports(3)
+    cmd = [sys.executable, "-m", "sitl", "sitl", "--airframe", "demo3", "--bind", f"127.0.0.1:{sitl_port}",
+           "--autopilot", f"127.0.0.1:{ap_port}", "--control-port", str(ctl_port), *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    return proc, sitl_port, ap_port
+
+
+def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
+    """Run the SITL in lockstep against the stand-in autopilot; returns (log arrays, frames seen, stderr)."""
+    scn = tmp_path / "scn.toml"
+    scn.write_text(SCENARIO)
+    log = tmp_path / f"truth_{answer_delay_s}.npz"
+    extra = ["--duration", str(duration_s), "--seed", str(seed), "--log", str(log), "--timeout", "5"]
+    if scenario:
+        extra += ["--scenario", str(scn)]
+    proc, sitl_port, ap_port = start_sitl(tmp_path, *extra)
+    frames = []
+    try:
+        with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
+            deadline = time.monotonic() + 120.0
+            while time.monotonic() < deadline:
+                fr = ap.receive_frame(10.0)
+                if fr is None:
+                    break
+                frames.append(fr)
+                if answer_delay_s:
+                    time.sleep(answer_delay_s)  # a slow autopilot: lockstep must not care
+                ap.send_commands(fr.frame_no, fr.t_us, TRIM)
+                if fr.t_us >= round((duration_s - 0.01) * 1e6):
+                    break
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    with np.load(log) as data:
+        arrays = {k: data[k] for k in data.files}
+    return arrays, frames, err
+
+
+def test_lockstep_truth_log_is_bit_identical_at_two_speeds(tmp_path):
+    a, frames_a, _ = fly(tmp_path, 3.0)
+    b, frames_b, _ = fly(tmp_path, 3.0, answer_delay_s=0.002)
+    assert len(frames_a) == len(frames_b) == 300
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    # the scenario really acted: the gust and turbulence moved the formation off its trim
+    assert np.abs(a["wind_ned_m_s"][:, :, 2]).max() > 1.0
+    assert np.ptp(a["q"][:, 7:]) > 1e-4
+    c, _, _ = fly(tmp_path, 3.0, seed=8)
+    assert not np.array_equal(a["q"], c["q"])  # another seed, other turbulence
+
+
+def test_scheduled_dropout_appears_in_the_sensor_stream_at_its_time(tmp_path):
+    _, frames, _ = fly(tmp_path, 3.0)
+    gps = [(fr.t_us / 1e6, m.id) for fr in frames for m in fr.messages.get("HIL_GPS", [])]
+    t_ac2 = [t for t, i in gps if i == 1]
+    t_ac3 = [t for t, i in gps if i == 2]
+    assert t_ac2 and max(t_ac2) < 2.0 and max(t_ac2) >= 2.0 - 0.2 - 1e-9  # 5 Hz until the dropout
+    assert t_ac3 and max(t_ac3) > 2.5  # the other GPS aircraft keeps reporting
+    imu = [fr for fr in frames if "HIL_SENSOR" in fr.messages]
+    assert len(imu) == len(frames)  # the IMU runs at the frame rate on every aircraft
+    assert all(len(fr.messages["HIL_SENSOR"]) == AF.n for fr in imu)
+
+
+def test_absent_autopilot_ends_the_run_with_a_clear_message(tmp_path):
+    proc, _, _ = start_sitl(tmp_path, "--timeout", "1.0", "--duration", "10")
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 3
+    assert "is the autopilot running?" in err
+
+
+def test_malformed_scenario_is_refused_before_the_run(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO.replace('type = "gust"', 'type = "gusty"'))
+    proc, _, _ = start_sitl(tmp_path, "--scenario", str(bad), "--timeout", "1")
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 2
+    assert f"{bad}:10: event 2" in err and "unknown or missing event type" in err
+    assert "lockstep" not in err  # refused before the SITL started
