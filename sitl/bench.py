@@ -105,6 +105,56 @@ def bench_aero(airframe: str = "hale10") -> list[dict]:
              "sim_step_us": round(t_step * 1e6, 1), "sim_rtf": round(sim.dt_s / t_step, 1)}]
 
 
+def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
+    """Real-time factor of the full plant at 100 Hz (dynamics, aerodynamics, actuators, wind, sensors),
+    without the link, and with the MAVLink link to a stand-in autopilot thread answering every frame."""
+    import threading
+
+    from .link import AutopilotLink, SitlLink
+    from .process import sensor_messages, truth_messages
+    from .simulator import Simulator
+
+    af = load_airframe(airframe)
+    rows = []
+    sim = Simulator(af)
+    cmd = sim.trim.controls
+    steps = int(sim_s / sim.dt_s)
+    sim.sample_sensors()
+    sim.step(cmd)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.sample_sensors()
+        sim.step(cmd)
+    wall = time.perf_counter() - t0
+    rows.append({"case": "plant+sensors", "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
+    sim = Simulator(af)
+    with SitlLink(("127.0.0.1", 0), None, lockstep=True, timeout_s=2.0) as sl, \
+            AutopilotLink(("127.0.0.1", 0), sl.address) as ap:
+        sl.peer = ap.address
+        done = threading.Event()
+
+        def autopilot():
+            while not done.is_set():
+                fr = ap.receive_frame(0.5)
+                if fr is not None:
+                    ap.send_commands(fr.frame_no, fr.t_us, cmd)
+
+        th = threading.Thread(target=autopilot, daemon=True)
+        th.start()
+        t0 = time.perf_counter()
+        for frame in range(steps):
+            samples = sim.sample_sensors()
+            sl.send_frame(frame, int(round(sim.t_s * 1e6)), sensor_messages(sl.mav, sim, samples)
+                          + truth_messages(sl.mav, sim))
+            sl.wait_commands(frame)
+            sim.step(cmd)
+        wall = time.perf_counter() - t0
+        done.set()
+        th.join(timeout=5.0)
+    rows.append({"case": "with MAVLink link", "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
+    return rows
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -120,6 +170,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
     if what in ("plant", "all"):
         results["plant"] = bench_plant(airframe)
         results["aero"] = bench_aero(airframe)
+    if what in ("sitl", "all"):
+        results["sitl"] = bench_sitl(airframe)
     if as_json:
         print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
@@ -128,7 +180,9 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                            "with gravity and engines)",
                   "aero": "aerodynamics and full plant (aero_eval_us = all formation forces, frozen lattice; "
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
-                          "the lattice at every stage, truth)"}
+                          "the lattice at every stage, truth)",
+                  "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
+                          "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}
         for name, rows in results.items():
             print_table(f"mba bench {name}, airframe {airframe}: {titles[name]}", rows)
     return 0

@@ -93,6 +93,40 @@ def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt):
     return qn, un
 
 
+@njit(cache=True)
+def _air_data(owner, mid, strip_ptr, n_b, C, v, w, wind_body, wind_ned):
+    """Local airspeed of every strip (mean over its panels' bound vortices), mean wind over every
+    aircraft's panels (NED) and the true airspeed at every CG with that wind (m/s)."""
+    n_p = owner.shape[0]
+    speed = np.empty(n_p)
+    wind_cg = np.zeros((n_b, 3))
+    count = np.zeros(n_b)
+    for i in range(n_p):
+        k = owner[i]
+        r = mid[i]
+        vx = v[k, 0] + w[k, 1] * r[2] - w[k, 2] * r[1] - wind_body[i, 0]
+        vy = v[k, 1] + w[k, 2] * r[0] - w[k, 0] * r[2] - wind_body[i, 1]
+        vz = v[k, 2] + w[k, 0] * r[1] - w[k, 1] * r[0] - wind_body[i, 2]
+        speed[i] = math.sqrt(vx * vx + vy * vy + vz * vz)
+        for j in range(3):
+            wind_cg[k, j] += wind_ned[i, j]
+        count[k] += 1.0
+    n_s = strip_ptr.shape[0] - 1
+    strip_speed = np.empty(n_s)
+    for s in range(n_s):
+        a, b = strip_ptr[s], strip_ptr[s + 1]
+        strip_speed[s] = speed[a:b].mean()
+    airspeed = np.empty(n_b)
+    for k in range(n_b):
+        for j in range(3):
+            wind_cg[k, j] /= max(count[k], 1.0)
+        ax = v[k, 0] - (C[k, 0, 0] * wind_cg[k, 0] + C[k, 1, 0] * wind_cg[k, 1] + C[k, 2, 0] * wind_cg[k, 2])
+        ay = v[k, 1] - (C[k, 0, 1] * wind_cg[k, 0] + C[k, 1, 1] * wind_cg[k, 1] + C[k, 2, 1] * wind_cg[k, 2])
+        az = v[k, 2] - (C[k, 0, 2] * wind_cg[k, 0] + C[k, 1, 2] * wind_cg[k, 1] + C[k, 2, 2] * wind_cg[k, 2])
+        airspeed[k] = math.sqrt(ax * ax + ay * ay + az * az)
+    return strip_speed, wind_cg, airspeed
+
+
 # --------------------------------------------------------------------------- executive
 @dataclass
 class StepTruth:
@@ -235,20 +269,9 @@ class Simulator:
     def _truth_record(self, ud, F, T, cl, wb, controls, wind_ned) -> StepTruth:
         f = self.formation
         FJ, MJ = mb.joint_loads(f, self.q, self.u, ud, F, T)
-        v, w = mb.body_velocities(f, self.q, self.u)
+        R, C, v, w = mb._kinematics(*f._topo(), self.q, self.u)
         lat = self.lattice
-        wo, ro = w[lat.owner], lat.mid
-        vm = v[lat.owner] - wb
-        vm[:, 0] += wo[:, 1] * ro[:, 2] - wo[:, 2] * ro[:, 1]
-        vm[:, 1] += wo[:, 2] * ro[:, 0] - wo[:, 0] * ro[:, 2]
-        vm[:, 2] += wo[:, 0] * ro[:, 1] - wo[:, 1] * ro[:, 0]
-        speed = np.sqrt(np.einsum("ij,ij->i", vm, vm))
-        strip_speed = np.add.reduceat(speed, lat.strip_ptr[:-1]) / np.diff(lat.strip_ptr)
-        counts = np.bincount(lat.owner, minlength=f.n)
-        wind_cg = np.stack([np.bincount(lat.owner, weights=wind_ned[:, j], minlength=f.n) for j in range(3)], 1)
-        wind_cg /= counts[:, None]
-        C = mb.body_attitudes(f, self.q)
-        airspeed = np.linalg.norm(v - np.einsum("kji,kj->ki", C, wind_cg), axis=1)
+        strip_speed, wind_cg, airspeed = _air_data(lat.owner, lat.mid, lat.strip_ptr, f.n, C, v, w, wb, wind_ned)
         return StepTruth(self.t_s, self.q.copy(), self.u.copy(), ud, F, T, FJ, MJ, controls.copy(), cl.copy(),
                          strip_speed, airspeed, wind_cg)
 
