@@ -150,12 +150,12 @@ def check_bound(omega: np.ndarray, envelope: np.ndarray, weight: ct.StateSpace,
     """Check |w| >= l on the grid; if not, return the smallest gain multiple of ``weight`` that bounds
     l (``fit_order`` None) or a fitted weight of that order (1 or 2, see :func:`fit_weight`)."""
     ratio = float(np.max(envelope / magnitude(weight, omega)))
-    if ratio <= 1.0:
+    if ratio <= 1.0 + 1e-9:
         return BoundCheck(True, ratio, "given", weight)
     if fit_order is None:
         scaled = ct.ss(weight.A, weight.B, ratio * weight.C, ratio * weight.D,
                        inputs=weight.input_labels, outputs=weight.output_labels,
-                       states=weight.state_labels, name=f"{weight.name}_x{ratio:.3g}")
+                       states=weight.state_labels, name=f"{weight.name}_scaled")
         return BoundCheck(False, ratio, "gain", scaled)
     return BoundCheck(False, ratio, f"fit{fit_order}", fit_weight(omega, envelope, fit_order))
 
@@ -163,18 +163,23 @@ def check_bound(omega: np.ndarray, envelope: np.ndarray, weight: ct.StateSpace,
 def fit_weight(omega: np.ndarray, envelope: np.ndarray, order: int) -> ct.StateSpace:
     """Tightest stable, minimum-phase overbound w = k prod(s/z_i + 1)/prod(s/p_i + 1) of l(w).
 
-    Corner frequencies are searched (Nelder-Mead on their logarithms) to minimise the mean log
-    overbound; for each candidate the gain is k = max l/|shape|, so the result always bounds l on
-    the grid. ``order`` in {1, 2}.
+    Corner frequencies are searched (Nelder-Mead on their logarithms, kept within a decade of the
+    grid) to minimise the mean log overbound; for each candidate the gain is k = max l/|shape|, so
+    the result always bounds l on the grid. ``order`` in {1, 2}.
     """
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order}")
     keep = envelope > 0.0
     w, l = np.asarray(omega)[keep], np.asarray(envelope)[keep]
     s = 1j * w
+    lo, hi = np.log(w[0] / 10.0), np.log(w[-1] * 10.0)
+
+    def corners(theta):
+        theta = np.clip(theta, lo, hi)
+        return np.exp(theta[:order]), np.exp(theta[order:])
 
     def shape(theta):
-        z, p = np.exp(theta[:order]), np.exp(theta[order:])
+        z, p = corners(theta)
         return np.abs(np.prod(s[:, None] / z + 1, axis=1) / np.prod(s[:, None] / p + 1, axis=1))
 
     def cost(theta):
@@ -187,7 +192,7 @@ def fit_weight(omega: np.ndarray, envelope: np.ndarray, order: int) -> ct.StateS
     best = min((sopt.minimize(cost, x0, method="Nelder-Mead",
                               options={"xatol": 1e-4, "fatol": 1e-8, "maxiter": 4000}) for x0 in starts),
                key=lambda r: r.fun)
-    z, p = np.exp(best.x[:order]), np.exp(best.x[order:])
+    z, p = corners(best.x)
     k = float(np.max(l / shape(best.x)))
     num, den = np.array([k]), np.array([1.0])
     for zi in z:

@@ -12,6 +12,7 @@ Sensitivity weight, Eq. 27:  w_S = (s/M + w_BW) / (s + w_BW a),  a = A_eff.
         maximum error - in effect no low-frequency performance demand at all.
 Control weight, Eq. 28:  W_u = (s/w_act + 1)^2 / (10 (s/(10 w_act) + 1)^2),  w_act = 18.95 rad/s.
     DC gain 0.1, high-frequency gain 10; rises above the actuator bandwidth. Proper, two states.
+    (Eq. 28 is printed below Table 2 of the paper's text; it is used exactly as printed.)
 Additive uncertainty weight, Eq. 30:  w_a = (s/0.05) / ((s/0.05 + 1)(s + 1)).  Two states.
 """
 
