@@ -83,6 +83,26 @@ def _sitl(args) -> int:
     return main_from_args(args)
 
 
+def _design(args) -> int:
+    from pathlib import Path
+
+    from .design.pipeline import run_design
+
+    af = _airframe(args)
+    out = Path(args.out or f"design_{af.name}")
+    summary = run_design(af, out, n_points=args.points, n_models=args.models, a_reading=args.a_reading,
+                         progress=not args.json, export=not args.no_export,
+                         log=(lambda s: None) if args.json else print)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        keys = ("gamma", "full_order", "reduced_order", "robust_peak", "closed_loop_max_real", "uncertain_A",
+                "uncertain_B", "samples", "bank_gain")
+        print({k: summary[k] for k in keys})
+        print(f"report in {out}/ (summary.json and PNG plots)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
@@ -105,6 +125,13 @@ def build_parser() -> argparse.ArgumentParser:
     from .process import add_arguments
 
     add_arguments(cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"))
+    ds = cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)")
+    ds.add_argument("--out", help="report folder (default design_NAME)")
+    ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
+    ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
+    ds.add_argument("--a-reading", default="inverse", choices=["inverse", "as_printed"],
+                    help="how Eq. 27's A is read (sitl.design.weights)")
+    ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
     md = cmd("modes", _modes, "modal analysis of the linear model")
     md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
     return p

@@ -135,14 +135,13 @@ def state_steps(model: FlightModel, rel: float = 1e-5) -> np.ndarray:
     return rel * s
 
 
-def linearize(af: Airframe, model: FlightModel | None = None, trim_result: TrimResult | None = None,
-              rel_step: float = 1e-5) -> LinearModel:
-    """Linearise the formation about its trim by central differences (relative step ``rel_step``)."""
-    model = model or FlightModel(af)
-    tr = trim_result or trim(af, model)
-    n = af.n
-    x0 = model.euler_state_from_q_u(tr.q, tr.u)
-    c0 = tr.controls.copy()
+def jacobians(model: FlightModel, x0: np.ndarray, c0: np.ndarray, rel_step: float = 1e-5):
+    """Central-difference Jacobians at the Euler state x0 and controls c0 (any point, not only trim).
+
+    Returns (A, B) in the Euler state, the transform T to the paper's states, and (A_p, B_p, C_p) in the
+    paper's states (A_p = T A T^-1, B_p = T B, C_p = C T^-1); B covers the 5 N controls and the N winds.
+    """
+    n = model.n
     w0 = np.zeros(n)
     dx = state_steps(model, rel_step)
     A = _jacobian(lambda x: model.euler_state_derivative(x, c0, w0), x0, dx)
@@ -152,9 +151,18 @@ def linearize(af: Airframe, model: FlightModel | None = None, trim_result: TrimR
     B = np.hstack([Bc, Bw])
     T = _jacobian(lambda x: paper_states(model, x), x0, dx)
     Tinv = np.linalg.inv(T)
-    Ap, Bp = T @ A @ Tinv, T @ B
     Cx = _jacobian(lambda x: outputs(model, x), x0, dx)
-    Cp = Cx @ Tinv
+    return A, B, T, (T @ A @ Tinv, T @ B, Cx @ Tinv)
+
+
+def linearize(af: Airframe, model: FlightModel | None = None, trim_result: TrimResult | None = None,
+              rel_step: float = 1e-5) -> LinearModel:
+    """Linearise the formation about its trim by central differences (relative step ``rel_step``)."""
+    model = model or FlightModel(af)
+    tr = trim_result or trim(af, model)
+    n = af.n
+    x0 = model.euler_state_from_q_u(tr.q, tr.u)
+    A, B, T, (Ap, Bp, Cp) = jacobians(model, x0, tr.controls.copy(), rel_step)
     names_x = paper_state_names(n, af.root_index) + navigation_state_names(af.root_index)
     names_u = model.control_names + wind_names(n)
     names_y = output_names(af)

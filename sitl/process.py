@@ -29,12 +29,11 @@ import numpy as np
 
 from . import multibody as mb
 from .actuators import channel_names
-from .airframe import Airframe
+from .airframe import GAUSS_T, Airframe
 from .link import HOST, LinkTimeout, SitlLink
 from .mavlink import dialect
-from .scenario import SENSORS, Event, Scenario
-from .airframe import GAUSS_T
-from .sensors import fields_updated
+from .scenario import Event, Scenario
+from .sensors import SENSORS, fields_updated
 from .simulator import Simulator
 from .truthlog import TruthLog
 

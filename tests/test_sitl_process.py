@@ -53,8 +53,9 @@ def free_ports(n):
     return ports
 
 
-def start_sitl(tmp_path, *extra):
-    sitl_port, ap_port, ctl_port = free_ports(3)
+def start_sitl(tmp_path, *extra, ctl_port=None):
+    sitl_port, ap_port, free_ctl = free_ports(3)
+    ctl_port = ctl_port or free_ctl
     cmd = [sys.executable, "-m", "sitl", "sitl", "--airframe", "demo3", "--bind", f"127.0.0.1:{sitl_port}",
            "--autopilot", f"127.0.0.1:{ap_port}", "--control-port", str(ctl_port), *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
@@ -146,3 +147,69 @@ def test_malformed_scenario_is_refused_before_the_run(tmp_path):
     assert proc.returncode == 2
     assert f"{bad}:10: event 2" in err and "unknown or missing event type" in err
     assert "lockstep" not in err  # refused before the SITL started
+
+
+def test_control_channel_injects_a_fault_at_its_time(tmp_path):
+    """MBA_SIM_EVENT on the control port: a GPS dropout on aircraft 3 from t = 1 s; malformed ones refused."""
+    from sitl.mavlink import dialect
+
+    (ctl_port,) = free_ports(1)
+    proc, sitl_port, ap_port = start_sitl(tmp_path, "--duration", "2.0", "--timeout", "5", ctl_port=ctl_port)
+    mav = dialect.MAVLink(None, srcSystem=1, srcComponent=190)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    frames = []
+    try:
+        with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
+            first = ap.receive_frame(30.0)
+            assert first is not None
+            gps_id = 6  # MBA_SENSOR_ID of "gps" (the order of sitl.sensors.SENSORS)
+            for msg in (mav.mba_sim_event_encode(1_000_000, 6, 2, gps_id, [0.0] * 4),   # dropout, AC3
+                        mav.mba_sim_event_encode(0, 6, 99, gps_id, [0.0] * 4)):         # aircraft 99: refused
+                tx.sendto(msg.pack(mav), ("127.0.0.1", ctl_port))
+            tx.sendto(b"garbage", ("127.0.0.1", ctl_port))
+            ap.send_commands(first.frame_no, first.t_us, TRIM)
+            while True:
+                fr = ap.receive_frame(10.0)
+                if fr is None:
+                    break
+                frames.append(fr)
+                ap.send_commands(fr.frame_no, fr.t_us, TRIM)
+                if fr.t_us >= 1_990_000:
+                    break
+        _, err = proc.communicate(timeout=60)
+    finally:
+        tx.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    t_ac3 = [fr.t_us / 1e6 for fr in frames for m in fr.messages.get("HIL_GPS", []) if m.id == 2]
+    t_ac2 = [fr.t_us / 1e6 for fr in frames for m in fr.messages.get("HIL_GPS", []) if m.id == 1]
+    assert t_ac3 and max(t_ac3) < 1.0 and max(t_ac2) > 1.5
+
+
+def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
+    """--realtime --speedup 4: 2 s of flight take about 0.5 s of wall time (bounded loosely)."""
+    proc, sitl_port, ap_port = start_sitl(tmp_path, "--realtime", "--speedup", "4", "--duration", "2.0")
+    n_frames = 0
+    try:
+        with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
+            t_first = None
+            while True:
+                fr = ap.receive_frame(10.0)
+                if fr is None:
+                    break
+                t_first = t_first or time.monotonic()
+                n_frames += 1
+                ap.send_commands(fr.frame_no, fr.t_us, TRIM)
+                if fr.t_us >= 1_990_000:
+                    t_last = time.monotonic()
+                    break
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    assert n_frames == 200
+    assert 0.4 < t_last - t_first < 2.0  # 0.5 s nominal; never faster than the pacing allows

@@ -1,0 +1,453 @@
+"""``mba design``: the whole inner- and outer-loop design of the paper (Sect. 3) for an airframe.
+
+Stages (each cached in ``<out>/cache`` under a hash of its inputs, so a re-run is quick):
+
+1. trim and linearise; the inner-loop plant G: the 4 N + 4 paper states, inputs every elevator, every
+   aileron xi_i = eta_right,i - eta_left,i (Eq. 19), one common rudder and one common thrust (2 N + 2:
+   22 for hale10, the paper counts 21) and a vertical wind on every aircraft (w_gust_i, m/s, down), the
+   inner-loop outputs (41 for hale10); normalised by Eqs. 24-26;
+2. weights: W_S from Eq. 27 / Table 2 with A read as in :mod:`sitl.design.weights`, W_u from Eq. 28
+   (actuator bandwidth 18.95 rad/s), W_A from Eq. 30 or the weight fitted in stage 3;
+3. uncertainty (Sect. 3.2.1): the Jacobians of the nonlinear model at ``n_points`` operating points
+   spread over the range of interest (airspeed +-1.198 m/s, bank +-2 deg, pitch +-5 deg, every joint
+   angle +-2 deg, every rate +-2 deg/s, Latin-hypercube sampled around trim) give the extreme slope of
+   every entry of A and B; entries whose extremes differ from the nominal value by more than 0.1 (absolute,
+   SI) are uncertain; ``n_models`` random models, uniform between the extremes; sigma_max of every
+   model's difference to the nominal plant on the 21 rates x 21 surfaces (normalised), against |w_a|;
+4. H-infinity synthesis (SLICOT sb10ad through :mod:`sitl.design.synthesis`);
+5. small-gain robust stability sup sigma_max(M) < 1;
+6. balanced truncation order by order down to the lowest robustly stable order;
+7. outer loops: washout, bank loop with its gain chosen by root locus on the balanced-truncated
+   second-order model from xi_bank to Phi_main, guidance limits;
+8. Tustin discretisation at the autopilot rate and the discrete closed-loop check;
+9. export to ``params/controllers/NAME.npz`` with the airframe's configuration hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import pickle
+import time
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from ..airframe import Airframe
+from ..flightmodel import FlightModel
+from ..linearize import jacobians, linearize, paper_state_names
+from . import discretise as dz
+from . import export as ex
+from . import normalise as nm
+from . import outer_loops as ol
+from . import reduction as rd
+from . import robustness as rb
+from . import synthesis as sy
+from . import uncertainty as un
+from . import weights as wt
+
+DEG = math.pi / 180.0
+CACHE_VERSION = "1"
+
+
+def _rename_output(name: str, af: Airframe) -> str:
+    m, r = af.root_index + 1, af.formation.right_pitch_reference
+    table = {f"r_{m}": "r", f"Theta_{m}": "theta_left", f"Theta_{r}": "theta_right", f"V_{m}": "V"}
+    if name in table:
+        return table[name]
+    if name.startswith("dPhi_"):
+        return "dphi_" + name[5:]
+    if name.startswith("dTheta_"):
+        return "dtheta_" + name[7:]
+    return name
+
+
+def control_map(n: int, physical_inputs: list[str]) -> tuple[np.ndarray, list[str]]:
+    """Matrix M (5 N + N, 2 N + 2 + N) from the law's inputs to the physical ones: B_law = B_phys M."""
+    idx = {s: i for i, s in enumerate(physical_inputs)}
+    names = [f"elevator_{k + 1}" for k in range(n)] + [f"aileron_{k + 1}" for k in range(n)] + ["rudder", "thrust"]
+    names += [f"w_gust_{k + 1}" for k in range(n)]
+    M = np.zeros((len(physical_inputs), len(names)))
+    for k in range(n):
+        M[idx[f"elevator_{k + 1}"], k] = 1.0
+        M[idx[f"flap_right_{k + 1}"], n + k] = 0.5  # xi = eta_R - eta_L: eta_R = +xi/2, eta_L = -xi/2
+        M[idx[f"flap_left_{k + 1}"], n + k] = -0.5
+        M[idx[f"rudder_{k + 1}"], 2 * n] = 1.0
+        M[idx[f"thrust_{k + 1}"], 2 * n + 1] = 1.0
+        M[idx[f"wind_d_{k + 1}"], 2 * n + 2 + k] = 1.0
+    return M, names
+
+
+def inner_loop_plant(lm, af: Airframe) -> ct.StateSpace:
+    """The design plant (physical units, named) from the reduced linear model."""
+    red = lm.reduced
+    M, names = control_map(af.n, list(red.input_labels))
+    outs = [_rename_output(y, af) for y in red.output_labels]
+    return ct.ss(red.A, red.B @ M, red.C, red.D @ M, states=list(red.state_labels), inputs=names, outputs=outs,
+                 name=f"{af.name}_inner")
+
+
+class Cache:
+    """Pickle files keyed by a hash of a stage's inputs."""
+
+    def __init__(self, folder: Path | None):
+        self.folder = folder
+        if folder:
+            folder.mkdir(parents=True, exist_ok=True)
+
+    @staticmethod
+    def key(stage: str, *parts) -> str:
+        h = hashlib.sha256(f"{CACHE_VERSION}:{stage}".encode())
+        for p in parts:
+            h.update(repr(p).encode() if not isinstance(p, np.ndarray) else p.tobytes())
+        return f"{stage}-{h.hexdigest()[:20]}"
+
+    def get(self, key: str):
+        if self.folder and (self.folder / f"{key}.pkl").exists():
+            with open(self.folder / f"{key}.pkl", "rb") as fh:
+                return pickle.load(fh)
+        return None
+
+    def put(self, key: str, value) -> None:
+        if self.folder:
+            tmp = self.folder / f"{key}.pkl.tmp"
+            with open(tmp, "wb") as fh:
+                pickle.dump(value, fh)
+            tmp.replace(self.folder / f"{key}.pkl")
+
+
+def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: int = 0, progress: bool = True):
+    """Extreme slopes (min, max) of every entry of the inner-loop A and B over the range of interest."""
+    from tqdm import tqdm
+
+    tr = lm.trim
+    x0 = model.euler_state_from_q_u(tr.q, tr.u)
+    names = model.euler_state_names()
+    half = np.zeros(x0.size)
+    V = af.design_point.airspeed_m_s
+    for i, s in enumerate(names):
+        if s in ("phi",):
+            half[i] = 2.0 * DEG
+        elif s == "theta":
+            half[i] = 5.0 * DEG
+        elif s.startswith(("phi_", "theta_")):
+            half[i] = 2.0 * DEG
+        elif s in ("p", "q", "r") or s.endswith("dot"):
+            half[i] = 2.0 * DEG
+    iu = names.index("u")
+    rng = np.random.default_rng(seed)
+    # Latin hypercube over the box; the airspeed as a scale of the root velocity
+    lhs = (rng.permuted(np.tile(np.arange(n_points), (x0.size + 1, 1)), axis=1).T + rng.random((n_points, x0.size + 1)))
+    lhs = 2.0 * lhs / n_points - 1.0
+    k = 4 * af.n + 4
+    M, _ = control_map(af.n, model.control_names + [f"wind_d_{j + 1}" for j in range(af.n)])
+    A_lo = A_hi = B_lo = B_hi = None
+    it = tqdm(range(n_points), desc="uncertainty: slopes", disable=not progress, leave=False)
+    for p in it:
+        x = x0 + lhs[p, :x0.size] * half
+        x[iu:iu + 3] *= (V + 1.198 * lhs[p, -1]) / V
+        _, _, _, (Ap, Bp, _) = jacobians(model, x, tr.controls)
+        a, b = Ap[:k, :k], (Bp @ M)[:k, :2 * af.n + 2]
+        A_lo = a if A_lo is None else np.minimum(A_lo, a)
+        A_hi = a if A_hi is None else np.maximum(A_hi, a)
+        B_lo = b if B_lo is None else np.minimum(B_lo, b)
+        B_hi = b if B_hi is None else np.maximum(B_hi, b)
+    return A_lo, A_hi, B_lo, B_hi
+
+
+def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int = 7210, a_reading: str = "inverse",
+               seed: int = 0, progress: bool = True, export: bool = True, log=print) -> dict:
+    """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cache = Cache(out_dir / "cache")
+    times = {}
+    t0 = time.perf_counter()
+
+    # 1. trim, linearise, inner-loop plant, normalisation
+    model = FlightModel(af)
+    lm = linearize(af, model)
+    G = inner_loop_plant(lm, af)
+    n = af.n
+    controls = list(G.input_labels[:2 * n + 2])
+    disturbances = list(G.input_labels[2 * n + 2:])
+    Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    outputs = list(Gn.output_labels)
+    surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
+    rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
+    times["1 trim and linearise"] = time.perf_counter() - t0
+
+    # 3. uncertainty (before the weights: it decides W_A)
+    t = time.perf_counter()
+    key = Cache.key("uncertainty", af.config_hash, n_points, n_models, seed)
+    unc = cache.get(key)
+    if unc is None:
+        A_lo, A_hi, B_lo, B_hi = slope_extremes(af, model, lm, n_points, seed, progress)
+        entries = un.classify(G.A, G.B[:, :2 * n + 2], A_lo, A_hi, B_lo, B_hi, threshold=0.1)
+        values = un.sample(entries, n_models, seed=seed)
+        i_rates = [outputs.index(y) for y in rates]
+        i_surf = [controls.index(u) for u in surfaces]
+        env = un.difference_envelope(entries, values, G.C, i_rates, i_surf, output_scale=np.diag(D_e)[i_rates],
+                                     input_scale=np.diag(D_u)[i_surf], progress=progress)
+        unc = {"n_a": entries.n_a, "n_b": entries.n_b, "omega": env.omega, "envelope": env.envelope,
+               "sigma50": env.sigma[:50], "n_models": int(values.shape[0])}
+        cache.put(key, unc)
+    paper_wa = wt.additive_weight(1.0)
+    bound = un.check_bound(unc["omega"], unc["envelope"], paper_wa)
+    times["3 uncertainty"] = time.perf_counter() - t
+    factor = float(np.max(unc["envelope"] / un.magnitude(paper_wa, unc["omega"])))
+    log(f"uncertain entries: {unc['n_a']} of A, {unc['n_b']} of B (paper: 245, 476); {unc['n_models']} models; "
+        f"w_a of Eq. 30 {'bounds' if bound.bounded else 'does not bound'} the differences "
+        f"(largest envelope / |w_a| = {factor:.3g})")
+    # synthesis and the robustness proof use Eq. 30 as the paper does; the sampled envelope is reported
+    # against it, and the fitted bound's small-gain peak as well (robust_peak_sampled)
+    w_a_siso = paper_wa
+
+    # 2. weights
+    W_S = wt.sensitivity_weights(outputs, a_reading=a_reading)
+    W_u = wt.control_weights(controls)
+    W_A = wt.diagonal([_relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
+
+    # 4. synthesis
+    t = time.perf_counter()
+    key = Cache.key("synthesis", af.config_hash, a_reading)
+    syn = cache.get(key)
+    if syn is None:
+        gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces)
+        t_syn = time.perf_counter()
+        result = sy.synthesize(gp)
+        syn = {"K": _pack(result.K), "gamma": float(result.gamma), "synthesis_call_s": time.perf_counter() - t_syn}
+        cache.put(key, syn)
+    K = _unpack(syn["K"])
+    times["4 synthesis"] = time.perf_counter() - t
+    log(f"H-infinity: gamma {syn['gamma']:.4g}, controller order {K.nstates} "
+        f"(synthesis call {syn['synthesis_call_s']:.1f} s)")
+
+    # 5. robust stability
+    t = time.perf_counter()
+    test = rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs)
+    rs = test.check(K)
+    times["5 robust stability"] = time.perf_counter() - t
+    log(f"small gain: peak {rs.peak:.4f} at {rs.frequency:.3g} rad/s, margin {1 / rs.peak:.3f}, "
+        f"nominal closed loop max real part {rs.max_real_pole:.4g}")
+
+    # 6. balanced truncation
+    t = time.perf_counter()
+    key = Cache.key("reduction", key)
+    red = cache.get(key)
+    if red is None:
+        curve = rd.reduction_curve(K, test)
+        low = curve.lowest_order
+        red = {"orders": [int(o) for o in curve.orders], "margins": [float(m) for m in curve.margins],
+               "lowest": low, "K_red": _pack(curve.controller(low) if low is not None else K)}
+        cache.put(key, red)
+    low = red["lowest"]
+    K_red = _unpack(red["K_red"])
+    rs_red = test.check(K_red)
+    times["6 reduction"] = time.perf_counter() - t
+    log(f"balanced truncation: lowest robustly stable order {low} (paper: 61), margin {1 / rs_red.peak:.3f}")
+    W_fit = wt.diagonal([_relabel(bound.weight, f"zA_{u}", u) for u in surfaces], name="W_A_fit")
+    rs_sampled = rb.SmallGainTest(Gn, W_fit, rates, surfaces, controls, outputs).check(K_red)
+
+    # 7. outer loops: bank gain by root locus on the second-order model xi_bank -> Phi_main
+    t = time.perf_counter()
+    g_bank = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
+    g2 = ol.second_order_model(g_bank)
+    choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
+    times["7 outer loops"] = time.perf_counter() - t
+
+    # 8. discretisation
+    t = time.perf_counter()
+    K_d = dz.discretise(K_red, dt=1.0 / dz.RATE_HZ)
+    G_cl = rb._sub(Gn, outputs, controls)
+    rho_d = dz.closed_loop_spectral_radius(G_cl, _order_controller(K_d, controls, outputs))
+    times["8 discretisation"] = time.perf_counter() - t
+    log(f"Tustin at {dz.RATE_HZ:g} Hz: discrete closed-loop spectral radius {rho_d:.6f}")
+
+    # report
+    t = time.perf_counter()
+    cl_poles = rb.closed_loop_poles(rb._sub(Gn, outputs, controls), _order_controller(K_red, controls, outputs))
+    summary = {
+        "airframe": af.name, "config_hash": af.config_hash, "gamma": syn["gamma"], "full_order": int(K.nstates),
+        "reduced_order": int(K_red.nstates), "robust_peak": float(rs_red.peak), "robust_peak_full": float(rs.peak),
+        "closed_loop_max_real": float(cl_poles.real.max()), "uncertain_A": int(unc["n_a"]),
+        "uncertain_B": int(unc["n_b"]), "samples": int(unc["n_models"]), "w_a_bounds_samples": bool(bound.bounded),
+        "envelope_over_w_a": factor, "sampled_bound": bound.kind, "robust_peak_sampled": float(rs_sampled.peak),
+        "a_reading": a_reading, "steady_error_bound": wt.steady_error_bound(100.0, a_reading),
+        "bank_gain": float(choice.gain), "bank_gain_paper": ol.K_BANK, "discrete_spectral_radius": float(rho_d),
+        "sample_time_s": 1.0 / dz.RATE_HZ, "plant_states": int(G.nstates), "inputs": controls,
+        "disturbances": disturbances, "outputs": outputs, "open_loop_unstable": int(np.sum(G.poles().real > 1e-9)),
+        "margin_vs_order": {"orders": red["orders"], "margins": red["margins"]},
+        "stage_times_s": None,
+    }
+    _plots(out_dir, Gn, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
+    times["report"] = time.perf_counter() - t
+    if export:
+        summary_export = {k: v for k, v in summary.items() if k not in ("margin_vs_order",)}
+        nc = len(controls)
+        path = ex.save_controller(af.name, K_d, D_u[:nc, :nc], D_e, summary_export, af.config_hash, af.name)
+        summary["controller_file"] = str(path)
+    times["total"] = time.perf_counter() - t0
+    summary["stage_times_s"] = {k: round(v, 2) for k, v in times.items()}
+    summary["synthesis_call_s"] = round(syn["synthesis_call_s"], 2)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _pack(sys: ct.StateSpace) -> dict:
+    """Picklable form of a named state-space system."""
+    return {"A": sys.A, "B": sys.B, "C": sys.C, "D": sys.D, "inputs": list(sys.input_labels),
+            "outputs": list(sys.output_labels), "dt": sys.dt}
+
+
+def _unpack(d: dict) -> ct.StateSpace:
+    return ct.ss(d["A"], d["B"], d["C"], d["D"], d["dt"], inputs=d["inputs"], outputs=d["outputs"])
+
+
+def _relabel(w: ct.StateSpace, out: str, inp: str) -> ct.StateSpace:
+    return ct.ss(w.A, w.B, w.C, w.D, inputs=[inp], outputs=[out], states=[f"{out}_x{i}" for i in range(w.nstates)])
+
+
+def _order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
+    return rb._sub(K, controls, [f"e_{y}" for y in outputs])
+
+
+def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
+    """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main."""
+    m = af.root_index + 1
+    names = paper_state_names(af.n, af.root_index)
+    c_phi = np.zeros((1, G.nstates))
+    c_phi[0, names.index(f"Phi_{m}")] = 1.0
+    Gu = rb._sub(Gn, outputs, controls)
+    Kc = _order_controller(K, controls, outputs)
+    # loop: u = K (r - y); y = Gu u  ->  closed loop from r (normalised) to the states
+    n_y = len(outputs)
+    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
+    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
+    ol_sys = ct.series(Ka, Ga)  # r -> [y; Phi]
+    fb = np.zeros((n_y, n_y + 1))
+    fb[:, :n_y] = np.eye(n_y)
+    cl = ct.feedback(ol_sys, ct.ss([], [], [], fb), sign=-1)  # r -> [y; Phi] with e = r - y
+    r = np.zeros((n_y, 1))
+    de = np.diag(D_e)
+    r[outputs.index("theta_left"), 0] = 1.0 / de[outputs.index("theta_left")]
+    r[outputs.index("theta_right"), 0] = -1.0 / de[outputs.index("theta_right")]
+    sel = np.zeros((1, n_y + 1))
+    sel[0, -1] = 1.0
+    sys = ct.ss(cl.A, cl.B @ r, sel @ cl.C, sel @ cl.D @ r, inputs=["xi_bank"], outputs=[f"Phi_{m}"])
+    return ct.minreal(sys, verbose=False) if sys.nstates > 0 else sys
+
+
+def _plots(out_dir, Gn, K, W_S, W_u, unc, w_a, red, cl_poles, controls, outputs, af) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    omega = np.logspace(-3, 3, 300)
+    Gu = rb._sub(Gn, outputs, controls)
+    Kc = _order_controller(K, controls, outputs)
+    sv = rb.loop_singular_values(Gu, Kc, omega)
+    ws = np.array([1.0 / max(abs(x), 1e-300) for x in np.abs(rb.freqresp(W_S, omega)[:, 0, 0])])
+    wu = 1.0 / np.abs(rb.freqresp(W_u, omega)[:, 0, 0])
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for ax, key, bound, title in ((axes[0], "S", ws, "S and 1/|W_S|"), (axes[1], "KS", wu, "KS and 1/|W_u|"),
+                                  (axes[2], "T", None, "T")):
+        ax.loglog(omega, sv[key].max(axis=1), label=f"sigma_max({key})")
+        ax.loglog(omega, sv[key].min(axis=1), "--", label=f"sigma_min({key})")
+        if bound is not None:
+            ax.loglog(omega, bound, "k:", label="weight bound")
+        ax.set_xlabel("frequency (rad/s)")
+        ax.set_title(title)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "sensitivities.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for s in unc["sigma50"]:
+        ax.loglog(unc["omega"], s, color="0.6", lw=0.6)
+    ax.loglog(unc["omega"], un.magnitude(w_a, unc["omega"]), "r", lw=2, label="bound of the samples")
+    ax.loglog(unc["omega"], un.magnitude(wt.additive_weight(1.0), unc["omega"]), "k--", label="Eq. 30")
+    ax.set_xlabel("frequency (rad/s)")
+    ax.set_ylabel("sigma_max(G_k - G_0)")
+    ax.set_title(f"{af.name}: 50 of {unc['n_models']} perturbed models (paper Fig. 6)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "uncertainty_fig6.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.plot(cl_poles.real, cl_poles.imag, "x")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("real part (1/s)")
+    ax.set_ylabel("imaginary part (rad/s)")
+    ax.set_title("closed-loop poles (reduced controller)")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "closed_loop_poles.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(red["orders"], red["margins"], ".-")
+    ax.axhline(1.0, color="r", lw=0.8)
+    ax.set_xlabel("controller order")
+    ax.set_ylabel("robust-stability margin 1 / sup sigma_max(M)")
+    ax.set_title("balanced truncation")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "margin_vs_order.png", dpi=110)
+    plt.close(fig)
+    _responses(out_dir, Gu, Gn, Kc, controls, outputs, af)
+
+
+def _responses(out_dir, Gu, Gn, Kc, controls, outputs, af) -> None:
+    """Linear closed-loop responses: 5 deg left/right pitch step; 1 - cos gust on aircraft 2."""
+    import matplotlib.pyplot as plt
+
+    n_y = len(outputs)
+    ol_sys = ct.series(ct.ss(Kc.A, Kc.B, Kc.C, Kc.D), ct.ss(Gu.A, Gu.B, Gu.C, Gu.D))
+    cl = ct.feedback(ol_sys, np.eye(n_y), sign=-1)  # r -> y (normalised)
+    t = np.linspace(0.0, 30.0, 1501)
+    r = np.zeros((n_y, t.size))
+    r[outputs.index("theta_left")] = 1.0  # 5 deg normalised
+    r[outputs.index("theta_right")] = 1.0
+    y = ct.forced_response(cl, t, r).outputs
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for name in ("theta_left", "theta_right", "V"):
+        axes[0].plot(t, y[outputs.index(name)] * (5.0 if name != "V" else 1.198), label=name)
+    for name in [o for o in outputs if o.startswith("dtheta_")]:
+        axes[1].plot(t, y[outputs.index(name)] * 5.0, label=name)
+    axes[0].set_ylabel("deg (V: m/s)")
+    axes[1].set_ylabel("pitch differences (deg)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=7)
+    axes[0].set_title("linear closed loop: 5 deg pitch step (left and right)")
+    fig.tight_layout()
+    fig.savefig(out_dir / "response_pitch_step.png", dpi=110)
+    plt.close(fig)
+    # gust on aircraft 2: closed loop from w_gust_2 to y with u = -K y
+    d_name = "w_gust_2" if "w_gust_2" in Gn.input_labels else Gn.input_labels[-1]
+    Gd = rb._sub(Gn, outputs, [d_name])
+    A = np.block([[Gu.A - Gu.B @ Kc.D @ Gu.C, -Gu.B @ Kc.C], [Kc.B @ Gu.C, Kc.A]])
+    B = np.vstack([Gd.B, np.zeros((Kc.nstates, 1))])
+    C = np.hstack([Gu.C, np.zeros((n_y, Kc.nstates))])
+    sys = ct.ss(A, B, C, Gd.D)  # Gd.D = 0: the wind acts through the dynamics only
+    V = 33.15
+    H = 25 * 3.2245
+    w = np.where(t * V <= H, 0.5 * (1 - np.cos(2 * np.pi * t * V / H)), 0.0) * (6.36 / 7.0)
+    y = ct.forced_response(sys, t, -w[None, :]).outputs  # updraft: NED down wind negative
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for name in [o for o in outputs if o.startswith("dphi_")]:
+        axes[0].plot(t, y[outputs.index(name)] * 5.0, label=name)
+    for name in [o for o in outputs if o.startswith("dtheta_")]:
+        axes[1].plot(t, y[outputs.index(name)] * 5.0, label=name)
+    axes[0].set_ylabel("bank differences (deg)")
+    axes[1].set_ylabel("pitch differences (deg)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=6, ncol=3)
+    axes[0].set_title(f"linear closed loop: 1 - cos gust 6.36 m/s on aircraft 2 ({d_name})")
+    fig.tight_layout()
+    fig.savefig(out_dir / "response_gust_ac2.png", dpi=110)
+    plt.close(fig)

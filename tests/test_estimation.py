@@ -1,0 +1,243 @@
+"""Tests of the state estimator (autopilot/estimation.py) against the known truth of a synthetic flight.
+
+Truth: a prescribed smooth formation motion, made consistent with the multibody kinematics
+(``sitl.multibody``): the root flies level through an air mass moving with a constant 5 m/s wind, at
+the design airspeed plus a slow +-0.5 m/s variation, zero sideslip and a constant angle of attack
+(pitch theta = atan(cos phi tan alpha) keeps the air path level); from ``TURN_START_S`` it rolls, over
+``TURN_RAMP_S`` (1 - cos blend), into a coordinated turn at 0.5 deg/s (bank tan phi = V psi_dot / g,
+1.7 deg at 33 m/s); every joint oscillates by a few tenths of a degree. Rates, velocities and positions
+of every aircraft come from ``body_velocities`` / ``body_positions``; specific forces from a central
+difference of the NED velocities, f = C^T (a - g(h)); the root position from Simpson integration.
+This truth feeds the real ``sitl.sensors.SensorSuite``, whose samples reach the estimator as the typed
+messages the link layer produces.
+
+Bounds (after CONVERGED_S), from the noise levels of design-basis Sect. 3:
+* roll/pitch 0.5 deg: the accelerometer turn-on bias (0.02 m/s^2 per axis, ~0.12 deg per aircraft,
+  ~0.04 deg averaged over N) and the encoder chain (0.014 deg RMS per joint, <= 4 joints) leave
+  < 0.2 deg; 0.5 deg leaves room for the unmodelled accelerations of the joint motion.
+* heading 2 deg: magnetometer heading noise 0.005 / 0.25 gauss = 1.1 deg per sample, 50 Hz, N aircraft,
+  gyro-smoothed, plus tilt coupling through the 60 deg inclination (~1.7 x tilt error).
+* altitude 2 m: baro 0.5 m per sample at 50 Hz and GPS 1.5 m at 5 Hz, combined.
+* velocity 0.5 m/s: GPS 0.1 m/s per axis at 5 Hz with the accelerometer-driven prediction.
+* airspeed 0.5 m/s: pitot 0.1 m/s at 50 Hz on every aircraft.
+* wind 1 m/s: wind = v_gps - V_air (heading); 1 deg of heading is 0.58 m/s at 33 m/s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from autopilot.estimation import Estimator
+from autopilot.messages import AirspeedSample, BaroSample, EncoderSample, GpsSample, ImuSample
+from sitl import multibody as mb
+from sitl.airframe import GAUSS_T, load_airframe
+from sitl.atmosphere import G0, R0_EARTH_M
+from sitl.plant import formation_from_airframe
+from sitl.sensors import GeodeticReference, SensorSuite, Truth
+
+DT_S = 0.01
+WIND_NED_M_S = np.array([3.0, -4.0, 0.0])
+HEADING0_RAD = math.radians(30.0)
+ALPHA_RAD = math.radians(4.0)
+TURN_RATE_RAD_S = math.radians(0.5)
+TURN_START_S = 60.0
+TURN_RAMP_S = 10.0
+AIRSPEED_WAVE_M_S = 0.5
+AIRSPEED_PERIOD_S = 40.0
+HOME = GeodeticReference(math.radians(40.0), math.radians(-105.0), 0.0)
+CONVERGED_S = 30.0
+DEG = math.pi / 180.0
+
+
+# --------------------------------------------------------------------------- synthetic truth
+def _blend(t):
+    """Turn blend b(t) in [0, 1] (1 - cos ramp) and its integral B(t) = int b dt from the turn start."""
+    s = min(max((t - TURN_START_S) / TURN_RAMP_S, 0.0), 1.0)
+    b = 0.5 * (1.0 - math.cos(math.pi * s))
+    if t <= TURN_START_S + TURN_RAMP_S:
+        B = TURN_RAMP_S * (0.5 * s - math.sin(math.pi * s) / (2.0 * math.pi))
+    else:
+        B = 0.5 * TURN_RAMP_S + (t - TURN_START_S - TURN_RAMP_S)
+    return b, B
+
+
+class Motion:
+    """The prescribed formation motion: root attitude, air velocity and joint angles as functions of t."""
+
+    def __init__(self, af, seed=1):
+        self.af = af
+        self.form = formation_from_airframe(af)
+        self.V0 = af.design_point.airspeed_m_s
+        self.alt0 = af.design_point.altitude_m
+        rng = np.random.default_rng(seed)
+        J = af.n - 1
+        self.amp = rng.uniform(0.05, 0.3, 2 * J) * DEG
+        self.freq = rng.uniform(2 * math.pi / 12.0, 2 * math.pi / 4.0, 2 * J)
+        self.phase = rng.uniform(0, 2 * math.pi, 2 * J)
+        self.mean = rng.uniform(-0.5, 0.5, 2 * J) * DEG
+
+    def airspeed(self, t):
+        return self.V0 + AIRSPEED_WAVE_M_S * math.sin(2 * math.pi * t / AIRSPEED_PERIOD_S)
+
+    def root_dcm(self, t):
+        b, B = _blend(t)
+        g = G0 * (R0_EARTH_M / (R0_EARTH_M + self.alt0)) ** 2
+        phi = math.atan(self.airspeed(t) * TURN_RATE_RAD_S * b / g)
+        theta = math.atan(math.cos(phi) * math.tan(ALPHA_RAD))
+        psi = HEADING0_RAD + TURN_RATE_RAD_S * B
+        return mb.quat_to_dcm(mb.euler_to_quat(phi, theta, psi))
+
+    def root_velocity_ned(self, t):
+        v_air_b = self.airspeed(t) * np.array([math.cos(ALPHA_RAD), 0.0, math.sin(ALPHA_RAD)])
+        return self.root_dcm(t) @ v_air_b + WIND_NED_M_S
+
+    def joints(self, t):
+        a = self.freq * t + self.phase
+        return self.mean + self.amp * np.sin(a), self.amp * self.freq * np.cos(a)
+
+    def state(self, t, p_root):
+        """Generalized coordinates and speeds (docs/conventions.md) at t with the root CG at p_root."""
+        C = self.root_dcm(t)
+        h = 1e-4
+        W = C.T @ (self.root_dcm(t + h) - self.root_dcm(t - h)) / (2 * h)
+        omega = 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
+        ang, rate = self.joints(t)
+        q = np.concatenate([p_root, _quat(C), ang])
+        u = np.concatenate([C.T @ self.root_velocity_ned(t), omega, rate])
+        return q, u
+
+    def velocities_ned(self, t, p_root):
+        q, u = self.state(t, p_root)
+        v, w = mb.body_velocities(self.form, q, u)
+        C = mb.body_attitudes(self.form, q)
+        return np.einsum("kab,kb->ka", C, v), w, C, q
+
+
+def _quat(C):
+    """Quaternion of a DCM (trace branch suffices for these attitudes: |angles| < 90 deg)."""
+    w = 0.5 * math.sqrt(1.0 + np.trace(C))
+    return np.array([w, (C[2, 1] - C[1, 2]) / (4 * w), (C[0, 2] - C[2, 0]) / (4 * w), (C[1, 0] - C[0, 1]) / (4 * w)])
+
+
+@lru_cache(maxsize=None)
+def truth_history(name: str, duration_s: float) -> tuple:
+    """Truth records every DT_S from 0 to duration_s of airframe ``name`` (cached per module)."""
+    af = load_airframe(name)
+    m = Motion(af)
+    p = np.array([0.0, 0.0, HOME.alt_m - m.alt0])
+    out = []
+    steps = int(round(duration_s / DT_S))
+    h = 1e-4
+    for i in range(steps + 1):
+        t = i * DT_S
+        v_ned, w, C, q = m.velocities_ned(t, p)
+        a = (m.velocities_ned(t + h, p)[0] - m.velocities_ned(t - h, p)[0]) / (2 * h)
+        pos = mb.body_positions(m.form, q)
+        alt = HOME.alt_m - pos[:, 2]
+        g = G0 * (R0_EARTH_M / (R0_EARTH_M + alt)) ** 2
+        f = np.einsum("kba,kb->ka", C, a - g[:, None] * np.array([0.0, 0.0, 1.0]))
+        airspeed = np.linalg.norm(v_ned - WIND_NED_M_S, axis=1)
+        out.append(Truth(t, pos, v_ned, C, w, f, airspeed, q[7:].copy(), HOME))
+        # Simpson step of the root position to the next sample
+        v0 = m.root_velocity_ned(t)
+        vm = m.root_velocity_ned(t + 0.5 * DT_S)
+        v1 = m.root_velocity_ned(t + DT_S)
+        p = p + DT_S * (v0 + 4 * vm + v1) / 6.0
+    return af, tuple(out)
+
+
+# --------------------------------------------------------------------------- link stand-in and runs
+def messages(samples, n):
+    """The typed messages of one SensorSuite call, as the link layer would deliver them (valid rows)."""
+    out = []
+    g, a, mg = samples.gyro, samples.accel, samples.mag
+    for k in range(n):
+        gv = tuple(g.value[k]) if g is not None and g.valid[k] else None
+        av = tuple(a.value[k]) if a is not None and a.valid[k] else None
+        mv = tuple(mg.value[k] / GAUSS_T) if mg is not None and mg.valid[k] else None
+        if gv or av or mv:
+            out.append(ImuSample(k, samples.t_s, gv, av, mv))
+    if samples.baro is not None:
+        tk = samples.temperature
+        for k in np.flatnonzero(samples.baro.valid):
+            temp = float(tk.temperature_k[k]) if tk is not None and tk.valid[k] else float("nan")
+            out.append(BaroSample(int(k), samples.t_s, float(samples.baro.pressure_pa[k]), temp))
+    if samples.airspeed is not None:
+        for k in np.flatnonzero(samples.airspeed.valid):
+            out.append(AirspeedSample(int(k), samples.t_s, float(samples.airspeed.diff_pressure_pa[k])))
+    if samples.gps is not None:
+        s = samples.gps
+        for k in np.flatnonzero(s.valid):
+            out.append(GpsSample(int(k), samples.t_s, float(s.lat_rad[k]), float(s.lon_rad[k]), float(s.alt_m[k]),
+                                 tuple(s.velocity_ned_m_s[k]), int(s.fix_type[k])))
+    if samples.encoder is not None:
+        e = samples.encoder
+        out.append(EncoderSample(samples.t_s, tuple(np.where(e.valid, e.angles_rad, np.nan))))
+    return out
+
+
+@dataclass
+class Run:
+    t: np.ndarray
+    euler_err: np.ndarray      # (T, N, 3) rad, wrapped
+    pos_err: np.ndarray        # (T, 3) m
+    vel_err: np.ndarray        # (T, 3) m/s
+    alt_err: np.ndarray        # (T,) m
+    airspeed_err: np.ndarray   # (T,) m/s
+    wind_err: np.ndarray       # (T,) m/s, horizontal
+    bias_est: np.ndarray       # (T, N, 3) rad/s
+    estimates: list
+    finite: bool
+    step_s: np.ndarray         # (T,) wall time of push + step
+
+
+def _finite(e) -> bool:
+    arrays = [e.euler_rad, e.rates_body_rad_s, e.gyro_bias_rad_s, e.position_ned_m, e.velocity_ned_m_s,
+              e.wind_ned_m_s, e.attitude_std_rad, e.position_std_m, e.velocity_std_m_s, e.wind_std_m_s]
+    scalars = [e.lat_rad, e.lon_rad, e.altitude_m, e.heading_rad, e.ground_course_rad, e.ground_speed_m_s,
+               e.airspeed_m_s]
+    health = [a for h in e.health.values() for a in (h.test_ratio, h.nis)]
+    return all(np.all(np.isfinite(a)) for a in arrays + health) and all(map(math.isfinite, scalars))
+
+
+def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
+    """Fly the truth through SensorSuite and the estimator; ``faults``: (t_s, method, sensor, aircraft[, value])."""
+    af, history = truth_history(name, duration_s)
+    n, r = af.n, af.root_index
+    suite = SensorSuite.from_airframe(af, seed)
+    est = Estimator(af, rate_hz=1.0 / DT_S, origin=(HOME.lat_rad, HOME.lon_rad, HOME.alt_m))
+    pending = sorted(faults, key=lambda f: f[0])
+    rec = {k: [] for k in ("e", "p", "v", "h", "a", "w", "b", "s")}
+    estimates = []
+    finite = True
+    for tr in history:
+        while pending and pending[0][0] <= tr.t_s + 1e-9:
+            _, method, *args = pending.pop(0)
+            getattr(suite, method)(*args)
+        msgs = messages(suite.sample(tr), n)
+        t0 = time.perf_counter()
+        for msg in msgs:
+            est.push(msg)
+        e = est.step(tr.t_s)
+        rec["s"].append(time.perf_counter() - t0)
+        finite &= _finite(e)
+        estimates.append(e)
+        true_euler = mb.euler_321(tr.dcm_body_to_ned)
+        err = e.euler_rad - true_euler
+        err[:, 0::2] = (err[:, 0::2] + np.pi) % (2 * np.pi) - np.pi
+        rec["e"].append(err)
+        rec["p"].append(e.position_ned_m - tr.position_ned_m[r])
+        rec["v"].append(e.velocity_ned_m_s - tr.velocity_ned_m_s[r])
+        rec["h"].append(e.altitude_m - (HOME.alt_m - tr.position_ned_m[r, 2]))
+        rec["a"].append(e.airspeed_m_s - tr.airspeed_m_s[r])
+        rec["w"].append(np.linalg.norm(e.wind_ned_m_s[:2] - WIND_NED_M_S[:2]))
+        rec["b"].append(e.gyro_bias_rad_s)
+    arr = {k: np.array(v) for k, v in rec.items()}
+    return Run(np.array([tr.t_s for tr in history]), arr["e"], arr["p"], arr["v"], arr["h"], arr["a"], arr["w"],
+               arr["b"], estimates, finite, arr["s"])
