@@ -62,6 +62,13 @@ def start_sitl(tmp_path, *extra, ctl_port=None):
     return proc, sitl_port, ap_port
 
 
+def stop(proc):
+    """Stop a SITL process by its PID if it is still running (bounded in time)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
 def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
     """Run the SITL in lockstep against the stand-in autopilot; returns (log arrays, frames seen, stderr)."""
     scn = tmp_path / "scn.toml"
@@ -87,9 +94,7 @@ def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
                     break
         _, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
     assert proc.returncode == 0, err
     with np.load(log) as data:
         arrays = {k: data[k] for k in data.files}
@@ -127,9 +132,7 @@ def test_absent_autopilot_ends_the_run_with_a_clear_message(tmp_path):
     try:
         _, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
     assert proc.returncode == 3
     assert "is the autopilot running?" in err
 
@@ -141,9 +144,7 @@ def test_malformed_scenario_is_refused_before_the_run(tmp_path):
     try:
         _, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
     assert proc.returncode == 2
     assert f"{bad}:10: event 2" in err and "unknown or missing event type" in err
     assert "lockstep" not in err  # refused before the SITL started
@@ -179,9 +180,7 @@ def test_control_channel_injects_a_fault_at_its_time(tmp_path):
         _, err = proc.communicate(timeout=60)
     finally:
         tx.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
     assert proc.returncode == 0, err
     t_ac3 = [fr.t_us / 1e6 for fr in frames for m in fr.messages.get("HIL_GPS", []) if m.id == 2]
     t_ac2 = [fr.t_us / 1e6 for fr in frames for m in fr.messages.get("HIL_GPS", []) if m.id == 1]
@@ -207,9 +206,7 @@ def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
                     break
         _, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
     assert proc.returncode == 0, err
     assert n_frames == 200
     assert 0.4 < t_last - t_first < 2.0  # 0.5 s nominal; never faster than the pacing allows
