@@ -1,0 +1,146 @@
+"""Autopilot parameters: every one defined once, with name, unit, range, default and description.
+
+Names follow the MAVLink limit of 16 characters. Values are stored as floats (the parameter protocol's
+MAV_PARAM_TYPE_REAL32 for all); angles are in degrees at this edge (as ground stations show them) and
+converted to SI by the modules that read them (``ParamStore.si``).
+
+Files: MAVProxy/Mission Planner ``.parm`` text, one ``NAME VALUE`` (or ``NAME,VALUE``) per line, ``#``
+comments. A bad file is refused with the file, the line and the reason, and changes nothing; saving
+writes a temporary file and renames it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    """One parameter: name (<= 16 chars), unit, inclusive range, default, description."""
+
+    name: str
+    unit: str
+    min: float
+    max: float
+    default: float
+    description: str
+    integer: bool = False
+
+
+DEG = math.pi / 180.0
+
+DEFINITIONS: tuple[ParamDef, ...] = (
+    ParamDef("SYSID_THISMAV", "-", 1, 255, 1, "MAVLink system id of the vehicle", True),
+    ParamDef("COMPID_THISMAV", "-", 1, 255, 1, "MAVLink component id of the autopilot", True),
+    ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "fixed rate of the flight-code loop", True),
+    ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun"),
+    ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
+    ParamDef("BANK_K", "1/s", 0.0, 20.0, 2.0, "bank loop integral gain: dxi_bank/dt = K (Phi_cmd - Phi)"),
+    ParamDef("BANK_LIM", "deg", 0.1, 10.0, 1.95, "largest bank command (coordinated turn within YAW_RATE_MAX)"),
+    ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
+    ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command of the altitude law"),
+    ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
+    ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
+    ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
+    ParamDef("AIRSPD_MARGIN", "m/s", 0.1, 10.0, 1.198, "allowed drop of local airspeed anywhere on the span"),
+    ParamDef("AIRSPD_CRUISE", "m/s", 5.0, 100.0, 33.15, "commanded airspeed"),
+    ParamDef("LOITER_RAD", "m", 10.0, 100000.0, 3000.0, "loiter radius (at least V / YAW_RATE_MAX)"),
+    ParamDef("WP_RADIUS", "m", 1.0, 10000.0, 200.0, "distance at which a waypoint counts as reached"),
+    ParamDef("FS_GCS_TIMEOUT", "s", 0.5, 600.0, 5.0, "ground-station heartbeat loss before the failsafe"),
+    ParamDef("FS_GCS_ACTION", "-", 0, 2, 1, "GCS failsafe: 0 continue, 1 loiter, 2 return to launch", True),
+    ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, 5.0, "innovation gate (standard deviations)"),
+    ParamDef("SENS_STALE_PER", "-", 1.0, 100.0, 5.0, "sensor stale after this many missed periods"),
+)
+
+BY_NAME = {p.name: p for p in DEFINITIONS}
+
+
+class ParamError(ValueError):
+    """A refused parameter value or file (the message says which and why)."""
+
+
+class ParamStore:
+    """Current values of every parameter (degrees at this edge), validated on every change."""
+
+    def __init__(self):
+        self.values = {p.name: float(p.default) for p in DEFINITIONS}
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def si(self, name: str) -> float:
+        """The value in SI: degrees -> rad, deg/s -> rad/s."""
+        p = BY_NAME[name]
+        v = self.values[name]
+        return v * DEG if p.unit in ("deg", "deg/s") else v
+
+    def check(self, name: str, value) -> float:
+        """The value as stored, or ParamError saying why it is refused."""
+        if name not in BY_NAME:
+            raise ParamError(f"unknown parameter {name!r}")
+        p = BY_NAME[name]
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ParamError(f"{name}: not a number: {value!r}") from None
+        if not math.isfinite(v):
+            raise ParamError(f"{name}: not finite")
+        if not p.min <= v <= p.max:
+            raise ParamError(f"{name}: {v:g} outside {p.min:g}..{p.max:g} {p.unit}")
+        if p.integer and v != round(v):
+            raise ParamError(f"{name}: must be an integer, got {v:g}")
+        return v
+
+    def set(self, name: str, value) -> float:
+        v = self.check(name, value)
+        self.values[name] = v
+        return v
+
+    def load_parm(self, path) -> int:
+        """Load a .parm file: all lines are checked first, then applied (nothing half-applied)."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ParamError(f"{path}: cannot read: {exc.strerror}") from None
+        pending = {}
+        for i, line in enumerate(text.splitlines(), 1):
+            body = line.split("#", 1)[0].strip()
+            if not body:
+                continue
+            parts = [s for s in re.split(r"[\s,]+", body) if s]
+            if len(parts) != 2:
+                raise ParamError(f"{path}:{i}: expected 'NAME VALUE', got {line.strip()!r}")
+            try:
+                pending[parts[0]] = self.check(parts[0], parts[1])
+            except ParamError as exc:
+                raise ParamError(f"{path}:{i}: {exc}") from None
+        self.values.update(pending)
+        return len(pending)
+
+    def save_parm(self, path) -> None:
+        """Write every parameter as a .parm file (temporary file, then rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                for p in DEFINITIONS:
+                    fh.write(f"{p.name},{self.values[p.name]:.9g}\n")
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+def reference_markdown() -> str:
+    """The parameter reference table for the README, generated from the definitions."""
+    rows = ["| name | unit | range | default | description |", "| --- | --- | --- | --- | --- |"]
+    for p in DEFINITIONS:
+        rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.description} |")
+    return "\n".join(rows)

@@ -1,0 +1,49 @@
+"""Autopilot parameters: definitions, validation, .parm files refused with file, line and reason."""
+
+import pytest
+
+from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore, reference_markdown
+
+
+def test_definitions_are_complete_and_consistent():
+    names = [p.name for p in DEFINITIONS]
+    assert len(names) == len(set(names))
+    for p in DEFINITIONS:
+        assert 1 <= len(p.name) <= 16 and p.name.upper() == p.name
+        assert p.min <= p.default <= p.max and p.unit and p.description
+    table = reference_markdown()
+    assert all(f"`{n}`" in table for n in names)
+
+
+def test_out_of_range_and_non_finite_values_are_refused_and_change_nothing():
+    s = ParamStore()
+    old = s["BANK_LIM"]
+    for bad in (100.0, -1.0, float("nan"), "abc"):
+        with pytest.raises(ParamError):
+            s.set("BANK_LIM", bad)
+        assert s["BANK_LIM"] == old
+    with pytest.raises(ParamError, match="integer"):
+        s.set("FS_GCS_ACTION", 1.5)
+    with pytest.raises(ParamError, match="unknown"):
+        s.set("NO_SUCH_PARAM", 1.0)
+    assert s.set("BANK_LIM", 1.5) == 1.5 and s.si("BANK_LIM") == pytest.approx(1.5 * 3.141592653589793 / 180)
+
+
+def test_parm_round_trip_and_refusal(tmp_path):
+    s = ParamStore()
+    s.set("LOITER_RAD", 4000.0)
+    path = tmp_path / "saved.parm"
+    s.save_parm(path)
+    t = ParamStore()
+    assert t.load_parm(path) == len(DEFINITIONS)
+    assert t["LOITER_RAD"] == 4000.0
+    bad = tmp_path / "bad.parm"
+    bad.write_text("# comment\nLOITER_RAD 5000\nBANK_LIM 99\n")
+    with pytest.raises(ParamError) as err:
+        t.load_parm(bad)
+    assert str(err.value).startswith(f"{bad}:3: BANK_LIM") and "outside" in str(err.value)
+    assert t["LOITER_RAD"] == 4000.0  # the good line before the bad one was not applied
+    bad.write_text("LOITER_RAD\n")
+    with pytest.raises(ParamError, match=":1: expected 'NAME VALUE'"):
+        t.load_parm(bad)
+    assert BY_NAME["SYSID_THISMAV"].default == 1
