@@ -184,17 +184,20 @@ def messages(samples, n):
 
 @dataclass
 class Run:
+    """Errors (estimate - truth, root aircraft for the formation quantities) and flags, one row per step."""
+
+    af: object
     t: np.ndarray
-    euler_err: np.ndarray      # (T, N, 3) rad, wrapped
+    euler_err: np.ndarray      # (T, N, 3) rad, angles wrapped
     pos_err: np.ndarray        # (T, 3) m
     vel_err: np.ndarray        # (T, 3) m/s
     alt_err: np.ndarray        # (T,) m
     airspeed_err: np.ndarray   # (T,) m/s
     wind_err: np.ndarray       # (T,) m/s, horizontal
-    bias_est: np.ndarray       # (T, N, 3) rad/s
-    estimates: list
-    finite: bool
-    step_s: np.ndarray         # (T,) wall time of push + step
+    bias: np.ndarray           # (T, N, 3) rad/s, estimated
+    flags: dict                # name -> (T,) or (T, rows) arrays of Estimate flags and health
+    finite: bool               # every output of every step finite
+    step_s: np.ndarray         # (T,) wall time of the pushes and the step
 
 
 def _finite(e) -> bool:
@@ -206,15 +209,22 @@ def _finite(e) -> bool:
     return all(np.all(np.isfinite(a)) for a in arrays + health) and all(map(math.isfinite, scalars))
 
 
+FLAGS = ("valid", "attitude_valid", "heading_valid", "position_valid", "velocity_valid", "altitude_valid",
+         "airspeed_valid", "wind_valid", "dead_reckoning")
+HEALTH = (("gps", "fresh"), ("airspeed", "frozen"), ("airspeed", "used"), ("gyro", "fault"), ("accel", "fault"),
+          ("mag", "fault"), ("baro", "fault"), ("airspeed", "fault"), ("gps", "fault"), ("encoder", "fault"))
+
+
 def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
     """Fly the truth through SensorSuite and the estimator; ``faults``: (t_s, method, sensor, aircraft[, value])."""
-    af, history = truth_history(name, duration_s)
+    af, history = truth_history(name, TRUTH_S)
+    history = history[:int(round(duration_s / DT_S)) + 1]
     n, r = af.n, af.root_index
     suite = SensorSuite.from_airframe(af, seed)
     est = Estimator(af, rate_hz=1.0 / DT_S, origin=(HOME.lat_rad, HOME.lon_rad, HOME.alt_m))
     pending = sorted(faults, key=lambda f: f[0])
     rec = {k: [] for k in ("e", "p", "v", "h", "a", "w", "b", "s")}
-    estimates = []
+    flags = {k: [] for k in FLAGS + ("heading_source", "airspeed_source") + HEALTH}
     finite = True
     for tr in history:
         while pending and pending[0][0] <= tr.t_s + 1e-9:
@@ -227,11 +237,12 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
         e = est.step(tr.t_s)
         rec["s"].append(time.perf_counter() - t0)
         finite &= _finite(e)
-        estimates.append(e)
-        true_euler = mb.euler_321(tr.dcm_body_to_ned)
-        err = e.euler_rad - true_euler
-        err[:, 0::2] = (err[:, 0::2] + np.pi) % (2 * np.pi) - np.pi
-        rec["e"].append(err)
+        for k in FLAGS + ("heading_source", "airspeed_source"):
+            flags[k].append(getattr(e, k))
+        for k in HEALTH:
+            flags[k].append(getattr(e.health[k[0]], k[1]))
+        err = e.euler_rad - mb.euler_321(tr.dcm_body_to_ned)
+        rec["e"].append((err + np.pi) % (2 * np.pi) - np.pi)
         rec["p"].append(e.position_ned_m - tr.position_ned_m[r])
         rec["v"].append(e.velocity_ned_m_s - tr.velocity_ned_m_s[r])
         rec["h"].append(e.altitude_m - (HOME.alt_m - tr.position_ned_m[r, 2]))
@@ -239,5 +250,205 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
         rec["w"].append(np.linalg.norm(e.wind_ned_m_s[:2] - WIND_NED_M_S[:2]))
         rec["b"].append(e.gyro_bias_rad_s)
     arr = {k: np.array(v) for k, v in rec.items()}
-    return Run(np.array([tr.t_s for tr in history]), arr["e"], arr["p"], arr["v"], arr["h"], arr["a"], arr["w"],
-               arr["b"], estimates, finite, arr["s"])
+    return Run(af, np.array([tr.t_s for tr in history]), arr["e"], arr["p"], arr["v"], arr["h"], arr["a"],
+               arr["w"], arr["b"], {k: np.array(v) for k, v in flags.items()}, finite, arr["s"])
+
+
+# --------------------------------------------------------------------------- scenarios
+NOMINAL_S = 120.0
+GPS_OUT_S, GPS_BACK_S = 35.0, 65.0          # both receivers out for 30 s, across the turn entry
+CHILD_GYRO_S, CHILD = 75.0, 1               # AC2
+CHILD_STEP_RAD_S = np.radians([0.5, -0.5, 0.5])
+PITOT_ROOT_S, PITOT_ALL_S = 85.0, 90.0      # main aircraft's pitot frozen, then every pitot
+ROOT_GYRO_S = 100.0
+ROOT_STEP_RAD_S = np.radians([0.3, 0.3, -0.3])
+FAULTED_S = 130.0
+TRUTH_S = 130.0
+"""Length of the cached truth every run takes its prefix from."""
+
+
+def _faults(af):
+    r, gps = af.root_index, [k - 1 for k in af.formation.gps_aircraft]
+    return ([(GPS_OUT_S, "dropout", "gps", k) for k in gps] + [(GPS_BACK_S, "clear", "gps", k) for k in gps]
+            + [(CHILD_GYRO_S, "bias_step", "gyro", CHILD, CHILD_STEP_RAD_S),
+               (PITOT_ROOT_S, "freeze", "airspeed", r)]
+            + [(PITOT_ALL_S, "freeze", "airspeed", k) for k in range(af.n) if k != r]
+            + [(ROOT_GYRO_S, "bias_step", "gyro", r, ROOT_STEP_RAD_S)])
+
+
+@pytest.fixture(scope="module")
+def nominal10() -> Run:
+    return run("hale10", NOMINAL_S)
+
+
+@pytest.fixture(scope="module")
+def nominal3() -> Run:
+    return run("demo3", 90.0)
+
+
+@pytest.fixture(scope="module")
+def faulted() -> Run:
+    af = load_airframe("hale10")
+    return run("hale10", FAULTED_S, _faults(af))
+
+
+@pytest.fixture(params=["nominal10", "nominal3"])
+def nominal(request) -> Run:
+    return request.getfixturevalue(request.param)
+
+
+def _window(R: Run, t0: float, t1: float = math.inf) -> np.ndarray:
+    return (R.t >= t0) & (R.t < t1)
+
+
+def _first(R: Run, flag: np.ndarray, t0: float) -> float:
+    """First time at or after t0 at which ``flag`` (T,) holds; fails if it never does."""
+    hits = R.t[_window(R, t0) & flag]
+    assert hits.size, f"never flagged after t = {t0} s"
+    return float(hits[0])
+
+
+# --------------------------------------------------------------------------- tests
+def test_truth_is_kinematically_consistent():
+    """The synthetic truth itself: rates integrate to the attitudes, velocities to the positions, and the
+    specific force is gravity plus the turn's w x V (root, steady in the air mass)."""
+    af, history = truth_history("hale10", TRUTH_S)
+    r = af.root_index
+    for i in range(0, len(history) - 1, 997):
+        a, b = history[i], history[i + 1]
+        W = np.einsum("kba,kbc->kac", a.dcm_body_to_ned, b.dcm_body_to_ned)
+        rate = 0.5 * np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0], W[:, 1, 0] - W[:, 0, 1]], -1) / DT_S
+        assert np.abs(rate - 0.5 * (a.omega_body_rad_s + b.omega_body_rad_s)).max() < 1e-5
+        dp = (b.position_ned_m - a.position_ned_m) / DT_S
+        assert np.abs(dp - 0.5 * (a.velocity_ned_m_s + b.velocity_ned_m_s)).max() < 1e-3
+        C = a.dcm_body_to_ned[r]
+        v_air_b = C.T @ (a.velocity_ned_m_s[r] - WIND_NED_M_S)
+        g = G0 * (R0_EARTH_M / (R0_EARTH_M - a.position_ned_m[r, 2])) ** 2
+        f_model = np.cross(a.omega_body_rad_s[r], v_air_b) - C.T @ [0.0, 0.0, g]
+        assert np.abs(a.specific_force_body_m_s2[r] - f_model).max() < 0.1  # + dV/dt of the airspeed wave
+
+
+def test_attitude_accuracy(nominal):
+    """Roll/pitch of every aircraft < 0.5 deg and heading < 2 deg after convergence, level and in the turn."""
+    m = _window(nominal, CONVERGED_S)
+    err = np.abs(nominal.euler_err[m])
+    assert err[..., 0].max() < 0.5 * DEG
+    assert err[..., 1].max() < 0.5 * DEG
+    assert err[..., 2].max() < 2.0 * DEG
+    turn = _window(nominal, TURN_START_S, TURN_START_S + 2 * TURN_RAMP_S)
+    assert np.abs(nominal.euler_err[turn][..., :2]).max() < 0.5 * DEG
+
+
+def test_navigation_accuracy(nominal):
+    """Altitude < 2 m, velocity < 0.5 m/s per axis, airspeed < 0.5 m/s, wind within 1 m/s of the 5 m/s."""
+    m = _window(nominal, CONVERGED_S)
+    assert np.abs(nominal.alt_err[m]).max() < 2.0
+    assert np.abs(nominal.vel_err[m]).max() < 0.5
+    assert np.abs(nominal.airspeed_err[m]).max() < 0.5
+    assert nominal.wind_err[m].max() < 1.0
+    assert np.abs(nominal.pos_err[m]).max() < 3 * 1.5  # GPS 1.5 m per axis, filtered
+
+
+def test_nominal_flags(nominal):
+    """After convergence everything is valid, GPS-aided, from the magnetometers and pitots; no sensor is
+    ever flagged faulty (start-up transients included)."""
+    m = _window(nominal, CONVERGED_S)
+    f = nominal.flags
+    for k in FLAGS[:-1]:
+        assert f[k][m].all(), k
+    assert not f["dead_reckoning"][m].any()
+    assert (f["heading_source"][m] == "mag").all() and (f["airspeed_source"][m] == "pitot").all()
+    for k in HEALTH[3:]:
+        assert not f[k].any(), k
+
+
+def test_never_nan(nominal10, nominal3, faulted):
+    assert nominal10.finite and nominal3.finite and faulted.finite
+
+
+def test_gps_dropout(faulted):
+    """Both receivers out for 30 s: flagged within 1 s, dead reckoning on airspeed, heading and wind keeps
+    the position error below 15 m (wind error ~0.2 m/s plus heading ~0.3 deg x 33 m/s, over 30 s), and
+    the fixes are taken back without a jump after they return."""
+    R, f = faulted, faulted.flags
+    out = _window(R, GPS_OUT_S + 1.0, GPS_BACK_S)
+    assert f["dead_reckoning"][out].all() and not f[("gps", "fresh")][out].any()
+    first = _first(R, f["dead_reckoning"], GPS_OUT_S)
+    assert first - GPS_OUT_S <= 1.0
+    horizontal = np.linalg.norm(R.pos_err[:, :2], axis=1)
+    assert horizontal[out].max() < 15.0
+    assert f["position_valid"][out].all() and f["velocity_valid"][out].all()
+    assert np.abs(R.vel_err[out]).max() < 0.5 and np.abs(R.alt_err[out]).max() < 2.0
+    back = _window(R, GPS_BACK_S + 5.0, CHILD_GYRO_S)
+    assert not f["dead_reckoning"][back].any() and horizontal[back].max() < 3.0
+
+
+def test_frozen_airspeed(faulted):
+    """The main aircraft's pitot frozen: detected within 0.5 s and dropped; every pitot frozen: the
+    airspeed becomes |v - w| from GPS and the wind estimate, still within 0.5 m/s."""
+    R, f, r = faulted, faulted.flags, faulted.af.root_index
+    frozen = f[("airspeed", "frozen")][:, r]
+    first = _first(R, frozen, PITOT_ROOT_S)
+    assert first - PITOT_ROOT_S <= 0.5
+    m = _window(R, first, PITOT_ALL_S)
+    assert frozen[m].all() and not f[("airspeed", "used")][m, r].any()
+    assert not frozen[_window(R, 0.0, PITOT_ROOT_S)].any()
+    allm = _window(R, PITOT_ALL_S + 1.0)
+    assert f[("airspeed", "frozen")][allm].all()
+    assert (f["airspeed_source"][allm] == "gps_wind").all() and f["airspeed_valid"][allm].all()
+    assert np.abs(R.airspeed_err[_window(R, PITOT_ROOT_S)]).max() < 0.5
+
+
+def test_child_gyro_bias_step(faulted):
+    """A 0.87 deg/s bias step on AC2's gyro: flagged within 5 s, estimated within 0.1 deg/s (the noise of
+    the fast joint bias walk plus the gyro's own walk) after 10 s; the attitudes never leave their bounds."""
+    R, g = faulted, faulted.flags[("gyro", "fault")]
+    assert not g[_window(R, 0.0, CHILD_GYRO_S)].any()
+    first = _first(R, g[:, CHILD], CHILD_GYRO_S)
+    assert first - CHILD_GYRO_S <= 5.0
+    m = _window(R, CHILD_GYRO_S + 10.0, ROOT_GYRO_S)
+    assert np.abs(R.bias[m, CHILD] - CHILD_STEP_RAD_S).max() < 0.1 * DEG
+    m = _window(R, CHILD_GYRO_S, ROOT_GYRO_S)
+    assert np.abs(R.euler_err[m][..., :2]).max() < 0.5 * DEG and np.abs(R.euler_err[m][..., 2]).max() < 2 * DEG
+
+
+def test_root_gyro_bias_step(faulted):
+    """A 0.52 deg/s bias step on the main aircraft's gyro: seen as a common shift of all children's
+    relative biases, moved to the root, flagged within 10 s and estimated within 0.05 deg/s (+ walk)
+    after 15 s; attitude errors stay below 1 deg (roll/pitch) and 2 deg (heading) meanwhile."""
+    R, r = faulted, faulted.af.root_index
+    g = R.flags[("gyro", "fault")][:, r]
+    first = _first(R, g, ROOT_GYRO_S)
+    assert first - ROOT_GYRO_S <= 10.0
+    assert np.abs(R.bias[_window(R, ROOT_GYRO_S + 15.0), r] - ROOT_STEP_RAD_S).max() < 0.07 * DEG
+    m = _window(R, ROOT_GYRO_S)
+    assert np.abs(R.euler_err[m][..., :2]).max() < 1.0 * DEG and np.abs(R.euler_err[m][..., 2]).max() < 2 * DEG
+
+
+def test_api_and_invalid_inputs():
+    """Before any sample everything is invalid but finite; NaN samples are ignored; unknown types and
+    wrong encoder lengths are refused; reset forgets; the origin defaults to the first fix."""
+    af = load_airframe("demo3")
+    est = Estimator(af)
+    e = est.step(0.0)
+    assert not (e.valid or e.attitude_valid or e.position_valid or e.airspeed_valid) and _finite(e)
+    nan3 = (math.nan,) * 3
+    est.push(ImuSample(0, 0.01, nan3, nan3, nan3))
+    est.push(BaroSample(1, 0.01, math.nan, math.nan))
+    est.push(AirspeedSample(1, 0.01, math.inf))
+    est.push(GpsSample(1, 0.01, math.nan, 0.0, 100.0, (0.0, 0.0, 0.0)))
+    est.push(EncoderSample(0.01, (math.nan,) * 4))
+    e = est.step(0.01)
+    assert _finite(e) and not e.attitude_valid and not e.health["gyro"].fresh.any()
+    with pytest.raises(TypeError):
+        est.push("not a sample")
+    with pytest.raises(ValueError):
+        est.push(EncoderSample(0.02, (0.0,) * 3))
+    with pytest.raises(ValueError):
+        est.push(ImuSample(3, 0.02, (0.0,) * 3, None))
+    est.push(GpsSample(1, 0.02, 0.7, -1.8, 150.0, (14.0, 0.0, 0.0)))
+    e = est.step(0.02)
+    assert (e.origin_lat_rad, e.origin_lon_rad, e.origin_alt_m) == (0.7, -1.8, 150.0)
+    est.reset()
+    e = est.step(0.03)
+    assert not e.health["gps"].fresh.any() and e.origin_alt_m == 0.0
