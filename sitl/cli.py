@@ -90,8 +90,9 @@ def _design(args) -> int:
 
     af = _airframe(args)
     out = Path(args.out or f"design_{af.name}")
+    args.gamma_factor = args.gamma_factor or None
     summary = run_design(af, out, n_points=args.points, n_models=args.models, a_reading=args.a_reading,
-                         progress=not args.json, export=not args.no_export,
+                         gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
                          log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(summary))
@@ -129,8 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
     ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
-    ds.add_argument("--a-reading", default="inverse", choices=["inverse", "as_printed"],
-                    help="how Eq. 27's A is read (sitl.design.weights)")
+    ds.add_argument("--a-reading", default="mixed", choices=["mixed", "inverse", "as_printed"],
+                    help="how Eq. 27's A is read (sitl.design.weights; default mixed)")
+    ds.add_argument("--gamma-factor", type=float, default=1.2,
+                    help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
     md = cmd("modes", _modes, "modal analysis of the linear model")
     md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")

@@ -74,6 +74,7 @@ def save_controller(name: str, K: ct.StateSpace, D_u: np.ndarray, D_e: np.ndarra
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **content)
+        os.chmod(tmp, 0o644)  # a committed parameter file, readable like the rest of params/
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)

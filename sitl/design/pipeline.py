@@ -21,6 +21,44 @@ Stages (each cached in ``<out>/cache`` under a hash of its inputs, so a re-run i
    second-order model from xi_bank to Phi_main, guidance limits;
 8. Tustin discretisation at the autopilot rate and the discrete closed-loop check;
 9. export to ``params/controllers/NAME.npz`` with the airframe's configuration hash.
+
+Design configuration (the defaults of :func:`run_design`; every choice is also written to summary.json
+under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` or ``'inverse'`` with
+``gamma_factor=None``):
+
+* Reading of Eq. 27's A per channel (``a_reading='mixed'``): 'inverse' (DC gain 100, steady error
+  <= 1 % of the normalised maximum, i.e. integral-like action) on theta_left, theta_right and V, the
+  three channels the paper wants held precisely (stall margin, pitch commands); 'as_printed' (A = 100)
+  on the 21 rates, whose plant rows vanish at DC so that |S(0)| = 1 for any controller (with the
+  inverse reading there gamma is pinned at 100 sqrt(2)), and on the 17 shape differences. hale10:
+  gamma_opt 3.41 (as printed) -> 3.50 (mixed); with the shape differences also inverse demo3's gamma_opt
+  rises from 10.3 to 23.6 and the robust peak worsens, so they stay 'as_printed'.
+* Synthesis: sb10ad finds gamma_opt; the controller is the sb10fd central controller at 1.2 gamma_opt
+  (``gamma_factor``). The near-optimal central controller is ill-conditioned and, on hale10, not
+  robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55 (demo3 0.08).
+* No regularisation (``regularisation=0``): the rank conditions hold on both airframes.
+* Uncertainty: range of interest :data:`RANGE_OF_INTEREST` (Latin hypercube around trim); the 0.1
+  threshold is applied to the SI (unnormalised) entries of A and B; synthesis and the small-gain test
+  use Eq. 30 as the paper does (the sampled envelope exceeds it; reported, not used).
+* The slowest closed-loop pole (-0.004975 1/s, identical for every reading, gamma and airframe) is
+  not a plant mode: it is the stable zero of the spectral factor of the surface-channel control
+  penalty, W_u(s)^~ W_u(s) + w_a(s)^~ w_a(s) = 0 at s = -0.0049751 (|W_u(0)| = 0.1 meets
+  |w_a(jw)| ~ w/0.05 at w = 0.005). The H-infinity controller places it there; its eigenvector lies
+  ~95 % in controller states, and removing the controller mode just moves a neighbouring one there.
+  It is not the spiral/heading mode (heading is not one of the 4 N + 4 design states; the spiral mode
+  is stabilised) and it is not unobservable: in the closed loop [r; d] -> [y; u] its residue is
+  0.04-0.4 (normalised), a slow tail of a few % of the responses with a 200 s time constant. It is
+  kept (requirement "max real part < -0.02" is therefore NOT met): moving it means changing Eq. 28's
+  DC gain or Eq. 30's low corner, i.e. leaving the paper's weights; balanced truncation keeps it
+  (reduced hale10 controller: -0.0047 +- 0.0006j).
+* Bank gain: the root locus still ends at the grid's lower bound (0.01): the xi_bank -> Phi_5 path
+  has a DC gain of ~85 rad/rad on demo3 (the paper's k = 2 destabilises it) and its second-order
+  'matchdc' model has right-half-plane zeros; not resolved here.
+* Discrete check: the discrete law keeps its sample time through :func:`_order_controller` (before,
+  it was dropped, the check sampled the plant with dt = 0 and reported a spurious radius of 1.01);
+  the true 100 Hz closed-loop spectral radius is exp(-0.004975 x 0.01) = 0.99995 (the slow pole).
+  Controller poles above the Nyquist band (~1000-1700 rad/s, from W_S) are left to Tustin, which
+  maps them inside the unit circle.
 """
 
 from __future__ import annotations
@@ -49,7 +87,46 @@ from . import uncertainty as un
 from . import weights as wt
 
 DEG = math.pi / 180.0
-CACHE_VERSION = "1"
+CACHE_VERSION = "2"
+DEFAULT_A_READING = "mixed"
+"""Reading of Eq. 27's A (sitl.design.weights): 'mixed' = inverse for theta_left/right and V, as printed else."""
+DEFAULT_GAMMA_FACTOR = 1.2
+"""The controller is the sb10fd central controller at this multiple of the optimal gamma (None: optimum)."""
+
+
+RANGE_OF_INTEREST = {
+    "airspeed_m_s": 1.198, "bank_deg": 2.0, "pitch_deg": 5.0, "joint_angles_deg": 2.0, "rates_deg_s": 2.0,
+    "sampling": "Latin hypercube of n_points around trim (+- the half widths above)",
+    "threshold": "0.1 on the SI entries of A and B",
+}
+"""Half widths of the range of interest for the extreme slopes (stage 3)."""
+
+SLOW_POLE_NOTE = ("stable zero of the spectral factor of the surface control penalty W_u~W_u + w_a~w_a "
+                  "(s = -0.004975), placed by the H-infinity controller (eigenvector ~95 % controller states); "
+                  "not the spiral/heading mode (heading is not a design state); observable (closed-loop "
+                  "residue 0.04-0.4 normalised); kept, since moving it means changing Eq. 28 or Eq. 30")
+
+DESIGN_CHOICES = {
+    "a_reading": "mixed: inverse (integral action, 1 % steady error) on theta_left, theta_right, V; "
+                 "as printed on the 21 rates (|S(0)| = 1 anyway) and the 17 shape differences",
+    "gamma_factor": "sb10fd central controller at 1.2 x gamma_opt (sb10ad): better conditioned, robust "
+                    "against Eq. 30 where the near-optimal one is not (hale10 peak 1.71 -> 0.55)",
+    "regularisation": "none (rank conditions hold)",
+    "w_a": "Eq. 30 for synthesis and the small-gain test, as in the paper",
+    "discretisation": "Tustin at 100 Hz, no prewarping, no removal of fast poles",
+}
+
+
+def _weight_slow_zero() -> float:
+    """The stable root of W_u(s) W_u(-s) + w_a(s) w_a(-s) nearest the origin (rad/s, negative)."""
+    wu, wa = ct.ss2tf(wt.control_weight()), ct.ss2tf(wt.additive_weight())
+    flip = lambda p: np.array([c * (-1) ** (len(p) - 1 - i) for i, c in enumerate(p)])
+    nu, du, na, da = wu.num[0][0], wu.den[0][0], wa.num[0][0], wa.den[0][0]
+    poly = np.polyadd(np.polymul(np.polymul(nu, flip(nu)), np.polymul(da, flip(da))),
+                      np.polymul(np.polymul(na, flip(na)), np.polymul(du, flip(du))))
+    r = np.roots(poly)
+    r = r[r.real < 0]
+    return float(r[np.argmin(abs(r))].real)
 
 
 def _rename_output(name: str, af: Airframe) -> str:
@@ -157,9 +234,17 @@ def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: in
     return A_lo, A_hi, B_lo, B_hi
 
 
-def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int = 7210, a_reading: str = "inverse",
-               seed: int = 0, progress: bool = True, export: bool = True, log=print) -> dict:
-    """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz."""
+def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int = 7210,
+               a_reading: str = DEFAULT_A_READING, gamma_factor: float | None = DEFAULT_GAMMA_FACTOR,
+               regularisation: float = 0.0, seed: int = 0, progress: bool = True, export: bool = True,
+               log=print) -> dict:
+    """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
+
+    Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
+    choices are ``a_reading='as_printed'`` (or ``'inverse'``) with ``gamma_factor=None`` (the central
+    controller at the optimal gamma)."""
+    if gamma_factor is not None and gamma_factor < 1.0:
+        raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cache = Cache(out_dir / "cache")
@@ -212,18 +297,26 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 4. synthesis
     t = time.perf_counter()
-    key = Cache.key("synthesis", af.config_hash, a_reading)
+    key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation)
     syn = cache.get(key)
     if syn is None:
-        gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces)
+        gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces,
+                                  regularisation=regularisation)
         t_syn = time.perf_counter()
-        result = sy.synthesize(gp)
-        syn = {"K": _pack(result.K), "gamma": float(result.gamma), "synthesis_call_s": time.perf_counter() - t_syn}
+        result = sy.synthesize(gp)  # sb10ad: the optimal gamma (and its central controller)
+        t_opt = time.perf_counter() - t_syn
+        gamma_opt = float(result.gamma)
+        if gamma_factor is not None:  # sb10fd: the better-conditioned central controller at factor x optimum
+            result = sy.synthesize(gp, gamma=gamma_factor * gamma_opt)
+        cl_norm = float(_hinf_norm_grid(result.closed_loop))
+        syn = {"K": _pack(result.K), "gamma": float(result.gamma), "gamma_opt": gamma_opt,
+               "synthesis_call_s": time.perf_counter() - t_syn, "sb10ad_s": t_opt,
+               "closed_loop_norm": cl_norm}
         cache.put(key, syn)
     K = _unpack(syn["K"])
     times["4 synthesis"] = time.perf_counter() - t
-    log(f"H-infinity: gamma {syn['gamma']:.4g}, controller order {K.nstates} "
-        f"(synthesis call {syn['synthesis_call_s']:.1f} s)")
+    log(f"H-infinity: gamma {syn['gamma']:.4g} (optimum {syn['gamma_opt']:.4g}, ||F_l(P,K)|| {syn['closed_loop_norm']:.4g}), "
+        f"controller order {K.nstates} (synthesis calls {syn['synthesis_call_s']:.1f} s)")
 
     # 5. robust stability
     t = time.perf_counter()
@@ -275,9 +368,20 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "closed_loop_max_real": float(cl_poles.real.max()), "uncertain_A": int(unc["n_a"]),
         "uncertain_B": int(unc["n_b"]), "samples": int(unc["n_models"]), "w_a_bounds_samples": bool(bound.bounded),
         "envelope_over_w_a": factor, "sampled_bound": bound.kind, "robust_peak_sampled": float(rs_sampled.peak),
-        "a_reading": a_reading, "steady_error_bound": wt.steady_error_bound(100.0, a_reading),
+        "a_reading": a_reading, "gamma_opt": syn["gamma_opt"], "gamma_factor": gamma_factor,
+        "closed_loop_norm_grid": syn["closed_loop_norm"], "regularisation": regularisation,
+        "output_readings": {y: wt.output_reading(y, a_reading) for y in outputs},
+        "steady_error_bound": {y: wt.steady_error_bound(100.0, wt.output_reading(y, a_reading)) for y in outputs},
+        "integral_outputs": [y for y in outputs if wt.output_reading(y, a_reading) == "inverse"],
+        "threshold": {"value": 0.1, "applied_to": "SI entries of A and B (not normalised)"},
+        "range_of_interest": RANGE_OF_INTEREST, "design_choices": DESIGN_CHOICES,
+        "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
+                      "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(choice.gain), "bank_gain_paper": ol.K_BANK, "discrete_spectral_radius": float(rho_d),
         "sample_time_s": 1.0 / dz.RATE_HZ, "plant_states": int(G.nstates), "inputs": controls,
+        "trim_controls": [float(c) for c in lm.trim.controls], "control_names": list(model.control_names),
+        "trim_alpha_rad": float(lm.trim.alpha_rad), "trim_airspeed_m_s": float(lm.trim.airspeed_m_s),
+        "trim_altitude_m": float(lm.trim.altitude_m),
         "disturbances": disturbances, "outputs": outputs, "open_loop_unstable": int(np.sum(G.poles().real > 1e-9)),
         "margin_vs_order": {"orders": red["orders"], "margins": red["margins"]},
         "stage_times_s": None,
@@ -311,7 +415,19 @@ def _relabel(w: ct.StateSpace, out: str, inp: str) -> ct.StateSpace:
 
 
 def _order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
-    return rb._sub(K, controls, [f"e_{y}" for y in outputs])
+    """K with inputs e_<y> in ``outputs`` order and outputs in ``controls`` order; keeps K's sample time
+    (rb._sub builds a continuous system: the discrete law lost its dt here before, so the discrete
+    closed-loop check sampled the plant with dt = 0 and reported a spurious spectral radius > 1)."""
+    k = rb._sub(K, controls, [f"e_{y}" for y in outputs])
+    if K.isdtime(strict=True):
+        k = ct.ss(k.A, k.B, k.C, k.D, K.dt, inputs=k.input_labels, outputs=k.output_labels, states=k.state_labels,
+                  name=k.name)
+    return k
+
+
+def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 800)) -> float:
+    """sup sigma_max over a log grid (a check of the achieved gamma, not a certified norm)."""
+    return float(np.linalg.svd(rb.freqresp(sys, omega), compute_uv=False)[:, 0].max())
 
 
 def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:

@@ -10,6 +10,11 @@ Sensitivity weight, Eq. 27:  w_S = (s/M + w_BW) / (s + w_BW a),  a = A_eff.
         with A << 1: DC gain 100, steady error <= 1 %.
     'as_printed': a = A = 100: DC gain 0.01, i.e. a permitted steady error of 100 x the normalised
         maximum error - in effect no low-frequency performance demand at all.
+    'mixed': per output - 'inverse' for the outputs matching :data:`MIXED_INVERSE_PATTERN` (left/right
+        pitch and airspeed: the channels that carry integral action, steady error <= 1 % of the normalised
+        maximum), 'as_printed' for the others (the 21 rates, whose plant rows vanish at DC so that
+        |S(0)| = 1 whatever the controller - the inverse reading there forces gamma >= 100 sqrt(2) - and the
+        17 shape differences, which stay damped but carry no integral demand).
 Control weight, Eq. 28:  W_u = (s/w_act + 1)^2 / (10 (s/(10 w_act) + 1)^2),  w_act = 18.95 rad/s.
     DC gain 0.1, high-frequency gain 10; rises above the actuator bandwidth. Proper, two states.
     (Eq. 28 is printed below Table 2 of the paper's text; it is used exactly as printed.)
@@ -18,6 +23,7 @@ Additive uncertainty weight, Eq. 30:  w_a = (s/0.05) / ((s/0.05 + 1)(s + 1)).  T
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 import control as ct
@@ -35,14 +41,26 @@ PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 )
 """Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
 
-A_READINGS = ("inverse", "as_printed")
+A_READINGS = ("inverse", "as_printed", "mixed")
+
+MIXED_INVERSE_PATTERN = r"theta_(left|right)|V"
+"""Outputs read 'inverse' (integral action) in the 'mixed' reading; the others are read 'as_printed'."""
+
+
+def output_reading(name: str, a_reading: str = "inverse", inverse_pattern: str = MIXED_INVERSE_PATTERN) -> str:
+    """The reading ('inverse' or 'as_printed') used for output ``name`` under ``a_reading``."""
+    if a_reading not in A_READINGS:
+        raise ValueError(f"a_reading must be one of {A_READINGS}, got {a_reading!r}")
+    if a_reading != "mixed":
+        return a_reading
+    return "inverse" if re.fullmatch(inverse_pattern, name) else "as_printed"
 
 ParamTable = Mapping[str, tuple[float, float, float]] | Sequence[tuple[str, tuple[float, float, float]]]
 
 
 def effective_a(a: float, a_reading: str = "inverse") -> float:
     """The constant a in the denominator s + w_BW a of Eq. 27: 1/A ('inverse') or A ('as_printed')."""
-    if a_reading not in A_READINGS:
+    if a_reading not in A_READINGS[:2]:
         raise ValueError(f"a_reading must be one of {A_READINGS}, got {a_reading!r}")
     return 1.0 / a if a_reading == "inverse" else a
 
@@ -92,12 +110,14 @@ def diagonal(weights: Sequence[ct.StateSpace], name: str = "W") -> ct.StateSpace
 
 
 def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None,
-                        a_reading: str = "inverse") -> ct.StateSpace:
+                        a_reading: str = "inverse", inverse_pattern: str = MIXED_INVERSE_PATTERN) -> ct.StateSpace:
     """Diagonal W_S over ``outputs`` (inputs e_<y>, outputs zS_<y>); per-output (w_BW, M, A) from
-    ``params`` (dict or rules, default Table 2 :data:`PAPER_SENSITIVITY`)."""
+    ``params`` (dict or rules, default Table 2 :data:`PAPER_SENSITIVITY`); ``a_reading`` 'mixed' reads
+    the outputs matching ``inverse_pattern`` 'inverse' and the others 'as_printed'."""
     table = PAPER_SENSITIVITY if params is None else params
     rows = [tuple(lookup(y, table)) for y in outputs]
-    return diagonal([sensitivity_weight(*p, a_reading=a_reading, inp=f"e_{y}", out=f"zS_{y}")
+    return diagonal([sensitivity_weight(*p, a_reading=output_reading(y, a_reading, inverse_pattern),
+                                        inp=f"e_{y}", out=f"zS_{y}")
                      for y, p in zip(outputs, rows)], name="W_S")
 
 

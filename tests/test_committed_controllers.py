@@ -1,0 +1,39 @@
+"""The committed controllers (params/controllers/NAME.npz) still belong to their airframes.
+
+Fails when an airframe's configuration changed after its controller was designed (the hash no longer
+matches: re-run ``mba design --airframe NAME``), and when the committed discrete law no longer
+stabilises the airframe's current linear model at its sample time.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from sitl.airframe import load_airframe
+from sitl.design import discretise as dz
+from sitl.design import export as ex
+from sitl.design import normalise as nm
+from sitl.design import pipeline as pl
+from sitl.design import robustness as rb
+from sitl.flightmodel import FlightModel
+from sitl.linearize import linearize
+
+
+@pytest.mark.parametrize("name", ["demo3", "hale10"])
+def test_committed_controller_matches_its_airframe(name):
+    af = load_airframe(name)
+    path = ex.controllers_dir() / f"{name}.npz"
+    assert path.exists(), f"no committed controller for {name}: run mba design --airframe {name}"
+    cf = ex.load_controller(path, af.config_hash, af.name)  # raises ControllerMismatch if stale
+    assert cf.K.isdtime(strict=True) and cf.K.dt == pytest.approx(0.01)
+    assert len(cf.summary["trim_controls"]) == 5 * af.n
+    other = load_airframe("demo3" if name == "hale10" else "hale10")
+    with pytest.raises(ex.ControllerMismatch, match="config hash"):
+        ex.load_controller(path, other.config_hash, other.name)
+    lm = linearize(af, FlightModel(af))
+    G = pl.inner_loop_plant(lm, af)
+    Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    controls = [str(u) for u in cf.K.output_labels]
+    outputs = [str(e).removeprefix("e_") for e in cf.K.input_labels]
+    rho = dz.closed_loop_spectral_radius(rb._sub(Gn, outputs, controls), cf.K)
+    assert rho < 1.0

@@ -1,0 +1,129 @@
+"""The design pipeline (sitl.design.pipeline) on demo3 with its default configuration.
+
+The controller is built from the pipeline's own pieces (plant, normalisation, 'mixed' weights, sb10fd
+at 1.2 gamma_opt, balanced truncation) so that the checks are quick; one test runs ``run_design``
+end to end with fewer random models.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sitl.airframe import load_airframe
+from sitl.design import discretise as dz
+from sitl.design import normalise as nm
+from sitl.design import pipeline as pl
+from sitl.design import reduction as rd
+from sitl.design import robustness as rb
+from sitl.design import synthesis as sy
+from sitl.design import weights as wt
+from sitl.flightmodel import FlightModel
+from sitl.linearize import linearize
+
+
+@pytest.fixture(scope="module")
+def demo3():
+    af = load_airframe("demo3")
+    model = FlightModel(af)
+    lm = linearize(af, model)
+    G = pl.inner_loop_plant(lm, af)
+    n = af.n
+    controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
+    Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    outputs = list(Gn.output_labels)
+    surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
+    rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
+    W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
+    W_S = wt.sensitivity_weights(outputs, a_reading=pl.DEFAULT_A_READING)
+    gp = sy.generalized_plant(Gn, W_S, wt.control_weights(controls), W_A, controls, dist, rates, surfaces)
+    g_opt = sy.synthesize(gp).gamma
+    K = sy.synthesize(gp, gamma=pl.DEFAULT_GAMMA_FACTOR * g_opt).K
+    test = rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs)
+    curve = rd.reduction_curve(K, test)
+    K_red = curve.controller(curve.lowest_order)
+    return dict(Gn=Gn, K=K, K_red=K_red, test=test, controls=controls, outputs=outputs, rates=rates,
+                surfaces=surfaces, curve=curve, g_opt=g_opt)
+
+
+def test_mixed_reading_per_output():
+    assert wt.output_reading("V", "mixed") == "inverse"
+    assert wt.output_reading("theta_left", "mixed") == "inverse"
+    assert wt.output_reading("q_3", "mixed") == "as_printed"
+    assert wt.output_reading("dphi_1", "mixed") == "as_printed"
+    w = wt.sensitivity_weights(["q_1", "V"], a_reading="mixed")
+    dc = np.diag(w.dcgain())
+    assert dc == pytest.approx([0.01, 100.0])
+
+
+def test_slow_pole_is_the_weight_spectral_factor_zero(demo3):
+    G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
+    poles = rb.closed_loop_poles(G_loop, pl._order_controller(demo3["K"], demo3["controls"], demo3["outputs"]))
+    assert pl._weight_slow_zero() == pytest.approx(-0.0049751, rel=1e-4)
+    assert poles.real.max() == pytest.approx(pl._weight_slow_zero(), rel=1e-3)
+
+
+def test_controller_stabilises_the_linear_plant(demo3):
+    G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
+    assert np.sum(G_loop.poles().real > 0) > 0  # the open loop is unstable
+    for K in (demo3["K"], demo3["K_red"]):
+        poles = rb.closed_loop_poles(G_loop, pl._order_controller(K, demo3["controls"], demo3["outputs"]))
+        assert poles.real.max() < -1e-3
+    assert demo3["K_red"].nstates < demo3["K"].nstates
+
+
+def test_robust_stability_and_its_failure_with_an_inflated_weight(demo3):
+    rs = demo3["test"].check(demo3["K_red"])
+    assert rs.robust and rs.peak < 1.0
+    # M = -W_A S_A K S E is linear in W_A: inflating w_a by c scales the peak by c exactly
+    Gn, surf = demo3["Gn"], demo3["surfaces"]
+    for c, robust in ((0.5 / rs.peak, True), (2.0 / rs.peak, False)):
+        W = wt.diagonal([pl._relabel(wt.additive_weight(c), f"zA_{u}", u) for u in surf], name="W_A")
+        r = rb.SmallGainTest(Gn, W, demo3["rates"], surf, demo3["controls"], demo3["outputs"]).check(demo3["K_red"])
+        assert r.robust is robust
+        assert r.peak == pytest.approx(c * rs.peak, rel=1e-3)
+
+
+def test_discretised_law_matches_the_continuous_one_below_a_tenth_of_the_sample_rate(demo3):
+    K_d = dz.discretise(demo3["K_red"])
+    cmp = dz.compare(demo3["K_red"], K_d)
+    # Tustin reproduces K_c at the warped frequency w_c = (2/T) tan(wT/2): relative frequency error
+    # (wT)^2/12 = 3.3 % at a tenth of the sample rate (10 Hz), 0.03 % at 1 Hz. The response error is
+    # that times the law's log-slope, which reaches ~2-3 near 10 Hz (the law rolls off above the
+    # actuator corner of Eq. 28, 18.95 rad/s, with a double pole): <= 10 % normwise there (measured
+    # 8.4 %), entries near their own notches can show more (measured 17 %, 17 deg). At 1 Hz the
+    # warping is 100 x smaller: 1e-3 normwise (measured 3e-4).
+    assert cmp.normwise_error < 0.10
+    assert cmp.magnitude_error < 0.25
+    assert cmp.phase_error_deg < 25.0
+    low = dz.compare(demo3["K_red"], K_d, f_max=1.0)
+    assert low.normwise_error < 1e-3
+
+
+def test_discrete_closed_loop_is_stable(demo3):
+    K_d = dz.discretise(demo3["K_red"])
+    Ko = pl._order_controller(K_d, demo3["controls"], demo3["outputs"])
+    assert Ko.dt == pytest.approx(0.01)  # the sample time survives the reordering
+    G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
+    rho = dz.closed_loop_spectral_radius(G_loop, Ko)
+    assert rho < 1.0
+    # the slowest discrete pole is the continuous slow pole mapped by exp(s T)
+    poles = rb.closed_loop_poles(G_loop, pl._order_controller(demo3["K_red"], demo3["controls"], demo3["outputs"]))
+    assert rho == pytest.approx(np.exp(poles.real.max() * 0.01), abs=1e-4)
+
+
+def test_run_design_end_to_end(tmp_path):
+    s = pl.run_design(load_airframe("demo3"), tmp_path, n_models=300, progress=False, export=False,
+                      log=lambda *_: None)
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("gamma", "full_order", "reduced_order", "robust_peak", "closed_loop_max_real", "uncertain_A",
+                "uncertain_B", "samples", "gamma_opt", "gamma_factor", "design_choices", "output_readings"):
+        assert key in saved
+    assert s["robust_peak"] < 1.0 and s["robust_peak_full"] < 1.0
+    assert s["reduced_order"] < s["full_order"]
+    assert s["closed_loop_max_real"] < 0.0
+    assert s["discrete_spectral_radius"] < 1.0
+    assert s["gamma"] == pytest.approx(1.2 * s["gamma_opt"])
+    assert s["samples"] == 300
