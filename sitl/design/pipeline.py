@@ -349,7 +349,11 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     g_bank = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
     g2 = ol.second_order_model(g_bank)
     choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
+    k_stable = full_order_bank_limit(g_bank)
     times["7 outer loops"] = time.perf_counter() - t
+    log(f"bank gain: root locus on the second-order model gives {choice.gain:.3g} 1/s "
+        f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order bank loop is "
+        f"stable up to {k_stable:.3g} 1/s")
 
     # 8. discretisation
     t = time.perf_counter()
@@ -377,7 +381,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "range_of_interest": RANGE_OF_INTEREST, "design_choices": DESIGN_CHOICES,
         "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
                       "explanation": SLOW_POLE_NOTE},
-        "bank_gain": float(choice.gain), "bank_gain_paper": ol.K_BANK, "discrete_spectral_radius": float(rho_d),
+        "bank_gain": float(choice.gain), "bank_gain_paper": ol.K_BANK,
+        "bank_gain_criterion_met": bool(choice.criterion_met), "bank_gain_full_order_stable_max": float(k_stable), "discrete_spectral_radius": float(rho_d),
         "sample_time_s": 1.0 / dz.RATE_HZ, "plant_states": int(G.nstates), "inputs": controls,
         "trim_controls": [float(c) for c in lm.trim.controls], "control_names": list(model.control_names),
         "trim_alpha_rad": float(lm.trim.alpha_rad), "trim_airspeed_m_s": float(lm.trim.airspeed_m_s),
@@ -398,6 +403,20 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     summary["synthesis_call_s"] = round(syn["synthesis_call_s"], 2)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
+
+
+def full_order_bank_limit(g_bank: ct.StateSpace, gains=None) -> float:
+    """Largest gain of the grid (1/s) for which the bank loop dxi/dt = k (Phi_cmd - Phi) closed around
+    the full-order path xi_bank -> Phi_main is stable (0 if none); a check of the second-order choice."""
+    gains = np.logspace(-3, 1, 81) if gains is None else np.asarray(gains, float)
+    best = 0.0
+    for k in gains:
+        loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g_bank), 1)
+        if np.max(np.linalg.eigvals(loop.A).real) < 0.0:
+            best = float(k)
+        else:
+            break
+    return best
 
 
 def _pack(sys: ct.StateSpace) -> dict:
