@@ -449,8 +449,11 @@ def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 8
     return float(np.linalg.svd(rb.freqresp(sys, omega), compute_uv=False)[:, 0].max())
 
 
-def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
-    """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main."""
+def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = ol.T_WASHOUT
+               ) -> ct.StateSpace:
+    """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main,
+    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) as the autopilot flies it
+    (``washout_s`` None: plain feedback)."""
     m = af.root_index + 1
     names = paper_state_names(af.n, af.root_index)
     c_phi = np.zeros((1, G.nstates))
@@ -464,7 +467,17 @@ def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
     ol_sys = ct.series(Ka, Ga)  # r -> [y; Phi]
     fb = np.zeros((n_y, n_y + 1))
     fb[:, :n_y] = np.eye(n_y)
-    cl = ct.feedback(ol_sys, ct.ss([], [], [], fb), sign=-1)  # r -> [y; Phi] with e = r - y
+    if washout_s:
+        # washout on r: out = r - x, x' = (r - x) / T_D
+        i_r = outputs.index("r")
+        b = np.zeros((1, n_y + 1))
+        b[0, i_r] = 1.0 / washout_s
+        c = np.zeros((n_y, 1))
+        c[i_r, 0] = -1.0
+        H = ct.ss([[-1.0 / washout_s]], b, c, fb)
+    else:
+        H = ct.ss([], [], [], fb)
+    cl = ct.feedback(ol_sys, H, sign=-1)  # r -> [y; Phi] with e = r - H y
     r = np.zeros((n_y, 1))
     de = np.diag(D_e)
     r[outputs.index("theta_left"), 0] = 1.0 / de[outputs.index("theta_left")]
