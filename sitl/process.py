@@ -2,9 +2,14 @@
 
 Every physics step (100 Hz) is one frame. The SITL sends the sensor samples due at the frame's time
 (standard HIL_SENSOR per aircraft with ``id`` = aircraft index, HIL_GPS from the GPS aircraft,
-MBA_JOINT_ENCODERS), the ground truth (HIL_STATE_QUATERNION of the main aircraft, MBA_TRUTH of every
-aircraft: for logs and tests, not for the estimator) and MBA_FRAME, which closes the frame. The
-autopilot answers with MBA_ACTUATOR_COMMANDS for that frame.
+MBA_JOINT_ENCODERS), the ground truth (for logs and tests, not for the estimator) and MBA_FRAME, which
+closes the frame. The autopilot answers with MBA_ACTUATOR_COMMANDS for that frame.
+
+Ground truth on the link: HIL_STATE_QUATERNION of the main aircraft in every frame (100 Hz), and
+MBA_TRUTH of every aircraft as one snapshot at ``--truth-rate`` (default 10 Hz: the frames whose step
+number is a multiple of 10, i.e. t = 0, 0.1, 0.2 ... s; ``--truth-rate 100`` sends it in every frame, as
+before). Building, packing and decoding ten MBA_TRUTH per frame cost more than the physics step, and the
+complete truth at the physics rate is in the ``--log`` file anyway.
 
 - lockstep (default): physics advances only when the commands for the last frame have arrived; lost
   frames are re-sent and counted, answers for old frames counted and ignored, and an absent or stopped
@@ -26,8 +31,8 @@ import sys
 import time
 
 import numpy as np
+from numba import njit
 
-from . import multibody as mb
 from .actuators import channel_names
 from .airframe import GAUSS_T, Airframe
 from .link import HOST, LinkTimeout, SitlLink
@@ -38,6 +43,8 @@ from .simulator import Simulator
 from .truthlog import TruthLog
 
 CONTROL_PORT = 9004
+TRUTH_RATE_HZ = 10.0
+"""Default rate of the MBA_TRUTH snapshots (every aircraft at the same step); ``--truth-rate``."""
 _EVENT_NAMES = {1: "gust", 2: "turbulence_on", 3: "turbulence_off", 4: "sensor_freeze", 5: "sensor_bias",
                 6: "sensor_dropout", 7: "sensor_clear", 8: "actuator_stuck", 9: "actuator_free"}
 
@@ -50,18 +57,19 @@ def sensor_messages(mav, sim: Simulator, samples) -> list:
     upd = fields_updated(samples, n)
     if np.any(upd):
         z3 = np.zeros((n, 3))
-        gyro = samples.gyro.value if samples.gyro else z3
-        acc = samples.accel.value if samples.accel else z3
-        mag = samples.mag.value / GAUSS_T if samples.mag else z3
-        p_hpa = samples.baro.pressure_pa / 100.0 if samples.baro else np.zeros(n)
-        p_alt = samples.baro.pressure_alt_m if samples.baro else np.zeros(n)
-        dp_hpa = samples.airspeed.diff_pressure_pa / 100.0 if samples.airspeed else np.zeros(n)
-        temp_c = samples.temperature.temperature_k - 273.15 if samples.temperature else np.zeros(n)
-        for k in range(n):
-            if upd[k]:
-                out.append(mav.hil_sensor_encode(
-                    t_us, *map(float, acc[k]), *map(float, gyro[k]), *map(float, mag[k]), float(p_hpa[k]),
-                    float(dp_hpa[k]), float(p_alt[k]), float(temp_c[k]), int(upd[k]), k))
+        gyro = (samples.gyro.value if samples.gyro else z3).tolist()
+        acc = (samples.accel.value if samples.accel else z3).tolist()
+        mag = (samples.mag.value / GAUSS_T if samples.mag else z3).tolist()
+        p_hpa = (samples.baro.pressure_pa / 100.0 if samples.baro else np.zeros(n)).tolist()
+        p_alt = (samples.baro.pressure_alt_m if samples.baro else np.zeros(n)).tolist()
+        dp_hpa = (samples.airspeed.diff_pressure_pa / 100.0 if samples.airspeed else np.zeros(n)).tolist()
+        temp_c = (samples.temperature.temperature_k - 273.15 if samples.temperature else np.zeros(n)).tolist()
+        encode = mav.hil_sensor_encode
+        for k, bits in enumerate(upd.tolist()):
+            if bits:
+                a, g, m = acc[k], gyro[k], mag[k]
+                out.append(encode(t_us, a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2], p_hpa[k], dp_hpa[k],
+                                  p_alt[k], temp_c[k], bits, k))
     g = samples.gps
     if g is not None:
         for k in np.flatnonzero(g.valid):
@@ -82,30 +90,37 @@ def sensor_messages(mav, sim: Simulator, samples) -> list:
     return out
 
 
-def truth_messages(mav, sim: Simulator) -> list:
-    """HIL_STATE_QUATERNION of the main aircraft and MBA_TRUTH of every aircraft."""
+def truth_every_steps(sim: Simulator, truth_rate_hz: float) -> int:
+    """Physics steps between two MBA_TRUTH snapshots at ``truth_rate_hz`` (at most the physics rate)."""
+    if not 0.0 < truth_rate_hz <= 1.0 / sim.dt_s + 1e-9:
+        raise ValueError(f"truth rate {truth_rate_hz} Hz: must be > 0 and at most the physics rate "
+                         f"({1.0 / sim.dt_s:g} Hz)")
+    return max(1, int(round(1.0 / (truth_rate_hz * sim.dt_s))))
+
+
+def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) -> list:
+    """HIL_STATE_QUATERNION of the main aircraft and, at the steps of the ``truth_rate_hz`` grid (step
+    number a multiple of :func:`truth_every_steps`), MBA_TRUTH of every aircraft."""
     f = sim.formation
+    tr = sim.truth
     t_us = int(round(sim.t_s * 1e6))
-    pos, C = mb.body_poses(f, sim.q)
-    v, w = mb.body_velocities(f, sim.q, sim.u)
-    vn = np.einsum("kij,kj->ki", C, v)
-    wind_b = np.einsum("kji,kj->ki", C, sim.truth.wind_ned_cg_m_s)
-    va = v - wind_b
+    pos, C, v, w, vn, acc, _ = sim.body_state()  # computed with the truth
+    quat, alpha, beta = _attitude_and_flow_angles(C, v, tr.wind_ned_cg_m_s)
     out = []
-    for k in range(f.n):
-        qk = _dcm_to_quat(C[k])
-        alpha = math.atan2(va[k, 2], va[k, 0])
-        beta = math.asin(max(-1.0, min(1.0, va[k, 1] / max(np.linalg.norm(va[k]), 1e-9))))
-        out.append(mav.mba_truth_encode(t_us, k, qk.tolist(), *map(float, w[k]), *map(float, pos[k]),
-                                        *map(float, vn[k]), float(sim.truth.airspeed_m_s[k]), alpha, beta))
+    if sim.step_count % truth_every_steps(sim, truth_rate_hz) == 0:
+        encode = mav.mba_truth_encode
+        airspeed = tr.airspeed_m_s.tolist()
+        for k, (qk, wk, pk, vk, a, b) in enumerate(zip(quat.tolist(), w.tolist(), pos.tolist(), vn.tolist(),
+                                                        alpha.tolist(), beta.tolist())):
+            out.append(encode(t_us, k, qk, wk[0], wk[1], wk[2], pk[0], pk[1], pk[2], vk[0], vk[1], vk[2],
+                              airspeed[k], a, b))
     m = f.root
     lat, lon, alt = _geodetic(sim, pos[m])
-    a, _ = mb.body_accelerations(f, sim.q, sim.u, sim.truth.udot)
     out.append(mav.hil_state_quaternion_encode(
-        t_us, _dcm_to_quat(C[m]).tolist(), *map(float, w[m]), int(round(math.degrees(lat) * 1e7)),
+        t_us, quat[m].tolist(), *map(float, w[m]), int(round(math.degrees(lat) * 1e7)),
         int(round(math.degrees(lon) * 1e7)), int(round(alt * 1000.0)), *[int(round(x * 100.0)) for x in vn[m]],
-        int(round(sim.truth.airspeed_m_s[m] * 100.0)), int(round(np.linalg.norm(vn[m]) * 100.0)),
-        *[int(round(x / 9.80665 * 1000.0)) for x in (a[m] - 9.80665 * C[m, 2, :])]))
+        int(round(tr.airspeed_m_s[m] * 100.0)), int(round(np.linalg.norm(vn[m]) * 100.0)),
+        *[int(round(x / 9.80665 * 1000.0)) for x in (acc[m] - 9.80665 * C[m, 2, :])]))
     return out
 
 
@@ -116,23 +131,52 @@ def _geodetic(sim, p_ned):
     return float(np.ravel(lat)[0]), float(np.ravel(lon)[0]), float(np.ravel(alt)[0])
 
 
+@njit(cache=True)
+def _attitude_and_flow_angles(C, v, wind_ned):
+    """Quaternion (N, 4) of every body -> NED DCM (_dcm_to_quat), angle of attack and sideslip (N,) rad of
+    the CG velocity relative to the air (wind_ned (N, 3) in NED)."""
+    n = C.shape[0]
+    quat = np.empty((n, 4))
+    alpha = np.empty(n)
+    beta = np.empty(n)
+    for k in range(n):
+        quat[k] = _dcm_to_quat(C[k])
+        va = np.empty(3)
+        for i in range(3):
+            va[i] = v[k, i] - (C[k, 0, i] * wind_ned[k, 0] + C[k, 1, i] * wind_ned[k, 1] + C[k, 2, i] * wind_ned[k, 2])
+        alpha[k] = math.atan2(va[2], va[0])
+        speed = math.sqrt(va[0] * va[0] + va[1] * va[1] + va[2] * va[2])
+        beta[k] = math.asin(max(-1.0, min(1.0, va[1] / max(speed, 1e-9))))
+    return quat, alpha, beta
+
+
+@njit(cache=True)
 def _dcm_to_quat(C) -> np.ndarray:
     """Quaternion (scalar first) of a body -> NED DCM (Shepperd's method)."""
-    tr = np.trace(C)
+    q = np.zeros(4)
+    tr = C[0, 0] + C[1, 1] + C[2, 2]
     if tr > 0:
         s = 2.0 * math.sqrt(tr + 1.0)
-        q = [0.25 * s, (C[2, 1] - C[1, 2]) / s, (C[0, 2] - C[2, 0]) / s, (C[1, 0] - C[0, 1]) / s]
+        q[0] = 0.25 * s
+        q[1] = (C[2, 1] - C[1, 2]) / s
+        q[2] = (C[0, 2] - C[2, 0]) / s
+        q[3] = (C[1, 0] - C[0, 1]) / s
     else:
-        i = int(np.argmax(np.diag(C)))
+        i = 0  # the first largest diagonal element
+        if C[1, 1] > C[i, i]:
+            i = 1
+        if C[2, 2] > C[i, i]:
+            i = 2
         j, k = (i + 1) % 3, (i + 2) % 3
         s = 2.0 * math.sqrt(1.0 + C[i, i] - C[j, j] - C[k, k])
-        q = [0.0, 0.0, 0.0, 0.0]
         q[0] = (C[k, j] - C[j, k]) / s
         q[1 + i] = 0.25 * s
         q[1 + j] = (C[j, i] + C[i, j]) / s
         q[1 + k] = (C[k, i] + C[i, k]) / s
-    q = np.array(q)
-    return q if q[0] >= 0 else -q
+    if q[0] < 0:
+        for i in range(4):
+            q[i] = -q[i]
+    return q
 
 
 class ControlChannel:
@@ -198,9 +242,10 @@ class ControlChannel:
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
         peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
-        log_path: str | None = None, log=print) -> dict:
+        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
     sim = Simulator(af, seed=seed, scenario=scenario)
+    truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
     truth_log = TruthLog(sim)
     stop = {"flag": False}
@@ -226,7 +271,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                 sim._events.append(ev)
                 sim._events.sort(key=lambda e: e.t_s)
             samples = sim.sample_sensors()
-            msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim)
+            msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim, truth_rate_hz)
             t_us = int(round(sim.t_s * 1e6))
             link.send_frame(frame, t_us, msgs)
             if lockstep:
@@ -287,13 +332,22 @@ def main_from_args(args) -> int:
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
                 control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
-                log=lambda s: print(s, file=sys.stderr, flush=True))
+                truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
 def _addr(text: str):
     host, _, port = text.rpartition(":")
     return (host or HOST, int(port))
+
+
+def _rate_hz(text: str) -> float:
+    import argparse
+
+    rate = float(text)
+    if not rate > 0.0:
+        raise argparse.ArgumentTypeError(f"{text}: a rate must be > 0 Hz")
+    return rate
 
 
 def add_arguments(p) -> None:
@@ -310,4 +364,6 @@ def add_arguments(p) -> None:
     p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
     p.add_argument("--log", help="write the ground-truth log (.npz) here")
+    p.add_argument("--truth-rate", type=_rate_hz, default=TRUTH_RATE_HZ,
+                   help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
 

@@ -17,7 +17,11 @@ One step of ``dt_s`` (default 0.01 s):
 
 Stage 1 is the exact state derivative at the start of the step; it is computed once, at the end of the
 previous step, and gives the truth at that time (accelerations for the accelerometers, joint loads,
-local airspeeds).
+local airspeeds). The kinematics computed with the truth (poses, velocities, accelerations:
+:meth:`Simulator.body_state`) serve the sensors, the truth messages and the mid-step wind points, so no
+step computes them twice. The wind field is compiled into arrays at construction and sampled at the
+panels by one kernel (``_wind``: the kernels of :mod:`sitl.wind` in :class:`~sitl.wind.WindField`'s
+order, bit-identical to it); a steady wind needs no sampling.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from .flightmodel import FlightModel
 from .scenario import Scenario
 from .sensors import GeodeticReference, SensorSuite, Truth
 from .trim import trim
-from .wind import DrydenTurbulence, TravellingGust, WindField, intensity
+from .wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
 
 
 # --------------------------------------------------------------------------- compiled plant step
@@ -127,6 +131,50 @@ def _air_data(owner, mid, strip_ptr, n_b, C, v, w, wind_body, wind_ned):
     return strip_speed, wind_cg, airspeed
 
 
+# --------------------------------------------------------------------------- wind at the panels
+@njit(cache=True, inline="always")
+def _row_dot(C, k, j, x, i):
+    """(C[k] @ x[i])[j], summed in the order of numpy's einsum for these shapes (0 + 2, then 1): the NED
+    points and velocities stay bit-identical to those of the numpy expressions they replace."""
+    return (C[k, j, 0] * x[i, 0] + C[k, j, 2] * x[i, 2]) + C[k, j, 1] * x[i, 1]
+
+
+@njit(cache=True)
+def _panel_points(pos, C, owner, coll):
+    """NED position of every collocation point."""
+    n = owner.shape[0]
+    pts = np.empty((n, 3))
+    for i in range(n):
+        k = owner[i]
+        for j in range(3):
+            pts[i, j] = pos[k, j] + _row_dot(C, k, j, coll, i)
+    return pts
+
+
+@njit(cache=True)
+def _wind(wind_args, pts, t_s, owner, turb_on, gain, gain_rate):
+    """WindField.wind_ned(t_s, pts, owner) for steady wind, travelling gusts and Dryden turbulence
+    (the same kernels of sitl.wind, called in the same order)."""
+    vecs, gusts, gust_sc, g_table, g_sel, field, sc = wind_args
+    steady, origin = vecs[0], vecs[1]
+    g_front, g_normal, g_dir = gusts[0], gusts[1], gusts[2]
+    g_amp, g_len = gust_sc[0], gust_sc[1]
+    dx, y0, dy, c, s = sc[0], sc[1], sc[2], sc[3], sc[4]
+    n = pts.shape[0]
+    x_air = np.empty((n, 3))  # air-mass coordinates
+    wind = np.empty((n, 3))
+    for i in range(n):
+        for j in range(3):
+            x_air[i, j] = pts[i, j] - steady[j] * t_s
+            wind[i, j] = steady[j]
+    for k in range(g_amp.shape[0]):
+        _travelling_gust(x_air, x_air, g_front[k], g_normal[k], g_dir[k], g_amp[k], g_len[k], g_table[k], owner,
+                         g_sel[k], wind, wind, False)
+    if turb_on:
+        _sample_field(field, dx, y0, dy, x_air, x_air, origin, c, s, wind, wind, gain, gain_rate, False)
+    return wind
+
+
 # --------------------------------------------------------------------------- executive
 @dataclass
 class StepTruth:
@@ -169,7 +217,7 @@ class Simulator:
         self.g_m_s2 = self.model.g_m_s2
         self.home = GeodeticReference(home.lat_rad, home.lon_rad, af.design_point.altitude_m)
         self.q[0:3] = 0.0  # NED origin at the home point, altitude in home.alt_m
-        self._alt0 = af.design_point.altitude_m
+        self._alt0 = float(af.design_point.altitude_m)
         rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(2)[1])
         self.wind = self._build_wind(rng)
         self.sensors = SensorSuite.from_airframe(af, seed=self.seed)
@@ -182,6 +230,8 @@ class Simulator:
                           lat.strip_cl_max, lat.strip_cl_min, lat.n_owners)
         self._wing_strips = np.array([lat.surfaces[s].name.startswith("wing") for s in lat.strip_surface])
         self.applied_events: list[tuple[float, str]] = []
+        self._wind_args = self._compile_wind(self.wind)
+        self._wind_compiled = self.wind
         self.truth = self._evaluate_truth()
 
     # ------------------------------------------------------------------ construction
@@ -248,44 +298,90 @@ class Simulator:
             self.applied_events.append((self.t_s, ev.type))
 
     # ------------------------------------------------------------------ stepping
-    def _wind_at(self, t_s, q, u, dt_ahead=0.0):
-        pos, C = mb.body_poses(self.formation, q)
-        if dt_ahead:  # move the points on with their CG's velocity (rotation over dt/2 neglected)
-            v, w = mb.body_velocities(self.formation, q, u)
-            pos = pos + dt_ahead * np.einsum("kij,kj->ki", C, v)
+    @staticmethod
+    def _compile_wind(wind: WindField) -> tuple | None:
+        """The wind field as the arrays of ``_wind`` (steady wind, travelling gusts, Dryden field); None for
+        other parts (sampled by WindField itself)."""
+        if not all(isinstance(gu, TravellingGust) for gu in wind.gusts) or not (
+                wind.turbulence is None or isinstance(wind.turbulence, DrydenTurbulence)):
+            return None
+        steady = wind.steady_ned.copy()
+        n_g = len(wind.gusts)
+        tables = [gu._sel.table for gu in wind.gusts]
+        width = max([t.size for t in tables if t is not None], default=1)
+        front, normal, direction = np.zeros((n_g, 3)), np.zeros((n_g, 3)), np.zeros((n_g, 3))
+        amplitude, length = np.zeros(n_g), np.zeros(n_g)
+        table = np.zeros((n_g, width), dtype=bool)  # padded with False: "any larger index" stays False
+        selective = np.zeros(n_g, dtype=bool)
+        for i, gu in enumerate(wind.gusts):
+            front[i] = np.asarray(gu.front_point_ned, dtype=float) - steady * gu.start_time_s  # in the air mass
+            normal[i], direction[i] = gu._normal, gu._dir
+            amplitude[i], length[i] = gu.amplitude_m_s, gu.length_m
+            if tables[i] is not None:
+                selective[i] = True
+                table[i, :tables[i].size] = tables[i]
+        tu = wind.turbulence
+        if tu is None:
+            field, origin, sc = np.zeros((1, 1, 3)), np.zeros(3), [1.0, 0.0, 1.0, 1.0, 0.0]
+        else:
+            field, origin = tu.field, tu.origin_ned
+            sc = [tu.dx_m, tu.y_stations_m[0], tu.dy_m, math.cos(tu.heading_rad), math.sin(tu.heading_rad)]
+        return (np.stack([steady, origin]), np.ascontiguousarray(np.stack([front, normal, direction])),
+                np.stack([amplitude, length]), table, selective, field, np.array(sc, dtype=float))
+
+    def _turbulence_at(self, t_s: float) -> tuple[bool, float, float]:
+        """(turbulence sampled, gain, gain rate) at t_s, as WindField decides."""
+        if self.wind.turbulence is None:
+            return False, 0.0, 0.0
+        gain, rate = self.wind.turbulence_gain(t_s)
+        return gain > 0.0 or rate != 0.0, gain, rate
+
+    def _wind_at_points(self, t_s, pos, C) -> np.ndarray:
+        """Wind (NED) at every collocation point of bodies at positions pos (N,3), attitudes C (N,3,3)."""
+        if self.wind is not self._wind_compiled:  # a wind field set after construction
+            self._wind_args, self._wind_compiled = self._compile_wind(self.wind), self.wind
         lat = self.lattice
-        pts = pos[lat.owner] + np.einsum("nij,nj->ni", C[lat.owner], lat.coll)
-        return np.ascontiguousarray(self.wind.wind_ned(t_s, pts, lat.owner))
+        if not self.wind.gusts and self.wind.turbulence is None:  # steady: the same everywhere
+            return np.repeat(self.wind.steady_ned[None, :], lat.owner.shape[0], axis=0)
+        pts = _panel_points(pos, C, lat.owner, lat.coll)
+        if self._wind_args is None:
+            return np.ascontiguousarray(self.wind.wind_ned(t_s, pts, lat.owner))
+        return _wind(self._wind_args, pts, t_s, lat.owner, *self._turbulence_at(t_s))
 
     def _evaluate_truth(self) -> StepTruth:
         """Truth at the current time from a zero-length look at the stage-1 derivative."""
         c = self.actuators.positions()
-        w0 = self._wind_at(self.t_s, self.q, self.u)
+        pos, C = mb.body_poses(self.formation, self.q)
+        w0 = self._wind_at_points(self.t_s, pos, C)
         rho = density_kg_m3(self._alt0 - self.q[2])
         qd, ud, F, T, cl, flag, wb = _stage(*self._mb_args, *self._vlm_args, self.q, self.u, c, w0, rho, self.g_m_s2)
         self._stage1 = (qd, ud, c)
-        return self._truth_record(ud, F, T, cl, wb, c, w0)
+        return self._truth_record(ud, F, T, cl, wb, c, w0, pos)
 
-    def _truth_record(self, ud, F, T, cl, wb, controls, wind_ned) -> StepTruth:
+    def _truth_record(self, ud, F, T, cl, wb, controls, wind_ned, pos) -> StepTruth:
         f = self.formation
         FJ, MJ = mb.joint_loads(f, self.q, self.u, ud, F, T)
         R, C, v, w = mb._kinematics(*f._topo(), self.q, self.u)
         lat = self.lattice
         strip_speed, wind_cg, airspeed = _air_data(lat.owner, lat.mid, lat.strip_ptr, f.n, C, v, w, wb, wind_ned)
+        a, _ = mb.body_accelerations(f, self.q, self.u, ud)
+        self._truth_state = (self.q, self.u)
+        self._kin = (pos, C, v, w, np.einsum("kij,kj->ki", C, v), a, a - self.g_m_s2 * C[:, 2, :])
         return StepTruth(self.t_s, self.q.copy(), self.u.copy(), ud, F, T, FJ, MJ, controls.copy(), cl.copy(),
                          strip_speed, airspeed, wind_cg)
 
+    def body_state(self):
+        """Kinematics of every aircraft at the truth's time, computed with it (read only): NED positions
+        (N,3) m, DCMs body -> NED (N,3,3), v body (N,3) m/s, omega body (N,3) rad/s, v NED (N,3) m/s, CG
+        inertial acceleration body (N,3) m/s^2, specific force body (N,3) m/s^2."""
+        return self._kin
+
     def sensor_truth(self) -> Truth:
         """The sensors' view of the current truth (specific force = inertial acceleration - gravity)."""
-        f = self.formation
-        tr = self.truth
-        pos, C = mb.body_poses(f, self.q)
-        v, w = mb.body_velocities(f, self.q, self.u)
-        a, _ = mb.body_accelerations(f, self.q, self.u, tr.udot)
-        grav = self.g_m_s2 * C[:, 2, :]
-        return Truth(t_s=self.t_s, position_ned_m=pos, velocity_ned_m_s=np.einsum("kij,kj->ki", C, v),
-                     dcm_body_to_ned=C, omega_body_rad_s=w, specific_force_body_m_s2=a - grav,
-                     airspeed_m_s=tr.airspeed_m_s, joint_angles_rad=self.q[7:].copy(), home=self.home)
+        pos, C, v, w, vn, acc, spec = self._kin
+        return Truth(t_s=self.t_s, position_ned_m=pos, velocity_ned_m_s=vn, dcm_body_to_ned=C, omega_body_rad_s=w,
+                     specific_force_body_m_s2=spec, airspeed_m_s=self.truth.airspeed_m_s,
+                     joint_angles_rad=self.q[7:].copy(), home=self.home)
 
     def sample_sensors(self):
         """Sensor samples due now (events due at this time act first, so a fault shows from its time)."""
@@ -300,12 +396,15 @@ class Simulator:
         self._apply_events()
         dt = self.dt_s
         q1d, u1d, c_truth = self._stage1
-        if not np.array_equal(c_truth, self.actuators.positions()):  # an event moved a surface
+        q_truth, u_truth = self._truth_state
+        if (self.q is not q_truth or self.u is not u_truth
+                or not np.array_equal(c_truth, self.actuators.positions())):  # an event moved a surface
             self.truth = self._evaluate_truth()
             q1d, u1d, _ = self._stage1
-        d1 = self.actuators.step(dt / 2, commands).copy()
-        d2 = self.actuators.step(dt / 2, commands).copy()
-        w1 = self._wind_at(self.t_s + dt / 2, self.q, self.u, dt / 2)
+        d1 = self.actuators.step(dt / 2, commands)
+        d2 = self.actuators.step(dt / 2, commands)
+        pos, C, v = self._kin[:3]  # the points move on with their CG's velocity (rotation over dt/2 neglected)
+        w1 = self._wind_at_points(self.t_s + dt / 2, pos + dt / 2 * np.einsum("kij,kj->ki", C, v), C)
         rho = density_kg_m3(self._alt0 - self.q[2])
         self.q, self.u = _rk4_plant(self._mb_args, self._vlm_args, self.q, self.u, q1d, u1d, d1, d2, w1,
                                     rho, self.g_m_s2, dt)

@@ -83,7 +83,7 @@ def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
         with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
             deadline = time.monotonic() + 120.0
             while time.monotonic() < deadline:
-                fr = ap.receive_frame(10.0)
+                fr = ap.receive_frame(10.0 if frames else 60.0)  # the first frame waits for numba compiling
                 if fr is None:
                     break
                 frames.append(fr)
