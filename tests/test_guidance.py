@@ -1,0 +1,60 @@
+"""Outer loops against their closed forms and limits (paper Sect. 3.3, design basis Sect. 4)."""
+
+import math
+
+import pytest
+
+from autopilot.guidance import OuterLoops, bank_limit, wrap_pi, yaw_rate_limit
+from autopilot.params import ParamStore
+
+HALF_SPAN = 107.635
+DEG = math.pi / 180
+
+
+def loops():
+    return OuterLoops(ParamStore(), theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+
+
+def test_washout_step_response_is_exp_minus_t_over_td():
+    ol = loops()
+    out = [ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=0.0,
+                   airspeed_cmd=33.15).yaw_rate_washed for _ in range(100)]
+    # exact discretisation: after k steps r_w = r exp(-k dt / T_D), the first sample already one step in
+    for k, rw in enumerate(out, 1):
+        assert rw == pytest.approx(0.01 * math.exp(-k * 0.01 / 0.2), rel=1e-12)
+
+
+def test_bank_integrator_and_pitch_split_with_its_limit():
+    ol = loops()
+    c = None
+    for _ in range(100):  # 1 s at 1 deg of bank error: xi = K t e = 2 deg
+        c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=1 * DEG,
+                    airspeed_cmd=33.15)
+    assert c.xi_bank == pytest.approx(2 * DEG, rel=1e-12)
+    assert c.theta_left == pytest.approx(0.05 + 2 * DEG) and c.theta_right == pytest.approx(0.05 - 2 * DEG)
+    for _ in range(1000):
+        c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=1 * DEG,
+                    airspeed_cmd=33.15)
+    assert c.xi_bank == pytest.approx(5 * DEG)  # XI_BANK_LIM, no wind-up beyond it
+    c = ol.step(0.01, yaw_rate=0.0, bank=2 * DEG, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=1 * DEG,
+                airspeed_cmd=33.15)
+    assert c.xi_bank < 5 * DEG  # leaves the limit at once
+
+
+def test_altitude_law_commands_the_full_two_degrees_at_five_metres():
+    ol = loops()
+    assert ol.pitch_command(1005.0, 1000.0) == pytest.approx(0.05 + 2 * DEG)
+    assert ol.pitch_command(1002.5, 1000.0) == pytest.approx(0.05 + 1 * DEG)
+    assert ol.pitch_command(900.0, 1000.0) == pytest.approx(0.05 - 2 * DEG)
+
+
+def test_heading_law_wraps_and_respects_the_yaw_rate_limit():
+    ol = loops()
+    p = ParamStore()
+    r_max = yaw_rate_limit(p, HALF_SPAN)
+    assert r_max == pytest.approx(min(0.64 * DEG, 1.198 / HALF_SPAN))
+    lim = bank_limit(p, 33.15, HALF_SPAN)
+    assert 9.80665 * math.tan(lim) / 33.15 <= r_max + 1e-12  # a coordinated turn at the limit bank
+    assert ol.bank_command(10 * DEG, 0.0, 33.15) == pytest.approx(lim)
+    assert ol.bank_command(179 * DEG, -179 * DEG, 33.15) == pytest.approx(-0.25 * 2 * DEG)  # the short way
+    assert wrap_pi(3 * math.pi) == pytest.approx(math.pi)
