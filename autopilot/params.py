@@ -53,6 +53,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("WP_RADIUS", "m", 1.0, 10000.0, 200.0, "distance at which a waypoint counts as reached"),
     ParamDef("FS_GCS_TIMEOUT", "s", 0.5, 600.0, 5.0, "ground-station heartbeat loss before the failsafe"),
     ParamDef("FS_GCS_ACTION", "-", 0, 2, 1, "GCS failsafe: 0 continue, 1 loiter, 2 return to launch", True),
+    ParamDef("EKF_SETTLE_S", "s", 0.0, 120.0, 10.0, "estimates valid this long before the laws engage"),
     ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, 5.0, "innovation gate (standard deviations)"),
     ParamDef("SENS_STALE_PER", "-", 1.0, 100.0, 5.0, "sensor stale after this many missed periods"),
 )

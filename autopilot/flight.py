@@ -1,0 +1,144 @@
+"""One loop of the flight code, free of I/O: estimate -> guidance -> inner loop -> mixing.
+
+Inputs are typed sensor samples (:mod:`autopilot.messages`), outputs the 5 N physical actuator commands
+(rad; thrust N) in the order of :func:`sitl.aerodynamics.control_names`. The inner-loop law comes from
+the committed controller of the airframe; it is refused when its configuration hash does not match.
+
+Mixing (paper Eq. 19 and Sect. 3.2): elevator_k = trim + delta_e,k; flap_left,k = trim - xi_k / 2,
+flap_right,k = trim + xi_k / 2 (xi_k = eta_right - eta_left); one common rudder and one common thrust
+change added to every aircraft's trim. The law's inputs are limited to what the actuators can reach
+around trim, with anti-windup in the law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.aerodynamics import control_names
+from sitl.airframe import Airframe
+from sitl.design.export import controllers_dir, load_controller
+
+from .estimation import Estimator
+from .guidance import OuterLoops
+from .inner_loop import InnerLoop
+from .messages import Estimate
+from .params import ParamStore
+
+
+def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
+    """Bounds (lo, hi) of the law's inputs (deviations from trim) from the actuator and engine limits."""
+    lim = af.actuators.limit_rad
+    lo, hi = [], []
+    for name in names:
+        if name == "thrust":
+            lo.append(af.engine.thrust_min_n - float(trim[4::5].max()))
+            hi.append(af.engine.thrust_max_n - float(trim[4::5].min()))
+        elif name == "rudder":
+            lo.append(-lim)
+            hi.append(lim)
+        else:
+            k = int(name.split("_")[1]) - 1
+            if name.startswith("elevator"):
+                lo.append(-lim - trim[5 * k + 2])
+                hi.append(lim - trim[5 * k + 2])
+            else:
+                t = max(abs(trim[5 * k]), abs(trim[5 * k + 1]))
+                lo.append(-2.0 * (lim - t))
+                hi.append(2.0 * (lim - t))
+    return lo, hi
+
+
+@dataclass
+class Targets:
+    """What the guidance holds: altitude (m above MSL), heading (rad), airspeed (m/s)."""
+
+    altitude_m: float
+    heading_rad: float
+    airspeed_m_s: float
+
+
+class FlightCode:
+    """Estimation, outer loops, inner loop and mixing of one airframe at the autopilot rate."""
+
+    def __init__(self, af: Airframe, params: ParamStore | None = None, controller_path=None):
+        self.af = af
+        self.p = params or ParamStore()
+        path = controller_path or controllers_dir() / f"{af.name}.npz"
+        self.controller = load_controller(path, af.config_hash, af.name)  # refuses another configuration
+        s = self.controller.summary
+        self.trim = np.asarray(s["trim_controls"], float)
+        if self.trim.size != 5 * af.n or list(s.get("control_names", control_names(af.n))) != control_names(af.n):
+            raise ValueError(f"{path}: its trim does not fit the {af.n} aircraft of {af.name}")
+        self.names = [str(x) for x in self.controller.K.output_labels]
+        self.law = InnerLoop.from_file(self.controller, *law_limits(af, self.names, self.trim))
+        self.dt_s = self.law.dt_s
+        self.theta_trim = float(s["trim_alpha_rad"])
+        self.estimator = Estimator(af, rate_hz=1.0 / self.dt_s)
+        self.outer = OuterLoops(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0)
+        self.targets: Targets | None = None
+        self.engaged = False
+        self.commands = self.trim.copy()
+        self.last_estimate: Estimate | None = None
+        self._valid_since: float | None = None
+        m = af.root_index
+        self._m, self._r = m, af.formation.right_pitch_reference - 1
+
+    def push(self, samples) -> None:
+        for s in samples:
+            self.estimator.push(s)
+
+    def outputs(self, est: Estimate, yaw_rate_fed: float) -> dict:
+        """The inner loop's named outputs from the estimate (rad, rad/s, m/s)."""
+        n, m, r = self.af.n, self._m, self._r
+        e, w = est.euler_rad, est.rates_body_rad_s
+        y = {f"q_{k + 1}": float(w[k, 1]) for k in range(n)} | {f"p_{k + 1}": float(w[k, 0]) for k in range(n)}
+        y["r"] = yaw_rate_fed
+        for k in range(n):
+            if k != m:
+                y[f"dphi_{k + 1}"] = float(e[m, 0] - e[k, 0])
+            if k < m:
+                y[f"dtheta_{k + 1}"] = float(e[m, 1] - e[k, 1])
+            if k > r:
+                y[f"dtheta_{k + 1}"] = float(e[r, 1] - e[k, 1])
+        y["theta_left"], y["theta_right"], y["V"] = float(e[m, 1]), float(e[r, 1]), float(est.airspeed_m_s)
+        return y
+
+    def step(self, t_s: float) -> np.ndarray:
+        """One loop at time ``t_s`` (s): the actuator commands (5 N,)."""
+        est = self.estimator.step(t_s)
+        self.last_estimate = est
+        m = self._m
+        valid = est.attitude_valid and est.altitude_valid and est.heading_valid and est.airspeed_valid
+        if not valid:
+            self._valid_since = None
+        elif self._valid_since is None:
+            self._valid_since = t_s
+        if self.targets is None and valid and t_s - self._valid_since >= self.p["EKF_SETTLE_S"]:
+            self.targets = Targets(est.altitude_m, est.heading_rad, self.p["AIRSPD_CRUISE"])
+        if self.targets is None or not est.attitude_valid:
+            return self.commands  # nothing trustworthy to fly on yet: hold the last (trim) commands
+        tg = self.targets
+        theta_cmd = self.outer.pitch_command(tg.altitude_m, est.altitude_m)
+        bank_cmd = self.outer.bank_command(tg.heading_rad, est.heading_rad, est.airspeed_m_s)
+        oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),
+                             airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
+                             airspeed_cmd=tg.airspeed_m_s)
+        y = self.outputs(est, oc.yaw_rate_washed)
+        ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed}
+        err = {k: ref[k] - y[k] for k in y}
+        if not self.engaged:
+            self.law.engage(err, np.zeros(len(self.names)))
+            self.outer.reset(float(est.rates_body_rad_s[m, 2]))
+            self.engaged = True
+        d = dict(zip(self.names, self.law.step(err)))
+        c = self.trim.copy()
+        for k in range(self.af.n):
+            c[5 * k + 2] += d[f"elevator_{k + 1}"]
+            c[5 * k] -= 0.5 * d[f"aileron_{k + 1}"]
+            c[5 * k + 1] += 0.5 * d[f"aileron_{k + 1}"]
+            c[5 * k + 3] += d["rudder"]
+            c[5 * k + 4] += d["thrust"]
+        self.commands = c
+        return c
