@@ -126,18 +126,6 @@ class FormationAero:
     def n_panels(self) -> int:
         return self.lattice.n_panels
 
-    def panel_points_ned(self, q) -> np.ndarray:
-        """NED position (n_panels, 3) m of every collocation point in the actual (displaced) geometry."""
-        C = mb.body_attitudes(self.formation, q)
-        pos = mb.body_positions(self.formation, q)
-        lat = self.lattice
-        return pos[lat.owner] + np.einsum("nij,nj->ni", C[lat.owner], lat.coll)
-
-    def wind_body(self, q, wind_ned_panels) -> np.ndarray:
-        """Per-panel wind (n,3) NED m/s -> each panel owner's body axes."""
-        C = mb.body_attitudes(self.formation, q)
-        return np.einsum("nji,nj->ni", C[self.lattice.owner], np.asarray(wind_ned_panels, float))
-
     def evaluate(self, q, u, controls, rho_kg_m3: float, wind_body_panels=None) -> vlm.VLMResult:
         """Aerodynamic loads on every aircraft (body axes, about each CG) for the multibody state.
 

@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AirframeError, ScenarioError, FileNotFoundError) as exc:  # bad input: a clear message, no traceback
+    except (AirframeError, ScenarioError, FileNotFoundError, OSError) as exc:  # bad input: a clear message, no traceback
         print(f"mba {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

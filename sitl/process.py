@@ -24,6 +24,7 @@ field is built before the run).
 
 from __future__ import annotations
 
+import copy
 import math
 import signal
 import socket
@@ -83,9 +84,11 @@ def sensor_messages(mav, sim: Simulator, samples) -> list:
                 int(round(speed * 100.0)), int(round(v[0] * 100.0)), int(round(v[1] * 100.0)),
                 int(round(v[2] * 100.0)), int(round(cog)) % 36000, int(g.satellites[k]), int(k), 0))
     e = samples.encoder
-    if e is not None and e.valid.all():
+    if e is not None and e.valid.any():
         ang = np.zeros(18, dtype=np.float32)
-        ang[:e.angles_rad.size] = e.angles_rad[:18]
+        vals = np.asarray(e.angles_rad[:18], dtype=float).copy()
+        vals[~np.asarray(e.valid, dtype=bool)[: vals.size]] = np.nan  # a dropped-out joint is NaN (MBA_JOINT_ENCODERS), the others still go out
+        ang[:vals.size] = vals
         out.append(mav.mba_joint_encoders_encode(t_us, ang.tolist(), int(min(e.angles_rad.size, 18))))
     return out
 
@@ -119,9 +122,16 @@ def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) ->
     out.append(mav.hil_state_quaternion_encode(
         t_us, quat[m].tolist(), *map(float, w[m]), int(round(math.degrees(lat) * 1e7)),
         int(round(math.degrees(lon) * 1e7)), int(round(alt * 1000.0)), *[int(round(x * 100.0)) for x in vn[m]],
-        int(round(tr.airspeed_m_s[m] * 100.0)), int(round(np.linalg.norm(vn[m]) * 100.0)),
+        int(round(_indicated(tr.airspeed_m_s[m], alt) * 100.0)), int(round(tr.airspeed_m_s[m] * 100.0)),
         *[int(round(x / 9.80665 * 1000.0)) for x in (acc[m] - 9.80665 * C[m, 2, :])]))
     return out
+
+
+def _indicated(tas_m_s: float, alt_m: float) -> float:
+    """Equivalent (indicated, no compressibility) airspeed: TAS sqrt(rho / rho0) (m/s)."""
+    from .atmosphere import density_kg_m3
+
+    return tas_m_s * math.sqrt(density_kg_m3(alt_m) / density_kg_m3(0.0))
 
 
 def _geodetic(sim, p_ned):
@@ -182,13 +192,14 @@ def _dcm_to_quat(C) -> np.ndarray:
 class ControlChannel:
     """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
 
-    def __init__(self, port: int, n_aircraft: int):
+    def __init__(self, port: int, n_aircraft: int, root: int):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((HOST, port))
         self.sock.setblocking(False)
         self.mav = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
         self.mav.robust_parsing = True
         self.n = n_aircraft
+        self.root = root
         self.rejected = 0
 
     @property
@@ -226,7 +237,10 @@ class ControlChannel:
                 return None
             p = {"sensor": SENSORS[m.channel], "aircraft": int(m.aircraft)}
             if kind == "sensor_bias":
-                p["value"] = [float(x) for x in m.params[:3]]
+                width = {"gyro": 3, "accel": 3, "mag": 3, "encoder": 2, "gps": 3}.get(SENSORS[m.channel], 1)
+                p["value"] = [float(x) for x in m.params[:width]]
+            if kind.startswith("sensor_") and SENSORS[m.channel] == "encoder" and m.aircraft == self.root:
+                return None  # the root aircraft has no joint (and no encoder)
         else:
             if not 0 <= m.channel < 5:
                 return None
@@ -253,10 +267,19 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     def _stop(*_):
         stop["flag"] = True
 
+    # compile the per-frame kernels before the clock starts (a cold numba cache takes seconds)
+    sensor_messages(dialect.MAVLink(None), sim, copy.deepcopy(sim.sensors).sample(sim.sensor_truth()))
+    try:
+        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
+            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
+    except OSError as exc:
+        raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
+    try:
+        control = ControlChannel(control_port, af.n, af.root_index)
+    except OSError as exc:
+        link.close()
+        raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
-        0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
-    control = ControlChannel(control_port, af.n)
     mav = link.mav
     commands = sim.trim.controls.copy()
     behind = 0
@@ -296,6 +319,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                             f"({-lag * 1000:.1f} ms behind)")
             truth_log.record(sim.truth, commands)
             sim.step(commands)
+            if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
+                t_wall0 = time.monotonic() - sim.t_s / speedup
             frame += 1
         if stop["flag"]:
             reason = "stopped by signal"

@@ -29,14 +29,15 @@ A scenario is TOML::
     [[event]]
     t_s = 40.0
     type = "sensor_dropout"         # also sensor_freeze, sensor_bias (needs value), sensor_clear
-    sensor = "gps"                  # gyro, accel, mag, baro, airspeed, gps, encoder
+    sensor = "gps"                  # gyro, accel, mag, baro, temperature, airspeed, gps, encoder
     aircraft = 5
 
     [[event]]
     t_s = 50.0
     type = "actuator_stuck"         # also actuator_free
     channel = "elevator_3"          # a name of sitl.aerodynamics.control_names
-    value_deg = 2.0                 # optional: stuck at this angle (default: where it is)
+    value_deg = 2.0                 # optional: stuck at this angle (default: where it is);
+                                    # an engine (thrust_k) takes value_n (N) instead
 
 A malformed file is refused before anything runs with :class:`ScenarioError`, whose message names the
 file, the line of the offending event (or key) and the reason.
@@ -51,7 +52,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-SENSORS = ("gyro", "accel", "mag", "baro", "airspeed", "gps", "encoder")
+from .sensors import SENSORS
 DIRECTIONS = {"up": (0.0, 0.0, -1.0), "down": (0.0, 0.0, 1.0), "north": (1.0, 0.0, 0.0),
               "south": (-1.0, 0.0, 0.0), "east": (0.0, 1.0, 0.0), "west": (0.0, -1.0, 0.0)}
 LEVELS = ("light", "moderate", "severe")
@@ -65,7 +66,7 @@ _EVENT_KEYS = {
     "sensor_dropout": ({"sensor", "aircraft"}, set()),
     "sensor_clear": ({"sensor", "aircraft"}, set()),
     "sensor_bias": ({"sensor", "aircraft", "value"}, set()),
-    "actuator_stuck": ({"channel"}, {"value_deg"}),
+    "actuator_stuck": ({"channel"}, {"value_deg", "value_n"}),
     "actuator_free": ({"channel"}, set()),
 }
 _TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed"}
@@ -215,6 +216,10 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
             p["channel"] = ev["channel"]
             if "value_deg" in ev:
                 p["value_rad"] = math.radians(_number(where, "value_deg", ev["value_deg"]))
+            if "value_n" in ev:
+                if not str(ev["channel"]).startswith("thrust"):
+                    raise ScenarioError(f"{where}: value_n is for thrust channels; surfaces take value_deg")
+                p["value_n"] = _number(where, "value_n", ev["value_n"], nonneg=True)
         events.append(Event(t_s, kind, p, line))
     events.sort(key=lambda e: e.t_s)
     return Scenario(str(data.get("name", Path(source).stem)), source, duration, steady, tuple(events), seed)

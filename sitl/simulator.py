@@ -175,6 +175,25 @@ def _wind(wind_args, pts, t_s, owner, turb_on, gain, gain_rate):
     return wind
 
 
+def _check_events(scenario: Scenario, af: Airframe) -> None:
+    """Refuse, before the run, events that the sensors or actuators cannot take (file, line, reason)."""
+    from .scenario import ScenarioError
+
+    vector = {"gyro", "accel", "mag"}
+    for ev in scenario.events:
+        where = f"{scenario.source}:{ev.line}: event {ev.type}"
+        p = ev.params
+        if ev.type.startswith("sensor_"):
+            if p["sensor"] == "encoder" and p["aircraft"] == af.root_index:
+                raise ScenarioError(f"{where}: the main aircraft has no joint encoder (it is the root)")
+            if ev.type == "sensor_bias":
+                want = 3 if p["sensor"] in vector else 6 if p["sensor"] == "gps" else 2 if p["sensor"] == "encoder" else 1
+                if len(p["value"]) not in (1, want):
+                    raise ScenarioError(f"{where}: a {p['sensor']} bias needs {want} value(s), got {len(p['value'])}")
+        if ev.type == "actuator_stuck" and p["channel"].startswith("thrust") and "value_rad" in p:
+            raise ScenarioError(f"{where}: an engine sticks at a thrust: use value_n, not value_deg")
+
+
 # --------------------------------------------------------------------------- executive
 @dataclass
 class StepTruth:
@@ -218,6 +237,11 @@ class Simulator:
         self.home = GeodeticReference(home.lat_rad, home.lon_rad, af.design_point.altitude_m)
         self.q[0:3] = 0.0  # NED origin at the home point, altitude in home.alt_m
         self._alt0 = float(af.design_point.altitude_m)
+        steady = np.asarray(scenario.steady_wind_ned_m_s if scenario else (0.0, 0.0, 0.0), float)
+        # start in trim relative to the air: u is the velocity relative to the ground
+        self.u[0:3] += mb.body_attitudes(self.formation, self.q)[self.formation.root].T @ steady
+        if scenario:
+            _check_events(scenario, af)
         rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(2)[1])
         self.wind = self._build_wind(rng)
         self.sensors = SensorSuite.from_airframe(af, seed=self.seed)
@@ -246,8 +270,9 @@ class Simulator:
         if s is None:
             return WindField(steady)
         C = mb.body_attitudes(self.formation, self.q)
-        v_ground = C[self.formation.root] @ self.u[0:3] + np.asarray(steady)
-        path = v_ground / np.linalg.norm(v_ground)
+        v_ground = C[self.formation.root] @ self.u[0:3]
+        v_air = v_ground - np.asarray(steady)
+        path = v_air / np.linalg.norm(v_air)  # the gust front is crossed along the path through the air
         pts = self._panel_points_ned(self.q)
         gusts, windows, sigma = [], [], None
         on_t = None
@@ -292,7 +317,7 @@ class Simulator:
                 val = p["value"]
                 self.sensors.bias_step(p["sensor"], p["aircraft"], val[0] if len(val) == 1 else np.array(val))
             elif ev.type == "actuator_stuck":
-                self.actuators.stick(index_of(p["channel"]), p.get("value_rad"))
+                self.actuators.stick(index_of(p["channel"]), p.get("value_rad", p.get("value_n")))
             elif ev.type == "actuator_free":
                 self.actuators.unstick(index_of(p["channel"]))
             self.applied_events.append((self.t_s, ev.type))

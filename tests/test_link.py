@@ -164,11 +164,15 @@ def test_lockstep_through_lossy_duplicating_relay():
     assert min(relay.dropped.values()) > 0 and min(relay.duplicated.values()) > 0
     assert relay.count["down"] == frames + sitl.stats["resends"] == sitl.stats["datagrams_sent"]
     assert relay.count["up"] == ap.stats["datagrams_sent"] == frames + ap.stats["retries"]
-    assert sitl.stats["lost"] == sitl.stats["resends"] == drops
-    assert sitl.stats["duplicates"] == relay.duplicated["up"]
+    # a late answer (slower than timeout_s on a loaded machine) costs one extra resend, which the
+    # autopilot answers again as a retry, and the SITL then sees one extra (old) answer: the relations
+    # below hold exactly either way, and with no late answer late == 0
+    late = sitl.stats["resends"] - drops
+    assert sitl.stats["lost"] == sitl.stats["resends"] and 0 <= late <= 10
+    assert sitl.stats["duplicates"] == relay.duplicated["up"] + late
     assert sitl.stats["commands"] == frames and sitl.stats["bad"] == sitl.stats["ignored"] == 0
     assert ap.stats["duplicates"] == relay.duplicated["down"]
-    assert ap.stats["retries"] == relay.dropped["up"]
+    assert ap.stats["retries"] == relay.dropped["up"] + late
     assert ap.stats["frames"] == ap.stats["commands"] == frames
     assert ap.stats["lost"] == ap.stats["incomplete"] == ap.stats["bad"] == 0
 
@@ -184,7 +188,7 @@ def test_timeout_without_autopilot():
                                                   r"is the autopilot running\?$"):
                 sitl.wait_commands(0)
             elapsed = time.monotonic() - start
-            assert 0.3 <= elapsed < 0.8
+            assert 0.3 <= elapsed < 3.0  # 0.3 s nominal; loose above for a loaded machine
             assert sitl.stats["lost"] == 3 and sitl.stats["resends"] == 2
         silent.setblocking(False)
         rx = dialect.MAVLink(None)

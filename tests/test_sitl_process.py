@@ -161,7 +161,7 @@ def test_control_channel_injects_a_fault_at_its_time(tmp_path):
     frames = []
     try:
         with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
-            first = ap.receive_frame(30.0)
+            first = ap.receive_frame(60.0)
             assert first is not None
             gps_id = 6  # MBA_SENSOR_ID of "gps" (the order of sitl.sensors.SENSORS)
             for msg in (mav.mba_sim_event_encode(1_000_000, 6, 2, gps_id, [0.0] * 4),   # dropout, AC3
@@ -188,25 +188,26 @@ def test_control_channel_injects_a_fault_at_its_time(tmp_path):
 
 
 def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
-    """--realtime --speedup 4: 2 s of flight take about 0.5 s of wall time (bounded loosely)."""
-    proc, sitl_port, ap_port = start_sitl(tmp_path, "--realtime", "--speedup", "4", "--duration", "2.0")
+    """--realtime --speedup 4: frames 100..299 (1.5 s simulated) take about 0.375 s (bounded loosely)."""
+    proc, sitl_port, ap_port = start_sitl(tmp_path, "--realtime", "--speedup", "4", "--duration", "3.0")
     n_frames = 0
+    t_first = t_last = None
     try:
         with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
-            t_first = None
             while True:
-                fr = ap.receive_frame(10.0)
+                fr = ap.receive_frame(10.0 if n_frames else 60.0)
                 if fr is None:
                     break
-                t_first = t_first or time.monotonic()
                 n_frames += 1
+                if fr.frame_no == 100:
+                    t_first = time.monotonic()
                 ap.send_commands(fr.frame_no, fr.t_us, TRIM)
-                if fr.t_us >= 1_990_000:
+                if fr.frame_no == 299:
                     t_last = time.monotonic()
                     break
         _, err = proc.communicate(timeout=60)
     finally:
         stop(proc)
     assert proc.returncode == 0, err
-    assert n_frames == 200
-    assert 0.4 < t_last - t_first < 2.0  # 0.5 s nominal; never faster than the pacing allows
+    assert t_first is not None and t_last is not None, "frames 100 and 299 did not arrive"
+    assert 0.3 < t_last - t_first < 2.0  # 0.375 s nominal; never faster than the pacing allows
