@@ -50,6 +50,19 @@ def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
     return lo, hi
 
 
+def mix(trim: np.ndarray, names: list[str], law_u) -> np.ndarray:
+    """Physical commands (5 N,) from the law's inputs (deviations, named by ``names``) around ``trim``."""
+    d = dict(zip(names, law_u))
+    c = np.array(trim, dtype=float)
+    for k in range(c.size // 5):
+        c[5 * k + 2] += d[f"elevator_{k + 1}"]
+        c[5 * k] -= 0.5 * d[f"aileron_{k + 1}"]
+        c[5 * k + 1] += 0.5 * d[f"aileron_{k + 1}"]
+        c[5 * k + 3] += d["rudder"]
+        c[5 * k + 4] += d["thrust"]
+    return c
+
+
 @dataclass
 class Targets:
     """What the guidance holds: altitude (m above MSL), heading (rad), airspeed (m/s)."""
@@ -132,13 +145,5 @@ class FlightCode:
             self.law.engage(err, np.zeros(len(self.names)))
             self.outer.reset(float(est.rates_body_rad_s[m, 2]))
             self.engaged = True
-        d = dict(zip(self.names, self.law.step(err)))
-        c = self.trim.copy()
-        for k in range(self.af.n):
-            c[5 * k + 2] += d[f"elevator_{k + 1}"]
-            c[5 * k] -= 0.5 * d[f"aileron_{k + 1}"]
-            c[5 * k + 1] += 0.5 * d[f"aileron_{k + 1}"]
-            c[5 * k + 3] += d["rudder"]
-            c[5 * k + 4] += d["thrust"]
-        self.commands = c
-        return c
+        self.commands = mix(self.trim, self.names, self.law.step(err))
+        return self.commands

@@ -17,34 +17,12 @@ import math
 
 import numpy as np
 
+from autopilot.flight import law_limits, mix
 from autopilot.inner_loop import InnerLoop
 from sitl import multibody as mb
 from sitl.airframe import load_airframe
 from sitl.design import export as ex
 from sitl.simulator import Simulator
-
-
-def law_limits(af, names, trim):
-    """Bounds of the law's inputs (deviations from trim) from the actuator and engine limits."""
-    lim = af.actuators.limit_rad
-    lo, hi = [], []
-    for name in names:
-        if name == "thrust":
-            lo.append(af.engine.thrust_min_n - trim[4])
-            hi.append(af.engine.thrust_max_n - trim[4])
-        elif name == "rudder":
-            lo.append(-lim)
-            hi.append(lim)
-        else:
-            k = int(name.split("_")[1]) - 1
-            if name.startswith("elevator"):
-                lo.append(-lim - trim[5 * k + 2])
-                hi.append(lim - trim[5 * k + 2])
-            else:  # aileron xi = eta_R - eta_L around the trim flaps
-                t = max(abs(trim[5 * k]), abs(trim[5 * k + 1]))
-                lo.append(-2.0 * (lim - t))
-                hi.append(2.0 * (lim - t))
-    return lo, hi
 
 
 def main() -> None:
@@ -86,14 +64,7 @@ def main() -> None:
         if not engaged:
             law.engage(err, np.zeros(len(names)))
             engaged = True
-        d = dict(zip(names, law.step(err)))
-        c = trim.copy()
-        for k in range(n):
-            c[5 * k + 2] += d[f"elevator_{k + 1}"]
-            c[5 * k] -= 0.5 * d[f"aileron_{k + 1}"]
-            c[5 * k + 1] += 0.5 * d[f"aileron_{k + 1}"]
-            c[5 * k + 3] += d["rudder"]
-            c[5 * k + 4] += d["thrust"]
+        c = mix(trim, names, law.step(err))
         if not np.all(np.isfinite(c)):
             print(f"t = {sim.t_s:.2f} s: the law's output is no longer finite")
             return
