@@ -35,3 +35,13 @@ def test_law_limits_keep_every_surface_within_its_travel():
         if name.startswith("aileron"):
             k = int(name.split("_")[1]) - 1
             assert max(abs(fc.trim[5 * k]), abs(fc.trim[5 * k + 1])) + b / 2 == pytest.approx(lim)
+
+
+def test_mixing_splits_the_aileron_and_shares_rudder_and_thrust():
+    from autopilot.flight import mix
+
+    names = ["elevator_1", "elevator_2", "aileron_1", "aileron_2", "rudder", "thrust"]
+    trim = np.arange(10, dtype=float)
+    c = mix(trim, names, [0.1, 0.2, 0.4, -0.6, 0.05, 3.0])
+    delta = c - trim
+    np.testing.assert_allclose(delta, [-0.2, 0.2, 0.1, 0.05, 3.0, 0.3, -0.3, 0.2, 0.05, 3.0])
