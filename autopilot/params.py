@@ -40,7 +40,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "fixed rate of the flight-code loop", True),
     ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun"),
     ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
-    ParamDef("BANK_K", "1/s", 0.0, 20.0, 2.0, "bank loop integral gain: dxi_bank/dt = K (Phi_cmd - Phi)"),
+    ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.01, "bank loop integral gain: dxi_bank/dt = K (Phi_cmd - Phi); "
+             "the paper's 2 destabilises the committed inner loops (mba design: bank_gain_full_order_stable_max)"),
     ParamDef("BANK_LIM", "deg", 0.1, 10.0, 1.95, "largest bank command (coordinated turn within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command of the altitude law"),
