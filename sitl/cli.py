@@ -83,6 +83,12 @@ def _sitl(args) -> int:
     return main_from_args(args)
 
 
+def _autopilot(args) -> int:
+    from autopilot.process import main_from_args
+
+    return main_from_args(args)
+
+
 def _design(args) -> int:
     from pathlib import Path
 
@@ -126,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .process import add_arguments
 
     add_arguments(cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"))
+    from autopilot.process import add_arguments as add_autopilot_arguments
+
+    add_autopilot_arguments(cmd("autopilot", _autopilot, "run the flight code on the SITL link"))
     ds = cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)")
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
