@@ -146,3 +146,7 @@ def reference_markdown() -> str:
     for p in DEFINITIONS:
         rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.description} |")
     return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(reference_markdown())

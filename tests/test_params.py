@@ -47,3 +47,10 @@ def test_parm_round_trip_and_refusal(tmp_path):
     with pytest.raises(ParamError, match=":1: expected 'NAME VALUE'"):
         t.load_parm(bad)
     assert BY_NAME["SYSID_THISMAV"].default == 1
+
+
+def test_readme_parameter_reference_is_the_generated_one():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert reference_markdown() in readme, "regenerate the README table: python -m autopilot.params"
