@@ -11,8 +11,10 @@ HALF_SPAN = 107.635
 DEG = math.pi / 180
 
 
-def loops():
-    return OuterLoops(ParamStore(), theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+def loops(bank_k=2.0):
+    p = ParamStore()
+    p.set("BANK_K", bank_k)  # the paper's gain, for the closed forms below
+    return OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN)
 
 
 def test_washout_step_response_is_exp_minus_t_over_td():
