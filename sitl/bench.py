@@ -155,6 +155,50 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
     return rows
 
 
+def bench_autopilot(airframe: str = "hale10", compute_s: float = 20.0, jitter_s: float = 60.0) -> list[dict]:
+    """Flight-code compute time per loop (estimation + laws + mixing, hale10 in-process flight) and the
+    real-time loop's period jitter at 100 Hz (absolute deadlines on the monotonic clock)."""
+    from autopilot.executive import RealTimeScheduler
+    from autopilot.flight import FlightCode
+    from autopilot.hal import decode
+
+    from .mavlink import dialect
+    from .process import sensor_messages
+    from .simulator import Simulator
+
+    af = load_airframe(airframe)
+    sim = Simulator(af, seed=2)
+    fc = FlightCode(af)
+    tx, rx = dialect.MAVLink(None, srcSystem=1, srcComponent=158), dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+    times, frames = [], []
+    for _ in range(int(compute_s / sim.dt_s)):
+        wire = b"".join(m.pack(tx) for m in sensor_messages(tx, sim, sim.sample_sensors()))
+        samples = [x for m in rx.parse_buffer(wire) or [] for x in decode(m, af.n)]
+        frames.append(samples)
+        t0 = time.perf_counter()
+        fc.push(samples)
+        c = fc.step(sim.t_s)
+        times.append(time.perf_counter() - t0)
+        sim.step(c)
+    t = np.asarray(times[len(times) // 2:]) * 1e3  # engaged half
+    rows = [{"case": "compute per loop (ms)", "mean": round(float(t.mean()), 3), "p99": round(float(np.percentile(t, 99)), 3),
+             "max": round(float(t.max()), 3), "overruns": "-"}]
+    sch = RealTimeScheduler(100.0)
+    k = {"i": 0}
+
+    def step():  # replay the recorded frames through a fresh flight code: realistic work per loop
+        fc.push(frames[k["i"] % len(frames)])
+        fc.step(sim.t_s + k["i"] * 0.01)
+        k["i"] += 1
+    for _ in range(int(jitter_s * 100)):
+        sch.run_once(step)
+    sm = sch.stats.summary()
+    err = lambda x: round((x - 0.01) * 1e3, 3)  # noqa: E731
+    rows.append({"case": f"period error at 100 Hz over {jitter_s:g} s (ms)", "mean": err(sm.period_mean_s),
+                 "p99": err(sm.period_p99_s), "max": err(sm.period_max_s), "overruns": sm.overruns})
+    return rows
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -172,6 +216,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         results["aero"] = bench_aero(airframe)
     if what in ("sitl", "all"):
         results["sitl"] = bench_sitl(airframe)
+    if what in ("autopilot", "all"):
+        results["autopilot"] = bench_autopilot(airframe)
     if as_json:
         print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
@@ -181,6 +227,7 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                   "aero": "aerodynamics and full plant (aero_eval_us = all formation forces, frozen lattice; "
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
                           "the lattice at every stage, truth)",
+                  "autopilot": "the flight code (compute per 100 Hz loop; period error of the real-time loop)",
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}
         for name, rows in results.items():
