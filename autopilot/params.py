@@ -12,11 +12,11 @@ writes a temporary file and renames it.
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+
+from sitl.atomic import atomic_write
 
 
 @dataclass(frozen=True)
@@ -127,17 +127,9 @@ class ParamStore:
 
     def save_parm(self, path) -> None:
         """Write every parameter as a .parm file (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                for p in DEFINITIONS:
-                    fh.write(f"{p.name},{self.values[p.name]:.9g}\n")
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        with atomic_write(path, "w") as fh:
+            for p in DEFINITIONS:
+                fh.write(f"{p.name},{self.values[p.name]:.9g}\n")
 
 
 def reference_markdown() -> str:

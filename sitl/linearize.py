@@ -185,20 +185,10 @@ def eigen_summary(eigs: np.ndarray, tol: float = 1e-9) -> dict:
 
 def save_npz(lm: LinearModel, path) -> None:
     """Write the linear model to ``path`` (npz; written to a temporary file, then renamed)."""
-    import os
-    import tempfile
-    from pathlib import Path
+    from .atomic import atomic_write
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", suffix=".npz.tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, A=lm.full.A, B=lm.full.B, C=lm.full.C, D=lm.full.D,
-                     states=np.array(lm.full.state_labels), inputs=np.array(lm.full.input_labels),
-                     outputs=np.array(lm.full.output_labels), n_reduced=4 * lm.trim.pitch_rad.size + 4,
-                     trim_controls=lm.trim.controls, trim_q=lm.trim.q, trim_u=lm.trim.u)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_write(path) as fh:
+        np.savez(fh, A=lm.full.A, B=lm.full.B, C=lm.full.C, D=lm.full.D,
+                 states=np.array(lm.full.state_labels), inputs=np.array(lm.full.input_labels),
+                 outputs=np.array(lm.full.output_labels), n_reduced=4 * lm.trim.pitch_rad.size + 4,
+                 trim_controls=lm.trim.controls, trim_q=lm.trim.q, trim_u=lm.trim.u)

@@ -29,13 +29,12 @@ Determinism: in lockstep the same seed, scenario and command sequence give a bit
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import multibody as mb
+from .atomic import atomic_write
 
 
 class TruthLog:
@@ -87,13 +86,6 @@ class TruthLog:
     def save(self, path) -> Path:
         """Write the log atomically (temporary file in the same folder, then rename)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **self.arrays())
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        with atomic_write(path) as fh:
+            np.savez(fh, **self.arrays())
         return path

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import control as ct
 import numpy as np
+
+from ..atomic import atomic_write
 
 FORMAT = "mba-controller-1"
 
@@ -70,15 +71,8 @@ def save_controller(name: str, K: ct.StateSpace, D_u: np.ndarray, D_e: np.ndarra
                    states=np.array(K.state_labels, dtype=str), D_u=D_u, D_e=D_e, dt=np.array(dt),
                    summary=np.array(json.dumps(summary, sort_keys=True, allow_nan=False)),
                    config_hash=np.array(config_hash), airframe=np.array(airframe))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **content)
-        os.chmod(tmp, 0o644)  # a committed parameter file, readable like the rest of params/
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_write(path) as fh:  # a committed parameter file, readable like the rest of params/
+        np.savez(fh, **content)
     return path
 
 
