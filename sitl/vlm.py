@@ -694,13 +694,8 @@ def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, st
           clmax, clmin, n_owner, v_body, omega, wind, delta, rho):
     """One frozen-geometry evaluation: velocities, RHS, K b, Kutta-Joukowski loads."""
     vc, vm = _velocities(owner, coll, mid, v_body, omega, wind)
-    b = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
-    sol = _matvec(K, b)
-    n = owner.shape[0]
-    gamma = sol[:n]
-    force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
-                                            clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
-    return force, moment, f_ind, gamma, cl, flag
+    return _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+                            clmax, clmin, n_owner, vc, vm, delta, rho)
 
 
 @njit(cache=True)
