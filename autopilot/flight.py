@@ -23,7 +23,7 @@ from sitl.design.export import controllers_dir, load_controller
 from .estimation import Estimator
 from .guidance import OuterLoops
 from .inner_loop import InnerLoop
-from .messages import Estimate
+from .messages import Demand, Estimate
 from .params import ParamStore
 
 
@@ -95,6 +95,8 @@ class FlightCode:
         self.commands = self.trim.copy()
         self.last_estimate: Estimate | None = None
         self._valid_since: float | None = None
+        self._ready = False
+        self.last_outer = None
         m = af.root_index
         self._m, self._r = m, af.formation.right_pitch_reference - 1
 
@@ -118,8 +120,19 @@ class FlightCode:
         y["theta_left"], y["theta_right"], y["V"] = float(e[m, 1]), float(e[r, 1]), float(est.airspeed_m_s)
         return y
 
-    def step(self, t_s: float) -> np.ndarray:
-        """One loop at time ``t_s`` (s): the actuator commands (5 N,)."""
+    @property
+    def ready(self) -> bool:
+        """True once the estimate has been valid for EKF_SETTLE_S: the laws may engage."""
+        return self._ready
+
+    def step(self, t_s: float, demand: Demand | None = None) -> np.ndarray:
+        """One loop at time ``t_s`` (s): the actuator commands (5 N,).
+
+        ``demand`` comes from the flight mode (:mod:`autopilot.modes`); without one the laws hold the
+        altitude and heading of the moment they engaged at AIRSPD_CRUISE (``targets``). Whatever the
+        demand, the laws only run on a trustworthy estimate: before it the trim commands are held, and a
+        lost attitude estimate holds the last commands.
+        """
         est = self.estimator.step(t_s)
         self.last_estimate = est
         m = self._m
@@ -128,22 +141,47 @@ class FlightCode:
             self._valid_since = None
         elif self._valid_since is None:
             self._valid_since = t_s
-        if self.targets is None and valid and t_s - self._valid_since >= self.p["EKF_SETTLE_S"]:
+        self._ready = valid and t_s - self._valid_since >= self.p["EKF_SETTLE_S"]
+        if self.targets is None and self._ready:
             self.targets = Targets(est.altitude_m, est.heading_rad, self.p["AIRSPD_CRUISE"])
-        if self.targets is None or not est.attitude_valid:
-            return self.commands  # nothing trustworthy to fly on yet: hold the last (trim) commands
-        tg = self.targets
-        theta_cmd = self.outer.pitch_command(tg.altitude_m, est.altitude_m)
-        bank_cmd = self.outer.bank_command(tg.heading_rad, est.heading_rad, est.airspeed_m_s)
+        if demand is None:
+            demand = (Demand("trim") if self.targets is None else
+                      Demand("guidance", self.targets.altitude_m, self.targets.heading_rad, self.targets.airspeed_m_s))
+        if demand.kind == "manual":
+            self.engaged = False
+            self.commands = mix(self.trim, self.names, np.asarray(demand.manual, float))
+            return self.commands
+        if demand.kind == "trim" or (not self.engaged and not self._ready) or not est.attitude_valid:
+            if demand.kind == "trim":
+                self.engaged = False
+                self.commands = self.trim.copy()
+            return self.commands  # nothing trustworthy to fly on: hold the last (trim) commands
+        if demand.kind == "guidance":
+            theta_cmd = self.outer.pitch_command(demand.altitude_m, est.altitude_m)
+            bank_cmd = self.outer.bank_command(demand.heading_rad, est.heading_rad, est.airspeed_m_s)
+        elif demand.kind == "attitude":
+            theta_cmd, bank_cmd = float(demand.pitch_rad), float(demand.bank_rad)
+        else:
+            raise ValueError(f"unknown demand kind {demand.kind!r}")
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
-                             airspeed_cmd=tg.airspeed_m_s)
+                             airspeed_cmd=demand.airspeed_m_s)
+        self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
         ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed}
         err = {k: ref[k] - y[k] for k in y}
         if not self.engaged:
-            self.law.engage(err, np.zeros(len(self.names)))
+            u0 = self.commands_to_law(self.commands)
+            self.law.engage(err, u0)
             self.outer.reset(float(est.rates_body_rad_s[m, 2]))
             self.engaged = True
         self.commands = mix(self.trim, self.names, self.law.step(err))
         return self.commands
+
+    def commands_to_law(self, commands: np.ndarray) -> np.ndarray:
+        """The law inputs (deviations from trim, in ``names`` order) that reproduce ``commands`` as far as
+        the mixer can (least squares over the mixer's linear map): bumpless engagement from any mode."""
+        n = len(self.names)
+        base = mix(self.trim, self.names, np.zeros(n))
+        cols = np.stack([mix(self.trim, self.names, np.eye(n)[i]) - base for i in range(n)], axis=1)
+        return np.linalg.lstsq(cols, np.asarray(commands, float) - base, rcond=None)[0]

@@ -158,3 +158,28 @@ class Estimate:
     airspeed_source: str
     valid: bool
     health: Mapping[str, SensorHealth]
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """What the active flight mode asks of the control laws this loop (published by autopilot.modes).
+
+    ``kind`` selects the path through the cascade:
+
+    - ``"guidance"``: altitude and heading laws hold ``altitude_m`` (m above MSL), ``heading_rad``
+      (true heading, rad, NED: 0 north, pi/2 east) and ``airspeed_m_s`` (true airspeed, m/s);
+    - ``"attitude"``: the inner loop holds the formation's pitch ``pitch_rad`` (rad, of the reference
+      aircraft, absolute, not relative to trim) and the bank loop the bank ``bank_rad`` (rad, right wing
+      down positive) at ``airspeed_m_s``;
+    - ``"manual"``: no laws; ``manual`` holds the law inputs (deviations from trim, rad / N, in the order
+      of the controller's input names) passed straight to the mixer;
+    - ``"trim"``: no laws; the trim commands are held (before the estimate is trustworthy, or disarmed).
+    """
+
+    kind: str
+    altitude_m: float = float("nan")
+    heading_rad: float = float("nan")
+    airspeed_m_s: float = float("nan")
+    pitch_rad: float = float("nan")
+    bank_rad: float = float("nan")
+    manual: tuple = ()
