@@ -96,6 +96,7 @@ class FlightCode:
         self.last_estimate: Estimate | None = None
         self._valid_since: float | None = None
         self._ready = False
+        self._estimated_at: float | None = None
         self.last_outer = None
         m = af.root_index
         self._m, self._r = m, af.formation.right_pitch_reference - 1
@@ -125,17 +126,11 @@ class FlightCode:
         """True once the estimate has been valid for EKF_SETTLE_S: the laws may engage."""
         return self._ready
 
-    def step(self, t_s: float, demand: Demand | None = None) -> np.ndarray:
-        """One loop at time ``t_s`` (s): the actuator commands (5 N,).
-
-        ``demand`` comes from the flight mode (:mod:`autopilot.modes`); without one the laws hold the
-        altitude and heading of the moment they engaged at AIRSPD_CRUISE (``targets``). Whatever the
-        demand, the laws only run on a trustworthy estimate: before it the trim commands are held, and a
-        lost attitude estimate holds the last commands.
-        """
+    def estimate(self, t_s: float) -> Estimate:
+        """Run the estimator to ``t_s`` (s) and update ``ready``; :meth:`step` at the same time reuses it,
+        so a flight mode can decide its demand on this loop's estimate."""
         est = self.estimator.step(t_s)
-        self.last_estimate = est
-        m = self._m
+        self.last_estimate, self._estimated_at = est, t_s
         valid = est.attitude_valid and est.altitude_valid and est.heading_valid and est.airspeed_valid
         if not valid:
             self._valid_since = None
@@ -144,6 +139,18 @@ class FlightCode:
         self._ready = valid and t_s - self._valid_since >= self.p["EKF_SETTLE_S"]
         if self.targets is None and self._ready:
             self.targets = Targets(est.altitude_m, est.heading_rad, self.p["AIRSPD_CRUISE"])
+        return est
+
+    def step(self, t_s: float, demand: Demand | None = None) -> np.ndarray:
+        """One loop at time ``t_s`` (s): the actuator commands (5 N,).
+
+        ``demand`` comes from the flight mode (:mod:`autopilot.modes`); without one the laws hold the
+        altitude and heading of the moment they engaged at AIRSPD_CRUISE (``targets``). Whatever the
+        demand, the laws only run on a trustworthy estimate: before it the trim commands are held, and a
+        lost attitude estimate holds the last commands.
+        """
+        est = self.last_estimate if self._estimated_at == t_s else self.estimate(t_s)
+        m = self._m
         if demand is None:
             demand = (Demand("trim") if self.targets is None else
                       Demand("guidance", self.targets.altitude_m, self.targets.heading_rad, self.targets.airspeed_m_s))

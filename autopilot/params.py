@@ -50,13 +50,31 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
     ParamDef("AIRSPD_MARGIN", "m/s", 0.1, 10.0, 1.198, "allowed drop of local airspeed anywhere on the span"),
     ParamDef("AIRSPD_CRUISE", "m/s", 5.0, 100.0, 33.15, "commanded airspeed"),
-    ParamDef("LOITER_RAD", "m", 10.0, 100000.0, 3000.0, "loiter radius (at least V / YAW_RATE_MAX)"),
+    ParamDef("LOITER_RAD", "m", 10.0, 100000.0, 4000.0, "loiter radius (enlarged to what the yaw-rate and bank limits allow in the wind)"),
     ParamDef("WP_RADIUS", "m", 1.0, 10000.0, 200.0, "distance at which a waypoint counts as reached"),
     ParamDef("FS_GCS_TIMEOUT", "s", 0.5, 600.0, 5.0, "ground-station heartbeat loss before the failsafe"),
     ParamDef("FS_GCS_ACTION", "-", 0, 2, 1, "GCS failsafe: 0 continue, 1 loiter, 2 return to launch", True),
     ParamDef("EKF_SETTLE_S", "s", 0.0, 120.0, 10.0, "estimates valid this long before the laws engage"),
     ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, 5.0, "innovation gate (standard deviations)"),
     ParamDef("SENS_STALE_PER", "-", 1.0, 100.0, 5.0, "sensor stale after this many missed periods"),
+    # mission protocol (autopilot/gcs/mission_protocol.py)
+    ParamDef("MIS_ITEM_TIMEOUT", "s", 0.2, 30.0, 1.5, "mission upload: wait for an item before requesting it again"),
+    ParamDef("MIS_ITEM_RETRIES", "-", 0, 20, 5, "mission upload: repeated requests before the upload is given up",
+             True),
+    # flight modes and navigation (autopilot/modes.py, autopilot/navigation.py)
+    ParamDef("INITIAL_MODE", "-", 0, 15, 7, "mode engaged once the estimate is ready: 0 MANUAL, 5 FBWA, "
+             "7 CRUISE, 10 AUTO, 11 RTL, 12 LOITER, 15 GUIDED (ArduPlane numbers)", True),
+    ParamDef("LOITER_CCW", "-", 0, 1, 0, "loiter direction: 0 clockwise, 1 counter-clockwise "
+             "(mission items and reposition: the sign of their radius)", True),
+    ParamDef("RTL_ALT", "m", -1.0, 30000.0, -1.0, "return-to-launch altitude above home; "
+             "negative: keep the altitude of entry"),
+    ParamDef("AIRSPD_DEV_MAX", "m/s", 0.0, 10.0, 1.198, "largest commanded airspeed change from "
+             "AIRSPD_CRUISE (the design's range of interest)"),
+    ParamDef("NAV_ALT_MIN", "m", -500.0, 50000.0, 0.0, "lowest altitude (MSL) a command or mission may ask"),
+    ParamDef("NAV_ALT_MAX", "m", -500.0, 50000.0, 30000.0, "highest altitude (MSL) a command or mission may ask"),
+    ParamDef("GCS_APM_COMPAT", "-", 0, 1, 1, "1: HEARTBEAT says ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA), so ground "
+             "stations use ArduPlane mode names and send a home item at mission seq 0; 0: generic autopilot, no "
+             "home item (read at start)", True),
 )
 
 BY_NAME = {p.name: p for p in DEFINITIONS}
@@ -105,6 +123,13 @@ class ParamStore:
 
     def load_parm(self, path) -> int:
         """Load a .parm file: all lines are checked first, then applied (nothing half-applied)."""
+        pending = self.read_parm(path)
+        self.values.update(pending)
+        return len(pending)
+
+    def read_parm(self, path) -> dict[str, float]:
+        """Check a .parm file and return its values by name, changing nothing (ParamError naming the
+        file, the line and the reason)."""
         path = Path(path)
         try:
             text = path.read_text()
@@ -122,8 +147,7 @@ class ParamStore:
                 pending[parts[0]] = self.check(parts[0], parts[1])
             except ParamError as exc:
                 raise ParamError(f"{path}:{i}: {exc}") from None
-        self.values.update(pending)
-        return len(pending)
+        return pending
 
     def save_parm(self, path) -> None:
         """Write every parameter as a .parm file (temporary file, then rename)."""

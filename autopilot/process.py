@@ -1,12 +1,23 @@
 """``mba autopilot``: the flight code as its own process, on the SITL link (or hardware speaking it).
 
-It sees only MAVLink: HIL_SENSOR, HIL_GPS and MBA_JOINT_ENCODERS in, MBA_ACTUATOR_COMMANDS out, one
-answer per frame; in lockstep its clock is the frame time (:class:`autopilot.executive.LockstepClock`).
-It refuses, before flying, a controller whose airframe configuration hash does not match (exit 2).
-At the end it prints the loop statistics (loops, overruns, period and compute time).
+It sees only MAVLink: HIL_SENSOR, HIL_GPS and MBA_JOINT_ENCODERS in, MBA_ACTUATOR_COMMANDS out. It
+refuses, before flying, a controller whose airframe configuration hash does not match (exit 2).
 
-Not here yet (open issues): real-time scheduling against the wall clock, modes, failsafes and the
-ground-station services.
+Scheduling (:mod:`autopilot.executive`):
+
+- lockstep (default): one loop per SITL frame, the frame's time is the clock; the SITL waits for the
+  answer, so the flight is deterministic and runs as fast as both processes can;
+- ``--realtime``: loops on absolute deadlines of the monotonic clock at SCHED_LOOP_RATE; each loop
+  takes the newest frame (older ones are counted as skipped) and answers it; a loop without a new frame
+  repeats the last commands and does not run the laws (they are discrete in the sensor time).
+
+Ground stations (:mod:`autopilot.gcs.server`): ``--gcs`` endpoints (default ``udpout:127.0.0.1:14550``
+and ``udpin:127.0.0.1:14540``), serviced after every loop; ``--no-gcs`` runs without them.
+``--state-dir`` keeps parameters, the mission and the signing timestamp across runs; ``--tlog`` logs
+every ground-station message; ``--signing-key`` (a file readable by its owner only) turns on MAVLink 2
+signing for the ground-station links.
+
+At the end it prints the loop statistics (loops, overruns, period and compute time) and the link counts.
 """
 
 from __future__ import annotations
@@ -14,63 +25,147 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import time
+from pathlib import Path
 
 from sitl.airframe import load_airframe
 from sitl.link import HOST, AutopilotLink
 
-from .executive import LockstepClock
-from .flight import FlightCode
+from .executive import LockstepClock, LoopStats, RealTimeScheduler
 from .hal import decode_frame
+from .params import ParamStore
+from .vehicle import Vehicle
+
+DEFAULT_GCS = ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14540")
 
 
 def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = None, timeout_s: float = 10.0,
-        controller_path=None, log=print) -> dict:
+        controller_path=None, realtime: bool = False, gcs=DEFAULT_GCS, state_dir=None, tlog=None,
+        signing_key=None, params_file=None, log=print) -> dict:
     """Fly until the SITL stops sending (``timeout_s``), ``duration_s`` of frame time, or a signal."""
-    fc = FlightCode(af, controller_path=controller_path)
-    clock = LockstepClock(1.0 / fc.dt_s)
+    params = ParamStore()
+    state = Path(state_dir) if state_dir else None
+    if state is not None:
+        state.mkdir(parents=True, exist_ok=True)
+        if (state / "params.parm").is_file():
+            params.load(state / "params.parm")
+    if params_file:
+        params.load(params_file)
+    vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
+    rate_hz = 1.0 / vehicle.fc.dt_s
+    stats = LoopStats(1.0 / rate_hz, params["SCHED_OVERRUN"])
+    vehicle.loop_stats = stats
+    server = None
+    if gcs:
+        from .gcs.server import GroundStationServer
+
+        server = GroundStationServer(vehicle, list(gcs), state_dir=state, tlog_path=tlog, signing_key_path=signing_key)
     stop = {"flag": False}
     old = {s: signal.signal(s, lambda *_: stop.update(flag=True)) for s in (signal.SIGINT, signal.SIGTERM)}
     reason = "SITL stopped sending"
     try:
         with AutopilotLink(bind, sitl) as link:
+            fc = vehicle.fc
             log(f"mba autopilot: {af.name}, controller {fc.controller.path.name} (order {fc.controller.K.nstates}, "
-                f"dt {fc.dt_s:g} s), link {link.address[0]}:{link.address[1]} <-> {sitl[0]}:{sitl[1]}")
-            first = True
-            while not stop["flag"]:
-                frame = link.receive_frame(max(timeout_s, 60.0) if first else timeout_s)
-                if frame is None:
-                    break
-                first = False
-                t_s = frame.t_us / 1e6
-                fc.push(decode_frame(frame, af.n))
-                clock.run_once(t_s, lambda: None)
-                commands = fc.step(t_s)
-                link.send_commands(frame.frame_no, frame.t_us, commands)
-                if duration_s is not None and t_s >= duration_s:
-                    reason = "duration reached"
-                    break
+                f"dt {fc.dt_s:g} s), {'real time' if realtime else 'lockstep'}, link {link.address[0]}:"
+                f"{link.address[1]} <-> {sitl[0]}:{sitl[1]}"
+                + (f", ground stations {', '.join(server.describe())}" if server else ""))
+            loop = _realtime_loop if realtime else _lockstep_loop
+            reason = loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz)
             if stop["flag"]:
                 reason = "stopped by signal"
-            stats = {"reason": reason, "loop": clock.stats.summary().as_dict(), "link": dict(link.stats),
-                     "engaged": fc.engaged}
+            result = {"reason": reason, "loop": stats.summary().as_dict(), "link": dict(link.stats),
+                      "engaged": fc.engaged, "mode": int(vehicle.modes.mode)}
+            if server is not None:
+                result["gcs"] = server.stats()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    log(f"mba autopilot: {reason}; {json.dumps(stats['loop'])}")
-    return stats
+        if server is not None:
+            server.close()
+    log(f"mba autopilot: {reason}; {json.dumps(result['loop'])}")
+    return result
+
+
+def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
+    clock = LockstepClock(rate_hz, stats)
+    first = True
+    af = vehicle.fc.af
+    while not stop["flag"]:
+        frame = link.receive_frame(max(timeout_s, 60.0) if first else timeout_s)
+        if frame is None:
+            return "SITL stopped sending"
+        first = False
+        t_s = frame.t_us / 1e6
+        vehicle.push(decode_frame(frame, af.n))
+        box = {}
+        clock.run_once(t_s, lambda: box.update(c=vehicle.loop(t_s)))
+        link.send_commands(frame.frame_no, frame.t_us, box["c"])
+        if server is not None:
+            server.service(t_s)
+        if duration_s is not None and t_s >= duration_s:
+            return "duration reached"
+    return "stopped by signal"
+
+
+def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
+    sched = RealTimeScheduler(rate_hz, stats)
+    af = vehicle.fc.af
+    state = {"last_frame_wall": time.monotonic(), "frame": None, "commands": None, "reason": None,
+             "skipped": 0, "idle": 0, "first": True}
+
+    def one_loop():
+        newest = None
+        while True:
+            frame = link.receive_frame(0.0)
+            if frame is None:
+                break
+            if newest is not None:
+                state["skipped"] += 1
+            vehicle.push(decode_frame(frame, af.n))
+            newest = frame
+        now = time.monotonic()
+        if newest is None:
+            wait = max(timeout_s, 60.0) if state["first"] else timeout_s
+            if now - state["last_frame_wall"] > wait:
+                state["reason"] = "SITL stopped sending"
+            state["idle"] += 1
+            if state["frame"] is not None and state["commands"] is not None:
+                link.send_commands(state["frame"].frame_no, state["frame"].t_us, state["commands"])
+            return
+        state["first"] = False
+        state["last_frame_wall"] = now
+        t_s = newest.t_us / 1e6
+        state["commands"] = vehicle.loop(t_s)
+        state["frame"] = newest
+        link.send_commands(newest.frame_no, newest.t_us, state["commands"])
+        if server is not None:
+            server.service(t_s)
+        if duration_s is not None and t_s >= duration_s:
+            state["reason"] = "duration reached"
+
+    while not stop["flag"] and state["reason"] is None:
+        sched.run_once(one_loop)
+    link.stats["skipped_frames"] = state["skipped"]
+    link.stats["loops_without_frame"] = state["idle"]
+    return state["reason"] or "stopped by signal"
 
 
 def main_from_args(args) -> int:
     from .params import ParamError
 
     af = load_airframe(args.airframe)
+    gcs = [] if args.no_gcs else (args.gcs or list(DEFAULT_GCS))
     try:
         stats = run(af, bind=_addr(args.bind), sitl=_addr(args.sitl), duration_s=args.duration,
-                    timeout_s=args.timeout, controller_path=args.controller,
-                    log=lambda s: print(s, file=sys.stderr, flush=True))
-    except (ValueError, ParamError) as exc:  # includes ControllerMismatch / ControllerFileError
+                    timeout_s=args.timeout, controller_path=args.controller, realtime=args.realtime, gcs=gcs,
+                    state_dir=args.state_dir, tlog=args.tlog, signing_key=args.signing_key,
+                    params_file=args.params, log=lambda s: print(s, file=sys.stderr, flush=True))
+    except (ValueError, ParamError, OSError) as exc:  # includes ControllerMismatch / ControllerFileError
         print(f"mba autopilot: refusing to fly: {exc}", file=sys.stderr)
         return 2
+    if args.json:
+        print(json.dumps(stats))
     return 0 if stats["reason"] in ("SITL stopped sending", "duration reached", "stopped by signal") else 3
 
 
@@ -83,5 +178,14 @@ def add_arguments(p) -> None:
     p.add_argument("--sitl", default=f"{HOST}:9002", help="address of the SITL link")
     p.add_argument("--bind", default=f"{HOST}:9003", help="address this autopilot listens on")
     p.add_argument("--controller", help="controller file (default params/controllers/NAME.npz)")
+    p.add_argument("--realtime", action="store_true", help="loop on the wall clock (default: lockstep)")
+    p.add_argument("--gcs", action="append", metavar="ENDPOINT",
+                   help="ground-station endpoint udpout:127.0.0.1:PORT or udpin:127.0.0.1:PORT (repeatable; "
+                        f"default {' and '.join(DEFAULT_GCS)})")
+    p.add_argument("--no-gcs", action="store_true", help="no ground-station endpoints")
+    p.add_argument("--state-dir", help="folder for parameters, mission and signing state across runs")
+    p.add_argument("--params", help="a .parm file applied at start (after the state folder's)")
+    p.add_argument("--tlog", help="write every ground-station message to this .tlog")
+    p.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or a passphrase; mode 0600)")
     p.add_argument("--duration", type=float, default=None, help="stop after this much frame time (s)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds without frames before stopping")

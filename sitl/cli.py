@@ -77,6 +77,12 @@ def _modes(args) -> int:
     return 0
 
 
+def _fly(args) -> int:
+    from .fly import main_from_args
+
+    return main_from_args(args)
+
+
 def _sitl(args) -> int:
     from .process import main_from_args
 
@@ -135,6 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     from autopilot.process import add_arguments as add_autopilot_arguments
 
     add_autopilot_arguments(cmd("autopilot", _autopilot, "run the flight code on the SITL link"))
+    from .fly import add_arguments as add_fly_arguments
+
+    add_fly_arguments(cmd("fly", _fly, "fly a scenario or mission headless (SITL + autopilot + scripted GCS) "
+                                       "and write a report"))
     ds = cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)")
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")

@@ -39,6 +39,10 @@ A scenario is TOML::
     value_deg = 2.0                 # optional: stuck at this angle (default: where it is);
                                     # an engine (thrust_k) takes value_n (N) instead
 
+``[[command]]`` tables are ground-station commands (a pitch step, a heading, altitude or speed change)
+that ``mba fly`` flies through the autopilot's MAVLink interface; the SITL ignores them and
+:func:`sitl.report.load_commands` checks them.
+
 A malformed file is refused before anything runs with :class:`ScenarioError`, whose message names the
 file, the line of the offending event (or key) and the reason.
 """
@@ -69,7 +73,7 @@ _EVENT_KEYS = {
     "actuator_stuck": ({"channel"}, {"value_deg", "value_n"}),
     "actuator_free": ({"channel"}, set()),
 }
-_TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed"}
+_TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed", "command"}
 
 
 class ScenarioError(ValueError):

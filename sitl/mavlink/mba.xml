@@ -117,12 +117,14 @@
       <field type="float" name="min_airspeed" units="m/s">Lowest local true airspeed over the formation.</field>
       <field type="float" name="max_yaw_rate" units="rad/s">Largest yaw rate magnitude over the aircraft.</field>
       <field type="uint8_t" name="count">Number of valid entries of bank_diff and pitch_diff (N - 1).</field>
+      <extensions/>
+      <field type="float[10]" name="local_airspeed" units="m/s">Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN.</field>
     </message>
     <message id="42205" name="MBA_LOOP_TIMING">
       <description>Autopilot to GCS: timing of the control loop since its start.</description>
       <field type="uint64_t" name="time_usec" units="us">Autopilot time.</field>
       <field type="uint32_t" name="loop_count">Loops run.</field>
-      <field type="uint32_t" name="overruns">Loops whose compute time exceeded the period.</field>
+      <field type="uint32_t" name="overruns">Loops whose period exceeded SCHED_OVERRUN periods.</field>
       <field type="uint32_t" name="period_mean" units="us">Mean loop period.</field>
       <field type="uint32_t" name="period_max" units="us">Largest loop period.</field>
       <field type="uint32_t" name="period_p99" units="us">99th percentile of the loop period.</field>

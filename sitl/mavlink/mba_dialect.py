@@ -6770,22 +6770,22 @@ class MAVLink_mba_formation_shape_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_FORMATION_SHAPE
     msgname = "MBA_FORMATION_SHAPE"
-    fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count"]
-    ordered_fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count"]
-    fieldtypes = ["uint64_t", "float", "float", "float", "float", "uint8_t"]
+    fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed"]
+    ordered_fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "float", "uint8_t", "float"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
-    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "bank_diff": "rad", "pitch_diff": "rad", "min_airspeed": "m/s", "max_yaw_rate": "rad/s"}
-    native_format = bytearray(b"<QffffB")
-    orders = [0, 1, 2, 3, 4, 5]
-    lengths = [1, 9, 9, 1, 1, 1]
-    array_lengths = [0, 9, 9, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "bank_diff": "rad", "pitch_diff": "rad", "min_airspeed": "m/s", "max_yaw_rate": "rad/s", "local_airspeed": "m/s"}
+    native_format = bytearray(b"<QffffBf")
+    orders = [0, 1, 2, 3, 4, 5, 6]
+    lengths = [1, 9, 9, 1, 1, 1, 10]
+    array_lengths = [0, 9, 9, 0, 0, 0, 10]
     crc_extra = 170
-    unpacker = struct.Struct("<Q9f9fffB")
+    unpacker = struct.Struct("<Q9f9fffB10f")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int):
+    def __init__(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)):
         MAVLink_message.__init__(self, MAVLink_mba_formation_shape_message.id, MAVLink_mba_formation_shape_message.msgname)
         self._fieldnames = MAVLink_mba_formation_shape_message.fieldnames
         self._instance_field = MAVLink_mba_formation_shape_message.instance_field
@@ -6796,9 +6796,10 @@ class MAVLink_mba_formation_shape_message(MAVLink_message):
         self.min_airspeed = min_airspeed
         self.max_yaw_rate = max_yaw_rate
         self.count = count
+        self.local_airspeed = local_airspeed
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.bank_diff[0], self.bank_diff[1], self.bank_diff[2], self.bank_diff[3], self.bank_diff[4], self.bank_diff[5], self.bank_diff[6], self.bank_diff[7], self.bank_diff[8], self.pitch_diff[0], self.pitch_diff[1], self.pitch_diff[2], self.pitch_diff[3], self.pitch_diff[4], self.pitch_diff[5], self.pitch_diff[6], self.pitch_diff[7], self.pitch_diff[8], self.min_airspeed, self.max_yaw_rate, self.count), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.bank_diff[0], self.bank_diff[1], self.bank_diff[2], self.bank_diff[3], self.bank_diff[4], self.bank_diff[5], self.bank_diff[6], self.bank_diff[7], self.bank_diff[8], self.pitch_diff[0], self.pitch_diff[1], self.pitch_diff[2], self.pitch_diff[3], self.pitch_diff[4], self.pitch_diff[5], self.pitch_diff[6], self.pitch_diff[7], self.pitch_diff[8], self.min_airspeed, self.max_yaw_rate, self.count, self.local_airspeed[0], self.local_airspeed[1], self.local_airspeed[2], self.local_airspeed[3], self.local_airspeed[4], self.local_airspeed[5], self.local_airspeed[6], self.local_airspeed[7], self.local_airspeed[8], self.local_airspeed[9]), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17711,7 +17712,7 @@ class MAVLink(object):
         """
         self.send(self.mba_truth_encode(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta), force_mavlink1=force_mavlink1)
 
-    def mba_formation_shape_encode(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int) -> MAVLink_mba_formation_shape_message:
+    def mba_formation_shape_encode(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> MAVLink_mba_formation_shape_message:
         """
         Autopilot to GCS: estimated shape of the formation.
 
@@ -17721,11 +17722,12 @@ class MAVLink(object):
         min_airspeed              : Lowest local true airspeed over the formation. [m/s] (type:float)
         max_yaw_rate              : Largest yaw rate magnitude over the aircraft. [rad/s] (type:float)
         count                     : Number of valid entries of bank_diff and pitch_diff (N - 1). (type:uint8_t)
+        local_airspeed            : Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN. [m/s] (type:float)
 
         """
-        return MAVLink_mba_formation_shape_message(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count)
+        return MAVLink_mba_formation_shape_message(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed)
 
-    def mba_formation_shape_send(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, force_mavlink1: bool = False) -> None:
+    def mba_formation_shape_send(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), force_mavlink1: bool = False) -> None:
         """
         Autopilot to GCS: estimated shape of the formation.
 
@@ -17735,9 +17737,10 @@ class MAVLink(object):
         min_airspeed              : Lowest local true airspeed over the formation. [m/s] (type:float)
         max_yaw_rate              : Largest yaw rate magnitude over the aircraft. [rad/s] (type:float)
         count                     : Number of valid entries of bank_diff and pitch_diff (N - 1). (type:uint8_t)
+        local_airspeed            : Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN. [m/s] (type:float)
 
         """
-        self.send(self.mba_formation_shape_encode(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count), force_mavlink1=force_mavlink1)
+        self.send(self.mba_formation_shape_encode(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed), force_mavlink1=force_mavlink1)
 
     def mba_loop_timing_encode(self, time_usec: int, loop_count: int, overruns: int, period_mean: int, period_max: int, period_p99: int, compute_mean: int, compute_max: int, compute_p99: int) -> MAVLink_mba_loop_timing_message:
         """
@@ -17745,7 +17748,7 @@ class MAVLink(object):
 
         time_usec                 : Autopilot time. [us] (type:uint64_t)
         loop_count                : Loops run. (type:uint32_t)
-        overruns                  : Loops whose compute time exceeded the period. (type:uint32_t)
+        overruns                  : Loops whose period exceeded SCHED_OVERRUN periods. (type:uint32_t)
         period_mean               : Mean loop period. [us] (type:uint32_t)
         period_max                : Largest loop period. [us] (type:uint32_t)
         period_p99                : 99th percentile of the loop period. [us] (type:uint32_t)
@@ -17762,7 +17765,7 @@ class MAVLink(object):
 
         time_usec                 : Autopilot time. [us] (type:uint64_t)
         loop_count                : Loops run. (type:uint32_t)
-        overruns                  : Loops whose compute time exceeded the period. (type:uint32_t)
+        overruns                  : Loops whose period exceeded SCHED_OVERRUN periods. (type:uint32_t)
         period_mean               : Mean loop period. [us] (type:uint32_t)
         period_max                : Largest loop period. [us] (type:uint32_t)
         period_p99                : 99th percentile of the loop period. [us] (type:uint32_t)

@@ -1,0 +1,126 @@
+"""The ground-station services of the vehicle, serviced once per autopilot loop.
+
+:meth:`GroundStationServer.service` reads every pending message of every endpoint
+(:mod:`autopilot.gcs.endpoints`), hands it to the service that owns it and sends the answers back to the
+ground station that asked:
+
+- HEARTBEAT of a ground station -> the GCS failsafe's clock (:class:`autopilot.modes.ModeManager`);
+- PARAM_* -> :mod:`autopilot.gcs.param_protocol`; MISSION_* -> :mod:`autopilot.gcs.mission_protocol`;
+- COMMAND_LONG, COMMAND_INT, SET_MODE -> :mod:`autopilot.gcs.commands`;
+- MANUAL_CONTROL -> the sticks of MANUAL and FBWA.
+
+Then it broadcasts to every ground station the STATUSTEXTs the vehicle queued, MISSION_ITEM_REACHED for
+items reached, and the telemetry streams that are due (:mod:`autopilot.gcs.telemetry`). All times are
+the vehicle's clock (the SITL's time in lockstep): the heartbeat-loss failsafe counts simulated seconds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sitl.mavlink import dialect as d
+
+from .commands import CommandHandler
+from .endpoints import GcsLinks
+from .mission_protocol import MissionProtocol
+from .param_protocol import ParamProtocol
+from .signing import Signing
+from .telemetry import build
+from .tlog import TlogWriter
+
+_PARAM = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
+_MISSION = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
+            "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"}
+
+
+class GroundStationServer:
+    """Endpoints + parameter, mission and command services + telemetry for one :class:`Vehicle`."""
+
+    def __init__(self, vehicle, endpoints, state_dir: Path | None = None, tlog_path=None, signing_key_path=None):
+        self.v = vehicle
+        state = Path(state_dir) if state_dir else None
+        self.signing = Signing.from_files(signing_key_path, state / "signing.json" if state else None)
+        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        self.links = GcsLinks(endpoints, vehicle.sysid, vehicle.compid, signing=self.signing, tlog=self.tlog)
+        self.params = ParamProtocol(vehicle.params, vehicle.sysid, vehicle.compid, state_dir=state,
+                                    on_set=self._param_changed)
+        p = vehicle.params
+        self.missions = MissionProtocol(vehicle.sysid, vehicle.compid, vehicle.mission, state_dir=state,
+                                        home_item=vehicle.apm_compat, retry_s=p["MIS_ITEM_TIMEOUT"],
+                                        max_retries=int(p["MIS_ITEM_RETRIES"]),
+                                        on_mission_changed=vehicle.set_mission,
+                                        on_current_changed=vehicle.modes.set_current)
+        if self.missions.state_file is not None and self.missions.state_file.is_file():
+            try:
+                vehicle.set_mission(self.missions.load())
+            except ValueError as exc:  # MissionError: a bad saved mission is reported, not flown
+                vehicle.event(d.MAV_SEVERITY_ERROR, f"saved mission not loaded: {exc}")
+        self.commands = CommandHandler(vehicle, params=self.params, missions=self.missions)
+        self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0}
+
+    def _param_changed(self, name: str, old: float, new: float) -> None:
+        if name == "MIS_ITEM_TIMEOUT":
+            self.missions.retry_s = float(new)
+        elif name == "MIS_ITEM_RETRIES":
+            self.missions.max_retries = int(new)
+
+    def describe(self) -> list[str]:
+        return [f"{spec} (bound {self.links.address(i)[1]})" for i, spec in enumerate(self.links.specs)]
+
+    def service(self, t_s: float) -> None:
+        """Read and answer everything pending, then send what is due at vehicle time ``t_s`` (s)."""
+        v = self.v
+        for rx in self.links.poll(t_s):
+            msg = rx.msg
+            kind = msg.get_type()
+            if kind == "HEARTBEAT":
+                if msg.type == d.MAV_TYPE_GCS:
+                    v.modes.gcs_heartbeat(t_s)
+                self.handled["heartbeat"] += 1
+                continue
+            if kind in _PARAM:
+                replies = self.params.handle(msg, t_s)
+                self.handled["param"] += 1
+            elif kind in _MISSION:
+                replies = self.missions.handle(msg, t_s)
+                self.handled["mission"] += 1
+            elif kind in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE"):
+                replies = self.commands.handle(msg)
+                self.handled["command"] += 1
+            elif kind == "MANUAL_CONTROL":
+                replies = []
+                if msg.target == v.sysid:
+                    v.modes.manual_input(msg.x / 1000.0, msg.y / 1000.0, (msg.z - 500.0) / 500.0, msg.r / 1000.0, t_s)
+                self.handled["manual"] += 1
+            else:
+                self.handled["other"] += 1
+                continue
+            for r in replies:
+                self._send_to(rx, r)
+        for r in self.params.tick(t_s) + self.missions.tick(t_s):
+            self.links.send(r)
+        for seq in v.pop_reached():
+            self.links.send(d.MAVLink_mission_item_reached_message(seq))
+        while v.events:
+            sev, text = v.events.popleft()
+            self.links.send(v.statustext(sev, text))
+        for msg_id in v.telemetry.due(t_s):
+            for m in build(msg_id, v):
+                self.links.send(m)
+
+    def _send_to(self, rx, msg) -> None:
+        """Answers go to the asker; STATUSTEXT to everyone (every ground station shows refusals)."""
+        if msg.get_type() == "STATUSTEXT":
+            self.links.send(msg)
+        else:
+            self.links.send_to(rx.endpoint, rx.addr, msg)
+
+    def stats(self) -> dict:
+        return {"endpoints": self.links.stats, "handled": dict(self.handled),
+                "commands_executed": self.commands.executed, "retransmissions": self.commands.retransmissions}
+
+    def close(self) -> None:
+        self.links.close()
+        if self.tlog is not None:
+            self.tlog.close()
+        self.signing.close()

@@ -1,0 +1,257 @@
+"""``mba fly``: a whole flight, headless: SITL and autopilot as two processes, a scripted ground station.
+
+1. The SITL (``mba sitl``) and the autopilot (``mba autopilot``) start as child processes on free UDP
+   ports of 127.0.0.1, in lockstep by default (deterministic, as fast as they go). ``--speedup X``
+   paces the SITL at X times real time (the autopilot answers every frame on the frame's clock);
+   ``--realtime`` runs both on the wall clock at 1x and also opens the standard ground-station ports
+   (the autopilot sends to 14550 and listens on 14540) so MAVProxy or QGroundControl can join.
+2. A scripted ground station (:mod:`sitl.autotest`) waits for the vehicle to be ready, then flies the
+   scenario's ground-station commands at their simulated times (a heading change, an altitude change,
+   a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
+3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
+   bounded in time and killed if they do not stop.
+4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
+   ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
+   their simulated times), the processes' logs, ``summary.json`` and the report (sitl.report).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .aerodynamics import control_names
+from .airframe import airframes_dir, load_airframe
+from .atomic import atomic_write
+
+DEMO_SCENARIO = "demo"
+"""The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
+
+
+@dataclass
+class FlownCommand:
+    """A ground-station command as it was flown: scheduled and acknowledged simulated times (s)."""
+
+    type: str
+    value: float
+    t_planned_s: float
+    t_sent_s: float
+    t_ack_s: float
+    result: str
+
+
+def scenarios_dir() -> Path:
+    """params/scenarios of the project (next to params/airframes)."""
+    return airframes_dir().parent / "scenarios"
+
+
+def scenario_path(name: str) -> Path:
+    """``S1`` ... ``S5`` or ``demo`` from params/scenarios, or a path to a scenario TOML file."""
+    p = Path(name)
+    if p.suffix == ".toml" and p.is_file():
+        return p
+    cand = scenarios_dir() / f"{name}.toml"
+    if not cand.is_file():
+        have = sorted(x.stem for x in (scenarios_dir()).glob("*.toml"))
+        raise FileNotFoundError(f"scenario {name!r}: no {cand} (have: {', '.join(have)})")
+    return cand
+
+
+def free_udp_ports(k: int) -> list[int]:
+    """``k`` distinct UDP ports of 127.0.0.1 free right now (bound to port 0 together, then released)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(k)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
+    """SIGTERM ``proc`` (by its PID), wait up to ``timeout_s``, then SIGKILL; returns its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+    return proc.returncode
+
+
+def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
+        out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
+        duration_s: float | None = None, report: bool = True, log=print) -> dict:
+    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``)."""
+    from . import report as rep
+    from .autotest import GroundStation
+
+    af = load_airframe(airframe)
+    scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
+    commands = rep.load_commands(scen_file) if scen_file else []
+    scen_name = scen_file.stem if scen_file else Path(mission).stem
+    from .scenario import load_scenario
+
+    scen = load_scenario(scen_file, af.n, control_names(af.n)) if scen_file else None
+    duration = duration_s or (scen.duration_s if scen is not None and scen.duration_s else 300.0)
+    run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
+    py = [sys.executable, "-m", "sitl"]
+    sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
+                     f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration:g}",
+                     "--seed", str(seed), "--log", str(run_dir / "truth.npz"), "--timeout", "30"]
+    sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
+    if scen_file:
+        sitl_cmd += ["--scenario", str(scen_file)]
+    ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind", f"127.0.0.1:{p_ap}",
+                   "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog", str(run_dir / "autopilot.tlog"),
+                   "--state-dir", str(run_dir / "state"), "--json", "--timeout", "30"]
+    if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
+        ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    logs = {k: open(run_dir / f"{k}.log", "w") for k in ("sitl", "autopilot")}
+    t_wall0 = time.monotonic()
+    flown: list[FlownCommand] = []
+    script_error = None
+    gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration))
+    ap = subprocess.Popen(ap_cmd, stdout=subprocess.PIPE, stderr=logs["autopilot"], env=env, text=True)
+    sitl = subprocess.Popen(sitl_cmd, stdout=logs["sitl"], stderr=subprocess.STDOUT, env=env)
+    log(f"mba fly: {af.name}, {scen_name}, {duration:g} s simulated, {'real time' if realtime else 'lockstep'}; "
+        f"SITL pid {sitl.pid}, autopilot pid {ap.pid}; run folder {run_dir}")
+    gcs.alive = lambda: sitl.poll() is None
+    commands = [c for c in commands if c.t_s < duration]
+    try:
+        gcs.wait_heartbeat(timeout_s=120.0)
+        gcs.wait_ready(timeout_s=120.0)
+        if mission:
+            flown += _fly_mission(gcs, mission)
+        flown += _fly_commands(gcs, commands)
+        gcs.send_heartbeats = True
+        while sitl.poll() is None and time.monotonic() - t_wall0 < max(600.0, 10 * duration):
+            gcs.pump(0.2)
+    except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is still recorded
+        script_error = str(exc)
+        log(f"mba fly: script: {exc}")
+    finally:
+        try:
+            sitl.wait(max(60.0, 10 * duration))
+        except subprocess.TimeoutExpired:
+            pass
+        rc_sitl = stop_process(sitl)
+        ap_out, _ = _stop_and_read(ap)
+        gcs.close()
+        for f in logs.values():
+            f.close()
+    wall = time.monotonic() - t_wall0
+    ap_stats = _last_json(ap_out)
+    with atomic_write(run_dir / "gcs.json", "w") as fh:
+        json.dump([asdict(c) for c in flown], fh, indent=1)
+    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "duration_s": duration, "wall_s": wall,
+               "speed_x_realtime": duration / wall if wall > 0 else math.nan, "sitl_exit": rc_sitl,
+               "autopilot_exit": ap.returncode, "script_error": script_error, "autopilot": ap_stats,
+               "statustext": gcs.statustexts[-50:]}
+    if report and (run_dir / "truth.npz").is_file():
+        shutil.copyfile(scen_file, run_dir / "scenario.toml") if scen_file else None
+        as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
+        summary["metrics"] = rep.write_report(run_dir, run_dir / "truth.npz", as_flown, af,
+                                              paper_reference=rep.scenario_id(scen_file) if scen_file else None,
+                                              title=f"{af.name} {scen_name}")
+    with atomic_write(run_dir / "summary.json", "w") as fh:
+        json.dump(summary, fh, indent=1, default=_jsonable)
+    return summary
+
+
+def _jsonable(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _stop_and_read(proc) -> tuple[str, int]:
+    stop_process(proc)
+    out = proc.stdout.read() if proc.stdout else ""
+    return out, proc.returncode
+
+
+def _last_json(text: str) -> dict:
+    for line in reversed((text or "").splitlines()):
+        try:
+            return json.loads(line)
+        except ValueError:
+            continue
+    return {}
+
+
+def _fly_commands(gcs, commands) -> list[FlownCommand]:
+    """Each scenario command (sitl.report.Command, SI) at its simulated time; relative heading and altitude
+    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready)."""
+    out = []
+    hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()
+    for c in sorted(commands, key=lambda c: c.t_s):
+        gcs.wait(f"simulated time {c.t_s:g} s", lambda g, t=c.t_s: g.sim_time_s >= t, timeout_s=c.t_s + 60.0)
+        t_sent = gcs.sim_time_s
+        if c.type == "heading":
+            hdg = (hdg + c.value if c.relative else c.value) % (2 * math.pi)
+            gcs.change_heading(math.degrees(hdg))
+        elif c.type == "altitude":
+            alt = alt + c.value if c.relative else c.value
+            gcs.change_altitude(alt)
+        elif c.type == "speed":
+            gcs.change_speed(c.value)
+        elif c.type == "pitch_step":
+            gcs.pitch_step(math.degrees(c.value), side=c.side)
+        else:
+            raise ValueError(f"unknown command type {c.type!r}")
+        out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, gcs.sim_time_s, "ACCEPTED"))
+    return out
+
+
+def _fly_mission(gcs, path: str) -> list[FlownCommand]:
+    from autopilot.mission import Mission
+
+    m = Mission.read_wpl(path)
+    gcs.upload_mission(list(m.items))
+    t = gcs.sim_time_s
+    gcs.change_mode("AUTO")
+    return [FlownCommand("mission", float(len(m.items)), t, t, gcs.sim_time_s, "ACCEPTED")]
+
+
+def main_from_args(args) -> int:
+    s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
+            speedup=args.speedup, seed=args.seed, duration_s=args.duration,
+            log=(lambda s: None) if args.json else print)
+    if args.json:
+        print(json.dumps(s, default=_jsonable))
+    else:
+        m = s.get("metrics", {})
+        print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
+              + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
+        if m:
+            print(f"report: {Path(args.out or s.get('run_dir', '.'))}")
+    return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
+
+
+def add_arguments(p) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--mission", help="QGC WPL 110 mission file to fly in AUTO")
+    src.add_argument("--scenario", help="S1 ... S5, demo, or a scenario TOML file")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--speedup", type=float, help="pace the SITL at this multiple of real time")
+    pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
+    p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
+    p.add_argument("--seed", type=int, default=1, help="random seed of sensors and turbulence")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
