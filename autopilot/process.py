@@ -48,9 +48,9 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     if state is not None:
         state.mkdir(parents=True, exist_ok=True)
         if (state / "params.parm").is_file():
-            params.load(state / "params.parm")
+            params.load_parm(state / "params.parm")
     if params_file:
-        params.load(params_file)
+        params.load_parm(params_file)
     vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
     rate_hz = 1.0 / vehicle.fc.dt_s
     stats = LoopStats(1.0 / rate_hz, params["SCHED_OVERRUN"])

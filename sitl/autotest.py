@@ -54,6 +54,8 @@ class GroundStation:
                                                source_component=d.MAV_COMP_ID_MISSIONPLANNER)
         self.conn.mav = d.MAVLink(self.conn, srcSystem=source_system, srcComponent=d.MAV_COMP_ID_MISSIONPLANNER)
         self.conn.mav.robust_parsing = True
+        self.conn.first_byte = False  # no protocol auto-switch: it would replace the project dialect
+        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
         self.target_system, self.target_component = target_system, target_component
         self.wall_timeout_s = float(wall_timeout_s)
         self.heartbeat_period_s = float(heartbeat_period_s)

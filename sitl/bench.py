@@ -6,6 +6,7 @@ Speed is measured here, never asserted in tests.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import time
 
 import numpy as np
@@ -199,6 +200,37 @@ def bench_autopilot(airframe: str = "hale10", compute_s: float = 20.0, jitter_s:
     return rows
 
 
+def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: int = 200) -> list[dict]:
+    """Both processes in lockstep with MAVLink and a ground station (``mba fly``'s set-up): simulated
+    seconds per wall second once the laws are engaged, and the ground-station command latency
+    (COMMAND_LONG GET_MESSAGE_INTERVAL to its COMMAND_ACK, wall time)."""
+    import tempfile
+
+    from .fly import FlightProcesses
+    from .mavlink import dialect as d
+
+    with tempfile.TemporaryDirectory(prefix="mba-bench-") as tmp:
+        with FlightProcesses(airframe, Path(tmp), duration_s=sim_s + 60.0, truth_log=False, wait=False) as fp:
+            g = fp.gcs
+            g.wait_heartbeat(120.0)
+            g.wait_ready(120.0)
+            t_sim0, t_wall0 = g.sim_time_s, time.monotonic()
+            g.wait("bench window", lambda x: x.sim_time_s >= t_sim0 + sim_s, sim_s + 30.0)
+            speed = (g.sim_time_s - t_sim0) / (time.monotonic() - t_wall0)
+            lat = []
+            for _ in range(commands):
+                t0 = time.perf_counter()
+                g.run_cmd(d.MAV_CMD_GET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE)
+                lat.append(time.perf_counter() - t0)
+    lat_ms = np.asarray(lat) * 1e3
+    return [{"case": f"closed loop, lockstep, 2 processes + GCS, {sim_s:g} s simulated", "value": round(speed, 2),
+             "unit": "x real time", "target": ">= 20"},
+            {"case": f"GCS command latency p50 ({commands} COMMAND_LONG)", "value": round(float(np.median(lat_ms)), 2),
+             "unit": "ms", "target": "-"},
+            {"case": "GCS command latency p99", "value": round(float(np.percentile(lat_ms, 99)), 2), "unit": "ms",
+             "target": "-"}]
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -218,6 +250,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         results["sitl"] = bench_sitl(airframe)
     if what in ("autopilot", "all"):
         results["autopilot"] = bench_autopilot(airframe)
+    if what in ("closedloop", "all"):
+        results["closedloop"] = bench_closed_loop(airframe)
     if as_json:
         print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
@@ -227,6 +261,7 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                   "aero": "aerodynamics and full plant (aero_eval_us = all formation forces, frozen lattice; "
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
                           "the lattice at every stage, truth)",
+                  "closedloop": "SITL and autopilot processes in lockstep over MAVLink with a ground station",
                   "autopilot": "the flight code (compute per 100 Hz loop; period error of the real-time loop)",
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}

@@ -91,84 +91,118 @@ def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
     return proc.returncode
 
 
+class FlightProcesses:
+    """SITL and autopilot as child processes with a scripted ground station: a context manager.
+
+    ``with FlightProcesses(...) as fp:`` starts both (free 127.0.0.1 ports), ``fp.gcs`` is the
+    :class:`sitl.autotest.GroundStation` on the autopilot's ground-station port; leaving the block waits
+    for the SITL to finish its duration (``wait=True``) or not, then stops both by PID (bounded, killed
+    if they do not stop) and closes the ground station. ``fp.sitl_exit``, ``fp.autopilot_exit`` and
+    ``fp.autopilot_stats`` (its final JSON) are set on exit. ``extra_autopilot_args`` and ``params`` (a
+    ``.parm`` file) pass through to ``mba autopilot``.
+    """
+
+    def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
+                 realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
+                 extra_autopilot_args=(), wait: bool = True):
+        from .autotest import GroundStation
+
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.duration_s, self.wait_for_sitl = float(duration_s), wait
+        p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
+        self.control_port = p_ctl
+        py = [sys.executable, "-m", "sitl"]
+        self.sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
+                              f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
+                              "--seed", str(seed), "--timeout", "30"]
+        if truth_log:
+            self.sitl_cmd += ["--log", str(self.run_dir / "truth.npz")]
+        self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
+        if scenario_file:
+            self.sitl_cmd += ["--scenario", str(scenario_file)]
+        self.ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind",
+                            f"127.0.0.1:{p_ap}", "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog",
+                            str(self.run_dir / "autopilot.tlog"), "--state-dir", str(self.run_dir / "state"),
+                            "--json", "--timeout", "30", *extra_autopilot_args]
+        if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
+            self.ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
+        self.gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration_s))
+        self.sitl = self.autopilot = None
+        self.sitl_exit = self.autopilot_exit = None
+        self.autopilot_stats: dict = {}
+
+    def __enter__(self) -> "FlightProcesses":
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self._logs = {k: open(self.run_dir / f"{k}.log", "w") for k in ("sitl", "autopilot")}
+        self.t_wall0 = time.monotonic()
+        self.autopilot = subprocess.Popen(self.ap_cmd, stdout=subprocess.PIPE, stderr=self._logs["autopilot"],
+                                          env=env, text=True)
+        self.sitl = subprocess.Popen(self.sitl_cmd, stdout=self._logs["sitl"], stderr=subprocess.STDOUT, env=env)
+        self.gcs.alive = lambda: self.sitl.poll() is None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.wait_for_sitl and exc[0] is None:
+                while self.sitl.poll() is None and time.monotonic() - self.t_wall0 < max(600.0, 10 * self.duration_s):
+                    self.gcs.pump(0.2)
+        finally:
+            self.sitl_exit = stop_process(self.sitl)
+            out, self.autopilot_exit = _stop_and_read(self.autopilot)
+            self.autopilot_stats = _last_json(out)
+            self.gcs.close()
+            for f in self._logs.values():
+                f.close()
+            self.wall_s = time.monotonic() - self.t_wall0
+
+
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
         duration_s: float | None = None, report: bool = True, log=print) -> dict:
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``)."""
     from . import report as rep
-    from .autotest import GroundStation
+    from .scenario import load_scenario
 
     af = load_airframe(airframe)
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
     commands = rep.load_commands(scen_file) if scen_file else []
     scen_name = scen_file.stem if scen_file else Path(mission).stem
-    from .scenario import load_scenario
-
     scen = load_scenario(scen_file, af.n, control_names(af.n)) if scen_file else None
     duration = duration_s or (scen.duration_s if scen is not None and scen.duration_s else 300.0)
+    commands = [c for c in commands if c.t_s < duration]
     run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
-    py = [sys.executable, "-m", "sitl"]
-    sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
-                     f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration:g}",
-                     "--seed", str(seed), "--log", str(run_dir / "truth.npz"), "--timeout", "30"]
-    sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
-    if scen_file:
-        sitl_cmd += ["--scenario", str(scen_file)]
-    ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind", f"127.0.0.1:{p_ap}",
-                   "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog", str(run_dir / "autopilot.tlog"),
-                   "--state-dir", str(run_dir / "state"), "--json", "--timeout", "30"]
-    if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
-        ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    logs = {k: open(run_dir / f"{k}.log", "w") for k in ("sitl", "autopilot")}
-    t_wall0 = time.monotonic()
     flown: list[FlownCommand] = []
     script_error = None
-    gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration))
-    ap = subprocess.Popen(ap_cmd, stdout=subprocess.PIPE, stderr=logs["autopilot"], env=env, text=True)
-    sitl = subprocess.Popen(sitl_cmd, stdout=logs["sitl"], stderr=subprocess.STDOUT, env=env)
-    log(f"mba fly: {af.name}, {scen_name}, {duration:g} s simulated, {'real time' if realtime else 'lockstep'}; "
-        f"SITL pid {sitl.pid}, autopilot pid {ap.pid}; run folder {run_dir}")
-    gcs.alive = lambda: sitl.poll() is None
-    commands = [c for c in commands if c.t_s < duration]
-    try:
-        gcs.wait_heartbeat(timeout_s=120.0)
-        gcs.wait_ready(timeout_s=120.0)
-        if mission:
-            flown += _fly_mission(gcs, mission)
-        flown += _fly_commands(gcs, commands)
-        gcs.send_heartbeats = True
-        while sitl.poll() is None and time.monotonic() - t_wall0 < max(600.0, 10 * duration):
-            gcs.pump(0.2)
-    except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is still recorded
-        script_error = str(exc)
-        log(f"mba fly: script: {exc}")
-    finally:
+    fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
+                         seed=seed)
+    with fp:
+        log(f"mba fly: {af.name}, {scen_name}, {duration:g} s simulated, "
+            f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
+            f"{fp.sitl.pid}, autopilot pid {fp.autopilot.pid}; run folder {run_dir}")
         try:
-            sitl.wait(max(60.0, 10 * duration))
-        except subprocess.TimeoutExpired:
-            pass
-        rc_sitl = stop_process(sitl)
-        ap_out, _ = _stop_and_read(ap)
-        gcs.close()
-        for f in logs.values():
-            f.close()
-    wall = time.monotonic() - t_wall0
-    ap_stats = _last_json(ap_out)
+            fp.gcs.wait_heartbeat(timeout_s=120.0)
+            fp.gcs.wait_ready(timeout_s=120.0)
+            if mission:
+                flown += _fly_mission(fp.gcs, mission)
+            flown += _fly_commands(fp.gcs, commands)
+        except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is recorded
+            script_error = str(exc)
+            log(f"mba fly: script: {exc}")
     with atomic_write(run_dir / "gcs.json", "w") as fh:
         json.dump([asdict(c) for c in flown], fh, indent=1)
-    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "duration_s": duration, "wall_s": wall,
-               "speed_x_realtime": duration / wall if wall > 0 else math.nan, "sitl_exit": rc_sitl,
-               "autopilot_exit": ap.returncode, "script_error": script_error, "autopilot": ap_stats,
-               "statustext": gcs.statustexts[-50:]}
+    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "duration_s": duration,
+               "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
+               "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
+               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:]}
     if report and (run_dir / "truth.npz").is_file():
-        shutil.copyfile(scen_file, run_dir / "scenario.toml") if scen_file else None
+        if scen_file:
+            shutil.copyfile(scen_file, run_dir / "scenario.toml")
         as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
         summary["metrics"] = rep.write_report(run_dir, run_dir / "truth.npz", as_flown, af,
                                               paper_reference=rep.scenario_id(scen_file) if scen_file else None,
                                               title=f"{af.name} {scen_name}")
+        summary["report"] = str(run_dir / "report.md")
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
@@ -240,8 +274,8 @@ def main_from_args(args) -> int:
         m = s.get("metrics", {})
         print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
               + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
-        if m:
-            print(f"report: {Path(args.out or s.get('run_dir', '.'))}")
+        if "report" in s:
+            print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
     return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
 
 

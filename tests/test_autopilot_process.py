@@ -21,7 +21,7 @@ def test_two_processes_fly_hale10_level_for_40_s(tmp_path):
                              str(ctl_port), "--duration", "40", "--timeout", "30", "--log", str(log)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     ap = subprocess.Popen([sys.executable, "-m", "sitl", "autopilot", "--airframe", "hale10", "--sitl",
-                           f"127.0.0.1:{sitl_port}", "--bind", f"127.0.0.1:{ap_port}", "--timeout", "5"],
+                           f"127.0.0.1:{sitl_port}", "--bind", f"127.0.0.1:{ap_port}", "--timeout", "5", "--no-gcs"],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         _, sitl_err = sitl.communicate(timeout=300)
