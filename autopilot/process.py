@@ -91,10 +91,16 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     clock = LockstepClock(rate_hz, stats)
     first = True
     af = vehicle.fc.af
+    last = time.monotonic()
     while not stop["flag"]:
-        frame = link.receive_frame(max(timeout_s, 60.0) if first else timeout_s)
+        frame = link.receive_frame(0.2)  # short waits: a stop signal is seen within 0.2 s
         if frame is None:
-            return "SITL stopped sending"
+            if time.monotonic() - last > (max(timeout_s, 60.0) if first else timeout_s):
+                return "SITL stopped sending"
+            if server is not None:
+                server.service(vehicle.t_s)  # ground stations are answered while the SITL is paused
+            continue
+        last = time.monotonic()
         first = False
         t_s = frame.t_us / 1e6
         vehicle.push(decode_frame(frame, af.n))
