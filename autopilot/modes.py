@@ -11,29 +11,7 @@ limit) / V, within YAW_RATE_MAX): a heading step becomes a turn at the largest r
 formation cannot follow. Loiter circles are never tighter than that turn rate allows in the present wind
 (:func:`autopilot.navigation.min_turn_radius`); a smaller radius asked for is enlarged, with an event.
 
-README section (paste into README.md under "The autopilot"):
-
-### Flight modes
-
-| # | mode | what it does | how to enter it | failsafe behaviour |
-| --- | --- | --- | --- | --- |
-| 16 | INITIALISING | trim commands, laws off, until the estimate has been valid for EKF_SETTLE_S | at boot | only MANUAL may be selected before the estimate is ready; then INITIAL_MODE (default CRUISE) engages |
-| 0 | MANUAL | sticks (MANUAL_CONTROL or RC_CHANNELS_OVERRIDE, -1..1) straight to the law inputs: aileron on every aircraft, common elevator, rudder, thrust around trim. **The formation is open-loop unstable (twelve unstable modes): no pilot can fly it like this; for tests of the mixer only** | `mode MANUAL`; always accepted | GCS loss: FS_GCS_ACTION applies (a loiter or RTL needs a valid estimate) |
-| 5 | FBWA | attitude: the inner loop holds the shape, pitch stick commands pitch within +-PITCH_LIM about trim, roll stick the bank within the bank limit, throttle stick the airspeed within +-AIRSPD_DEV_MAX; centred sticks = wings level at trim pitch | `mode FBWA`; needs a ready estimate | as MANUAL |
-| 7 | CRUISE | altitude and heading hold: holds the altitude and heading of entry; MAV_CMD_DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE, GUIDED_CHANGE_HEADING and DO_CHANGE_SPEED change them | `mode CRUISE`; INITIAL_MODE default | fallback of every navigation mode when the position estimate is lost |
-| 10 | AUTO | flies the mission from its current item: NAV_WAYPOINT (track following, fly-by turns), NAV_LOITER_UNLIM / _TURNS / _TIME, NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED, DO_JUMP; at its end RTL | `mode AUTO` or MAV_CMD_MISSION_START; refused without a flyable mission or position | position lost: CRUISE; GCS loss: FS_GCS_ACTION (0 continues the mission) |
-| 11 | RTL | flies to home (set at the first ready estimate) and loiters over it at RTL_ALT above home (negative: the altitude of entry) | `mode RTL`, MAV_CMD_NAV_RETURN_TO_LAUNCH, end of mission, FS_GCS_ACTION 2 | position lost: CRUISE |
-| 12 | LOITER | circles the point of entry at LOITER_RAD (LOITER_CCW: direction), at the altitude of entry | `mode LOITER`, MAV_CMD_NAV_LOITER_UNLIM, FS_GCS_ACTION 1 | position lost: CRUISE |
-| 15 | GUIDED | flies to a commanded point (MAV_CMD_DO_REPOSITION, enters GUIDED) and loiters there, or holds a commanded heading (GUIDED_CHANGE_HEADING) and altitude; entered without a target it loiters where it is | `mode GUIDED`, DO_REPOSITION | position lost: CRUISE |
-
-Failsafes. *GCS*: once a ground-station heartbeat has been seen, FS_GCS_TIMEOUT s without one triggers
-FS_GCS_ACTION (0 continue, 1 LOITER, 2 RTL; already in RTL, or in LOITER for action 1, the mode is kept;
-without a position estimate the vehicle goes to CRUISE instead), announced. When heartbeats return the
-failsafe clears (announced) and, as in ArduPlane, the vehicle **stays in the failsafe mode** until the
-ground station changes the mode. *Estimate*: without attitude the laws cannot run (the flight code
-holds the last commands; announced); without position AUTO, GUIDED, LOITER and RTL fall back to CRUISE
-(heading and altitude hold), announced; the vehicle stays in CRUISE when the position returns. Mode
-changes are refused with the reason (STATUSTEXT and COMMAND_ACK) when they are not possible.
+The modes, how to enter them and the failsafes are tabled in README.md ("Flight modes").
 
 Angles rad, lengths m, altitudes m above MSL unless stated (the command layer converts frames), times s.
 """
