@@ -64,6 +64,7 @@ class Vehicle:
         self.state_dir = Path(state_dir) if state_dir else None
         self.armed = False
         self._disarmed_by_gcs = False
+        self._bad: dict[str, np.ndarray] = {}
         self.t_s = 0.0
         self.last_gps: GpsSample | None = None
         self.loop_stats = None  # the executive's LoopStats, set by the process
@@ -94,6 +95,7 @@ class Vehicle:
         if ready and not self.armed and not self._disarmed_by_gcs:
             self.armed = True
             self.event(d.MAV_SEVERITY_INFO, "armed: estimate ready, laws engaging")
+        self._announce_health(est)
         demand = self.modes.step(t_s, est, ready)
         for sev, text in self.modes.pop_events():
             self.event(sev, text)
@@ -112,6 +114,22 @@ class Vehicle:
         """A new mission (uploaded or cleared) replaces the one flown."""
         self.mission = mission
         self.modes.set_mission(mission)
+
+    def _announce_health(self, est) -> None:
+        """STATUSTEXT when a sensor of an aircraft goes bad (stale, frozen, failing its innovation gate)
+        and when it recovers; the estimator has already left it out."""
+        for name, h in est.health.items():
+            bad = ~h.fresh | h.frozen | h.fault
+            old = self._bad.get(name)
+            self._bad[name] = bad.copy()
+            if old is None or old.shape != bad.shape or not self.fc.ready:
+                continue  # the state at start-up is the reference, not news
+            what = "joint" if name == "encoder" else "aircraft"
+            for k in np.flatnonzero(bad & ~old):
+                why = "stale" if not h.fresh[k] else "frozen" if h.frozen[k] else "inconsistent"
+                self.event(d.MAV_SEVERITY_WARNING, f"{name} {what} {k + 1}: {why}, not used")
+            for k in np.flatnonzero(old & ~bad):
+                self.event(d.MAV_SEVERITY_INFO, f"{name} {what} {k + 1}: healthy again")
 
     # ------------------------------------------------------------------ arming
     def arm(self, force: bool = False) -> tuple[bool, str]:
