@@ -98,6 +98,7 @@ from typing import Callable
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from numba import njit
 from scipy.stats import chi2
 
 from sitl.airframe import Airframe, formation_mass_geometry
@@ -313,13 +314,453 @@ def _gravity_m_s2(alt_m: float) -> float:
     return G0 * (R0_EARTH_M / (R0_EARTH_M + alt_m)) ** 2
 
 
+def _filterpy_update(kf: ExtendedKalmanFilter, z, H, hx: Callable, R) -> bool:
+    """kf.update(z, H, hx, R) that never raises: a singular innovation covariance (LinAlgError) or a
+    non-finite result leaves the filter as it was and returns False."""
+    x, P = kf.x, kf.P
+    try:
+        kf.update(z, lambda _: H, hx, R)
+    except (np.linalg.LinAlgError, ValueError):
+        kf.x, kf.P = x, P
+        return False
+    if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
+        kf.x, kf.P = x, P
+        return False
+    kf.P = _sym(kf.P)
+    return True
+
+
+def _sym(P: np.ndarray) -> np.ndarray:
+    """Symmetric part (P + P^T) / 2 of a covariance (..., n, n). The covariance updates are symmetric
+    only up to round-off; left alone, the antisymmetric part of the joint filters' P - K S K^T grows
+    about x10 per 10 s of flight (an unstable mode of the update of a non-symmetric P) and reaches
+    order one within minutes, so every filter's P is re-symmetrised after its predict and updates
+    (_k_sym in the compiled kernels)."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
 def _ro(a) -> np.ndarray:
     """Read-only, NaN-free copy of an array."""
     out = np.array(a)
-    if out.dtype.kind == "f" and not np.isfinite(out).all():
+    # (a sum is non-finite when an element is, or on overflow; nan_to_num leaves finite values alone)
+    if out.dtype.kind == "f" and not math.isfinite(out.sum()):
         out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
     out.flags.writeable = False
     return out
+
+
+# --------------------------------------------------------------------------- compiled kernels
+# The per-step arithmetic of the filters, written out for the small fixed sizes (numba, cached): the
+# same equations as the numpy / filterpy formulation they replace (round-off aside), without the
+# per-call overhead of many small numpy operations.
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_qexp(vx, vy, vz, out):
+    """out[:] = quaternion of the rotation vector (vx, vy, vz) (as _qexp: sin(a/2)/a via sinc)."""
+    a = math.sqrt(vx * vx + vy * vy + vz * vz)
+    x = a / (2.0 * math.pi)
+    if x == 0.0:
+        s = 0.5
+    else:
+        y = math.pi * x
+        s = 0.5 * (math.sin(y) / y)
+    out[0] = math.cos(0.5 * a)
+    out[1] = vx * s
+    out[2] = vy * s
+    out[3] = vz * s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_qmul(a, b, out):
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_dcm(q, C):
+    """C[:] = DCM of the quaternion q, normalised first."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    a, b, c, d = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    C[0, 0] = a * a + b * b - c * c - d * d
+    C[0, 1] = 2 * (b * c - a * d)
+    C[0, 2] = 2 * (b * d + a * c)
+    C[1, 0] = 2 * (b * c + a * d)
+    C[1, 1] = a * a - b * b + c * c - d * d
+    C[1, 2] = 2 * (c * d - a * b)
+    C[2, 0] = 2 * (b * d - a * c)
+    C[2, 1] = 2 * (c * d + a * b)
+    C[2, 2] = a * a - b * b - c * c + d * d
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_sym(P):
+    """P[:] = (P + P^T) / 2 in place (see _sym)."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+@njit(cache=True, error_model="numpy")
+def _k_inv(S, Si):
+    """Si[:] = S^-1 by Gauss-Jordan elimination with partial pivoting; False (Si untouched) when S is
+    singular or not finite."""
+    m = S.shape[0]
+    M = np.empty((m, 2 * m))
+    for i in range(m):
+        for j in range(m):
+            v = S[i, j]
+            if not math.isfinite(v):
+                return False
+            M[i, j] = v
+            M[i, m + j] = 1.0 if i == j else 0.0
+    for c in range(m):
+        p, best = c, abs(M[c, c])
+        for i in range(c + 1, m):
+            if abs(M[i, c]) > best:
+                p, best = i, abs(M[i, c])
+        if best == 0.0:
+            return False
+        if p != c:
+            for j in range(2 * m):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+        d = M[c, c]
+        for j in range(2 * m):
+            M[c, j] /= d
+        for i in range(m):
+            if i != c:
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(2 * m):
+                        M[i, j] -= f * M[c, j]
+    for i in range(m):
+        for j in range(m):
+            v = M[i, m + j]
+            if not math.isfinite(v):
+                return False
+            Si[i, j] = v
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _k_ekf_update(x, P, H, R, y):
+    """filterpy's ExtendedKalmanFilter.update with the residual y = z - h(x) given, in place:
+    S = H P H^T + R, K = P H^T S^-1, x += K y, P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
+    Returns False and leaves x, P untouched when S is singular or the result is not finite."""
+    n, m = P.shape[0], H.shape[0]
+    PHT = P @ H.T
+    S = H @ PHT + R
+    SI = np.empty((m, m))
+    if not _k_inv(S, SI):
+        return False
+    K = PHT @ SI
+    x_new = x + K @ y
+    I_KH = np.eye(n) - K @ H
+    P_new = (I_KH @ P) @ I_KH.T + (K @ R) @ K.T
+    for i in range(n):
+        if not math.isfinite(x_new[i]):
+            return False
+        for j in range(n):
+            if not math.isfinite(P_new[i, j]):
+                return False
+    x[:] = x_new
+    P[:, :] = P_new
+    _k_sym(P)
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _k_rot_predict(P, w, dt, q_att, q_bias):
+    """P = F P F^T + Q of the 6-state rotation error [delta, db]: F = [[I - [w dt x], -I dt], [0, I]],
+    Q = diag(q_att, q_bias)."""
+    F = np.eye(6)
+    wx, wy, wz = w[0] * dt, w[1] * dt, w[2] * dt
+    F[0, 1], F[0, 2], F[1, 2] = wz, -wy, wx
+    F[1, 0], F[2, 0], F[2, 1] = -wz, wy, -wx
+    F[0, 3] = F[1, 4] = F[2, 5] = -dt
+    Pn = (F @ P) @ F.T
+    for i in range(3):
+        Pn[i, i] += q_att
+        Pn[i + 3, i + 3] += q_bias
+    P[:, :] = Pn
+    _k_sym(P)
+
+
+@njit(cache=True, error_model="numpy")
+def _k_joint_predict(jq, jP, wc, wp, dt, q_att, q_bias):
+    """Joint filters: R <- exp(-[w_p dt x]) R exp([w_c dt x]) and P = F P F^T + Q (every joint)."""
+    e1, e2, t = np.empty(4), np.empty(4), np.empty(4)
+    for j in range(jq.shape[0]):
+        _k_qexp(-wp[j, 0] * dt, -wp[j, 1] * dt, -wp[j, 2] * dt, e1)
+        _k_qexp(wc[j, 0] * dt, wc[j, 1] * dt, wc[j, 2] * dt, e2)
+        _k_qmul(e1, jq[j], t)
+        _k_qmul(t, e2, jq[j])
+        _k_rot_predict(jP[j], wc[j], dt, q_att[j], q_bias)
+
+
+@njit(cache=True, error_model="numpy")
+def _k_joint_innovation(jq, jP, enc, se2, sl2, Rm, y, S, Si, nis):
+    """Encoder DCMs Rm = Rx(phi) Ry(theta), innovations y = vee(R_hat^T Rm), their covariance S and
+    inverse Si, NIS (inf where S is singular)."""
+    D, Ch = np.empty((3, 3)), np.empty((3, 3))
+    for j in range(jq.shape[0]):
+        phi, theta = enc[2 * j], enc[2 * j + 1]
+        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        R = Rm[j]
+        R[0, 0], R[0, 1], R[0, 2] = ct, 0.0, st
+        R[1, 0], R[1, 1], R[1, 2] = sp * st, cp, -(sp * ct)
+        R[2, 0], R[2, 1], R[2, 2] = -(cp * st), sp, cp * ct
+        _k_dcm(jq[j], Ch)
+        for a in range(3):
+            for b in range(3):
+                D[a, b] = Ch[0, a] * R[0, b] + Ch[1, a] * R[1, b] + Ch[2, a] * R[2, b]
+        y[j, 0] = 0.5 * (D[2, 1] - D[1, 2])
+        y[j, 1] = 0.5 * (D[0, 2] - D[2, 0])
+        y[j, 2] = 0.5 * (D[1, 0] - D[0, 1])
+        for a in range(3):
+            for b in range(3):
+                S[j, a, b] = jP[j, a, b]
+        S[j, 0, 0] += se2 * ct * ct + sl2 * st * st
+        S[j, 2, 2] += se2 * st * st + sl2 * ct * ct
+        S[j, 0, 2] += (se2 - sl2) * ct * st
+        S[j, 2, 0] += (se2 - sl2) * ct * st
+        S[j, 1, 1] += se2
+        if _k_inv(S[j], Si[j]):
+            v = 0.0
+            for a in range(3):
+                for b in range(3):
+                    v += y[j, a] * Si[j, a, b] * y[j, b]
+            nis[j] = v
+        else:
+            nis[j] = np.inf
+            Si[j, :, :] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _k_joint_update(jq, jb, jP, y, S, Si, accept):
+    """Accepted joints: K = P[:, :3] S^-1, x = K y, P -= K S K^T, R_hat <- R_hat exp(dx), b += db;
+    every joint quaternion re-normalised."""
+    e, t = np.empty(4), np.empty(4)
+    for j in range(jq.shape[0]):
+        if accept[j]:
+            P = jP[j]
+            K = np.zeros((6, 3))
+            for a in range(6):
+                for b in range(3):
+                    K[a, b] = P[a, 0] * Si[j, 0, b] + P[a, 1] * Si[j, 1, b] + P[a, 2] * Si[j, 2, b]
+            dx = K @ y[j]
+            P[:, :] = P - (K @ S[j]) @ K.T
+            _k_sym(P)
+            _k_qexp(dx[0], dx[1], dx[2], e)
+            _k_qmul(jq[j], e, t)
+            jq[j] = t
+            jb[j, 0] += dx[3]
+            jb[j, 1] += dx[4]
+            jb[j, 2] += dx[5]
+        q = jq[j]
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        q[0] /= n
+        q[1] /= n
+        q[2] /= n
+        q[3] /= n
+
+
+@njit(cache=True, error_model="numpy")
+def _k_chain(jq, jready, order, slot, parent, root, A, ok):
+    """A_k = A_parent R_j from the root out (R_j the joint DCMs); ok: whole chain initialised."""
+    for a in range(3):
+        for b in range(3):
+            A[root, a, b] = 1.0 if a == b else 0.0
+    ok[root] = True
+    R = np.empty((3, 3))
+    for k in order:
+        j = slot[k]
+        p = parent[j]
+        _k_dcm(jq[j], R)
+        for a in range(3):
+            for b in range(3):
+                A[k, a, b] = A[p, a, 0] * R[0, b] + A[p, a, 1] * R[1, b] + A[p, a, 2] * R[2, b]
+        ok[k] = ok[p] and jready[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_accel_innovation(C, g, v_air, w, vdot, vmin, A, f, P, rows, a, r0, acc_power, y, r_k, nis, H):
+    """Accelerometer innovations y_k = A_k f_k - a_b + g_b, adaptive noise r_k (acc_power updated on
+    rows), the common H = [-[g_b x], [V_air x]] and the NIS of every aircraft (inf: singular S)."""
+    gb = np.empty(3)
+    for i in range(3):
+        gb[i] = C[2, i] * g
+    V = max(math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2), vmin)
+    c = vdot / V
+    ab = np.empty(3)
+    ab[0] = (w[1] * v_air[2] - w[2] * v_air[1]) + c * v_air[0]
+    ab[1] = (w[2] * v_air[0] - w[0] * v_air[2]) + c * v_air[1]
+    ab[2] = (w[0] * v_air[1] - w[1] * v_air[0]) + c * v_air[2]
+    H[:, :] = 0.0
+    H[0, 1], H[0, 2], H[1, 2] = gb[2], -gb[1], gb[0]
+    H[1, 0], H[2, 0], H[2, 1] = -gb[2], gb[1], -gb[0]
+    H[0, 4], H[0, 5], H[1, 5] = -v_air[2], v_air[1], -v_air[0]
+    H[1, 3], H[2, 3], H[2, 4] = v_air[2], -v_air[1], v_air[0]
+    HPH = (H @ P) @ H.T
+    S, Si = np.empty((3, 3)), np.empty((3, 3))
+    for k in range(A.shape[0]):
+        for i in range(3):
+            y[k, i] = (A[k, i, 0] * f[k, 0] + A[k, i, 1] * f[k, 1] + A[k, i, 2] * f[k, 2]) - ab[i] + gb[i]
+        if rows[k]:
+            acc_power[k] += a * ((y[k, 0] * y[k, 0] + y[k, 1] * y[k, 1] + y[k, 2] * y[k, 2]) / 3.0 - acc_power[k])
+        r_k[k] = max(r0, acc_power[k])
+        for i in range(3):
+            for j in range(3):
+                S[i, j] = HPH[i, j] + (r_k[k] if i == j else 0.0)
+        if _k_inv(S, Si):
+            v = 0.0
+            for i in range(3):
+                for j in range(3):
+                    v += y[k, i] * Si[i, j] * y[k, j]
+            nis[k] = v
+        else:
+            nis[k] = np.inf
+
+
+@njit(cache=True, error_model="numpy")
+def _k_mag_innovation(C, A, m, P3, declination, sm2, rows, z, Hk, r_k, nis):
+    """Magnetometer headings z_k = wrap(atan2(m_nE, m_nN) - declination), m_n = C A_k m_k, their
+    H rows (yaw and roll coupling), noise r_k and NIS; rows cleared where the field is near vertical."""
+    mn = np.empty(3)
+    av = np.empty(3)
+    for k in range(A.shape[0]):
+        for i in range(3):
+            s = 0.0
+            for b in range(3):
+                s += C[i, b] * (A[k, b, 0] * m[k, 0] + A[k, b, 1] * m[k, 1] + A[k, b, 2] * m[k, 2])
+            mn[i] = s
+        h2 = mn[0] ** 2 + mn[1] ** 2
+        norm = math.sqrt(mn[0] ** 2 + mn[1] ** 2 + mn[2] ** 2)
+        if not h2 > (0.1 * norm) ** 2:
+            rows[k] = False
+        zk = math.atan2(mn[1], mn[0]) - declination
+        z[k] = (zk + math.pi) % (2.0 * math.pi) - math.pi
+        av[0], av[1], av[2] = -mn[1] / h2, mn[0] / h2, 0.0 / h2
+        # (a^T [m_n x]) C
+        t0 = av[1] * mn[2] - av[2] * mn[1]
+        t1 = av[2] * mn[0] - av[0] * mn[2]
+        t2 = av[0] * mn[1] - av[1] * mn[0]
+        for b in range(3):
+            Hk[k, b] = t0 * C[0, b] + t1 * C[1, b] + t2 * C[2, b]
+        r_k[k] = sm2 / h2
+        v = 0.0
+        for i in range(3):
+            for j in range(3):
+                v += Hk[k, i] * P3[i, j] * Hk[k, j]
+        nis[k] = z[k] ** 2 / (v + r_k[k])
+
+
+@njit(cache=True, error_model="numpy")
+def _k_nav_predict(x, P, u, dt, qp, qv, qw, qb):
+    """Navigation prediction x = F x + B u, P = F P F^T + Q (F: p += v dt; B: p += u dt^2/2, v += u dt)."""
+    F = np.eye(9)
+    for i in range(3):
+        F[i, i + 3] = dt
+    xn = F @ x
+    for i in range(3):
+        xn[i] += 0.5 * dt * dt * u[i]
+        xn[i + 3] += dt * u[i]
+    Pn = (F @ P) @ F.T
+    for i in range(3):
+        Pn[i, i] += qp
+        Pn[i + 3, i + 3] += qv
+    Pn[6, 6] += qw
+    Pn[7, 7] += qw
+    Pn[8, 8] += qb
+    x[:] = xn
+    P[:, :] = Pn
+    _k_sym(P)
+
+
+@njit(cache=True, error_model="numpy")
+def _k_offsets(C, omega, child, parent, r_pj, r_cj, root, dp, dv):
+    """Position and velocity of every CG relative to the root CG (NED), summed along the chain."""
+    J = child.shape[0]
+    d = np.empty((J, 3))
+    e = np.empty((J, 3))
+    for j in range(J):
+        c, p = child[j], parent[j]
+        wp, wc, rp, rc = omega[p], omega[c], r_pj[j], r_cj[j]
+        up = np.array([wp[1] * rp[2] - wp[2] * rp[1], wp[2] * rp[0] - wp[0] * rp[2], wp[0] * rp[1] - wp[1] * rp[0]])
+        uc = np.array([wc[1] * rc[2] - wc[2] * rc[1], wc[2] * rc[0] - wc[0] * rc[2], wc[0] * rc[1] - wc[1] * rc[0]])
+        for a in range(3):
+            d[j, a] = ((C[p, a, 0] * rp[0] + C[p, a, 1] * rp[1] + C[p, a, 2] * rp[2])
+                       - (C[c, a, 0] * rc[0] + C[c, a, 1] * rc[1] + C[c, a, 2] * rc[2]))
+            e[j, a] = ((C[p, a, 0] * up[0] + C[p, a, 1] * up[1] + C[p, a, 2] * up[2])
+                       - (C[c, a, 0] * uc[0] + C[c, a, 1] * uc[1] + C[c, a, 2] * uc[2]))
+    dp[root, :] = 0.0
+    dv[root, :] = 0.0
+    sp, sv = np.zeros(3), np.zeros(3)
+    for k in range(root - 1, -1, -1):  # left children: joint index j = k
+        for a in range(3):
+            sp[a] += d[k, a]
+            sv[a] += e[k, a]
+            dp[k, a], dv[k, a] = sp[a], sv[a]
+    sp[:] = 0.0
+    sv[:] = 0.0
+    for k in range(root + 1, dp.shape[0]):  # right children: joint index j = k - 1
+        for a in range(3):
+            sp[a] += d[k - 1, a]
+            sv[a] += e[k - 1, a]
+            dp[k, a], dv[k, a] = sp[a], sv[a]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_gate(rows, nis, gate_value, lowpass, test_ratio, nis_lp, reject, passes, fault, limit, per_row,
+            reset_t, t_s, ok, div):
+    """_Monitor.gate on arrays, in place (see there); ok, div: outputs. Returns the divergence (one bool)."""
+    n = rows.shape[0]
+    for i in range(n):
+        ok[i] = False
+        div[i] = False
+        if rows[i]:
+            v = nis[i] if math.isfinite(nis[i]) else 1e12
+            r = v / gate_value
+            test_ratio[i] = r
+            nis_lp[i] += lowpass * (v - nis_lp[i])
+            if r < 1.0:
+                ok[i] = True
+                reject[i] = 0
+                passes[i] += 1
+            else:
+                reject[i] += 1
+                passes[i] = 0
+    if per_row:
+        for i in range(n):
+            if rows[i] and reject[i] >= limit:
+                div[i] = True
+                reject[i] = 0
+                reset_t[i] = t_s
+        return False
+    any_row, every = False, True
+    for i in range(n):
+        if reject[i] >= limit:
+            fault[i] = True
+        if passes[i] >= limit:
+            fault[i] = False
+        if rows[i]:
+            any_row = True
+            if reject[i] < limit:
+                every = False
+    diverged = any_row and every
+    if diverged:
+        for i in range(n):
+            if rows[i]:
+                fault[i] = False
+                reject[i] = 0
+    for i in range(n):
+        ok[i] = ok[i] and not fault[i]
+    return diverged
 
 
 # --------------------------------------------------------------------------- monitoring
@@ -348,21 +789,35 @@ class _Monitor:
         self.test_ratio = np.zeros(n)
         self.nis = np.zeros(n)
         self.reset_t = np.full(n, -np.inf)
+        self.failed_updates = 0
+        self._fresh_t, self._fresh_v = None, None
 
     def observe(self, row: int, t_s: float, value: tuple, sigma: float) -> None:
         """Record a sample (tuple of floats); a repeat if every component moved by < FLAT_FRACTION sigma."""
         limit = FLAT_FRACTION * sigma
         prev = self.prev[row]
-        if sigma > 0.0 and prev is not None and all(abs(a - b) < limit for a, b in zip(value, prev)):
+        flat = sigma > 0.0 and prev is not None
+        if flat:
+            for a, b in zip(value, prev):
+                if not abs(a - b) < limit:
+                    flat = False
+                    break
+        if flat:
             self.flat[row] += 1
         else:
             self.flat[row] = 0
         self.prev[row] = value
         self.last_t[row] = t_s
         self.new[row] = True
+        self._fresh_t = None
 
     def fresh(self, t_s: float) -> np.ndarray:
-        return t_s - self.last_t <= self.stale_s
+        """Rows with a sample within stale_s of t_s (cached until the next sample or another t_s; the
+        array is shared: never modify it)."""
+        if t_s != self._fresh_t:
+            self._fresh_v = t_s - self.last_t <= self.stale_s
+            self._fresh_t = t_s
+        return self._fresh_v
 
     @property
     def frozen(self) -> np.ndarray:
@@ -376,35 +831,35 @@ class _Monitor:
         """Test the NIS of ``rows``; returns (rows to fuse, divergence). Divergence: every candidate has
         failed ``limit`` times in a row (one bool), or with ``per_row`` each row on its own (mask; its
         time is kept in ``reset_t``)."""
-        nis = np.where(np.isfinite(nis), nis, 1e12)  # a degenerate innovation fails, and stays finite
-        ratio = np.where(rows, nis / self.gate_value, 0.0)
-        self.test_ratio[rows] = ratio[rows]
-        self.nis[rows] += NIS_LOWPASS * (nis[rows] - self.nis[rows])
-        ok = rows & (ratio < 1.0)
-        bad = rows & ~ok
-        self.reject[bad] += 1
-        self.reject[ok] = 0
-        self.passes[ok] += 1
-        self.passes[bad] = 0
+        # A non-finite NIS (degenerate innovation) counts as 1e12: it fails, and stays finite. Rows pass
+        # with NIS / gate < 1; reject / passes count failures / passes in a row; without per_row, a row
+        # latches a fault at ``limit`` rejections and clears it at ``limit`` passes (_k_gate).
+        ok, div = np.empty(self.rows, dtype=bool), np.empty(self.rows, dtype=bool)
+        diverged = _k_gate(np.ascontiguousarray(rows, dtype=np.bool_), np.asarray(nis, dtype=np.float64),
+                           self.gate_value, NIS_LOWPASS, self.test_ratio, self.nis, self.reject, self.passes,
+                           self.fault, self.limit, per_row, self.reset_t, float(t_s), ok, div)
         if per_row:
-            diverged = rows & (self.reject >= self.limit)
-            self.reject[diverged] = 0
-            self.reset_t[diverged] = t_s
-            return ok, diverged
-        self.fault |= self.reject >= self.limit
-        self.fault &= ~(self.passes >= self.limit)
-        diverged = bool(rows.any() and np.all(self.reject[rows] >= self.limit))
-        if diverged:
-            self.fault[rows] = False
-            self.reject[rows] = 0
-        return ok & ~self.fault, diverged
+            return ok, div
+        return ok, bool(diverged)
+
+    def fail(self, rows: np.ndarray) -> None:
+        """A fused update of ``rows`` could not be computed (singular innovation covariance, non-finite
+        result): it was skipped; the rows are not used and latch a fault at once (cleared by ``limit``
+        passes, as a gate fault); ``failed_updates`` counts such updates."""
+        self.failed_updates += 1
+        self.used[rows] = False
+        self.fault[rows] = True
+        self.reject[rows] = self.limit
+        self.passes[rows] = 0
 
     def health(self, t_s: float) -> SensorHealth:
-        fields = (self.fresh(t_s), self.frozen, self.fault.copy(), self.used.copy(),
-                  self.test_ratio.copy(), self.nis.copy())
-        for a in fields:
-            a.flags.writeable = False
-        return SensorHealth(*fields)
+        # one read-only copy per dtype; the fields are views of it (read-only too, and they cannot be
+        # made writeable)
+        b = np.array((self.fresh(t_s), self.frozen, self.fault, self.used))
+        f = np.array((self.test_ratio, self.nis))
+        b.flags.writeable = False
+        f.flags.writeable = False
+        return SensorHealth(b[0], b[1], b[2], b[3], f[0], f[1])
 
 
 # --------------------------------------------------------------------------- estimator
@@ -441,8 +896,11 @@ class Estimator:
         self._slot = {int(c): j for j, c in enumerate(self._child)}
         self._chain_order = [k for k in range(r - 1, -1, -1)] + [k for k in range(r + 1, n)]
         self._joints = n - 1
-        self._I6 = np.tile(np.eye(6), (n - 1, 1, 1))
+        self._H_gps = np.hstack([np.eye(6), np.zeros((6, 3))])
         self._adjacent = [np.flatnonzero((self._child == k) | (self._parent == k)) for k in range(n)]
+        self._order_arr = np.array(self._chain_order, dtype=np.int64)
+        self._slot_arr = np.full(n, -1, dtype=np.int64)
+        self._slot_arr[self._child] = np.arange(n - 1)
 
         # Sensor noise (1 sigma per sample) and rates from the airframe.
         self._dt_imu = 1.0 / s.imu_rate_hz
@@ -466,6 +924,7 @@ class Estimator:
             "gps": _Monitor(n, s.gps_rate_hz, 6, **mon),
             "encoder": _Monitor(n - 1, s.encoder_rate_hz, 3, **mon),
         }
+        self._mon_gyro, self._mon_accel, self._mon_mag = self._mon["gyro"], self._mon["accel"], self._mon["mag"]
         self._handlers: dict[type, Callable] = {ImuSample: self._on_imu, BaroSample: self._on_baro,
                                                 AirspeedSample: self._on_airspeed, GpsSample: self._on_gps,
                                                 EncoderSample: self._on_encoder}
@@ -494,6 +953,7 @@ class Estimator:
         self._jb = np.zeros((J, 3))
         self._jP = np.zeros((J, 6, 6))
         self._jready = np.zeros(J, dtype=bool)
+        self._jw = (np.zeros((J, 3, 3)), np.zeros((J, 3)), np.zeros((J, 3, 3)), np.zeros((J, 3, 3)), np.zeros(J))
         self._blame_t = np.full(n, -np.inf)
         self._r_ref: np.ndarray | None = None
         # root attitude filter
@@ -540,8 +1000,7 @@ class Estimator:
         omega, sub = self._rates(t)
         self._w_lp += min(dt / RATE_LOWPASS_TAU_S, 1.0) * (omega - self._w_lp)
         self._joint_step(t, dt, omega, sub)
-        self._A = self._chain()
-        self._ok = self._chain_ok()
+        self._A, self._ok = self._chain()
         self._recenter_biases(t, dt)
         if self._att_ready:
             self._attitude_step(t, dt, omega, sub)
@@ -563,12 +1022,13 @@ class Estimator:
 
     def _on_imu(self, s: ImuSample) -> None:
         k = self._row(s.aircraft)
-        for value, store, mon, sigma in ((s.gyro_rad_s, self._gyro, self._mon["gyro"], self._sg),
-                                         (s.accel_m_s2, self._accel, self._mon["accel"], self._sa),
-                                         (s.mag_gauss, self._mag, self._mon["mag"], self._sm)):
+        isfinite = math.isfinite
+        for value, store, mon, sigma in ((s.gyro_rad_s, self._gyro, self._mon_gyro, self._sg),
+                                         (s.accel_m_s2, self._accel, self._mon_accel, self._sa),
+                                         (s.mag_gauss, self._mag, self._mon_mag, self._sm)):
             if value is not None:
                 v = tuple(map(float, value))
-                if len(v) == 3 and all(map(math.isfinite, v)):
+                if len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2]):
                     store[k] = v
                     mon.observe(k, s.t_s, v, sigma)
 
@@ -625,6 +1085,7 @@ class Estimator:
         self._enc = np.where(np.repeat(ok, 2), a, self._enc)
         m.last_t[ok] = s.t_s
         m.new[ok] = True
+        m._fresh_t = None
 
     def _meters_per_rad(self) -> tuple[float, float]:
         lat0, _, alt0 = self._origin
@@ -665,25 +1126,16 @@ class Estimator:
         c, p = self._child, self._parent
         ready = self._jready
         if ready.any():
-            wc, wp = omega[c], omega[p]
-            e = _qexp(np.concatenate([-wp, wc]) * dt)
-            self._jq = _qmul(_qmul(e[:J], self._jq), e[J:])
-            F = self._I6.copy()
-            F[:, :3, :3] -= _skew(wc) * dt
-            F[:, :3, 3:] = -_E3 * dt
-            Q = np.zeros((J, 6, 6))
             q_att = 2.0 * self._sg ** 2 * self._dt_imu * dt + (sub[c] | sub[p]) * (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2
-            Q[:, _I3, _I3] = q_att[:, None]
-            Q[:, _I3 + 3, _I3 + 3] = self._sbw_joint ** 2 * dt
-            self._jP = F @ self._jP @ F.transpose(0, 2, 1) + Q
+            _k_joint_predict(self._jq, self._jP, omega[c], omega[p], dt, q_att, self._sbw_joint ** 2 * dt)
         m = self._mon["encoder"]
         blamed = t - self._blame_t < FAULT_HOLD_S
         m.fault = (t - m.reset_t < FAULT_HOLD_S) & ~blamed[c] & ~blamed[p]
         new = m.new.copy()
         if not new.any():
             return
-        phi, theta = self._enc[0::2], self._enc[1::2]
-        Rm = _joint_dcm(phi, theta)
+        Rm, y, S, Si, nis = self._jw
+        _k_joint_innovation(self._jq, self._jP, self._enc, self._se ** 2, JOINT_LOCK_STD_RAD ** 2, Rm, y, S, Si, nis)
         init = new & ~ready
         if init.any():
             self._jq[init] = [_quat_from_dcm(R) for R in Rm[init]]
@@ -693,20 +1145,8 @@ class Estimator:
         rows = new & ready & ~init
         if not rows.any():
             return
-        D = _dcm(self._jq).transpose(0, 2, 1) @ Rm
-        y = 0.5 * (D[:, _NEXT2, _NEXT] - D[:, _NEXT, _NEXT2])
-        # R = se^2 (s s^T + e_y e_y^T) + sl^2 n n^T, s = (c, 0, s_th), n = (-s_th, 0, c)
-        ct, st = np.cos(theta), np.sin(theta)
-        se2, sl2 = self._se ** 2, JOINT_LOCK_STD_RAD ** 2
-        R = np.zeros((J, 3, 3))
-        R[:, 0, 0] = se2 * ct * ct + sl2 * st * st
-        R[:, 2, 2] = se2 * st * st + sl2 * ct * ct
-        R[:, 0, 2] = R[:, 2, 0] = (se2 - sl2) * ct * st
-        R[:, 1, 1] = se2
-        P = self._jP
-        S = P[:, :3, :3] + R
-        Si = np.linalg.inv(S)
-        nis = np.einsum("ja,jab,jb->j", y, Si, y)
+        # (_k_joint_innovation, from the covariance before any (re-)initialisation of this step, as
+        # before: R = se^2 (s s^T + e_y e_y^T) + sl^2 n n^T, s = (c, 0, s_th), n = (-s_th, 0, c))
         # Every joint is its own kind: a persistent failure resets that joint (gyro and encoder disagree)
         # and re-opens the child's bias, which a gyro bias step then re-learns quickly.
         accept, diverged = m.gate(rows, nis, per_row=True, t_s=t)
@@ -718,12 +1158,7 @@ class Estimator:
         m.used |= accept
         if not accept.any():
             return
-        K = (P[:, :, :3] @ Si) * accept[:, None, None]
-        dx = (K @ y[:, :, None])[:, :, 0]
-        self._jP = P - K @ S @ K.transpose(0, 2, 1)
-        self._jq = _qmul(self._jq, _qexp(dx[:, :3]))
-        self._jq /= np.linalg.norm(self._jq, axis=1, keepdims=True)
-        self._jb += dx[:, 3:]
+        _k_joint_update(self._jq, self._jb, self._jP, y, S, Si, accept)
 
     def _blame(self, t: float, reset_t: np.ndarray) -> None:
         """Attribute joint resets: an aircraft whose every joint was reset within FAULT_WINDOW_S has a
@@ -768,25 +1203,13 @@ class Estimator:
         else:
             self._r_ref = self._r_ref + min(dt / ROOT_SHIFT_TAU_S, 1.0) * (r - self._r_ref)
 
-    def _chain(self) -> np.ndarray:
-        """Root-relative DCMs A_k = C_r^T C_k (N,3,3): products of the joint DCMs from the root out."""
+    def _chain(self):
+        """Root-relative DCMs A_k = C_r^T C_k (N,3,3), products of the joint DCMs from the root out, and
+        the aircraft whose whole joint chain to the root is initialised (N,)."""
         A = np.empty((self.n, 3, 3))
-        A[self.root] = _E3
-        if self._joints:
-            R = _dcm(self._jq)
-            for k in self._chain_order:
-                j = self._slot[k]
-                A[k] = A[self._parent[j]] @ R[j]
-        return A
-
-    def _chain_ok(self) -> np.ndarray:
-        """Aircraft whose whole joint chain to the root is initialised."""
         ok = np.zeros(self.n, dtype=bool)
-        ok[self.root] = True
-        for k in self._chain_order:
-            j = self._slot[k]
-            ok[k] = ok[self._parent[j]] and self._jready[j]
-        return ok
+        _k_chain(self._jq, self._jready, self._order_arr, self._slot_arr, self._parent, self.root, A, ok)
+        return A, ok
 
     def _set_q(self, q) -> None:
         """Set the root quaternion (normalised) and its DCM."""
@@ -828,13 +1251,10 @@ class Estimator:
         att, r = self._att, self.root
         w = omega[r]
         self._set_q(_qmul1(self._q, _qexp1(w * dt)))
-        F = np.eye(6)
-        F[:3, :3] -= _skew(w) * dt
-        F[:3, 3:] = -_E3 * dt
         q_att = self._sg ** 2 * self._dt_imu * dt + (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2 * float(sub[r])
-        att.F = F
-        att.Q = np.diag([q_att] * 3 + [self._sbw_root ** 2 * dt] * 3)
-        att.predict()
+        # filterpy's predict with F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
+        # state x is zero between updates (reset by every injection), so F x = 0 stays.
+        _k_rot_predict(att.P, w, dt, q_att, self._sbw_root ** 2 * dt)
         ok = self._ok
         if t - self._v_t > SOURCE_HOLD_S:
             self._vdot = 0.0
@@ -869,21 +1289,17 @@ class Estimator:
         if not rows.any():
             return
         C = self._dcm_root()
-        g_b = C.T @ np.array([0.0, 0.0, self._gravity()])
         v_air = self._air_velocity_body(C)
-        V = max(float(np.linalg.norm(v_air)), MIN_AIRSPEED_M_S)
-        a_b = _skew(self._w_lp[self.root]) @ v_air + (self._vdot / V) * v_air
-        y = np.einsum("kab,kb->ka", self._A, self._accel) - a_b + g_b
-        # Adaptive noise: an aircraft whose innovation power exceeds the model (joint motion far out on
-        # the wing) is weighted down, R_k = max(R0, <|y_k|^2> / 3), <.> over ACCEL_POWER_TAU_S.
+        # g_b = C^T [0, 0, g], a_b = w_lp x V_air + (Vdot / V) V_air, y_k = A_k f_k - a_b + g_b,
+        # H = [-[g_b x], [V_air x]], S_k = H P H^T + r_k I (_k_accel_innovation). Adaptive noise: an
+        # aircraft whose innovation power exceeds the model (joint motion far out on the wing) is weighted
+        # down, R_k = max(R0, <|y_k|^2> / 3), <.> over ACCEL_POWER_TAU_S.
         r0 = self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2
         a = min(self._step_s / ACCEL_POWER_TAU_S, 1.0)
-        self._acc_power[rows] += a * (np.einsum("ka,ka->k", y[rows], y[rows]) / 3.0 - self._acc_power[rows])
-        r_k = np.maximum(r0, self._acc_power)
-        H = np.hstack([-_skew(g_b), _skew(v_air)])
-        HPH = H @ self._att.P @ H.T
-        S = HPH[None] + r_k[:, None, None] * _E3
-        nis = np.einsum("ka,kab,kb->k", y, np.linalg.inv(S), y)
+        n = self.n
+        y, r_k, nis, H = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty((3, 6))
+        _k_accel_innovation(C, self._gravity(), v_air, self._w_lp[self.root], self._vdot, MIN_AIRSPEED_M_S,
+                            self._A, self._accel, self._att.P, rows, a, r0, self._acc_power, y, r_k, nis, H)
         accept, diverged = acc.gate(rows, nis)
         if diverged:  # tilt lost: restart the attitude
             self._att_ready = False
@@ -892,8 +1308,17 @@ class Estimator:
             acc.used |= accept
             w = 1.0 / r_k[accept]
             z = (w[:, None] * y[accept]).sum(axis=0) / w.sum()
-            self._att.update(z, lambda x: H, lambda x: H @ x, _E3 / w.sum())
-            self._inject()
+            if self._att_update(z, H, _E3 / w.sum(), acc, accept):
+                self._inject()
+
+    def _att_update(self, z, H, R, mon: "_Monitor", rows: np.ndarray) -> bool:
+        """filterpy's EKF update of the root attitude filter with h(x) = H x (x = 0 between updates, so
+        the residual is z), written out (_k_ekf_update). An update that cannot be computed (singular
+        innovation covariance, non-finite result) is skipped and faults the rows that fed it."""
+        if _k_ekf_update(self._att.x, self._att.P, H, R, z - H @ self._att.x):
+            return True
+        mon.fail(rows)
+        return False
 
     def _air_velocity_body(self, C: np.ndarray) -> np.ndarray:
         """Air velocity of the root in its body axes: C^T (v - w) from navigation, else pitot along x."""
@@ -910,17 +1335,14 @@ class Estimator:
         if not rows.any():
             return
         C = self._dcm_root()
-        m_n = np.einsum("ab,kbc,kc->ka", C, self._A, self._mag)
-        h2 = m_n[:, 0] ** 2 + m_n[:, 1] ** 2
-        rows &= h2 > (0.1 * np.linalg.norm(m_n, axis=1)) ** 2
+        # m_n = C A_k m_k, h2 = |m_n,h|^2 (rows with a near-vertical field dropped), z_k = wrap(atan2(m_nE,
+        # m_nN) - declination), H_k = [-m_nE, m_nN, 0] [m_n x] C / h2, r_k = sigma_m^2 / h2 (_k_mag_innovation)
+        n = self.n
+        z, Hk, r_k, nis = np.empty(n), np.empty((n, 3)), np.empty(n), np.empty(n)
+        _k_mag_innovation(C, self._A, self._mag, np.ascontiguousarray(self._att.P[:3, :3]), self._declination,
+                          self._sm ** 2, rows, z, Hk, r_k, nis)
         if not rows.any():
             return
-        z = _wrap(np.arctan2(m_n[:, 1], m_n[:, 0]) - self._declination)
-        a = np.stack([-m_n[:, 1], m_n[:, 0], np.zeros(self.n)], -1) / h2[:, None]
-        Hk = np.einsum("ka,kab->kb", a, _skew(m_n)) @ C
-        r_k = self._sm ** 2 / h2
-        P = self._att.P[:3, :3]
-        nis = z ** 2 / (np.einsum("ka,ab,kb->k", Hk, P, Hk) + r_k)
         accept, diverged = mag.gate(rows, nis)
         if diverged:  # heading lost: re-initialise it from the magnetometers, keep tilt and biases
             phi, theta, psi = _euler(C)
@@ -932,11 +1354,11 @@ class Estimator:
             n_acc = accept.sum()
             H = np.zeros((1, 6))
             H[0, :3] = Hk[accept].mean(axis=0)
-            self._att.update(np.array([z[accept].mean()]), lambda x: H, lambda x: H @ x,
-                             np.array([[r_k[accept].mean() / n_acc]]))
-            self._inject()
-            self._mag_t = t
-            self._heading_known = True
+            if self._att_update(np.array([z[accept].mean()]), H, np.array([[r_k[accept].mean() / n_acc]]),
+                                mag, accept):
+                self._inject()
+                self._mag_t = t
+                self._heading_known = True
 
     def _course_update(self, t: float) -> None:
         """No magnetometer: heading from the GPS-aided air velocity, which must have zero sideslip."""
@@ -955,7 +1377,9 @@ class Estimator:
         y = -v_b[1]
         if y ** 2 / (H @ self._att.P @ H.T + R)[0, 0] > _GATE_1DOF and self._heading_known:
             return
-        self._att.update(np.array([y]), lambda x: H, lambda x: H @ x, R)
+        if not _filterpy_update(self._att, np.array([y]), H, lambda x: H @ x, R):
+            self._att.x = np.zeros(6)
+            return
         self._inject()
         self._course_t = t
         self._heading_known = True
@@ -963,19 +1387,11 @@ class Estimator:
     # ------------------------------------------------------------------ navigation
     def _offsets(self, omega: np.ndarray):
         """Position (N,3) m and velocity (N,3) m/s of every CG relative to the root CG, NED."""
+        # d_j = C_p r_PJ - C_c r_CJ, e_j = C_p (w_p x r_PJ) - C_c (w_c x r_CJ), summed from the root out
         dp = np.zeros((self.n, 3))
         dv = np.zeros((self.n, 3))
         if self._joints:
-            C, c, p = self._C, self._child, self._parent
-            d = np.einsum("jab,jb->ja", C[p], self._r_pj) - np.einsum("jab,jb->ja", C[c], self._r_cj)
-            e = (np.einsum("jab,jb->ja", C[p], _cross(omega[p], self._r_pj))
-                 - np.einsum("jab,jb->ja", C[c], _cross(omega[c], self._r_cj)))
-            r = self.root
-            left, right = c < r, c > r
-            dp[:r] = np.cumsum(d[left][::-1], axis=0)[::-1]
-            dv[:r] = np.cumsum(e[left][::-1], axis=0)[::-1]
-            dp[r + 1:] = np.cumsum(d[right], axis=0)
-            dv[r + 1:] = np.cumsum(e[right], axis=0)
+            _k_offsets(self._C, omega, self._child, self._parent, self._r_pj, self._r_cj, self.root, dp, dv)
         return dp, dv
 
     def _gps_usable(self, t: float) -> np.ndarray:
@@ -1009,15 +1425,10 @@ class Estimator:
         else:
             f = -C.T @ np.array([0.0, 0.0, self._gravity()])
         a = C @ f + np.array([0.0, 0.0, self._gravity()])
-        F = np.eye(9)
-        F[0:3, 3:6] = _E3 * dt
-        B = np.zeros((9, 3))
-        B[0:3] = 0.5 * dt * dt * _E3
-        B[3:6] = dt * _E3
-        nav.F, nav.B = F, B
-        nav.Q = np.diag([NAV_POSITION_WALK_M_SQRT_S ** 2 * dt] * 3 + [NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt] * 3
-                        + [WIND_WALK_M_S_SQRT_S ** 2 * dt] * 2 + [BARO_OFFSET_WALK_M_SQRT_S ** 2 * dt])
-        nav.predict(u=a)
+        # filterpy's predict(u=a) with F = [[I, I dt, 0], [0, I, 0], [0, 0, I]], B = [I dt^2/2; I dt; 0],
+        # Q = diag of the walks (_k_nav_predict)
+        _k_nav_predict(nav.x, nav.P, a, dt, NAV_POSITION_WALK_M_SQRT_S ** 2 * dt, NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt,
+                       WIND_WALK_M_S_SQRT_S ** 2 * dt, BARO_OFFSET_WALK_M_SQRT_S ** 2 * dt)
         self._gps_update(t, dp, dv)
         self._baro_update(t, dp)
         self._airspeed_update(t, dv)
@@ -1064,16 +1475,20 @@ class Estimator:
         z = np.hstack([self._gps_p - dp, self._gps_v - dv])
         y = z - nav.x[:6]
         R1 = np.diag([self._sgp ** 2] * 3 + [self._sgv ** 2] * 3)
-        Si = np.linalg.inv(nav.P[:6, :6] + R1)
-        nis = np.einsum("ka,ab,kb->k", y, Si, y)
+        Si = np.empty((6, 6))
+        if _k_inv(nav.P[:6, :6] + R1, Si):
+            nis = np.einsum("ka,ab,kb->k", y, Si, y)
+        else:  # singular innovation covariance: every fix fails its gate
+            nis = np.full(self.n, np.inf)
         accept, diverged = gps.gate(rows, nis)
         if diverged:  # navigation lost (e.g. a long dead-reckoning leg): restart it on the fixes
             self._nav_ready = False
             return
         if accept.any():
             gps.used |= accept
-            H = np.hstack([np.eye(6), np.zeros((6, 3))])
-            nav.update(z[accept].mean(axis=0), lambda x: H, lambda x: H @ x, R1 / accept.sum())
+            if not _filterpy_update(nav, z[accept].mean(axis=0), self._H_gps, lambda x: self._H_gps @ x,
+                                    R1 / accept.sum()):
+                gps.fail(accept)
 
     def _baro_update(self, t: float, dp) -> None:
         baro = self._mon["baro"]
@@ -1100,9 +1515,9 @@ class Estimator:
             return
         if accept.any():
             baro.used |= accept
-            nav.update(np.array([z[accept].mean()]), lambda x: H,
-                       lambda x: np.array([self._origin[2] - x[2] + x[8]]),
-                       np.array([[self._sh ** 2 / accept.sum()]]))
+            x = nav.x
+            self._nav_update(np.array([z[accept].mean()]) - np.array([self._origin[2] - x[2] + x[8]]), H,
+                             np.array([[self._sh ** 2 / accept.sum()]]), baro, accept)
 
     def _airspeed_update(self, t: float, dv) -> None:
         air = self._mon["airspeed"]
@@ -1136,8 +1551,9 @@ class Estimator:
         if accept.any():
             air.used |= accept
             z = float((V - (V_hat - Vr))[accept].mean())
-            nav.update(np.array([z]), lambda x: H, lambda x: np.array([np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])]),
-                       np.array([[self._sv ** 2 / accept.sum()]]))
+            x = nav.x
+            self._nav_update(np.array([z]) - np.array([np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])]), H,
+                             np.array([[self._sv ** 2 / accept.sum()]]), air, accept)
 
     def _track_airspeed_rate(self, t: float, v_m_s: float) -> None:
         """Dirty derivative Vdot = (V - V_lp) / tau, V_lp the first-order low pass of the airspeed V."""
@@ -1168,7 +1584,17 @@ class Estimator:
         y = -float(e_y @ v_air)
         if y ** 2 / ((H @ nav.P @ H.T)[0, 0] + R[0, 0]) > _GATE_1DOF:
             return
-        nav.update(np.array([0.0]), lambda x: H, lambda x: H @ x, R)
+        self._nav_update(np.array([0.0]) - H @ nav.x, H, R, None, None)
+
+    def _nav_update(self, y, H, R, mon: "_Monitor | None", rows) -> bool:
+        """filterpy's EKF update of the navigation filter with the residual y = z - h(x) given, written
+        out for the hot path (_k_ekf_update, same equations, Joseph form). An update that cannot be
+        computed is skipped and faults the rows that fed it."""
+        if _k_ekf_update(self._nav.x, self._nav.P, H, R, y):
+            return True
+        if mon is not None:
+            mon.fail(rows)
+        return False
 
     # ------------------------------------------------------------------ health and output
     def _check_finite(self) -> None:

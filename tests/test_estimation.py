@@ -198,6 +198,7 @@ class Run:
     flags: dict                # name -> (T,) or (T, rows) arrays of Estimate flags and health
     finite: bool               # every output of every step finite
     step_s: np.ndarray         # (T,) wall time of the pushes and the step
+    asymmetry: float = 0.0     # largest max|P - P^T| / max|P| of any filter covariance after any step
 
 
 def _finite(e) -> bool:
@@ -226,6 +227,7 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
     rec = {k: [] for k in ("e", "p", "v", "h", "a", "w", "b", "s")}
     flags = {k: [] for k in FLAGS + ("heading_source", "airspeed_source") + HEALTH}
     finite = True
+    asymmetry = 0.0
     for tr in history:
         while pending and pending[0][0] <= tr.t_s + 1e-9:
             _, method, *args = pending.pop(0)
@@ -237,6 +239,7 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
         e = est.step(tr.t_s)
         rec["s"].append(time.perf_counter() - t0)
         finite &= _finite(e)
+        asymmetry = max(asymmetry, _asymmetry(est))
         for k in FLAGS + ("heading_source", "airspeed_source"):
             flags[k].append(getattr(e, k))
         for k in HEALTH:
@@ -251,7 +254,17 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
         rec["b"].append(e.gyro_bias_rad_s)
     arr = {k: np.array(v) for k, v in rec.items()}
     return Run(af, np.array([tr.t_s for tr in history]), arr["e"], arr["p"], arr["v"], arr["h"], arr["a"],
-               arr["w"], arr["b"], {k: np.array(v) for k, v in flags.items()}, finite, arr["s"])
+               arr["w"], arr["b"], {k: np.array(v) for k, v in flags.items()}, finite, arr["s"], asymmetry)
+
+
+def _asymmetry(est: Estimator) -> float:
+    """Relative antisymmetric part max|P - P^T| / max|P| of the joint, attitude and navigation covariances."""
+    out = 0.0
+    for P in (est._jP, est._att.P, est._nav.P):
+        scale = np.abs(P).max()
+        if scale > 0.0:
+            out = max(out, float(np.abs(P - np.swapaxes(P, -1, -2)).max() / scale))
+    return out
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -423,6 +436,49 @@ def test_root_gyro_bias_step(faulted):
     assert np.abs(R.bias[_window(R, ROOT_GYRO_S + 15.0), r] - ROOT_STEP_RAD_S).max() < 0.07 * DEG
     m = _window(R, ROOT_GYRO_S)
     assert np.abs(R.euler_err[m][..., :2]).max() < 1.0 * DEG and np.abs(R.euler_err[m][..., 2]).max() < 2 * DEG
+
+
+def test_covariances_stay_symmetric(nominal10, faulted):
+    """The covariances stay symmetric over the whole 130 s faulted flight (and the nominal one): without
+    re-symmetrisation the antisymmetric part of the joint filters' P - K S K^T grew ~x10 per 10 s, to
+    order one after ~2 minutes."""
+    assert nominal10.asymmetry < 1e-12 and faulted.asymmetry < 1e-12, (nominal10.asymmetry, faulted.asymmetry)
+
+
+def test_degenerate_covariances_never_raise():
+    """Exactly singular innovation covariances (every filter's covariance made rank one, and a step with
+    dt = 0 so that the prediction keeps it) skip the updates instead of raising: the encoders fail their
+    gate, outputs stay finite, and the estimator recovers in flight."""
+    af, history = truth_history("hale10", TRUTH_S)
+    suite = SensorSuite.from_airframe(af, 7)
+    est = Estimator(af, rate_hz=1.0 / DT_S, origin=(HOME.lat_rad, HOME.lon_rad, HOME.alt_m))
+    steps = int(round(20.0 / DT_S))
+    for tr in history[:steps]:
+        for msg in messages(suite.sample(tr), af.n):
+            est.push(msg)
+        e = est.step(tr.t_s)
+    assert e.valid
+    big = 1e300  # S = big * ones + R rounds to big * ones: rank one, exactly singular
+    est._jP[:] = 0.0
+    est._jP[:, :3, :3] = big
+    est._att.P = np.zeros((6, 6))
+    est._att.P[:3, :3] = big
+    est._nav.P = np.zeros((9, 9))
+    est._nav.P[:6, :6] = big
+    t_prev = history[steps - 1].t_s
+    for tr in history[steps:steps + 50]:  # the next samples, stepped at the previous time: dt = 0
+        for msg in messages(suite.sample(tr), af.n):
+            est.push(msg)
+        e = est.step(t_prev)
+        assert _finite(e)
+        if tr is history[steps]:
+            assert (e.health["encoder"].test_ratio > 1.0).all()
+    for tr in history[steps + 50:steps + 1500]:
+        for msg in messages(suite.sample(tr), af.n):
+            est.push(msg)
+        e = est.step(tr.t_s)
+        assert _finite(e)
+    assert e.attitude_valid and e.altitude_valid
 
 
 def test_api_and_invalid_inputs():
