@@ -89,7 +89,15 @@ class GroundStation:
             self._last_hb_wall, self._last_hb_sim = now, self.sim_time_s
 
     def _has_peer(self) -> bool:
-        return not getattr(self.conn, "udp_server", False) or getattr(self.conn, "last_address", None) is not None
+        return not getattr(self.conn, "udp_server", False) or bool(self.peers())
+
+    def peers(self) -> list:
+        """Addresses the vehicle has talked to us from (pymavlink: ``clients``, older ``last_address``)."""
+        clients = getattr(self.conn, "clients", None)
+        if clients:
+            return sorted(clients)
+        last = getattr(self.conn, "last_address", None)
+        return [last] if last else []
 
     def pump(self, timeout_s: float = 0.1):
         """Receive one message (or None within ``timeout_s`` wall seconds); keep state; send heartbeats."""

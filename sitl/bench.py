@@ -84,7 +84,7 @@ def bench_aero(airframe: str = "hale10") -> list[dict]:
     from .aerodynamics import FormationAero
     from .atmosphere import density_kg_m3
     from .plant import formation_from_airframe
-    from .simulator import Simulator, _stage
+    from .simulator import Simulator
 
     af = load_airframe(airframe)
     f = formation_from_airframe(af)

@@ -9,7 +9,6 @@ MAV_RESULT and no change; the ground-station port fuzzed while flying; heartbeat
 from __future__ import annotations
 
 import math
-import socket
 
 import pytest
 
@@ -19,19 +18,13 @@ from sitl.autotest import CommandRefused, GroundStation
 from sitl.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
+from test_sitl_process import free_ports
 
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
-    port = _free_port()
+    port = free_ports(1)[0]
     state = tmp_path_factory.mktemp("state")
     gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
     f = InProcessFlight(port, state_dir=state, tlog=state / "gcs.tlog", params={"PITCH_LIM": 0.5}).start()
@@ -189,7 +182,7 @@ def test_fuzzing_the_ground_station_port_while_flying_changes_nothing(flight):
     parser = d.MAVLink(None)
     parser.robust_parsing = True
     sent = skipped = 0
-    addr = gcs.conn.last_address  # the autopilot's port that talks to us
+    addr = gcs.peers()[0]  # the autopilot's port that talks to us
     sock = gcs.conn.port
     for dg in fuzz_datagrams(100_000, seed=11, target=(1, 1)):
         if dg.valid:

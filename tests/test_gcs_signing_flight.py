@@ -2,22 +2,15 @@
 (unsigned, wrong key) is dropped, counted and changes nothing; the vehicle's own messages are signed."""
 
 import os
-import socket
 import time
 
 from autopilot.gcs.signing import write_key_file
 from sitl.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
+from test_sitl_process import free_ports
 from gcs_fuzz import GroundStation
 
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def _param_answers(gcs, addr, name: str, value=None) -> list:
@@ -39,7 +32,7 @@ def test_signed_vehicle_answers_only_its_key(tmp_path):
         key = b"\x00" + key[1:]
     key_file = tmp_path / "key.bin"
     write_key_file(key_file, key)
-    udpin = _free_port()
+    udpin = free_ports(1)[0]
     f = InProcessFlight(0, endpoints=[f"udpin:127.0.0.1:{udpin}"], signing_key=key_file, state_dir=tmp_path / "state")
     f.start()
     addr = ("127.0.0.1", udpin)

@@ -120,7 +120,5 @@ class GroundStationServer:
                 "commands_executed": self.commands.executed, "retransmissions": self.commands.retransmissions}
 
     def close(self) -> None:
+        """Close the endpoints (which also closes the tlog and saves the signing timestamp)."""
         self.links.close()
-        if self.tlog is not None:
-            self.tlog.close()
-        self.signing.close()

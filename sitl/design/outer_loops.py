@@ -89,8 +89,11 @@ def bank_command(psi_cmd: float, psi: float, k_pp: float = K_PHI_PSI, limit: flo
 
 def second_order_model(sys: ct.StateSpace) -> ct.StateSpace:
     """Second-order model of a SISO response (e.g. xi_bank -> Phi_5 with the inner loop closed) by
-    balanced truncation with matched DC gain, as the paper does before the root-locus design."""
-    return BalancedController(sys).reduce(2, "matchdc")
+    balanced truncation with matched DC gain, as the paper does before the root-locus design; when the
+    response has more than two unstable poles (the washout makes the bank path diverge slowly), the
+    unstable part is kept whole and the model has that order."""
+    bal = BalancedController(sys)
+    return bal.reduce(min(max(2, bal.n_unstable), bal.n_minimal), "matchdc")
 
 
 @dataclass(frozen=True)

@@ -26,13 +26,18 @@ Design configuration (the defaults of :func:`run_design`; every choice is also w
 under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` or ``'inverse'`` with
 ``gamma_factor=None``):
 
-* Reading of Eq. 27's A per channel (``a_reading='mixed'``): 'inverse' (DC gain 100, steady error
-  <= 1 % of the normalised maximum, i.e. integral-like action) on theta_left, theta_right and V, the
-  three channels the paper wants held precisely (stall margin, pitch commands); 'as_printed' (A = 100)
-  on the 21 rates, whose plant rows vanish at DC so that |S(0)| = 1 for any controller (with the
-  inverse reading there gamma is pinned at 100 sqrt(2)), and on the 17 shape differences. hale10:
-  gamma_opt 3.41 (as printed) -> 3.50 (mixed); with the shape differences also inverse demo3's gamma_opt
-  rises from 10.3 to 23.6 and the robust peak worsens, so they stay 'as_printed'.
+* Weights (``a_reading='shaped'``, the default since the turbulence and pitch-step divergences of the
+  'mixed' law): weights.SHAPED_SENSITIVITY - rates as printed; the 17 shape differences integral-like
+  (DC gain 100, 1 rad/s, peak 2); theta_left/right DC 100 at 0.5 rad/s; V DC 100 at 0.05 rad/s; thrust
+  control weight Eq. 28 at 0.5 rad/s times 10. Cause of the divergences (tools/inner_loop_truth_flight.py,
+  perfect feedback, so not the estimator): with the shape differences 'as printed' (DC weight 0.01)
+  nothing held the wing shape at low frequency (1 deg of bank difference in 0.03 m/s rms turbulence,
+  45 deg within 15 s at 0.3 m/s), and the V channel at 5 rad/s drove the thrust to 0 / 100 N within
+  seconds, where the Hanus anti-windup (pinv of the tiny D) corrupted every channel. hale10: gamma_opt
+  19.5 (mixed: 3.50); the small-gain peak against Eq. 30 is 1.23 (not robust in that sense; mixed:
+  0.55), so balanced truncation stops at the full order (171); demo3: gamma_opt 21.7, peak 0.16,
+  order 40. The 'mixed' reading of before: inverse on theta_left, theta_right and V, as printed on
+  the rest (hale10 gamma_opt 3.50, demo3 10.3).
 * Synthesis: sb10ad finds gamma_opt; the controller is the sb10fd central controller at 1.2 gamma_opt
   (``gamma_factor``). The near-optimal central controller is ill-conditioned and, on hale10, not
   robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55 (demo3 0.08).
@@ -51,9 +56,14 @@ under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` 
   kept (requirement "max real part < -0.02" is therefore NOT met): moving it means changing Eq. 28's
   DC gain or Eq. 30's low corner, i.e. leaving the paper's weights; balanced truncation keeps it
   (reduced hale10 controller: -0.0047 +- 0.0006j).
-* Bank gain: the root locus still ends at the grid's lower bound (0.01): the xi_bank -> Phi_5 path
-  has a DC gain of ~85 rad/rad on demo3 (the paper's k = 2 destabilises it) and its second-order
-  'matchdc' model has right-half-plane zeros; not resolved here.
+* Bank loop: analysed on the full-order path xi_bank -> Phi_main with plain yaw-rate feedback, as the
+  autopilot flies it (guidance ``yaw_feedback='coordinated'``: the coordinated-turn yaw reference is a
+  feedforward). The paper's integral law: stable up to 0.126 1/s on hale10 (with the washout only up to
+  0.004); the PI law xi = kp e + ki/s e is chosen on a grid (:func:`bank_pi_by_response`, capped by what
+  flew with the real estimator) and exported as ``bank_kp``, ``bank_ki`` for the flight code. The
+  paper's root locus on the second-order 'matchdc' model is still drawn and reported
+  (``bank_gain_root_locus``); it does not predict the full-order loop (hale10: 0.28 there, while the
+  full order allows 0.126).
 * Discrete check: the discrete law keeps its sample time through :func:`_order_controller` (before,
   it was dropped, the check sampled the plant with dt = 0 and reported a spurious radius of 1.01);
   the true 100 Hz closed-loop spectral radius is exp(-0.004975 x 0.01) = 0.99995 (the slow pole).
@@ -88,8 +98,9 @@ from . import weights as wt
 
 DEG = math.pi / 180.0
 CACHE_VERSION = "2"
-DEFAULT_A_READING = "mixed"
-"""Reading of Eq. 27's A (sitl.design.weights): 'mixed' = inverse for theta_left/right and V, as printed else."""
+DEFAULT_A_READING = "shaped"
+"""Reading of Eq. 27 (sitl.design.weights): 'shaped' = integral-like shape differences, slow airspeed,
+penalised thrust (weights.SHAPED_SENSITIVITY); 'mixed' = inverse for theta_left/right and V, as printed else."""
 DEFAULT_GAMMA_FACTOR = 1.2
 """The controller is the sb10fd central controller at this multiple of the optimal gamma (None: optimum)."""
 
@@ -107,8 +118,10 @@ SLOW_POLE_NOTE = ("stable zero of the spectral factor of the surface control pen
                   "residue 0.04-0.4 normalised); kept, since moving it means changing Eq. 28 or Eq. 30")
 
 DESIGN_CHOICES = {
-    "a_reading": "mixed: inverse (integral action, 1 % steady error) on theta_left, theta_right, V; "
-                 "as printed on the 21 rates (|S(0)| = 1 anyway) and the 17 shape differences",
+    "a_reading": "shaped: rates as printed; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
+                 "0.5 rad/s; V DC 100 at 0.05 rad/s; thrust weight Eq. 28 at 0.5 rad/s x 10 (weights.SHAPED_SENSITIVITY)",
+    "bank_loop": "PI on the full-order path with plain yaw feedback (guidance yaw_feedback='coordinated'), "
+                 "grid capped at kp 0.1, ki 0.01 (larger gains diverged with the real estimator)",
     "gamma_factor": "sb10fd central controller at 1.2 x gamma_opt (sb10ad): better conditioned, robust "
                     "against Eq. 30 where the near-optimal one is not (hale10 peak 1.71 -> 0.55)",
     "regularisation": "none (rank conditions hold)",
@@ -292,12 +305,13 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 2. weights
     W_S = wt.sensitivity_weights(outputs, a_reading=a_reading)
-    W_u = wt.control_weights(controls)
+    W_u = wt.design_control_weights(controls, a_reading)
     W_A = wt.diagonal([_relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
 
     # 4. synthesis
     t = time.perf_counter()
-    key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation)
+    key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation,
+                    repr(wt.SHAPED_SENSITIVITY), wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN)
     syn = cache.get(key)
     if syn is None:
         gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces,
@@ -346,14 +360,23 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 7. outer loops: bank gain by root locus on the second-order model xi_bank -> Phi_main
     t = time.perf_counter()
-    g_bank = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
+    # the path as flown (autopilot.guidance default yaw_feedback='coordinated': plain yaw-rate feedback,
+    # the coordinated-turn reference being a feedforward), and with the paper's washout for comparison
+    g_bank = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs, washout_s=None)
+    g_bank_wo = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
     g2 = ol.second_order_model(g_bank)
     choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
     k_stable = full_order_bank_limit(g_bank)
+    k_stable_wo = full_order_bank_limit(g_bank_wo)
+    bank = bank_gain_by_response(g_bank, k_max=k_stable)
+    pi = bank_pi_by_response(g_bank)
     times["7 outer loops"] = time.perf_counter() - t
-    log(f"bank gain: root locus on the second-order model gives {choice.gain:.3g} 1/s "
-        f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order bank loop is "
-        f"stable up to {k_stable:.3g} 1/s")
+    log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
+        f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order integral bank "
+        f"loop adds no unstable pole up to {k_stable:.3g} 1/s ({k_stable_wo:.3g} with the washout); "
+        f"by its step response {bank['gain']:.3g} 1/s (rise {bank['rise_s']:.3g} s, overshoot "
+        f"{bank['overshoot_pct']:.3g} %); PI: kp {pi['kp']:.3g}, ki {pi['ki']:.3g} 1/s (rise {pi['rise_s']:.3g} s, "
+        f"overshoot {pi['overshoot_pct']:.3g} %, max real part {pi['max_real']:.3g} 1/s)")
 
     # 8. discretisation
     t = time.perf_counter()
@@ -375,13 +398,16 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "a_reading": a_reading, "gamma_opt": syn["gamma_opt"], "gamma_factor": gamma_factor,
         "closed_loop_norm_grid": syn["closed_loop_norm"], "regularisation": regularisation,
         "output_readings": {y: wt.output_reading(y, a_reading) for y in outputs},
-        "steady_error_bound": {y: wt.steady_error_bound(100.0, wt.output_reading(y, a_reading)) for y in outputs},
-        "integral_outputs": [y for y in outputs if wt.output_reading(y, a_reading) == "inverse"],
+        "steady_error_bound": {y: _steady_error_bound(y, a_reading) for y in outputs},
+        "integral_outputs": [y for y in outputs if _steady_error_bound(y, a_reading) < 1.0],
         "threshold": {"value": 0.1, "applied_to": "SI entries of A and B (not normalised)"},
         "range_of_interest": RANGE_OF_INTEREST, "design_choices": DESIGN_CHOICES,
         "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
                       "explanation": SLOW_POLE_NOTE},
-        "bank_gain": float(choice.gain), "bank_gain_paper": ol.K_BANK,
+        "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),
+        "bank_kp": float(pi["kp"]), "bank_ki": float(pi["ki"]), "bank_pi_response": pi,
+        "bank_gain_full_order_stable_max_washout": float(k_stable_wo),
+        "bank_gain_root_locus_order": int(g2.nstates), "bank_step_response": bank, "bank_gain_paper": ol.K_BANK,
         "bank_gain_criterion_met": bool(choice.criterion_met), "bank_gain_full_order_stable_max": float(k_stable), "discrete_spectral_radius": float(rho_d),
         "sample_time_s": 1.0 / dz.RATE_HZ, "plant_states": int(G.nstates), "inputs": controls,
         "trim_controls": [float(c) for c in lm.trim.controls], "control_names": list(model.control_names),
@@ -405,18 +431,66 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     return summary
 
 
-def full_order_bank_limit(g_bank: ct.StateSpace, gains=None) -> float:
-    """Largest gain of the grid (1/s) for which the bank loop dxi/dt = k (Phi_cmd - Phi) closed around
-    the full-order path xi_bank -> Phi_main is stable (0 if none); a check of the second-order choice."""
+def _steady_error_bound(y: str, a_reading: str) -> float:
+    """Steady error bound (normalised) of output y implied by its sensitivity weight."""
+    if a_reading == "shaped":
+        return wt.shaped_steady_error_bound(y)
+    return wt.steady_error_bound(100.0, wt.output_reading(y, a_reading))
+
+
+def _bank_loop(g_bank: ct.StateSpace, k: float) -> ct.StateSpace:
+    """Phi_cmd -> Phi_main with dxi/dt = k (Phi_cmd - Phi) around the path xi_bank -> Phi_main."""
+    return ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g_bank), 1)
+
+
+def full_order_bank_limit(g_bank: ct.StateSpace, gains=None, tol: float = 1e-4) -> float:
+    """Largest gain of the grid (1/s) of the first interval of gains for which the bank loop
+    dxi/dt = k (Phi_cmd - Phi) closed around the full-order path xi_bank -> Phi_main adds no instability
+    (see :func:`bank_gain_interval`); 0 if none."""
+    return bank_gain_interval(g_bank, gains, tol)[1]
+
+
+def bank_gain_interval(g_bank: ct.StateSpace, gains=None, tol: float = 1e-4) -> tuple[float, float]:
+    """(lowest, highest) gain (1/s) of the first interval of the grid whose full-order bank loop adds no
+    instability: its largest real part stays below max(0, that of the path) + ``tol`` ((0, 0) if none).
+    With the washout the path keeps a slow divergence (hale10: ~+0.0016 1/s, a yaw/heading mode that
+    Phi_main feedback does not reach; the heading law has to), hence the bound relative to the path."""
     gains = np.logspace(-3, 1, 81) if gains is None else np.asarray(gains, float)
-    best = 0.0
+    bound = max(0.0, float(np.max(g_bank.poles().real)) if g_bank.nstates else 0.0) + tol
+    lo = hi = 0.0
     for k in gains:
-        loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g_bank), 1)
-        if np.max(np.linalg.eigvals(loop.A).real) < 0.0:
-            best = float(k)
-        else:
+        if np.max(np.linalg.eigvals(_bank_loop(g_bank, k).A).real) < bound:
+            lo = lo or float(k)
+            hi = float(k)
+        elif lo:
             break
-    return best
+    return lo, hi
+
+
+def bank_gain_by_response(g_bank: ct.StateSpace, k_max: float, gains=None, horizon_s: float = 120.0,
+                          overshoot_max_pct: float = 20.0) -> dict:
+    """The bank-loop gain (1/s) with the fastest 10-90 % rise of Phi_main after a Phi_cmd step among the
+    gains up to ``k_max`` whose overshoot stays below ``overshoot_max_pct`` (linear, full order, with
+    the washout, over ``horizon_s``); the smallest grid gain if none qualifies."""
+    gains = np.logspace(-3, 1, 81) if gains is None else np.asarray(gains, float)
+    k_lo, k_hi = bank_gain_interval(g_bank, gains)
+    gains = gains[(gains >= k_lo * (1 - 1e-9)) & (gains <= min(k_hi, k_max) * (1 + 1e-9))] if k_hi > 0 else gains[:1]
+    t = np.linspace(0.0, horizon_s, 2401)
+    best = None
+    for k in gains:
+        y = np.asarray(ct.step_response(_bank_loop(g_bank, k), t).outputs).reshape(-1)
+        final = float(np.mean(y[t >= 0.8 * horizon_s]))
+        if not np.isfinite(final) or final <= 0.1:
+            continue
+        over = 100.0 * (float(y.max()) - final) / final
+        if np.any(y >= 0.9 * final) and np.any(y >= 0.1 * final):
+            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
+        else:
+            continue
+        row = {"gain": float(k), "rise_s": rise, "overshoot_pct": over, "final": final}
+        if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
+            best = row
+    return best or {"gain": float(gains[0]), "rise_s": math.nan, "overshoot_pct": math.nan, "final": math.nan}
 
 
 def _pack(sys: ct.StateSpace) -> dict:
@@ -444,6 +518,47 @@ def _order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
     return k
 
 
+BANK_KP_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
+BANK_KI_GRID = (0.0, 0.001, 0.002, 0.005, 0.01)
+"""Grids of the PI bank-gain search. Capped at kp 0.1, ki 0.01 1/s: the linear full-order loop of hale10
+stays stable up to kp 5, but flown with the real estimator (bank errors of 1-3 deg in turbulence and
+turns) kp 0.5 .. 5 diverged within 70 s even in calm air, while the same gains were stable with perfect
+feedback (/tmp study, see the report of the session that set these); the linear design model has no
+estimator in it."""
+
+
+def bank_pi_by_response(g_bank: ct.StateSpace, kps=BANK_KP_GRID, kis=BANK_KI_GRID, horizon_s: float = 120.0,
+                        overshoot_max_pct: float = 20.0, tol: float = 1e-4) -> dict:
+    """PI bank law xi_bank = kp e + ki/s e, e = Phi_cmd - Phi_main, on the full-order path: among the grid
+    pairs whose loop is stable (max real part < ``tol``; the -0.005 weight artefact stays), whose step
+    response settles within 20 % of the command (final value 0.8 .. 1.2) and overshoots by at most
+    ``overshoot_max_pct``, the one with the fastest 10-90 % rise. Falls back on the smallest stable
+    pair (or kp = ki = 0) with ``criterion_met`` False."""
+    t = np.linspace(0.0, horizon_s, 1201)
+    best, fallback = None, None
+    for kp in kps:
+        for ki in kis:
+            if kp == 0.0 and ki == 0.0:
+                continue
+            loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[ki]], [[kp]]), g_bank), 1)
+            max_re = float(np.max(np.linalg.eigvals(loop.A).real))
+            if max_re >= tol:
+                continue
+            y = np.asarray(ct.step_response(loop, t).outputs).reshape(-1)
+            final = float(np.mean(y[t >= 0.9 * horizon_s]))
+            if not np.isfinite(final) or not 0.8 <= final <= 1.2:
+                continue
+            over = 100.0 * (float(y.max()) - final) / final
+            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
+            row = {"kp": float(kp), "ki": float(ki), "rise_s": rise, "overshoot_pct": over, "final": final,
+                   "max_real": max_re, "criterion_met": True}
+            fallback = fallback or dict(row, criterion_met=False)
+            if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
+                best = row
+    return best or fallback or {"kp": 0.0, "ki": 0.0, "rise_s": math.nan, "overshoot_pct": math.nan,
+                                "final": math.nan, "max_real": math.nan, "criterion_met": False}
+
+
 def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 800)) -> float:
     """sup sigma_max over a log grid (a check of the achieved gamma, not a certified norm)."""
     return float(np.linalg.svd(rb.freqresp(sys, omega), compute_uv=False)[:, 0].max())
@@ -452,8 +567,10 @@ def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 8
 def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = ol.T_WASHOUT
                ) -> ct.StateSpace:
     """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main,
-    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) as the autopilot flies it
-    (``washout_s`` None: plain feedback)."""
+    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) as the autopilot flies it by
+    default (autopilot.guidance, ``yaw_feedback='washout'``; ``washout_s`` None: plain feedback, which is
+    also the path of ``yaw_feedback='coordinated'``, whose yaw reference g sin(Phi_cmd)/V is a
+    feedforward that does not change the loop's poles)."""
     m = af.root_index + 1
     names = paper_state_names(af.n, af.root_index)
     c_phi = np.zeros((1, G.nstates))

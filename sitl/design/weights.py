@@ -41,16 +41,43 @@ PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 )
 """Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
 
-A_READINGS = ("inverse", "as_printed", "mixed")
+A_READINGS = ("inverse", "as_printed", "mixed", "shaped")
+
+SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    (r"[pq]_\d+|r", (10.0, 1.15, 100.0)),
+    (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
+    (r"theta_(left|right)", (0.5, 1.5, 0.01)),
+    (r"V", (0.05, 1.5, 0.01)),
+)
+"""The 'shaped' reading (the design default since the turbulence and pitch-step divergences): rules
+``(regex, (w_BW rad/s, M, a))`` with a used directly (w_S = (s/M + w_BW)/(s + w_BW a), DC gain 1/a):
+
+* rates: Table 2 as printed (a = 100; |S(0)| = 1 on the rates anyway);
+* the 17 shape differences: integral-like, DC gain 100 (steady error <= 1 % of 5 deg), bandwidth 1 rad/s
+  and peak 2. As printed (DC gain 0.01) the shape was held by nothing at low frequency: bank
+  differences of 1 deg in 0.03 m/s rms turbulence, growing to 45 deg at 0.3 m/s;
+* left/right pitch: DC gain 100, bandwidth 0.5 rad/s (Table 2: 5 rad/s, beyond what the elevators
+  reach through the formation's pitch dynamics);
+* airspeed: DC gain 100, bandwidth 0.05 rad/s: held by thrust (engine lag 0.5 s, 0..100 N around a
+  trim of ~59 N) at low frequency only; at 5 rad/s (Table 2) the law chased every gust with thrust and
+  saturated the engine at 0 and 100 N within seconds of turbulence onset.
+"""
+THRUST_BANDWIDTH = 0.5
+"""Corner (rad/s) of the thrust control weight in the 'shaped' reading (Eq. 28 with w_act = 0.5 rad/s)."""
+THRUST_WEIGHT_GAIN = 10.0
+"""Gain of the thrust control weight in the 'shaped' reading (DC 1, high frequency 100: thrust is the
+scarcest control, +-50 N of margin around trim, and slow)."""
 
 MIXED_INVERSE_PATTERN = r"theta_(left|right)|V"
 """Outputs read 'inverse' (integral action) in the 'mixed' reading; the others are read 'as_printed'."""
 
 
 def output_reading(name: str, a_reading: str = "inverse", inverse_pattern: str = MIXED_INVERSE_PATTERN) -> str:
-    """The reading ('inverse' or 'as_printed') used for output ``name`` under ``a_reading``."""
+    """The reading ('inverse', 'as_printed' or, under 'shaped', 'shaped') used for output ``name``."""
     if a_reading not in A_READINGS:
         raise ValueError(f"a_reading must be one of {A_READINGS}, got {a_reading!r}")
+    if a_reading == "shaped":
+        return "shaped"
     if a_reading != "mixed":
         return a_reading
     return "inverse" if re.fullmatch(inverse_pattern, name) else "as_printed"
@@ -109,11 +136,23 @@ def diagonal(weights: Sequence[ct.StateSpace], name: str = "W") -> ct.StateSpace
                  states=[s for w in weights for s in w.state_labels], name=name)
 
 
+def shaped_steady_error_bound(name: str) -> float:
+    """Steady error bound a (normalised) of output ``name`` in the 'shaped' reading."""
+    return float(lookup(name, SHAPED_SENSITIVITY)[2])
+
+
 def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None,
                         a_reading: str = "inverse", inverse_pattern: str = MIXED_INVERSE_PATTERN) -> ct.StateSpace:
     """Diagonal W_S over ``outputs`` (inputs e_<y>, outputs zS_<y>); per-output (w_BW, M, A) from
     ``params`` (dict or rules, default Table 2 :data:`PAPER_SENSITIVITY`); ``a_reading`` 'mixed' reads
     the outputs matching ``inverse_pattern`` 'inverse' and the others 'as_printed'."""
+    if a_reading == "shaped":
+        table = SHAPED_SENSITIVITY if params is None else params
+        ws = []
+        for y in outputs:
+            w_bw, m, a = lookup(y, table)
+            ws.append(_siso([1.0 / m, w_bw], [1.0, w_bw * a], f"wS_e_{y}", f"e_{y}", f"zS_{y}"))
+        return diagonal(ws, name="W_S")
     table = PAPER_SENSITIVITY if params is None else params
     rows = [tuple(lookup(y, table)) for y in outputs]
     return diagonal([sensitivity_weight(*p, a_reading=output_reading(y, a_reading, inverse_pattern),
@@ -121,9 +160,26 @@ def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None
                      for y, p in zip(outputs, rows)], name="W_S")
 
 
-def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR) -> ct.StateSpace:
-    """Diagonal W_u over ``controls`` (inputs u names, outputs zu_<u>), Eq. 28 on every channel."""
-    return diagonal([control_weight(w_act, inp=u, out=f"zu_{u}") for u in controls], name="W_u")
+def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thrust_bandwidth: float | None = None,
+                    thrust_gain: float = 1.0) -> ct.StateSpace:
+    """Diagonal W_u over ``controls`` (inputs u names, outputs zu_<u>), Eq. 28 on every channel; the
+    'thrust' channel with corner ``thrust_bandwidth`` (default w_act) and times ``thrust_gain``."""
+    ws = []
+    for u in controls:
+        w = control_weight(thrust_bandwidth or w_act if u == "thrust" else w_act, inp=u, out=f"zu_{u}")
+        if u == "thrust" and thrust_gain != 1.0:
+            w = ct.ss(w.A, w.B, thrust_gain * w.C, thrust_gain * w.D, inputs=w.input_labels,
+                      outputs=w.output_labels, states=w.state_labels, name=w.name)
+        ws.append(w)
+    return diagonal(ws, name="W_u")
+
+
+def design_control_weights(controls: Sequence[str], a_reading: str) -> ct.StateSpace:
+    """W_u of the pipeline: Eq. 28 on every channel; in the 'shaped' reading the thrust channel is
+    Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN`."""
+    if a_reading == "shaped":
+        return control_weights(controls, thrust_bandwidth=THRUST_BANDWIDTH, thrust_gain=THRUST_WEIGHT_GAIN)
+    return control_weights(controls)
 
 
 def additive_weights(inputs: Sequence[str], gain: float = 1.0) -> ct.StateSpace:
