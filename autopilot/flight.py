@@ -24,7 +24,7 @@ from .estimation import Estimator
 from .guidance import OuterLoops
 from .inner_loop import InnerLoop
 from .messages import Demand, Estimate
-from .params import ParamStore
+from .params import ParamStore, cruise_airspeed_m_s
 
 
 def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
@@ -89,7 +89,11 @@ class FlightCode:
         self.dt_s = self.law.dt_s
         self.theta_trim = float(s["trim_alpha_rad"])
         self.estimator = Estimator(af, rate_hz=1.0 / self.dt_s)
-        self.outer = OuterLoops(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0)
+        # the PI bank gains designed with this law (mba design: bank_kp, bank_ki); without them the
+        # paper's integral law with BANK_K
+        ki = s.get("bank_ki")
+        self.outer = OuterLoops(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0,
+                                bank_kp=float(s.get("bank_kp", 0.0)), bank_ki=None if ki is None else float(ki))
         self.targets: Targets | None = None
         self.engaged = False
         self.commands = self.trim.copy()
@@ -138,7 +142,8 @@ class FlightCode:
             self._valid_since = t_s
         self._ready = valid and t_s - self._valid_since >= self.p["EKF_SETTLE_S"]
         if self.targets is None and self._ready:
-            self.targets = Targets(est.altitude_m, est.heading_rad, self.p["AIRSPD_CRUISE"])
+            self.targets = Targets(est.altitude_m, est.heading_rad,
+                                   cruise_airspeed_m_s(self.p, self.af.design_point.airspeed_m_s))
         return est
 
     def step(self, t_s: float, demand: Demand | None = None) -> np.ndarray:

@@ -2,10 +2,24 @@
 
 Per loop of period dt (discretised exactly for the first-order parts):
 
-- washout on the formation yaw rate fed to the inner loop: r_w = T_D s / (T_D s + 1) r
-  (x' = (r - x)/T_D, r_w = r - x; exact: x += (1 - exp(-dt/T_D)) (r - x));
-- bank loop: d(xi_bank)/dt = K_bank (Phi_cmd - Phi_main), |xi_bank| <= XI_BANK_LIM (the integrator stops
-  at the limit: anti-windup); theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank;
+- yaw rate fed to the inner loop: the paper's washout (``yaw_feedback='washout'``)
+  r_fed = T_D s / (T_D s + 1) r (x' = (r - x)/T_D, r_fed = r - x; exact: x += (1 - exp(-dt/T_D)) (r - x));
+  or (``yaw_feedback='coordinated'``, the default) the yaw rate relative to that of a coordinated turn at the
+  commanded bank, r_fed = r - g sin(Phi_cmd) / V (the commanded, not the estimated, bank: the estimate
+  is off by 1-5 deg in turns and turbulence). Findings (hale10): with the washout the formation turns
+  the wrong way (xi_bank > 0 banks it right but yaws it left: differential lift and drag over the 215 m
+  span beat the common rudder; a 95 deg command ended at -151 deg), the washout lets the spiral diverge
+  (demo3: 10 deg of bank within 50 s of calm flight) and the integral bank loop adds no instability only
+  up to K ~ 0.004 1/s. With the coordinated reference and the committed laws (integral action on r,
+  sitl.design.weights.SHAPED_SENSITIVITY) the inner loop holds the yaw rate of a coordinated turn at
+  the commanded bank: hale10 turns 95 deg at up to 0.53 deg/s, demo3 in ~200 s;
+- bank loop: PI, xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main),
+  |xi_bank| <= XI_BANK_LIM (the integrator stops while the sum is at the limit: anti-windup);
+  theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank. The paper's law (Eq. 35) is
+  the integral part alone (K_P = 0, K_I = BANK_K). The flight code takes K_P and K_I from the committed
+  controller's design summary (``bank_kp``, ``bank_ki``: chosen by ``mba design`` on the linear heading
+  loop of that law, hale10 0.02 / 0, demo3 0 / 0: with integral action on r any K_I > 0 leaves a slow
+  divergence, +0.0017 1/s on hale10) and falls back on K_P = 0, K_I = BANK_K without them;
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
 - heading law: Phi_cmd = HDG_K wrap(Psi_cmd - Psi), |Phi_cmd| <= min(BANK_LIM, Phi_r) where Phi_r is the
@@ -41,7 +55,8 @@ def bank_limit(params, airspeed_m_s: float, half_span_m: float) -> float:
 
 @dataclass
 class OuterCommands:
-    """References for the inner loop (rad, m/s) and the washed-out yaw rate it feeds back (rad/s)."""
+    """References for the inner loop (rad, m/s) and the yaw rate it feeds back (rad/s; the name is kept
+    from the washout: it is r - g sin(Phi)/V by default, see the module docstring)."""
 
     theta_left: float
     theta_right: float
@@ -55,7 +70,13 @@ class OuterCommands:
 class OuterLoops:
     """Washout, bank loop, altitude and heading laws with their limits (states: washout, xi_bank)."""
 
-    def __init__(self, params, theta_trim_rad: float, half_span_m: float):
+    def __init__(self, params, theta_trim_rad: float, half_span_m: float, yaw_feedback: str = "coordinated",
+                 bank_kp: float = 0.0, bank_ki: float | None = None):
+        if yaw_feedback not in ("coordinated", "washout"):
+            raise ValueError(f"yaw_feedback must be 'coordinated' or 'washout', got {yaw_feedback!r}")
+        self.yaw_feedback = yaw_feedback
+        self.bank_kp = float(bank_kp)
+        self.bank_ki = None if bank_ki is None else float(bank_ki)
         self.p = params
         self.theta_trim = float(theta_trim_rad)
         self.half_span_m = float(half_span_m)
@@ -81,8 +102,17 @@ class OuterLoops:
         """One loop: washout and bank integrator advanced by ``dt_s``; returns the inner-loop references."""
         a = 1.0 - math.exp(-dt_s / self.p["WASHOUT_TD"])
         self.x_wash += a * (yaw_rate - self.x_wash)
-        r_w = yaw_rate - self.x_wash
+        if self.yaw_feedback == "washout":
+            r_w = yaw_rate - self.x_wash
+        else:
+            r_w = yaw_rate - G * math.sin(bank_cmd) / max(airspeed_m_s, 1.0)
         lim = self.p.si("XI_BANK_LIM")
-        self.xi_bank = max(-lim, min(lim, self.xi_bank + dt_s * self.p["BANK_K"] * (bank_cmd - bank)))
-        return OuterCommands(theta_cmd + self.xi_bank, theta_cmd - self.xi_bank, airspeed_cmd, r_w, theta_cmd,
-                             bank_cmd, self.xi_bank)
+        ki = self.p["BANK_K"] if self.bank_ki is None else self.bank_ki
+        err = bank_cmd - bank
+        p_part = self.bank_kp * err
+        x_new = max(-lim, min(lim, self.xi_bank + dt_s * ki * err))  # self.xi_bank: the integrator state
+        if abs(p_part + x_new) > lim and abs(x_new) > abs(self.xi_bank):
+            x_new = self.xi_bank  # conditional integration: no wind-up while the sum is limited
+        self.xi_bank = x_new
+        xi = max(-lim, min(lim, p_part + self.xi_bank))
+        return OuterCommands(theta_cmd + xi, theta_cmd - xi, airspeed_cmd, r_w, theta_cmd, bank_cmd, xi)

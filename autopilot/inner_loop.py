@@ -8,23 +8,47 @@ discrete law
 with e the errors (reference minus output, SI) of the named outputs and u the law's inputs (elevator_i,
 aileron_i, rudder, thrust: deviations from trim, rad and N).
 
-Saturation (anti-windup, Hanus conditioning for a non-square D): when the limited output u_sat differs
-from u, the state is advanced with the error that would have produced u_sat,
-e_n + D^+ (u_sat,n - u_n) (D^+ the pseudo-inverse), so the state stays consistent with what the
-actuators do. Bumpless transfer: on engagement the state is set to the least-squares solution of
+Saturation (observer-based anti-windup, the default): the limited output u_sat is fed back into the
+state as an observer correction,
+
+    x[k+1] = A x[k] + B e_n[k] + L (u_sat,n[k] - u_n[k]),
+
+so while a channel is limited the law runs as the observer x+ = (A - L C) x + (B - L D) e_n + L u_sat,n,
+which is stable by the choice of L (the steady Kalman gain of the dual problem: L = A P C^T (C P C^T +
+r I)^-1 with P the stabilising solution of the discrete Riccati equation for (A^T, C^T), Q = I, R = r I,
+r = ``aw_r``). Unsaturated, the correction is zero and the law is exactly the designed one. The Hanus
+conditioning (``anti_windup='hanus'``: the error that would have produced u_sat, e_n + D^+ (u_sat,n -
+u_n)) is kept for comparison; with the H-infinity law's small D (sigma_max ~ 0.02) D^+ is large and the
+correction of one limited channel (thrust) corrupts every other channel, which made the closed loop
+diverge in turbulence. Bumpless transfer: on engagement the state is set to the least-squares solution of
 C x = u_now,n - D e_n, so the first output continues the command that was being flown.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
+
+ANTI_WINDUP = ("observer", "hanus", "none")
+
+
+def observer_gain(A, C, r: float = 1.0) -> np.ndarray:
+    """Anti-windup gain L (n x p) with A - L C stable: the dual steady Kalman gain for Q = I, R = r I."""
+    A, C = np.asarray(A, float), np.asarray(C, float)
+    n, p = A.shape[0], C.shape[0]
+    if n == 0:
+        return np.zeros((0, p))
+    P = sla.solve_discrete_are(A.T, C.T, np.eye(n), r * np.eye(p))
+    return A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + r * np.eye(p))
 
 
 class InnerLoop:
     """Runs a discrete, normalised, named controller (inputs ``e_<y>``, outputs the law inputs)."""
 
     def __init__(self, A, B, C, D, inputs: list[str], outputs: list[str], D_u, D_e, dt_s: float,
-                 u_min=None, u_max=None):
+                 u_min=None, u_max=None, anti_windup: str = "observer", aw_r: float = 1.0):
+        if anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
         self.A, self.B, self.C, self.D = (np.asarray(m, float) for m in (A, B, C, D))
         self.inputs = [s.removeprefix("e_") for s in inputs]
         self.outputs = list(outputs)
@@ -34,19 +58,21 @@ class InnerLoop:
         n_u = len(self.outputs)
         self.u_min = np.full(n_u, -np.inf) if u_min is None else np.asarray(u_min, float)
         self.u_max = np.full(n_u, np.inf) if u_max is None else np.asarray(u_max, float)
+        self.anti_windup = anti_windup
         self.D_pinv = np.linalg.pinv(self.D)
         self.C_pinv = np.linalg.pinv(self.C)
+        self.L = observer_gain(self.A, self.C, aw_r) if anti_windup == "observer" else None
         self.x = np.zeros(self.A.shape[0])
         self.saturated = np.zeros(n_u, dtype=bool)
 
     @classmethod
-    def from_file(cls, cf, u_min=None, u_max=None) -> "InnerLoop":
+    def from_file(cls, cf, u_min=None, u_max=None, **kw) -> "InnerLoop":
         """From a loaded :class:`sitl.design.export.ControllerFile` (must be discrete)."""
         K = cf.K
         if not K.isdtime(strict=True):
             raise ValueError(f"{cf.path}: the controller is continuous; the autopilot needs the discrete law")
         return cls(K.A, K.B, K.C, K.D, list(K.input_labels), list(K.output_labels), cf.D_u, cf.D_e, float(K.dt),
-                   u_min, u_max)
+                   u_min, u_max, **kw)
 
     def errors_vector(self, errors: dict) -> np.ndarray:
         """Normalised error vector from a dict name -> SI error (every input must be present and finite)."""
@@ -69,7 +95,12 @@ class InnerLoop:
         u = un * self.du
         u_sat = np.clip(u, self.u_min, self.u_max)
         self.saturated = u_sat != u
+        x_next = self.A @ self.x
         if self.saturated.any():
-            en = en + self.D_pinv @ (u_sat / self.du - un)
-        self.x = self.A @ self.x + self.B @ en
+            du_n = u_sat / self.du - un
+            if self.anti_windup == "observer":
+                x_next += self.L @ du_n
+            elif self.anti_windup == "hanus":
+                en = en + self.D_pinv @ du_n
+        self.x = x_next + self.B @ en
         return u_sat

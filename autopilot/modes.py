@@ -24,6 +24,7 @@ from sitl.mavlink import dialect as d
 
 from .guidance import bank_limit, wrap_pi
 from .messages import Demand, Estimate
+from .params import cruise_airspeed_m_s
 from . import navigation as nav
 
 MANUAL, FBWA, CRUISE, AUTO, RTL, LOITER, GUIDED, INITIALISING = 0, 5, 7, 10, 11, 12, 15, 16
@@ -76,12 +77,14 @@ class ModeManager:
     rate limit); ``mission``: an :class:`autopilot.mission.Mission` (any object with ``items`` and
     ``current``; ``start_seq`` / ``home_item`` honoured when present); ``theta_trim_rad``: trim pitch
     (FBWA centre); ``law_names`` / ``law_limits`` (lo, hi lists): the inner loop's inputs and bounds
-    (``FlightCode.names``, ``flight.law_limits``) for MANUAL's stick mapping.
+    (``FlightCode.names``, ``flight.law_limits``) for MANUAL's stick mapping; ``design_airspeed_m_s``:
+    the airframe's design airspeed, the cruise speed when AIRSPD_CRUISE is 0.
     """
 
     def __init__(self, params, half_span_m: float, mission=None, *, theta_trim_rad: float = 0.0,
-                 law_names=(), law_limits=None):
+                 law_names=(), law_limits=None, design_airspeed_m_s: float = 33.15):
         self.p = params
+        self.design_airspeed_m_s = float(design_airspeed_m_s)
         self.half_span_m = float(half_span_m)
         self.mission = mission
         self.theta_trim = float(theta_trim_rad)
@@ -142,8 +145,13 @@ class ModeManager:
         return int(self.mission.current) if self.mission is not None else 0
 
     @property
+    def cruise_airspeed_m_s(self) -> float:
+        """AIRSPD_CRUISE, or the design airspeed when it is 0 (m/s)."""
+        return cruise_airspeed_m_s(self.p, self.design_airspeed_m_s)
+
+    @property
     def speed_target_m_s(self) -> float:
-        return self.p["AIRSPD_CRUISE"] if self._speed is None else self._speed
+        return self.cruise_airspeed_m_s if self._speed is None else self._speed
 
     @property
     def altitude_target_m(self) -> float:
@@ -728,7 +736,7 @@ class ModeManager:
         """DO_CHANGE_SPEED (airspeed): within AIRSPD_CRUISE +- AIRSPD_DEV_MAX; kept across modes."""
         if not _finite(airspeed_m_s):
             return self._refuse(DENIED, "change speed: not finite")
-        v0, dv = self.p["AIRSPD_CRUISE"], self.p["AIRSPD_DEV_MAX"]
+        v0, dv = self.cruise_airspeed_m_s, self.p["AIRSPD_DEV_MAX"]
         if not v0 - dv <= airspeed_m_s <= v0 + dv:
             return self._refuse(DENIED, f"change speed: {airspeed_m_s:.2f} m/s outside {v0 - dv:.2f}..{v0 + dv:.2f}")
         if self._mode == MANUAL:

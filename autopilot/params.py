@@ -40,8 +40,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "fixed rate of the flight-code loop", True),
     ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun"),
     ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
-    ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.01, "bank loop integral gain: dxi_bank/dt = K (Phi_cmd - Phi); "
-             "the paper's 2 destabilises the committed inner loops (mba design: bank_gain_full_order_stable_max)"),
+    ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.0, "bank loop integral gain dxi_bank/dt = K (Phi_cmd - Phi), used "
+             "only with a controller file without PI bank gains (mba design: bank_kp, bank_ki); the paper's 2 "
+             "destabilises the committed inner loops, and any K > 0 leaves a slow divergence on hale10"),
     ParamDef("BANK_LIM", "deg", 0.1, 10.0, 1.95, "largest bank command (coordinated turn within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command of the altitude law"),
@@ -49,7 +50,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
     ParamDef("AIRSPD_MARGIN", "m/s", 0.1, 10.0, 1.198, "allowed drop of local airspeed anywhere on the span"),
-    ParamDef("AIRSPD_CRUISE", "m/s", 5.0, 100.0, 33.15, "commanded airspeed"),
+    ParamDef("AIRSPD_CRUISE", "m/s", 0.0, 100.0, 0.0, "commanded true airspeed; 0: the airframe's design airspeed "
+             "(hale10 33.15, demo3 14)"),
     ParamDef("LOITER_RAD", "m", 10.0, 100000.0, 4000.0, "loiter radius (enlarged to what the yaw-rate and bank limits allow in the wind)"),
     ParamDef("WP_RADIUS", "m", 1.0, 10000.0, 200.0, "distance at which a waypoint counts as reached"),
     ParamDef("FS_GCS_TIMEOUT", "s", 0.5, 600.0, 5.0, "ground-station heartbeat loss before the failsafe"),
@@ -82,6 +84,12 @@ BY_NAME = {p.name: p for p in DEFINITIONS}
 
 class ParamError(ValueError):
     """A refused parameter value or file (the message says which and why)."""
+
+
+def cruise_airspeed_m_s(params, design_airspeed_m_s: float) -> float:
+    """AIRSPD_CRUISE, or the airframe's design airspeed (m/s) when it is 0."""
+    v = params["AIRSPD_CRUISE"]
+    return float(v) if v > 0 else float(design_airspeed_m_s)
 
 
 class ParamStore:

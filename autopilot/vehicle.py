@@ -59,7 +59,8 @@ class Vehicle:
         fc = self.fc
         self.modes = ModeManager(self.params, af.n * af.wing.span_m / 2.0, mission=self.mission,
                                  theta_trim_rad=fc.theta_trim, law_names=fc.names,
-                                 law_limits=law_limits(af, fc.names, fc.trim))
+                                 law_limits=law_limits(af, fc.names, fc.trim),
+                                 design_airspeed_m_s=af.design_point.airspeed_m_s)
         self.telemetry = TelemetryScheduler()
         self.state_dir = Path(state_dir) if state_dir else None
         self.armed = False

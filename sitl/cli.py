@@ -149,8 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
     ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
-    ds.add_argument("--a-reading", default="mixed", choices=["mixed", "inverse", "as_printed"],
-                    help="how Eq. 27's A is read (sitl.design.weights; default mixed)")
+    from .design.pipeline import DEFAULT_A_READING
+
+    ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["shaped", "mixed", "inverse", "as_printed"],
+                    help=f"how Eq. 27's A is read (sitl.design.weights; default {DEFAULT_A_READING})")
     ds.add_argument("--gamma-factor", type=float, default=1.2,
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")

@@ -1,6 +1,6 @@
 """The design pipeline (sitl.design.pipeline) on demo3 with its default configuration.
 
-The controller is built from the pipeline's own pieces (plant, normalisation, 'mixed' weights, sb10fd
+The controller is built from the pipeline's own pieces (plant, normalisation, 'shaped' weights, sb10fd
 at 1.2 gamma_opt, balanced truncation) so that the checks are quick; one test runs ``run_design``
 end to end with fewer random models.
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -38,7 +39,8 @@ def demo3():
     rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
     W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
     W_S = wt.sensitivity_weights(outputs, a_reading=pl.DEFAULT_A_READING)
-    gp = sy.generalized_plant(Gn, W_S, wt.control_weights(controls), W_A, controls, dist, rates, surfaces)
+    gp = sy.generalized_plant(Gn, W_S, wt.design_control_weights(controls, pl.DEFAULT_A_READING), W_A, controls,
+                              dist, rates, surfaces)
     g_opt = sy.synthesize(gp).gamma
     K = sy.synthesize(gp, gamma=pl.DEFAULT_GAMMA_FACTOR * g_opt).K
     test = rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs)
@@ -127,3 +129,32 @@ def test_run_design_end_to_end(tmp_path):
     assert s["discrete_spectral_radius"] < 1.0
     assert s["gamma"] == pytest.approx(1.2 * s["gamma_opt"])
     assert s["samples"] == 300
+
+
+def test_shaped_reading_holds_the_shape_and_slows_the_airspeed():
+    outputs = ["q_1", "dphi_1", "dtheta_2", "theta_left", "V"]
+    dc = np.diag(wt.sensitivity_weights(outputs, a_reading="shaped").dcgain())
+    assert dc == pytest.approx([0.01, 100.0, 100.0, 100.0, 100.0])
+    assert wt.output_reading("dphi_1", "shaped") == "shaped"
+    assert pl._steady_error_bound("dphi_1", "shaped") == pytest.approx(0.01)
+    wu = wt.design_control_weights(["elevator_1", "thrust"], "shaped")
+    assert np.diag(wu.dcgain()) == pytest.approx([0.1, 1.0])  # thrust 10 x Eq. 28, corner 0.5 rad/s
+    hf = np.abs(rb.freqresp(wu, [1e5])[0])
+    assert np.diag(hf) == pytest.approx([10.0, 100.0], rel=1e-2)
+
+
+def test_bank_pi_search_on_a_known_loop():
+    """On G = 2/(s + 1) the PI loop is stable for every positive gain; the search picks a pair from the grid
+    that meets its own criterion, and the paper's integral limit is the top of the grid."""
+    g = ct.ss(ct.tf([2.0], [1.0, 1.0]))
+    kps, kis = (0.0, 0.5, 1.0), (0.0, 0.5, 1.0)
+    pi = pl.bank_pi_by_response(g, kps=kps, kis=kis)
+    assert pi["criterion_met"] and pi["overshoot_pct"] <= 20.0 and 0.8 <= pi["final"] <= 1.2
+    assert pi["kp"] in kps and pi["ki"] in kis and pi["ki"] > 0.0  # without ki the final value is 2 kp/(1 + 2 kp)
+    assert pl.full_order_bank_limit(g) == pytest.approx(10.0)
+    # an integrator around a path with a fast non-minimum-phase lag: only small gains are stable
+    g2 = ct.ss(ct.tf([-1.0, 1.0], [1.0, 2.0, 1.0]))
+    k = pl.full_order_bank_limit(g2)
+    assert 0.0 < k < 10.0
+    loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g2), 1)
+    assert np.linalg.eigvals(loop.A).real.max() < 0.0

@@ -9,6 +9,7 @@ MAV_RESULT and no change; the ground-station port fuzzed while flying; heartbeat
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -27,7 +28,7 @@ def flight(tmp_path_factory):
     port = free_ports(1)[0]
     state = tmp_path_factory.mktemp("state")
     gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
-    f = InProcessFlight(port, state_dir=state, tlog=state / "gcs.tlog", params={"PITCH_LIM": 0.5}).start()
+    f = InProcessFlight(port, state_dir=state, tlog=state / "gcs.tlog").start()
     gcs.alive = lambda: f.alive
     try:
         gcs.wait_heartbeat(60.0)
@@ -162,8 +163,9 @@ def test_altitude_command_is_followed(flight):
 
 def test_modes_change_and_loiter_follows_the_limits(flight):
     f, gcs = flight
+    start = len(gcs.statustexts)
     gcs.change_mode("LOITER")
-    gcs.wait_statustext("LOITER", 10.0)
+    gcs.wait("LOITER announced", lambda g: any("LOITER" in t for t in g.statustexts[start:]), 10.0)
     gcs.change_mode("CRUISE")
     for _ in range(20):
         shape = gcs.wait_message("MBA_FORMATION_SHAPE", 5.0)
@@ -179,21 +181,31 @@ def test_fuzzing_the_ground_station_port_while_flying_changes_nothing(flight):
     state_changing = {"SET_MODE", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MANUAL_CONTROL",
                       "RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "MISSION_ITEM",
                       "MISSION_ITEM_INT", "SETUP_SIGNING", "MISSION_ACK", "PARAM_REQUEST_LIST"}
-    parser = d.MAVLink(None)
-    parser.robust_parsing = True
     sent = skipped = 0
     addr = gcs.peers()[0]  # the autopilot's port that talks to us
     sock = gcs.conn.port
+    links = f.server.links
+
+    def drain(deadline_s: float = 5.0):  # batches that fit the socket buffer: wait until the vehicle read them
+        t_end = time.monotonic() + deadline_s
+        while links.stats[0]["datagrams_in"] < received0 + sent and time.monotonic() < t_end:
+            gcs.pump(0.002)
+    received0, bad0 = links.stats[0]["datagrams_in"], links.stats[0]["bad"]
+    expected_bad = 0
     for dg in fuzz_datagrams(100_000, seed=11, target=(1, 1)):
         if dg.valid:
+            parser = d.MAVLink(None)  # one per datagram, as the vehicle's decoder is (no state carried over)
+            parser.robust_parsing = True
             kinds = {m.get_type() for m in parser.parse_buffer(dg.data) or []}
             if kinds & state_changing:  # valid, in-range commands would rightly be obeyed
                 skipped += 1
                 continue
         sock.sendto(dg.data, addr)
         sent += 1
-        if sent % 200 == 0:
-            gcs.pump(0.0)
+        expected_bad += not dg.clean
+        if sent % 256 == 0:
+            drain()
+    drain()
     assert sent > 90_000
     # the out-of-range commands of the state-changing kinds, each of which must be refused
     for value in (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38):
@@ -211,10 +223,12 @@ def test_fuzzing_the_ground_station_port_while_flying_changes_nothing(flight):
     f.check()
     assert f.vehicle.params.values == before
     assert f.vehicle.modes.mode == mode and f.vehicle.armed
-    assert list(f.vehicle.mission.items) == mission
+    now = list(f.vehicle.mission.items)
+    assert now == mission, [(a, b) for a, b in zip(now, mission) if a != b]
     assert f.truth()["bank_diff_deg"] < 5.0
-    stats = f.server.links.stats[0]
-    assert stats["bad"] > 30_000  # the malformed datagrams reached the decoder and were counted
+    stats = links.stats[0]
+    assert stats["datagrams_in"] - received0 >= 0.99 * sent  # (the kernel may drop a few under load)
+    assert stats["bad"] - bad0 >= 0.98 * expected_bad  # the malformed datagrams reached the decoder and were counted
     gcs.run_cmd(d.MAV_CMD_GET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE)  # still answering
 
 

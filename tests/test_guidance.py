@@ -11,14 +11,26 @@ HALF_SPAN = 107.635
 DEG = math.pi / 180
 
 
-def loops(bank_k=2.0):
+def loops(bank_k=2.0, yaw_feedback="washout"):
     p = ParamStore()
     p.set("BANK_K", bank_k)  # the paper's gain, for the closed forms below
-    return OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+    return OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN, yaw_feedback=yaw_feedback)
+
+
+def test_coordinated_yaw_feedback_is_zero_in_a_coordinated_turn():
+    ol = loops(yaw_feedback="coordinated")
+    phi, v = 2.0 * DEG, 33.15
+    r = 9.80665 * math.sin(phi) / v
+    c = ol.step(0.01, yaw_rate=r, bank=0.5 * phi, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=v)
+    assert c.yaw_rate_washed == pytest.approx(0.0, abs=1e-15)
+    c = ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=0.0, airspeed_cmd=v)
+    assert c.yaw_rate_washed == pytest.approx(0.01)  # wings level: the whole yaw rate is damped
+    with pytest.raises(ValueError):
+        OuterLoops(ParamStore(), 0.05, HALF_SPAN, yaw_feedback="none")
 
 
 def test_washout_step_response_is_exp_minus_t_over_td():
-    ol = loops()
+    ol = loops(yaw_feedback="washout")
     out = [ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=0.0,
                    airspeed_cmd=33.15).yaw_rate_washed for _ in range(100)]
     # exact discretisation: after k steps r_w = r exp(-k dt / T_D), the first sample already one step in
@@ -60,3 +72,19 @@ def test_heading_law_wraps_and_respects_the_yaw_rate_limit():
     assert ol.bank_command(10 * DEG, 0.0, 33.15) == pytest.approx(lim)
     assert ol.bank_command(179 * DEG, -179 * DEG, 33.15) == pytest.approx(-0.25 * 2 * DEG)  # the short way
     assert wrap_pi(3 * math.pi) == pytest.approx(math.pi)
+
+
+def test_pi_bank_loop_proportional_part_and_no_wind_up():
+    p = ParamStore()
+    ol = OuterLoops(p, 0.05, HALF_SPAN, bank_kp=1.5, bank_ki=0.1)
+    c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=1 * DEG,
+                airspeed_cmd=33.15)
+    assert c.xi_bank == pytest.approx(1.5 * DEG + 0.01 * 0.1 * DEG)  # kp e + ki e dt after one step
+    for _ in range(100000):  # a long, large bank error: the sum sits at XI_BANK_LIM
+        c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=4 * DEG,
+                    airspeed_cmd=33.15)
+    assert c.xi_bank == pytest.approx(5 * DEG)
+    assert ol.xi_bank == pytest.approx(0.01 * 0.1 * DEG)  # the sum was limited from the start: no integration
+    c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=-1 * DEG,
+                airspeed_cmd=33.15)
+    assert c.xi_bank < 0.0  # the error reverses: the command follows at once

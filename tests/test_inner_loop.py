@@ -6,9 +6,10 @@ import pytest
 from autopilot.inner_loop import InnerLoop
 
 
-def integrator(ki=2.0, dt=0.01):
+def integrator(ki=2.0, dt=0.01, anti_windup="observer"):
     """u = ki/s e by forward Euler plus a proportional part: x+ = x + dt e, u = ki x + 0.5 e."""
-    return InnerLoop([[1.0]], [[dt]], [[ki]], [[0.5]], ["e_y"], ["u"], [[1.0]], [[1.0]], dt, [-1.0], [1.0])
+    return InnerLoop([[1.0]], [[dt]], [[ki]], [[0.5]], ["e_y"], ["u"], [[1.0]], [[1.0]], dt, [-1.0], [1.0],
+                     anti_windup=anti_windup)
 
 
 def test_unsaturated_law_matches_the_difference_equation():
@@ -25,8 +26,8 @@ def test_normalisation_scales_errors_and_outputs():
 
 
 def test_anti_windup_keeps_the_state_consistent_with_the_limit():
-    """Saturated for a long time, the law recovers at once when the error reverses (no wind-up)."""
-    k = integrator()
+    """Hanus conditioning: saturated for a long time, the law recovers at once when the error reverses."""
+    k = integrator(anti_windup="hanus")
     for _ in range(1000):
         u = k.step({"y": 1.0})[0]
     assert u == 1.0 and k.saturated[0]
@@ -53,3 +54,42 @@ def test_missing_or_non_finite_error_is_refused():
         k.step({})
     with pytest.raises(ValueError, match="non-finite"):
         k.step({"y": float("nan")})
+
+
+def test_observer_anti_windup_bounds_the_state_and_recovers_at_once():
+    """Observer form x+ = A x + B e + L (u_sat - u): A - L C is stable, the state stays near the one that
+    gives the limit while saturated, and the output leaves the limit as soon as the error reverses."""
+    k = integrator()
+    assert abs(1.0 - k.L[0, 0] * 2.0) < 1.0  # A - L C stable
+    for _ in range(5000):
+        u = k.step({"y": 1.0})[0]
+    assert u == 1.0 and k.saturated[0]
+    # steady while limited: u - u_sat = dt e / L, i.e. C x + D e stays within a few % of the limit
+    assert 2.0 * k.x[0] + 0.5 == pytest.approx(1.0 + 0.01 / k.L[0, 0], rel=1e-6)
+    assert k.step({"y": -1.0})[0] < 1.0
+    plain = integrator(anti_windup="none")
+    for _ in range(5000):
+        plain.step({"y": 1.0})
+    assert plain.x[0] == pytest.approx(50.0)  # without anti-windup the state winds up (dt e per step)
+
+
+def test_observer_anti_windup_of_one_limited_channel_leaves_the_others_sane():
+    """A law with a tiny D (like the H-infinity law, sigma_max(D) ~ 0.02): limiting one output must not
+    throw the other outputs around (the Hanus correction D^+ (u_sat - u) is 1/sigma_min(D) large)."""
+    A = np.diag([0.999, 0.998])
+    B = 0.01 * np.eye(2)
+    C = np.array([[1.0, 0.2], [0.1, 1.0]])
+    D = 1e-3 * np.array([[1.0, 0.5], [0.5, 1.0]])
+    runs = {}
+    for aw in ("observer", "hanus"):
+        k = InnerLoop(A, B, C, D, ["e_a", "e_b"], ["u1", "u2"], np.eye(2), np.eye(2), 0.01, [-0.1, -10.0],
+                      [0.1, 10.0], anti_windup=aw)
+        u2 = [k.step({"a": 1.0, "b": 0.0})[1] for _ in range(2000)]
+        runs[aw] = np.abs(u2).max()
+    assert runs["observer"] < 1.0  # the unlimited channel stays near its own small response
+    assert runs["hanus"] > 5.0 * runs["observer"]
+
+
+def test_unknown_anti_windup_is_refused():
+    with pytest.raises(ValueError, match="anti_windup"):
+        integrator(anti_windup="clamp")

@@ -17,8 +17,9 @@ Stages (each cached in ``<out>/cache`` under a hash of its inputs, so a re-run i
 4. H-infinity synthesis (SLICOT sb10ad through :mod:`sitl.design.synthesis`);
 5. small-gain robust stability sup sigma_max(M) < 1;
 6. balanced truncation order by order down to the lowest robustly stable order;
-7. outer loops: washout, bank loop with its gain chosen by root locus on the balanced-truncated
-   second-order model from xi_bank to Phi_main, guidance limits;
+7. outer loops: the bank loop on the full-order path xi_bank -> Phi_main (the paper's root locus on
+   the balanced-truncated second-order model is reported alongside), PI gains for the flight code,
+   guidance limits;
 8. Tustin discretisation at the autopilot rate and the discrete closed-loop check;
 9. export to ``params/controllers/NAME.npz`` with the airframe's configuration hash.
 
@@ -39,8 +40,9 @@ under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` 
   order 40. The 'mixed' reading of before: inverse on theta_left, theta_right and V, as printed on
   the rest (hale10 gamma_opt 3.50, demo3 10.3).
 * Synthesis: sb10ad finds gamma_opt; the controller is the sb10fd central controller at 1.2 gamma_opt
-  (``gamma_factor``). The near-optimal central controller is ill-conditioned and, on hale10, not
-  robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55 (demo3 0.08).
+  (``gamma_factor``). With the 'mixed' weights the near-optimal central controller is ill-conditioned
+  and, on hale10, not robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55
+  (demo3 0.08). 'shaped': hale10 1.23 at 1.2, 1.10 at 1.5, 1.007 at 2.0 gamma_opt.
 * No regularisation (``regularisation=0``): the rank conditions hold on both airframes.
 * Uncertainty: range of interest :data:`RANGE_OF_INTEREST` (Latin hypercube around trim); the 0.1
   threshold is applied to the SI (unnormalised) entries of A and B; synthesis and the small-gain test
@@ -56,14 +58,16 @@ under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` 
   kept (requirement "max real part < -0.02" is therefore NOT met): moving it means changing Eq. 28's
   DC gain or Eq. 30's low corner, i.e. leaving the paper's weights; balanced truncation keeps it
   (reduced hale10 controller: -0.0047 +- 0.0006j).
-* Bank loop: analysed on the full-order path xi_bank -> Phi_main with plain yaw-rate feedback, as the
-  autopilot flies it (guidance ``yaw_feedback='coordinated'``: the coordinated-turn yaw reference is a
-  feedforward). The paper's integral law: stable up to 0.126 1/s on hale10 (with the washout only up to
-  0.004); the PI law xi = kp e + ki/s e is chosen on a grid (:func:`bank_pi_by_response`, capped by what
-  flew with the real estimator) and exported as ``bank_kp``, ``bank_ki`` for the flight code. The
-  paper's root locus on the second-order 'matchdc' model is still drawn and reported
-  (``bank_gain_root_locus``); it does not predict the full-order loop (hale10: 0.28 there, while the
-  full order allows 0.126).
+* Bank loop: analysed on the full-order inner closed loop with plain yaw-rate feedback, as the autopilot
+  flies it (guidance ``yaw_feedback='coordinated'``). The paper's integral law alone around the path
+  xi_bank -> Phi_main: stable nowhere on the grid for the committed laws (integral action on r leaves a
+  slow real divergence, hale10 +0.0017 1/s); with the washout up to 0.004 (the earlier 'mixed' law).
+  The flown gains come from :func:`heading_pi_by_response`: the linear heading loop (heading law,
+  PI bank loop, coordinated yaw reference, psi' = r) on grids capped by what flew
+  (:data:`BANK_KP_GRID`); exported as ``bank_kp``, ``bank_ki`` (hale10 0.02 / 0, demo3 0 / 0) and used by
+  the flight code; flown, hale10 turns 95 deg at up to 0.53 deg/s. The paper's root locus on the
+  second-order 'matchdc' model is still drawn and reported (``bank_gain_root_locus``); it does not
+  predict the full-order loop.
 * Discrete check: the discrete law keeps its sample time through :func:`_order_controller` (before,
   it was dropped, the check sampled the plant with dt = 0 and reported a spurious radius of 1.01);
   the true 100 Hz closed-loop spectral radius is exp(-0.004975 x 0.01) = 0.99995 (the slow pole).
@@ -118,10 +122,10 @@ SLOW_POLE_NOTE = ("stable zero of the spectral factor of the surface control pen
                   "residue 0.04-0.4 normalised); kept, since moving it means changing Eq. 28 or Eq. 30")
 
 DESIGN_CHOICES = {
-    "a_reading": "shaped: rates as printed; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
+    "a_reading": "shaped: p, q as printed; r DC 20 at 0.1 rad/s; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
                  "0.5 rad/s; V DC 100 at 0.05 rad/s; thrust weight Eq. 28 at 0.5 rad/s x 10 (weights.SHAPED_SENSITIVITY)",
     "bank_loop": "PI on the full-order path with plain yaw feedback (guidance yaw_feedback='coordinated'), "
-                 "grid capped at kp 0.1, ki 0.01 (larger gains diverged with the real estimator)",
+                 "grid capped at kp 0.05, ki 0.005 (larger gains diverged on the nonlinear plant)",
     "gamma_factor": "sb10fd central controller at 1.2 x gamma_opt (sb10ad): better conditioned, robust "
                     "against Eq. 30 where the near-optimal one is not (hale10 peak 1.71 -> 0.55)",
     "regularisation": "none (rank conditions hold)",
@@ -369,14 +373,16 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     k_stable = full_order_bank_limit(g_bank)
     k_stable_wo = full_order_bank_limit(g_bank_wo)
     bank = bank_gain_by_response(g_bank, k_max=k_stable)
-    pi = bank_pi_by_response(g_bank)
+    lat = _lateral_paths(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
+    pi = heading_pi_by_response(lat, ol.K_PHI_PSI, af.design_point.airspeed_m_s)
     times["7 outer loops"] = time.perf_counter() - t
     log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
         f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order integral bank "
         f"loop adds no unstable pole up to {k_stable:.3g} 1/s ({k_stable_wo:.3g} with the washout); "
-        f"by its step response {bank['gain']:.3g} 1/s (rise {bank['rise_s']:.3g} s, overshoot "
-        f"{bank['overshoot_pct']:.3g} %); PI: kp {pi['kp']:.3g}, ki {pi['ki']:.3g} 1/s (rise {pi['rise_s']:.3g} s, "
-        f"overshoot {pi['overshoot_pct']:.3g} %, max real part {pi['max_real']:.3g} 1/s)")
+        f"by its step response {bank['gain']:.3g} 1/s (rise {bank['rise_s']} s, overshoot "
+        f"{bank['overshoot_pct']} %); PI with the heading law and the coordinated yaw reference: kp {pi['kp']:.3g}, ki {pi['ki']:.3g} 1/s (criterion "
+        f"{'met' if pi['criterion_met'] else 'NOT met'}: rise {pi['rise_s']} s, overshoot {pi['overshoot_pct']} %, "
+        f"max real part {pi['max_real']} 1/s, heading step response)")
 
     # 8. discretisation
     t = time.perf_counter()
@@ -490,7 +496,7 @@ def bank_gain_by_response(g_bank: ct.StateSpace, k_max: float, gains=None, horiz
         row = {"gain": float(k), "rise_s": rise, "overshoot_pct": over, "final": final}
         if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
             best = row
-    return best or {"gain": float(gains[0]), "rise_s": math.nan, "overshoot_pct": math.nan, "final": math.nan}
+    return best or {"gain": float(gains[0]), "rise_s": None, "overshoot_pct": None, "final": None}
 
 
 def _pack(sys: ct.StateSpace) -> dict:
@@ -518,13 +524,14 @@ def _order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
     return k
 
 
-BANK_KP_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
-BANK_KI_GRID = (0.0, 0.001, 0.002, 0.005, 0.01)
-"""Grids of the PI bank-gain search. Capped at kp 0.1, ki 0.01 1/s: the linear full-order loop of hale10
-stays stable up to kp 5, but flown with the real estimator (bank errors of 1-3 deg in turbulence and
-turns) kp 0.5 .. 5 diverged within 70 s even in calm air, while the same gains were stable with perfect
-feedback (/tmp study, see the report of the session that set these); the linear design model has no
-estimator in it."""
+BANK_KP_GRID = (0.0, 0.005, 0.01, 0.02, 0.05)
+BANK_KI_GRID = (0.0, 0.0005, 0.001, 0.002, 0.005)
+"""Grids of the PI bank-gain search, capped at kp 0.05, ki 0.005 1/s by what flew on the nonlinear plant:
+the linear full-order loop of hale10 stays stable up to kp 5 (integral alone: 0.126), but in 0.3 m/s
+rms turbulence kp 0.2 / ki 0.01 and the integral 0.01 alone diverged within 160 s even with perfect
+feedback (the heading law closes a loop around the bank loop that this analysis leaves out), and with
+the real estimator (bank errors of 1-3 deg in turbulence) kp 0.5 .. 5 diverged within 70 s in calm air;
+kp 0.05 / ki 0.005 flew 300 s of turbulence and the 95 deg turn."""
 
 
 def bank_pi_by_response(g_bank: ct.StateSpace, kps=BANK_KP_GRID, kis=BANK_KI_GRID, horizon_s: float = 120.0,
@@ -555,8 +562,8 @@ def bank_pi_by_response(g_bank: ct.StateSpace, kps=BANK_KP_GRID, kis=BANK_KI_GRI
             fallback = fallback or dict(row, criterion_met=False)
             if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
                 best = row
-    return best or fallback or {"kp": 0.0, "ki": 0.0, "rise_s": math.nan, "overshoot_pct": math.nan,
-                                "final": math.nan, "max_real": math.nan, "criterion_met": False}
+    return best or fallback or {"kp": 0.0, "ki": 0.0, "rise_s": None, "overshoot_pct": None,
+                                "final": None, "max_real": None, "criterion_met": False}
 
 
 def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 800)) -> float:
@@ -603,6 +610,94 @@ def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float |
     sel[0, -1] = 1.0
     sys = ct.ss(cl.A, cl.B @ r, sel @ cl.C, sel @ cl.D @ r, inputs=["xi_bank"], outputs=[f"Phi_{m}"])
     return ct.minreal(sys, verbose=False) if sys.nstates > 0 else sys
+
+
+def _lateral_paths(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
+    """Inner closed loop (plain yaw-rate feedback) from [xi_bank (rad), r_ref (rad/s)] to [Phi_main (rad),
+    r (rad/s)]: theta_left,cmd = +xi, theta_right,cmd = -xi, the yaw-rate reference r_ref."""
+    m = af.root_index + 1
+    names = paper_state_names(af.n, af.root_index)
+    c_phi = np.zeros((1, G.nstates))
+    c_phi[0, names.index(f"Phi_{m}")] = 1.0
+    Gu = rb._sub(Gn, outputs, controls)
+    Kc = _order_controller(K, controls, outputs)
+    n_y = len(outputs)
+    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
+    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
+    fb = np.zeros((n_y, n_y + 1))
+    fb[:, :n_y] = np.eye(n_y)
+    cl = ct.feedback(ct.series(Ka, Ga), ct.ss([], [], [], fb), sign=-1)
+    de = np.diag(D_e)
+    i_l, i_r, i_y = outputs.index("theta_left"), outputs.index("theta_right"), outputs.index("r")
+    r = np.zeros((n_y, 2))
+    r[i_l, 0], r[i_r, 0], r[i_y, 1] = 1.0 / de[i_l], -1.0 / de[i_r], 1.0 / de[i_y]
+    sel = np.zeros((2, n_y + 1))
+    sel[0, -1] = 1.0
+    sel[1, i_y] = de[i_y]
+    return ct.ss(cl.A, cl.B @ r, sel @ cl.C, sel @ cl.D @ r, inputs=["xi_bank", "r_ref"], outputs=[f"Phi_{m}", "r"])
+
+
+def heading_loop(paths: ct.StateSpace, kp: float, ki: float, k_psi: float, airspeed_m_s: float) -> ct.StateSpace:
+    """psi_cmd -> [psi, Phi_main] with the outer loops of autopilot.guidance (unlimited, linear): heading law
+    Phi_cmd = k_psi (psi_cmd - psi), PI bank loop xi = kp e + x_i, x_i' = ki e, e = Phi_cmd - Phi, the
+    coordinated-turn yaw reference r_ref = (g / V) Phi_cmd, and psi' = r (small angles)."""
+    A, B, C, D = paths.A, paths.B, paths.C, paths.D
+    n = A.shape[0]
+    c = ol.G / airspeed_m_s
+    # u = [xi, r_ref] = N z + m Phi + q psi_cmd,   z = [x, x_i, psi]
+    N = np.zeros((2, n + 2))
+    N[0, n], N[0, n + 1], N[1, n + 1] = 1.0, -kp * k_psi, -c * k_psi
+    mv = np.array([[-kp], [0.0]])
+    q = np.array([[kp * k_psi], [c * k_psi]])
+    C1 = np.hstack([C[:1], np.zeros((1, 2))])
+    den = 1.0 - (D[:1] @ mv).item()
+    Cz = (C1 + D[:1] @ N) / den  # Phi = Cz z + dq psi_cmd
+    dq = (D[:1] @ q).item() / den
+    U, Uq = N + mv @ Cz, q + mv * dq
+    a = np.zeros((n + 2, n + 2))
+    a[:n, :n] = A
+    a[:n] += B @ U
+    a[n] = ki * (-k_psi * np.eye(1, n + 2, n + 1)[0] - Cz[0])
+    a[n + 1] = np.hstack([C[1:2], np.zeros((1, 2))])[0] + (D[1:2] @ U)[0]
+    b = np.vstack([B @ Uq, [[ki * (k_psi - dq)]], D[1:2] @ Uq])
+    cc = np.vstack([np.eye(1, n + 2, n + 1), Cz])
+    return ct.ss(a, b, cc, np.array([[0.0], [dq]]), inputs=["psi_cmd"], outputs=["psi", paths.output_labels[0]])
+
+
+def heading_pi_by_response(paths: ct.StateSpace, k_psi: float, airspeed_m_s: float, kps=None, kis=None,
+                           horizon_s: float = 300.0, overshoot_max_pct: float = 20.0, tol: float = 1e-4) -> dict:
+    """The PI bank gains (grids :data:`BANK_KP_GRID`, :data:`BANK_KI_GRID`) whose linear heading loop
+    (:func:`heading_loop`) is stable (max real part < ``tol``), settles within 20 % and overshoots by at
+    most ``overshoot_max_pct``, with the fastest 10-90 % heading rise; ``criterion_met`` False (and the
+    stable pair with the smallest max real part, or kp = ki = 0) if none qualifies."""
+    kps = BANK_KP_GRID if kps is None else kps
+    kis = BANK_KI_GRID if kis is None else kis
+    t = np.linspace(0.0, horizon_s, 1501)
+    best, stable = None, None
+    for kp in kps:
+        for ki in kis:
+            sys = heading_loop(paths, kp, ki, k_psi, airspeed_m_s)
+            if ki == 0.0:  # the integrator state is then decoupled (a pole at 0 of nothing): drop it
+                keep = [j for j in range(sys.nstates) if j != paths.nstates]
+                sys = ct.ss(sys.A[np.ix_(keep, keep)], sys.B[keep], sys.C[:, keep], sys.D)
+            max_re = float(np.max(np.linalg.eigvals(sys.A).real))
+            row = {"kp": float(kp), "ki": float(ki), "max_real": max_re, "rise_s": None, "overshoot_pct": None,
+                   "final": None, "criterion_met": False}
+            if max_re >= tol:
+                continue
+            y = np.asarray(ct.step_response(sys, t).outputs)[0].reshape(-1)
+            final = float(np.mean(y[t >= 0.9 * horizon_s]))
+            if stable is None or max_re < stable["max_real"]:
+                stable = row
+            if not 0.8 <= final <= 1.2:
+                continue
+            over = 100.0 * (float(y.max()) - final) / final
+            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
+            row.update(rise_s=rise, overshoot_pct=over, final=final, criterion_met=True)
+            if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
+                best = row
+    return best or stable or {"kp": 0.0, "ki": 0.0, "max_real": None, "rise_s": None, "overshoot_pct": None,
+                              "final": None, "criterion_met": False}
 
 
 def _plots(out_dir, Gn, K, W_S, W_u, unc, w_a, red, cl_poles, controls, outputs, af) -> None:

@@ -44,7 +44,8 @@ PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 A_READINGS = ("inverse", "as_printed", "mixed", "shaped")
 
 SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
-    (r"[pq]_\d+|r", (10.0, 1.15, 100.0)),
+    (r"[pq]_\d+", (10.0, 1.15, 100.0)),
+    (r"r", (0.1, 2.0, 0.05)),
     (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
     (r"theta_(left|right)", (0.5, 1.5, 0.01)),
     (r"V", (0.05, 1.5, 0.01)),
@@ -52,7 +53,14 @@ SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 """The 'shaped' reading (the design default since the turbulence and pitch-step divergences): rules
 ``(regex, (w_BW rad/s, M, a))`` with a used directly (w_S = (s/M + w_BW)/(s + w_BW a), DC gain 1/a):
 
-* rates: Table 2 as printed (a = 100; |S(0)| = 1 on the rates anyway);
+* pitch and roll rates: Table 2 as printed (a = 100; |S(0)| = 1 on them anyway);
+* the formation yaw rate: DC gain 20 (steady error <= 5 % of 0.64 deg/s), bandwidth 0.1 rad/s. Heading
+  is not a design state, so r can be held at DC, and it must be: without it the inner loop lets the
+  formation yaw against its bank (xi_bank > 0 banks hale10 right and yaws it left, differential lift
+  and drag over the 215 m span beating the common rudder), the heading law then drives the heading
+  away (a 95 deg command ended at -143 deg) and in turbulence the heading ran away within 5 minutes.
+  With it, and the coordinated-turn yaw reference of autopilot.guidance, the formation turns the right
+  way at the yaw-rate limit;
 * the 17 shape differences: integral-like, DC gain 100 (steady error <= 1 % of 5 deg), bandwidth 1 rad/s
   and peak 2. As printed (DC gain 0.01) the shape was held by nothing at low frequency: bank
   differences of 1 deg in 0.03 m/s rms turbulence, growing to 45 deg at 0.3 m/s;
