@@ -120,11 +120,19 @@ def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) ->
     m = f.root
     lat, lon, alt = _geodetic(sim, pos[m])
     out.append(mav.hil_state_quaternion_encode(
-        t_us, quat[m].tolist(), *map(float, w[m]), int(round(math.degrees(lat) * 1e7)),
-        int(round(math.degrees(lon) * 1e7)), int(round(alt * 1000.0)), *[int(round(x * 100.0)) for x in vn[m]],
-        int(round(_indicated(tr.airspeed_m_s[m], alt) * 100.0)), int(round(tr.airspeed_m_s[m] * 100.0)),
-        *[int(round(x / 9.80665 * 1000.0)) for x in (acc[m] - 9.80665 * C[m, 2, :])]))
+        t_us, quat[m].tolist(), *map(float, w[m]), _int(math.degrees(lat) * 1e7, 31), _int(math.degrees(lon) * 1e7, 31),
+        _int(alt * 1000.0, 31), *[_int(x * 100.0, 15) for x in vn[m]],
+        _int(_indicated(tr.airspeed_m_s[m], alt) * 100.0, 16, False), _int(tr.airspeed_m_s[m] * 100.0, 16, False),
+        *[_int(x / 9.80665 * 1000.0, 15) for x in (acc[m] - 9.80665 * C[m, 2, :])]))
     return out
+
+
+def _int(x: float, bits: int, signed: bool = True) -> int:
+    """``x`` rounded and clamped to a MAVLink integer field of ``bits`` value bits (a departed plant's
+    speeds outgrow int16 cm/s: the truth message saturates instead of ending the run)."""
+    hi = (1 << bits) - 1
+    lo = -(1 << bits) if signed else 0
+    return int(max(lo, min(hi, round(x)))) if math.isfinite(x) else 0
 
 
 def _indicated(tas_m_s: float, alt_m: float) -> float:
