@@ -45,8 +45,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "destabilises the committed inner loops, and any K > 0 leaves a slow divergence on hale10"),
     ParamDef("BANK_LIM", "deg", 0.1, 10.0, 1.95, "largest bank command (coordinated turn within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
-    ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 0.5, "largest pitch command about trim (altitude law, FBWA stick); "
-             "hale10's 40 N of spare thrust per engine climb at most 0.58 deg, so more only trades airspeed"),
+    ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
+             "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
