@@ -35,8 +35,8 @@ trim: heading, altitude and airspeed of the main aircraft at t = 0).
 
 Definitions of the metrics (every key carries its unit):
 
-- step responses: the window of a command runs from its time to the next command's (or the end of the
-  log). Pitch steps: the final value is the mean over the last 10 % of the window (the inner loop leaves a
+- step responses: the window of a command runs from its time to the next command's of the same axis (or
+  the end of the log). Pitch steps: the final value is the mean over the last 10 % of the window (the inner loop leaves a
   steady error, paper Sect. 3.2.2); the *settling time* is the last entry into a band of +-5 % of the
   step (final - initial) around the final value; the *overshoot* is the largest excursion beyond the
   final value in the direction of the step, in % of the step. Heading, altitude and speed steps: the band
@@ -476,11 +476,14 @@ def _deg(x) -> float:
 
 
 def _command_windows(f: _Flight):
-    """(command, t_start, t_end) with the window ending at the next command or the end of the log."""
+    """(command, t_start, t_end) with the window ending at the next command of the same axis (heading,
+    altitude, speed; a pitch step ends at any command: it hands the pitch back) or the end of the log, so
+    a heading capture's overshoot is seen even when an altitude change follows it."""
     cmds = f.cmds
     end = float(f.t[-1]) if f.t.size else 0.0
     for i, c in enumerate(cmds):
-        nxt = [d.t_s for d in cmds[i + 1:] if d.t_s > c.t_s]
+        nxt = [d.t_s for d in cmds[i + 1:] if d.t_s > c.t_s
+               and (c.type == "pitch_step" or d.type == "pitch_step" or d.type == c.type)]
         yield c, c.t_s, (nxt[0] if nxt else end)
 
 
