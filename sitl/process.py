@@ -326,7 +326,12 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                         log(f"mba sitl: cannot keep up with x{speedup:g}: {behind} steps late "
                             f"({-lag * 1000:.1f} ms behind)")
             truth_log.record(sim.truth, commands)
-            sim.step(commands)
+            try:
+                sim.step(commands)
+            except (ValueError, FloatingPointError) as exc:  # the plant left the model's range: a result
+                reason = f"the plant left the model's range at {sim.t_s:.2f} s: {exc}"
+                log(f"mba sitl: {reason}")
+                break
             if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
                 t_wall0 = time.monotonic() - sim.t_s / speedup
             frame += 1
