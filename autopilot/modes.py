@@ -106,6 +106,7 @@ class ModeManager:
         self._circle: _Circle | None = None
         self._guided_heading = False
         self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self._pos_bad_since: float | None = None
         self._gcs_last: float | None = None
         self.gcs_failsafe = False
         self.position_failsafe = False
@@ -299,9 +300,15 @@ class ModeManager:
             self._event(CRITICAL if not est.attitude_valid else NOTICE,
                         "attitude estimate lost: laws hold the last commands" if not est.attitude_valid
                         else "attitude estimate back")
-        if est.position_valid != self._pos_ok:
-            self._pos_ok = est.position_valid
-            if not est.position_valid:
+        pos_valid = est.position_valid
+        if not pos_valid:  # a short loss (a navigation-filter restart on the next fixes) is ridden through
+            self._pos_bad_since = self._t if self._pos_bad_since is None else self._pos_bad_since
+            pos_valid = self._t - self._pos_bad_since < self.p["FS_POS_TIMEOUT"]
+        else:
+            self._pos_bad_since = None
+        if pos_valid != self._pos_ok:
+            self._pos_ok = pos_valid
+            if not pos_valid:
                 if self._mode in NAV_MODES:
                     self.position_failsafe = True
                     self._alt = self._alt if math.isfinite(self._alt) else est.altitude_m

@@ -56,6 +56,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("LOITER_RAD", "m", 10.0, 100000.0, 4000.0, "loiter radius (enlarged to what the yaw-rate and bank limits allow in the wind)"),
     ParamDef("WP_RADIUS", "m", 1.0, 10000.0, 200.0, "distance at which a waypoint counts as reached"),
     ParamDef("FS_GCS_TIMEOUT", "s", 0.5, 600.0, 5.0, "ground-station heartbeat loss before the failsafe"),
+    ParamDef("FS_POS_TIMEOUT", "s", 0.0, 60.0, 3.0, "position estimate invalid this long before AUTO, GUIDED, "
+             "LOITER and RTL fall back to CRUISE (short navigation-filter restarts are flown through)"),
     ParamDef("FS_GCS_ACTION", "-", 0, 2, 1, "GCS failsafe: 0 continue, 1 loiter, 2 return to launch", True),
     ParamDef("EKF_SETTLE_S", "s", 0.0, 120.0, 10.0, "estimates valid this long before the laws engage"),
     ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, 5.0, "innovation gate (standard deviations)"),

@@ -370,7 +370,12 @@ def test_position_loss_falls_back_to_cruise_heading_hold():
     assert r.mm.set_mode(M.AUTO, r.t)[0]
     r.run(100)
     r.sim.position_valid = False
+    r.run(2)  # shorter than FS_POS_TIMEOUT (3 s): a navigation-filter restart is flown through
+    assert r.mm.mode == M.AUTO and not r.mm.failsafe
+    r.sim.position_valid = True
     r.step()
+    r.sim.position_valid = False
+    r.run(4)  # invalid from the first of these steps: 3 s later the fallback
     assert r.mm.mode == M.CRUISE and r.mm.failsafe
     assert any("position estimate lost" in t for t in r.texts())
     ok, why = r.mm.set_mode(M.LOITER, r.t)
