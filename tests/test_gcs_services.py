@@ -110,6 +110,22 @@ def test_mission_upload_and_download(flight):
     assert [m.x for m in Mission(f.vehicle.mission.items).items] == [i.x for i in items]
 
 
+def test_auto_flies_the_mission_to_its_first_waypoint(flight):
+    f, gcs = flight
+    pos = gcs.wait_message("GLOBAL_POSITION_INT", 5.0)
+    lat, lon, alt = pos.lat / 1e7, pos.lon / 1e7, pos.alt / 1e3
+    items = [MissionItem(0, d.MAV_FRAME_GLOBAL, d.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, int(lat * 1e7),
+                         int(lon * 1e7), alt)]
+    for seq, (dn, de) in enumerate(((0.015, 0.0), (0.03, 0.02)), start=1):  # 1.7 km ahead, then a turn
+        items.append(MissionItem(seq, d.MAV_FRAME_GLOBAL, d.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                                 int((lat + dn) * 1e7), int((lon + de) * 1e7), alt))
+    gcs.upload_mission(items)
+    gcs.change_mode("AUTO")
+    reached = gcs.wait_message("MISSION_ITEM_REACHED", 150.0, lambda m: m.seq == 1)
+    assert reached.seq == 1 and f.vehicle.modes.mode == 10
+    gcs.change_mode("CRUISE")
+
+
 def test_refused_commands_change_nothing(flight):
     f, gcs = flight
     mode = f.vehicle.modes.mode
