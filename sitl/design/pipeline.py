@@ -571,6 +571,23 @@ def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 8
     return float(np.linalg.svd(rb.freqresp(sys, omega), compute_uv=False)[:, 0].max())
 
 
+def _loop_with_bank_output(af, G, Gn, K, controls, outputs):
+    """The loop broken at the law's error input: (main aircraft number, open loop e -> [y; Phi_main] with
+    u = K e and y = Gu u, the unit feedback matrix [I 0] from [y; Phi] to e, number of outputs)."""
+    m = af.root_index + 1
+    names = paper_state_names(af.n, af.root_index)
+    c_phi = np.zeros((1, G.nstates))
+    c_phi[0, names.index(f"Phi_{m}")] = 1.0
+    Gu = rb._sub(Gn, outputs, controls)
+    Kc = _order_controller(K, controls, outputs)
+    n_y = len(outputs)
+    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
+    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
+    fb = np.zeros((n_y, n_y + 1))
+    fb[:, :n_y] = np.eye(n_y)
+    return m, ct.series(Ka, Ga), fb, n_y
+
+
 def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = ol.T_WASHOUT
                ) -> ct.StateSpace:
     """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main,
@@ -578,19 +595,7 @@ def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float |
     default (autopilot.guidance, ``yaw_feedback='washout'``; ``washout_s`` None: plain feedback, which is
     also the path of ``yaw_feedback='coordinated'``, whose yaw reference g sin(Phi_cmd)/V is a
     feedforward that does not change the loop's poles)."""
-    m = af.root_index + 1
-    names = paper_state_names(af.n, af.root_index)
-    c_phi = np.zeros((1, G.nstates))
-    c_phi[0, names.index(f"Phi_{m}")] = 1.0
-    Gu = rb._sub(Gn, outputs, controls)
-    Kc = _order_controller(K, controls, outputs)
-    # loop: u = K (r - y); y = Gu u  ->  closed loop from r (normalised) to the states
-    n_y = len(outputs)
-    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
-    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
-    ol_sys = ct.series(Ka, Ga)  # r -> [y; Phi]
-    fb = np.zeros((n_y, n_y + 1))
-    fb[:, :n_y] = np.eye(n_y)
+    m, ol_sys, fb, n_y = _loop_with_bank_output(af, G, Gn, K, controls, outputs)
     if washout_s:
         # washout on r: out = r - x, x' = (r - x) / T_D
         i_r = outputs.index("r")
@@ -615,18 +620,8 @@ def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float |
 def _lateral_paths(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
     """Inner closed loop (plain yaw-rate feedback) from [xi_bank (rad), r_ref (rad/s)] to [Phi_main (rad),
     r (rad/s)]: theta_left,cmd = +xi, theta_right,cmd = -xi, the yaw-rate reference r_ref."""
-    m = af.root_index + 1
-    names = paper_state_names(af.n, af.root_index)
-    c_phi = np.zeros((1, G.nstates))
-    c_phi[0, names.index(f"Phi_{m}")] = 1.0
-    Gu = rb._sub(Gn, outputs, controls)
-    Kc = _order_controller(K, controls, outputs)
-    n_y = len(outputs)
-    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
-    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
-    fb = np.zeros((n_y, n_y + 1))
-    fb[:, :n_y] = np.eye(n_y)
-    cl = ct.feedback(ct.series(Ka, Ga), ct.ss([], [], [], fb), sign=-1)
+    m, ol_sys, fb, n_y = _loop_with_bank_output(af, G, Gn, K, controls, outputs)
+    cl = ct.feedback(ol_sys, ct.ss([], [], [], fb), sign=-1)
     de = np.diag(D_e)
     i_l, i_r, i_y = outputs.index("theta_left"), outputs.index("theta_right"), outputs.index("r")
     r = np.zeros((n_y, 2))
