@@ -27,6 +27,9 @@ def test_committed_controller_matches_its_airframe(name):
     cf = ex.load_controller(path, af.config_hash, af.name)  # raises ControllerMismatch if stale
     assert cf.K.isdtime(strict=True) and cf.K.dt == pytest.approx(0.01)
     assert len(cf.summary["trim_controls"]) == 5 * af.n
+    # the flight code's outer loops take their PI bank gains from the design summary
+    assert cf.summary["bank_kp"] >= 0.0 and cf.summary["bank_ki"] >= 0.0
+    assert cf.summary["bank_pi_response"]["criterion_met"]
     other = load_airframe("demo3" if name == "hale10" else "hale10")
     with pytest.raises(ex.ControllerMismatch, match="config hash"):
         ex.load_controller(path, other.config_hash, other.name)
