@@ -139,7 +139,7 @@ JOINT_LOCK_STD_RAD = math.radians(0.03)
 SUBSTITUTE_RATE_STD_RAD_S = math.radians(2.0)
 """Rate noise of an aircraft whose gyro is unusable (rate taken from a neighbour, joint rates unknown)."""
 NAV_POSITION_WALK_M_SQRT_S = 0.01
-NAV_VELOCITY_WALK_M_S_SQRT_S = 0.05
+NAV_VELOCITY_WALK_M_S_SQRT_S = 0.2
 """Velocity random walk of the navigation filter: accelerometer bias, attitude error, noise."""
 WIND_WALK_M_S_SQRT_S = 0.02
 BARO_OFFSET_WALK_M_SQRT_S = 0.01
