@@ -231,6 +231,22 @@ def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: i
              "target": "-"}]
 
 
+def bench_design(airframe: str = "hale10") -> list[dict]:
+    """``mba design`` from an empty cache (nothing exported): the wall time of every stage, and of the
+    H-infinity synthesis calls alone (sb10ad for gamma_opt, then sb10fd at 1.2 gamma_opt)."""
+    import tempfile
+
+    from .design.pipeline import run_design
+
+    with tempfile.TemporaryDirectory(prefix="mba-bench-design-") as tmp:
+        s = run_design(load_airframe(airframe), Path(tmp), progress=False, export=False, log=lambda _: None)
+    rows = [{"case": f"stage {k}" if k != "total" else "whole pipeline", "value": v, "unit": "s",
+             "target": "<= 300" if k == "total" else "-"} for k, v in s["stage_times_s"].items()]
+    rows.append({"case": "synthesis calls alone (sb10ad + sb10fd)", "value": s["synthesis_call_s"], "unit": "s",
+                 "target": "-"})
+    return rows
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -252,6 +268,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         results["autopilot"] = bench_autopilot(airframe)
     if what in ("closedloop", "all"):
         results["closedloop"] = bench_closed_loop(airframe)
+    if what in ("design", "all"):
+        results["design"] = bench_design(airframe)
     if as_json:
         print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
@@ -261,6 +279,7 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                   "aero": "aerodynamics and full plant (aero_eval_us = all formation forces, frozen lattice; "
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
                           "the lattice at every stage, truth)",
+                  "design": "the design pipeline from an empty cache (mba design, nothing exported)",
                   "closedloop": "SITL and autopilot processes in lockstep over MAVLink with a ground station",
                   "autopilot": "the flight code (compute per 100 Hz loop; period error of the real-time loop)",
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "

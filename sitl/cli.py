@@ -105,6 +105,7 @@ def _design(args) -> int:
     args.gamma_factor = args.gamma_factor or None
     summary = run_design(af, out, n_points=args.points, n_models=args.models, a_reading=args.a_reading,
                          gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
+                         export_dir=Path(args.export_dir) if args.export_dir else None,
                          log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(summary))
@@ -128,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
         return s
 
     b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
-    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "all"])
+    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "design", "all"])
     a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
     a.add_argument("--alpha", type=float, required=True, help="angle of attack (deg)")
     a.add_argument("--beta", type=float, default=0.0, help="sideslip (deg)")
@@ -151,11 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
     from .design.pipeline import DEFAULT_A_READING
 
-    ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["shaped", "mixed", "inverse", "as_printed"],
+    ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["shaped", "robust", "mixed", "inverse", "as_printed"],
                     help=f"how Eq. 27's A is read (sitl.design.weights; default {DEFAULT_A_READING})")
     ds.add_argument("--gamma-factor", type=float, default=1.2,
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
+    ds.add_argument("--export-dir", help="write NAME.npz into this folder instead of params/controllers")
     md = cmd("modes", _modes, "modal analysis of the linear model")
     md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
     return p

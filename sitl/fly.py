@@ -159,8 +159,9 @@ class FlightProcesses:
 
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
-        duration_s: float | None = None, report: bool = True, log=print) -> dict:
-    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``)."""
+        duration_s: float | None = None, report: bool = True, controller: str | None = None, log=print) -> dict:
+    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
+    ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz)."""
     from . import report as rep
     from .scenario import load_scenario
 
@@ -175,7 +176,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     flown: list[FlownCommand] = []
     script_error = None
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
-                         seed=seed)
+                         seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else ())
     with fp:
         log(f"mba fly: {af.name}, {scen_name}, {duration:g} s simulated, "
             f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
@@ -266,7 +267,7 @@ def _fly_mission(gcs, path: str) -> list[FlownCommand]:
 
 def main_from_args(args) -> int:
     s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
-            speedup=args.speedup, seed=args.seed, duration_s=args.duration,
+            speedup=args.speedup, seed=args.seed, duration_s=args.duration, controller=args.controller,
             log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(s, default=_jsonable))
@@ -293,3 +294,4 @@ def add_arguments(p) -> None:
     p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
     p.add_argument("--seed", type=int, default=1, help="random seed of sensors and turbulence")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--controller", help="controller file for the autopilot (default params/controllers/AIRFRAME.npz)")

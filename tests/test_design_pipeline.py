@@ -158,3 +158,40 @@ def test_bank_pi_search_on_a_known_loop():
     assert 0.0 < k < 10.0
     loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g2), 1)
     assert np.linalg.eigvals(loop.A).real.max() < 0.0
+
+
+def _hale10_loop(a_reading: str):
+    """hale10's inner-loop plant and the pipeline's controller for ``a_reading`` (sb10fd at 1.2 gamma_opt)."""
+    af = load_airframe("hale10")
+    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af)
+    n = af.n
+    controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
+    Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    outputs = list(Gn.output_labels)
+    surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
+    rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
+    W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
+    gp = sy.generalized_plant(Gn, wt.sensitivity_weights(outputs, a_reading=a_reading),
+                              wt.design_control_weights(controls, a_reading), W_A, controls, dist, rates, surfaces)
+    K = sy.synthesize(gp, gamma=pl.DEFAULT_GAMMA_FACTOR * sy.synthesize(gp).gamma).K
+    return Gn, K, rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs), surfaces, rates
+
+
+def test_hale10_robust_reading_passes_the_small_gain_test_and_shaped_fails_on_the_rudder():
+    """The claims of weights.ROBUST_SENSITIVITY on the full airframe: without the yaw-rate hold the law is
+    robustly stable against Eq. 30; with it the peak is > 1 and lies on the rudder's response to r."""
+    Gn, K, test, surfaces, rates = _hale10_loop("robust")
+    rs = test.check(K)
+    assert rs.nominal_stable and rs.peak < 1.0
+    Gn, K, test, surfaces, rates = _hale10_loop("shaped")
+    rs = test.check(K)
+    assert rs.nominal_stable and rs.peak > 1.0
+    w = np.array([rs.frequency])
+    g, k = test._G(w), rb.FrequencyResponse(test._ordered(K))(w)
+    m = -(test._W(w) @ (test.S_A @ np.linalg.solve(np.eye(len(test.controls)) + k @ g, k @ test.E)))[0]
+    u, s, vh = np.linalg.svd(m)
+    assert s[0] == pytest.approx(rs.peak, rel=1e-6)
+    assert surfaces[int(np.argmax(abs(u[:, 0])))] == "rudder"
+    # the reason: the rudder's normalised authority over the formation yaw rate is below |w_a| there
+    g_r_rudder = abs(rb.freqresp(Gn, w)[0, list(Gn.output_labels).index("r"), list(Gn.input_labels).index("rudder")])
+    assert g_r_rudder < abs(rb.freqresp(wt.additive_weight(), w)[0, 0, 0])

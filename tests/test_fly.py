@@ -3,8 +3,10 @@ stops them and writes the run folder (logs, summary, report)."""
 
 import json
 import math
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 from pymavlink import mavutil
 
@@ -14,8 +16,12 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
     scen.write_text('name = "short"\nduration_s = 50.0\n\n[[command]]\nt_s = 25.0\ntype = "altitude"\n'
                     'value_m = 4.0\nrelative = true\n')
     out = tmp_path / "run"
+    # the committed law under another name, to see that --controller reaches the autopilot
+    ctl = tmp_path / "law_under_test.npz"
+    shutil.copyfile(Path(__file__).parents[1] / "params" / "controllers" / "hale10.npz", ctl)
     r = subprocess.run([sys.executable, "-m", "sitl", "fly", "--airframe", "hale10", "--scenario", str(scen),
-                        "--out", str(out), "--json"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+                        "--out", str(out), "--controller", str(ctl), "--json"], capture_output=True, text=True,
+                       timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["script_error"] is None and summary["sitl_exit"] == 0
@@ -26,6 +32,7 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
                  "bank.png", "sitl.log", "autopilot.log"):
         assert (out / name).is_file(), name
     assert "altitude.png" in (out / "report.md").read_text()
+    assert "controller law_under_test.npz" in (out / "autopilot.log").read_text()
     loop = summary["autopilot"]["loop"]
     assert loop["loops"] == 5000 and loop["overruns"] == 0  # lockstep: one loop per 10 ms frame
     m = summary["metrics"]

@@ -28,21 +28,34 @@ under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` 
 ``gamma_factor=None``):
 
 * Weights (``a_reading='shaped'``, the default since the turbulence and pitch-step divergences of the
-  'mixed' law): weights.SHAPED_SENSITIVITY - rates as printed; the 17 shape differences integral-like
-  (DC gain 100, 1 rad/s, peak 2); theta_left/right DC 100 at 0.5 rad/s; V DC 100 at 0.05 rad/s; thrust
-  control weight Eq. 28 at 0.5 rad/s times 10. Cause of the divergences (tools/inner_loop_truth_flight.py,
-  perfect feedback, so not the estimator): with the shape differences 'as printed' (DC weight 0.01)
-  nothing held the wing shape at low frequency (1 deg of bank difference in 0.03 m/s rms turbulence,
-  45 deg within 15 s at 0.3 m/s), and the V channel at 5 rad/s drove the thrust to 0 / 100 N within
-  seconds, where the Hanus anti-windup (pinv of the tiny D) corrupted every channel. hale10: gamma_opt
-  19.5 (mixed: 3.50); the small-gain peak against Eq. 30 is 1.23 (not robust in that sense; mixed:
-  0.55), so balanced truncation stops at the full order (171); demo3: gamma_opt 21.7, peak 0.16,
-  order 40. The 'mixed' reading of before: inverse on theta_left, theta_right and V, as printed on
-  the rest (hale10 gamma_opt 3.50, demo3 10.3).
+  'mixed' law): weights.SHAPED_SENSITIVITY - rates as printed; the formation yaw rate held at DC (DC gain
+  20, 0.1 rad/s); the 17 shape differences integral-like (DC gain 100, 1 rad/s, peak 2); theta_left/right
+  DC 100 at 0.5 rad/s; V DC 100 at 0.05 rad/s; thrust control weight Eq. 28 at 0.5 rad/s times 10. Cause
+  of the divergences (tools/inner_loop_truth_flight.py, perfect feedback, so not the estimator): with the
+  shape differences 'as printed' (DC weight 0.01) nothing held the wing shape at low frequency (1 deg of
+  bank difference in 0.03 m/s rms turbulence, 45 deg within 15 s at 0.3 m/s), and the V channel at
+  5 rad/s drove the thrust to 0 / 100 N within seconds. hale10: gamma_opt 22.2, order 171, small-gain
+  peak against Eq. 30 6.97 at 0.125 rad/s: NOT robustly stable in that sense, so balanced truncation
+  stops at the full order. The peak is one direction, the rudder's response to the yaw rate and the
+  roll rates: the common rudder moves the formation's yaw rate by only 0.13-0.18 (normalised) at
+  0.05-0.1 rad/s, where |w_a| is 0.7-0.9, so the yaw-rate hold this reading needs (without it the
+  formation does not coordinate its turns and the heading loop is unstable) cannot pass the test.
+  demo3 (rudder -> r 37-42 normalised): small-gain peak 0.41, order 59 -> 33.
+* ``a_reading='robust'`` (weights.ROBUST_SENSITIVITY): 'shaped' without the yaw-rate hold and with a
+  pitch hold of DC gain 3.3. hale10: gamma_opt 19.4, peak 0.92, balanced truncation to 86 states
+  (margin 1.03), and the paper's root locus on the second-order model gives K_bank = 2.61 (criterion
+  met; paper 2). But its linear heading loop is unstable for every PI bank gain (the formation yaws
+  against its bank: r/Phi_main ~ 0 at low frequency instead of g/V), so no bank gains are exported;
+  flown with the integral bank law at 0.56 1/s it turns 24 of 30 deg in 400 s with a 0-3 deg bank
+  limit cycle. A design-study option, not the flown default. Other weights tried on hale10 (synthesis
+  at 1.2 gamma_opt, peak against Eq. 30): the yaw-rate hold at 0.03 / 0.01 rad/s: 5.9 / 3.6; the rudder
+  penalised x10 in W_u: 7.5; the surface uncertainty channel weighted x20 in the synthesis: 3.0, x1000
+  (performance ignored): 0.82; the gust inputs scaled x0.1: 2.7.
+  The 'mixed' reading of before: inverse on theta_left, theta_right and V, as printed on the rest
+  (hale10 gamma_opt 3.50, peak 0.55, but it diverged in 0.3 m/s turbulence).
 * Synthesis: sb10ad finds gamma_opt; the controller is the sb10fd central controller at 1.2 gamma_opt
   (``gamma_factor``). With the 'mixed' weights the near-optimal central controller is ill-conditioned
-  and, on hale10, not robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55
-  (demo3 0.08). 'shaped': hale10 1.23 at 1.2, 1.10 at 1.5, 1.007 at 2.0 gamma_opt.
+  and, on hale10, not robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55.
 * No regularisation (``regularisation=0``): the rank conditions hold on both airframes.
 * Uncertainty: range of interest :data:`RANGE_OF_INTEREST` (Latin hypercube around trim); the 0.1
   threshold is applied to the SI (unnormalised) entries of A and B; synthesis and the small-gain test
@@ -103,8 +116,9 @@ from . import weights as wt
 DEG = math.pi / 180.0
 CACHE_VERSION = "2"
 DEFAULT_A_READING = "shaped"
-"""Reading of Eq. 27 (sitl.design.weights): 'shaped' = integral-like shape differences, slow airspeed,
-penalised thrust (weights.SHAPED_SENSITIVITY); 'mixed' = inverse for theta_left/right and V, as printed else."""
+"""Reading of Eq. 27 (sitl.design.weights): 'shaped' = yaw-rate hold, integral-like shape differences, slow
+airspeed, penalised thrust (weights.SHAPED_SENSITIVITY); 'robust' = 'shaped' without the yaw-rate hold
+(weights.ROBUST_SENSITIVITY); 'mixed' = inverse for theta_left/right and V, as printed else."""
 DEFAULT_GAMMA_FACTOR = 1.2
 """The controller is the sb10fd central controller at this multiple of the optimal gamma (None: optimum)."""
 
@@ -121,13 +135,22 @@ SLOW_POLE_NOTE = ("stable zero of the spectral factor of the surface control pen
                   "not the spiral/heading mode (heading is not a design state); observable (closed-loop "
                   "residue 0.04-0.4 normalised); kept, since moving it means changing Eq. 28 or Eq. 30")
 
+READING_CHOICES = {
+    "shaped": "shaped: p, q as printed; r DC 20 at 0.1 rad/s; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
+              "0.5 rad/s; V DC 100 at 0.05 rad/s; thrust weight Eq. 28 at 0.5 rad/s x 10 (weights.SHAPED_SENSITIVITY)",
+    "robust": "robust: as shaped but r as printed (no yaw-rate hold) and theta_left/right DC 3.3 at 0.5 rad/s "
+              "(weights.ROBUST_SENSITIVITY); passes the small-gain test on hale10, its heading loop does not close",
+    "mixed": "mixed: inverse (DC 100) on theta_left/right and V, as printed elsewhere",
+    "inverse": "inverse: A read as 1/A = 0.01 on every output (DC gain 100)",
+    "as_printed": "as_printed: A = 100 as printed (DC gain 0.01: no low-frequency demand)",
+}
+"""What each reading of Eq. 27 means, for summary.json's ``design_choices``."""
+
 DESIGN_CHOICES = {
-    "a_reading": "shaped: p, q as printed; r DC 20 at 0.1 rad/s; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
-                 "0.5 rad/s; V DC 100 at 0.05 rad/s; thrust weight Eq. 28 at 0.5 rad/s x 10 (weights.SHAPED_SENSITIVITY)",
     "bank_loop": "PI on the full-order path with plain yaw feedback (guidance yaw_feedback='coordinated'), "
                  "grid capped at kp 0.05, ki 0.005 (larger gains diverged on the nonlinear plant)",
-    "gamma_factor": "sb10fd central controller at 1.2 x gamma_opt (sb10ad): better conditioned, robust "
-                    "against Eq. 30 where the near-optimal one is not (hale10 peak 1.71 -> 0.55)",
+    "gamma_factor": "sb10fd central controller at 1.2 x gamma_opt (sb10ad): better conditioned than the "
+                    "near-optimal one (with the 'mixed' weights on hale10 it took the small-gain peak from 1.71 to 0.55)",
     "regularisation": "none (rank conditions hold)",
     "w_a": "Eq. 30 for synthesis and the small-gain test, as in the paper",
     "discretisation": "Tustin at 100 Hz, no prewarping, no removal of fast poles",
@@ -254,12 +277,13 @@ def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: in
 def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int = 7210,
                a_reading: str = DEFAULT_A_READING, gamma_factor: float | None = DEFAULT_GAMMA_FACTOR,
                regularisation: float = 0.0, seed: int = 0, progress: bool = True, export: bool = True,
-               log=print) -> dict:
+               export_dir: Path | None = None, sensitivity: wt.ParamTable | None = None, log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
     choices are ``a_reading='as_printed'`` (or ``'inverse'``) with ``gamma_factor=None`` (the central
-    controller at the optimal gamma)."""
+    controller at the optimal gamma). ``export_dir``: where NAME.npz goes (default params/controllers);
+    ``sensitivity``: the 'shaped' rules ``(regex, (w_BW, M, a))`` instead of weights.SHAPED_SENSITIVITY."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
@@ -308,14 +332,15 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     w_a_siso = paper_wa
 
     # 2. weights
-    W_S = wt.sensitivity_weights(outputs, a_reading=a_reading)
+    W_S = wt.sensitivity_weights(outputs, params=sensitivity, a_reading=a_reading)
     W_u = wt.design_control_weights(controls, a_reading)
     W_A = wt.diagonal([_relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
 
     # 4. synthesis
     t = time.perf_counter()
     key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation,
-                    repr(wt.SHAPED_SENSITIVITY), wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN)
+                    repr(sensitivity or (wt.reading_table(a_reading) if a_reading in wt.TABLE_READINGS else None)),
+                    wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN)
     syn = cache.get(key)
     if syn is None:
         gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces,
@@ -407,7 +432,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "steady_error_bound": {y: _steady_error_bound(y, a_reading) for y in outputs},
         "integral_outputs": [y for y in outputs if _steady_error_bound(y, a_reading) < 1.0],
         "threshold": {"value": 0.1, "applied_to": "SI entries of A and B (not normalised)"},
-        "range_of_interest": RANGE_OF_INTEREST, "design_choices": DESIGN_CHOICES,
+        "range_of_interest": RANGE_OF_INTEREST,
+        "design_choices": dict(DESIGN_CHOICES, a_reading=READING_CHOICES[a_reading]
+                               + ("; rules overridden by the caller" if sensitivity is not None else "")),
         "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
                       "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),
@@ -428,7 +455,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     if export:
         summary_export = {k: v for k, v in summary.items() if k not in ("margin_vs_order",)}
         nc = len(controls)
-        path = ex.save_controller(af.name, K_d, D_u[:nc, :nc], D_e, summary_export, af.config_hash, af.name)
+        path = ex.save_controller(af.name, K_d, D_u[:nc, :nc], D_e, summary_export, af.config_hash, af.name,
+                                  folder=export_dir)
         summary["controller_file"] = str(path)
     times["total"] = time.perf_counter() - t0
     summary["stage_times_s"] = {k: round(v, 2) for k, v in times.items()}
@@ -439,8 +467,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
 def _steady_error_bound(y: str, a_reading: str) -> float:
     """Steady error bound (normalised) of output y implied by its sensitivity weight."""
-    if a_reading == "shaped":
-        return wt.shaped_steady_error_bound(y)
+    if a_reading in wt.TABLE_READINGS:
+        return wt.shaped_steady_error_bound(y, a_reading)
     return wt.steady_error_bound(100.0, wt.output_reading(y, a_reading))
 
 

@@ -41,7 +41,9 @@ PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 )
 """Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
 
-A_READINGS = ("inverse", "as_printed", "mixed", "shaped")
+A_READINGS = ("inverse", "as_printed", "mixed", "shaped", "robust")
+TABLE_READINGS = ("shaped", "robust")
+"""Readings given by a table of ``(regex, (w_BW, M, a))`` with a used directly (see SHAPED_SENSITIVITY)."""
 
 SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
     (r"[pq]_\d+", (10.0, 1.15, 100.0)),
@@ -70,6 +72,23 @@ SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
   trim of ~59 N) at low frequency only; at 5 rad/s (Table 2) the law chased every gust with thrust and
   saturated the engine at 0 and 100 N within seconds of turbulence onset.
 """
+ROBUST_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    (r"[pq]_\d+", (10.0, 1.15, 100.0)),
+    (r"r", (10.0, 1.15, 100.0)),
+    (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
+    (r"theta_(left|right)", (0.5, 1.5, 0.3)),
+    (r"V", (0.05, 1.5, 0.01)),
+)
+"""The 'robust' reading: 'shaped' without the yaw-rate hold (r as printed, Table 2) and with a softer pitch
+hold (DC gain 3.3, steady error <= 30 % of 5 deg). On hale10 it passes the small-gain test against Eq. 30
+(peak 0.92 at 0.074 rad/s, balanced truncation to 86 states) where 'shaped' does not (peak 6.97 at
+0.125 rad/s, almost all of it rudder <- yaw rate and roll rates). The reason is the plant: the common
+rudder moves the formation's yaw rate by only 0.13-0.18 (normalised) at 0.05-0.1 rad/s (demo3: 37-42),
+where |w_a| is 0.7-0.9, so holding r there needs |K S| on (rudder, r) of about 1/0.15 and the small-gain
+test cannot pass. Without the hold the formation does not coordinate its turns (linear r/Phi_main ~ 0 at
+low frequency instead of g/V): the heading loop around this law is unstable for every bank gain, so it
+is a design-study option, not the flown default."""
+
 THRUST_BANDWIDTH = 0.5
 """Corner (rad/s) of the thrust control weight in the 'shaped' reading (Eq. 28 with w_act = 0.5 rad/s)."""
 THRUST_WEIGHT_GAIN = 10.0
@@ -84,8 +103,8 @@ def output_reading(name: str, a_reading: str = "inverse", inverse_pattern: str =
     """The reading ('inverse', 'as_printed' or, under 'shaped', 'shaped') used for output ``name``."""
     if a_reading not in A_READINGS:
         raise ValueError(f"a_reading must be one of {A_READINGS}, got {a_reading!r}")
-    if a_reading == "shaped":
-        return "shaped"
+    if a_reading in TABLE_READINGS:
+        return a_reading
     if a_reading != "mixed":
         return a_reading
     return "inverse" if re.fullmatch(inverse_pattern, name) else "as_printed"
@@ -144,9 +163,16 @@ def diagonal(weights: Sequence[ct.StateSpace], name: str = "W") -> ct.StateSpace
                  states=[s for w in weights for s in w.state_labels], name=name)
 
 
-def shaped_steady_error_bound(name: str) -> float:
-    """Steady error bound a (normalised) of output ``name`` in the 'shaped' reading."""
-    return float(lookup(name, SHAPED_SENSITIVITY)[2])
+def reading_table(a_reading: str) -> tuple[tuple[str, tuple[float, float, float]], ...]:
+    """The rules of a table reading ('shaped' or 'robust')."""
+    if a_reading not in TABLE_READINGS:
+        raise ValueError(f"{a_reading!r} is not a table reading {TABLE_READINGS}")
+    return SHAPED_SENSITIVITY if a_reading == "shaped" else ROBUST_SENSITIVITY
+
+
+def shaped_steady_error_bound(name: str, a_reading: str = "shaped") -> float:
+    """Steady error bound a (normalised) of output ``name`` in a table reading ('shaped', 'robust')."""
+    return float(lookup(name, reading_table(a_reading))[2])
 
 
 def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None,
@@ -154,8 +180,8 @@ def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None
     """Diagonal W_S over ``outputs`` (inputs e_<y>, outputs zS_<y>); per-output (w_BW, M, A) from
     ``params`` (dict or rules, default Table 2 :data:`PAPER_SENSITIVITY`); ``a_reading`` 'mixed' reads
     the outputs matching ``inverse_pattern`` 'inverse' and the others 'as_printed'."""
-    if a_reading == "shaped":
-        table = SHAPED_SENSITIVITY if params is None else params
+    if a_reading in TABLE_READINGS:
+        table = reading_table(a_reading) if params is None else params
         ws = []
         for y in outputs:
             w_bw, m, a = lookup(y, table)
@@ -184,8 +210,8 @@ def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thru
 
 def design_control_weights(controls: Sequence[str], a_reading: str) -> ct.StateSpace:
     """W_u of the pipeline: Eq. 28 on every channel; in the 'shaped' reading the thrust channel is
-    Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN`."""
-    if a_reading == "shaped":
+    Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN` (also in 'robust')."""
+    if a_reading in TABLE_READINGS:
         return control_weights(controls, thrust_bandwidth=THRUST_BANDWIDTH, thrust_gain=THRUST_WEIGHT_GAIN)
     return control_weights(controls)
 
