@@ -29,12 +29,16 @@ from the root out to k. Three filters:
    root gyro, q <- q (x) exp((w_m - b) dt). All aircraft's accelerometers and magnetometers are fused
    through the encoder chain:
 
-   * accelerometer k, expressed in root axes and corrected for the flight path (constant wind: the
-     inertial acceleration in body axes is d/dt V_air,b + w x V_air,b, approximated by
+   * accelerometer k, expressed in root axes and corrected for the inertial acceleration a_b:
+     y_k = A_k f_k - a_b + g_b, g_b = C_hat^T [0, 0, g(h)]. With GPS, a_b = C_hat^T a_n, a_n the
+     derivative of the GPS velocities low-passed over GPS_ACCEL_TAU_S, H = [-[(g_b - a_b) x], 0].
+     Without GPS, the flight-path model (constant wind: d/dt V_air,b + w x V_air,b, approximated by
      a_b = w_lp x V_air,b + (Vdot / V) V_air,b with w_lp = low-passed w_m - b, V_air,b = C_hat^T (v - w)
-     from navigation and Vdot the filtered derivative of the pitot airspeed, without pitots of the
-     GPS-aided |v - w|): y_k = A_k f_k - a_b + g_b, g_b = C_hat^T [0, 0, g(h)],
-     H = [-[g_b x], [V_air,b x]] (the bias enters through the turn correction). Off-root aircraft also
+     from navigation and Vdot the filtered derivative of the pitot airspeed, without pitots of
+     |v - w|), H = [-[g_b x], [V_air,b x]] (the bias enters through the turn correction). That model
+     leaves out d/dt of the sideslip, and the 215 m formation yaws well ahead of its flight path when
+     a turn starts (the yaw-rate hold): on hale10's 30 deg turn it put the bank estimate 1.9 deg off
+     and the outer baros 3-5 m out of their gates; with the GPS acceleration 0.34 deg. Off-root aircraft also
      feel the joint motion (metres per second squared at the tips): each aircraft's noise adapts to its
      innovation power, R_k = max(sigma_a^2 + ACCEL_MODEL_STD_M_S2^2, <|y_k|^2> / 3), and the aircraft are
      averaged with weights 1 / R_k;
@@ -120,6 +124,13 @@ ACCEL_MODEL_STD_M_S2 = 0.3
 """Unmodelled specific force per aircraft (joint motion, unsteady flight), added to the sensor noise."""
 ACCEL_POWER_TAU_S = 5.0
 """Averaging time of the accelerometer innovation power that sets each aircraft's adaptive noise."""
+GPS_ACCEL_TAU_S = 2.0
+"""Low-pass time constant of the GPS-velocity derivative used as the inertial acceleration in the
+accelerometer update (0.1 m/s of velocity noise at 5 Hz gives ~0.16 m/s^2 rms after it)."""
+GPS_ACCEL_MAX_GAP_S = 1.0
+"""A longer gap between two fixes of a receiver restarts its derivative."""
+GPS_ACCEL_SETTLE_S = 2.0 * GPS_ACCEL_TAU_S
+"""Running time of a receiver's derivative before it replaces the flight-path model."""
 RATE_LOWPASS_TAU_S = 0.2
 """Low-pass time constant of the rates used in the turn correction w x V_air and the lever-arm
 velocities w x r (gyro noise times a 100 m arm is 0.2 m/s per sample)."""
@@ -175,6 +186,8 @@ WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
 _E3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 _I3 = np.arange(3)
 _NEXT, _NEXT2 = np.array([1, 2, 0]), np.array([2, 0, 1])
 """Cyclic successors i + 1, i + 2 of the axes: (a x b)_i = a_i+1 b_i+2 - a_i+2 b_i+1; the vee of the
@@ -589,23 +602,33 @@ def _k_chain(jq, jready, order, slot, parent, root, A, ok):
 
 
 @njit(cache=True, error_model="numpy")
-def _k_accel_innovation(C, g, v_air, w, vdot, vmin, A, f, P, rows, a, r0, acc_power, y, r_k, nis, H):
+def _k_accel_innovation(C, g, v_air, w, vdot, vmin, a_ned, use_a_ned, A, f, P, rows, a, r0, acc_power, y, r_k,
+                        nis, H):
     """Accelerometer innovations y_k = A_k f_k - a_b + g_b, adaptive noise r_k (acc_power updated on
-    rows), the common H = [-[g_b x], [V_air x]] and the NIS of every aircraft (inf: singular S)."""
+    rows), the common H and the NIS of every aircraft (inf: singular S). a_b: with ``use_a_ned`` the
+    measured inertial acceleration C^T a_ned, H = [-[(g_b - a_b) x], 0]; else the flight-path model
+    w x V_air + (Vdot / V) V_air, H = [-[g_b x], [V_air x]]."""
     gb = np.empty(3)
     for i in range(3):
         gb[i] = C[2, i] * g
-    V = max(math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2), vmin)
-    c = vdot / V
     ab = np.empty(3)
-    ab[0] = (w[1] * v_air[2] - w[2] * v_air[1]) + c * v_air[0]
-    ab[1] = (w[2] * v_air[0] - w[0] * v_air[2]) + c * v_air[1]
-    ab[2] = (w[0] * v_air[1] - w[1] * v_air[0]) + c * v_air[2]
     H[:, :] = 0.0
-    H[0, 1], H[0, 2], H[1, 2] = gb[2], -gb[1], gb[0]
-    H[1, 0], H[2, 0], H[2, 1] = -gb[2], gb[1], -gb[0]
-    H[0, 4], H[0, 5], H[1, 5] = -v_air[2], v_air[1], -v_air[0]
-    H[1, 3], H[2, 3], H[2, 4] = v_air[2], -v_air[1], v_air[0]
+    if use_a_ned:
+        for i in range(3):
+            ab[i] = C[0, i] * a_ned[0] + C[1, i] * a_ned[1] + C[2, i] * a_ned[2]
+        s0, s1, s2 = gb[0] - ab[0], gb[1] - ab[1], gb[2] - ab[2]
+        H[0, 1], H[0, 2], H[1, 2] = s2, -s1, s0
+        H[1, 0], H[2, 0], H[2, 1] = -s2, s1, -s0
+    else:
+        V = max(math.sqrt(v_air[0] ** 2 + v_air[1] ** 2 + v_air[2] ** 2), vmin)
+        c = vdot / V
+        ab[0] = (w[1] * v_air[2] - w[2] * v_air[1]) + c * v_air[0]
+        ab[1] = (w[2] * v_air[0] - w[0] * v_air[2]) + c * v_air[1]
+        ab[2] = (w[0] * v_air[1] - w[1] * v_air[0]) + c * v_air[2]
+        H[0, 1], H[0, 2], H[1, 2] = gb[2], -gb[1], gb[0]
+        H[1, 0], H[2, 0], H[2, 1] = -gb[2], gb[1], -gb[0]
+        H[0, 4], H[0, 5], H[1, 5] = -v_air[2], v_air[1], -v_air[0]
+        H[1, 3], H[2, 3], H[2, 4] = v_air[2], -v_air[1], v_air[0]
     HPH = (H @ P) @ H.T
     S, Si = np.empty((3, 3)), np.empty((3, 3))
     for k in range(A.shape[0]):
@@ -912,6 +935,7 @@ class Estimator:
         self._sh = s.baro_noise_m
         self._sv = s.airspeed_noise_m_s
         self._sgp, self._sgv = s.gps_position_noise_m, s.gps_velocity_noise_m_s
+        self._gps_period_s = 1.0 / s.gps_rate_hz
         self._se = ENCODER_NOISE_FACTOR * s.encoder_resolution_rad / math.sqrt(12.0)
         mon = dict(stale_periods=stale_periods, frozen_samples=frozen_samples, reject_samples=reject_samples,
                    step_s=self._step_s)
@@ -947,6 +971,9 @@ class Estimator:
         self._diff = np.zeros(n)
         self._gps_p = np.zeros((n, 3))
         self._gps_v = np.zeros((n, 3))
+        self._gps_t = np.full(n, -np.inf)  # time of the last fix (s)
+        self._gps_a = np.zeros((n, 3))  # low-passed derivative of the GPS velocity (m/s^2, NED)
+        self._gps_a_n = np.zeros(n, dtype=int)  # fixes in that derivative since its last restart
         self._enc = np.zeros(2 * J)
         # joint filters
         self._jq = np.tile([1.0, 0.0, 0.0, 0.0], (J, 1))
@@ -1073,6 +1100,13 @@ class Estimator:
         if self._origin is None:
             self._origin = tuple(float(x) for x in fix)
         p = self._ned(*fix)
+        dt = s.t_s - self._gps_t[k]
+        if 0.0 < dt <= GPS_ACCEL_MAX_GAP_S:  # a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt
+            self._gps_a[k] += min(dt / GPS_ACCEL_TAU_S, 1.0) * ((v - self._gps_v[k]) / dt - self._gps_a[k])
+            self._gps_a_n[k] += 1
+        else:  # first fix or a gap: start again
+            self._gps_a[k], self._gps_a_n[k] = 0.0, 0
+        self._gps_t[k] = s.t_s
         self._gps_p[k], self._gps_v[k] = p, v
         self._mon["gps"].observe(k, s.t_s, tuple(p), self._sgp)
 
@@ -1298,7 +1332,9 @@ class Estimator:
         a = min(self._step_s / ACCEL_POWER_TAU_S, 1.0)
         n = self.n
         y, r_k, nis, H = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty((3, 6))
+        a_ned, use_a_ned = self._gps_acceleration(t)
         _k_accel_innovation(C, self._gravity(), v_air, self._w_lp[self.root], self._vdot, MIN_AIRSPEED_M_S,
+                            a_ned, use_a_ned,
                             self._A, self._accel, self._att.P, rows, a, r0, self._acc_power, y, r_k, nis, H)
         accept, diverged = acc.gate(rows, nis)
         if diverged:  # tilt lost: restart the attitude
@@ -1393,6 +1429,16 @@ class Estimator:
         if self._joints:
             _k_offsets(self._C, omega, self._child, self._parent, self._r_pj, self._r_cj, self.root, dp, dv)
         return dp, dv
+
+    def _gps_acceleration(self, t: float) -> tuple[np.ndarray, bool]:
+        """The inertial acceleration (NED, m/s^2) of the formation from the GPS velocities, and whether
+        there is one: the mean low-passed derivative of the usable receivers whose derivative has run for
+        GPS_ACCEL_SETTLE_S (their lever-arm accelerations, w' x r + w x (w x r), are mm/s^2 and left out)."""
+        rows = self._gps_usable(t) & (self._gps_a_n * self._gps_period_s >= GPS_ACCEL_SETTLE_S) \
+            & (t - self._gps_t <= GPS_ACCEL_MAX_GAP_S)
+        if not rows.any():
+            return _ZERO3, False
+        return self._gps_a[rows].mean(axis=0), True
 
     def _gps_usable(self, t: float) -> np.ndarray:
         m = self._mon["gps"]

@@ -50,6 +50,7 @@ TURN_START_S = 60.0
 TURN_RAMP_S = 10.0
 AIRSPEED_WAVE_M_S = 0.5
 AIRSPEED_PERIOD_S = 40.0
+SKID_PERIOD_S = 60.0
 HOME = GeodeticReference(math.radians(40.0), math.radians(-105.0), 0.0)
 CONVERGED_S = 30.0
 DEG = math.pi / 180.0
@@ -70,8 +71,9 @@ def _blend(t):
 class Motion:
     """The prescribed formation motion: root attitude, air velocity and joint angles as functions of t."""
 
-    def __init__(self, af, seed=1):
+    def __init__(self, af, seed=1, skid_deg=0.0):
         self.af = af
+        self.skid = skid_deg * DEG
         self.form = formation_from_airframe(af)
         self.V0 = af.design_point.airspeed_m_s
         self.alt0 = af.design_point.altitude_m
@@ -93,8 +95,14 @@ class Motion:
         psi = HEADING0_RAD + TURN_RATE_RAD_S * B
         return mb.quat_to_dcm(mb.euler_to_quat(phi, theta, psi))
 
+    def sideslip(self, t):
+        """Sideslip (rad): 0, or with ``skid_deg`` a slow skid +-skid_deg (period SKID_PERIOD_S)."""
+        return self.skid * math.sin(2 * math.pi * t / SKID_PERIOD_S)
+
     def root_velocity_ned(self, t):
-        v_air_b = self.airspeed(t) * np.array([math.cos(ALPHA_RAD), 0.0, math.sin(ALPHA_RAD)])
+        b = self.sideslip(t)
+        v_air_b = self.airspeed(t) * np.array([math.cos(ALPHA_RAD) * math.cos(b), math.sin(b),
+                                               math.sin(ALPHA_RAD) * math.cos(b)])
         return self.root_dcm(t) @ v_air_b + WIND_NED_M_S
 
     def joints(self, t):
@@ -126,10 +134,10 @@ def _quat(C):
 
 
 @lru_cache(maxsize=None)
-def truth_history(name: str, duration_s: float) -> tuple:
+def truth_history(name: str, duration_s: float, skid_deg: float = 0.0) -> tuple:
     """Truth records every DT_S from 0 to duration_s of airframe ``name`` (cached per module)."""
     af = load_airframe(name)
-    m = Motion(af)
+    m = Motion(af, skid_deg=skid_deg)
     p = np.array([0.0, 0.0, HOME.alt_m - m.alt0])
     out = []
     steps = int(round(duration_s / DT_S))
@@ -216,9 +224,9 @@ HEALTH = (("gps", "fresh"), ("airspeed", "frozen"), ("airspeed", "used"), ("gyro
           ("mag", "fault"), ("baro", "fault"), ("airspeed", "fault"), ("gps", "fault"), ("encoder", "fault"))
 
 
-def run(name: str, duration_s: float, faults=(), seed: int = 7) -> Run:
+def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float = 0.0) -> Run:
     """Fly the truth through SensorSuite and the estimator; ``faults``: (t_s, method, sensor, aircraft[, value])."""
-    af, history = truth_history(name, TRUTH_S)
+    af, history = truth_history(name, TRUTH_S if not skid_deg else duration_s, skid_deg)
     history = history[:int(round(duration_s / DT_S)) + 1]
     n, r = af.n, af.root_index
     suite = SensorSuite.from_airframe(af, seed)
@@ -350,6 +358,18 @@ def test_attitude_accuracy(nominal):
     assert err[..., 2].max() < 2.0 * DEG
     turn = _window(nominal, TURN_START_S, TURN_START_S + 2 * TURN_RAMP_S)
     assert np.abs(nominal.euler_err[turn][..., :2]).max() < 0.5 * DEG
+
+
+def test_attitude_accuracy_in_a_skid():
+    """A slowly varying sideslip (+-3 deg, 60 s period: the formation yawing ahead of its flight path, as
+    hale10 does when a turn starts): roll/pitch still < 0.5 deg and heading < 2 deg. The flight-path model
+    of the inertial acceleration (w x V_air + Vdot/V V_air) leaves out d/dt of the sideslip, 0.3 m/s^2
+    here, and erred by 1.8 deg of roll and 2.8 deg of heading; the GPS-velocity derivative does not."""
+    R = run("hale10", 100.0, skid_deg=3.0)
+    err = np.abs(R.euler_err[_window(R, CONVERGED_S)])
+    assert err[..., 0].max() < 0.5 * DEG
+    assert err[..., 1].max() < 0.5 * DEG
+    assert err[..., 2].max() < 2.0 * DEG
 
 
 def test_navigation_accuracy(nominal):
