@@ -1104,9 +1104,9 @@ class Estimator:
         if 0.0 < dt <= GPS_ACCEL_MAX_GAP_S:  # a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt
             self._gps_a[k] += min(dt / GPS_ACCEL_TAU_S, 1.0) * ((v - self._gps_v[k]) / dt - self._gps_a[k])
             self._gps_a_n[k] += 1
-        else:  # first fix or a gap: start again
+        elif dt > GPS_ACCEL_MAX_GAP_S:  # first fix or a gap: start again (a repeated time stamp changes nothing)
             self._gps_a[k], self._gps_a_n[k] = 0.0, 0
-        self._gps_t[k] = s.t_s
+        self._gps_t[k] = max(self._gps_t[k], s.t_s)
         self._gps_p[k], self._gps_v[k] = p, v
         self._mon["gps"].observe(k, s.t_s, tuple(p), self._sgp)
 
