@@ -25,12 +25,11 @@ from sitl.flightmodel import FlightModel
 from sitl.linearize import linearize
 
 
-@pytest.fixture(scope="module")
-def demo3():
-    af = load_airframe("demo3")
-    model = FlightModel(af)
-    lm = linearize(af, model)
-    G = pl.inner_loop_plant(lm, af)
+def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING) -> dict:
+    """The pipeline's pieces for ``airframe``: normalised plant, Eq. 30 weight, the sb10fd controller at
+    DEFAULT_GAMMA_FACTOR x gamma_opt for ``a_reading``, and the small-gain test."""
+    af = load_airframe(airframe)
+    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af)
     n = af.n
     controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
@@ -38,16 +37,21 @@ def demo3():
     surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
     rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
     W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
-    W_S = wt.sensitivity_weights(outputs, a_reading=pl.DEFAULT_A_READING)
-    gp = sy.generalized_plant(Gn, W_S, wt.design_control_weights(controls, pl.DEFAULT_A_READING), W_A, controls,
+    W_S = wt.sensitivity_weights(outputs, a_reading=a_reading)
+    gp = sy.generalized_plant(Gn, W_S, wt.design_control_weights(controls, a_reading), W_A, controls,
                               dist, rates, surfaces)
     g_opt = sy.synthesize(gp).gamma
     K = sy.synthesize(gp, gamma=pl.DEFAULT_GAMMA_FACTOR * g_opt).K
     test = rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs)
-    curve = rd.reduction_curve(K, test)
-    K_red = curve.controller(curve.lowest_order)
-    return dict(Gn=Gn, K=K, K_red=K_red, test=test, controls=controls, outputs=outputs, rates=rates,
-                surfaces=surfaces, curve=curve, g_opt=g_opt)
+    return dict(Gn=Gn, K=K, test=test, controls=controls, outputs=outputs, rates=rates, surfaces=surfaces,
+                g_opt=g_opt)
+
+
+@pytest.fixture(scope="module")
+def demo3():
+    d = _design_loop("demo3")
+    curve = rd.reduction_curve(d["K"], d["test"])
+    return dict(d, K_red=curve.controller(curve.lowest_order), curve=curve)
 
 
 def test_mixed_reading_per_output():
@@ -160,30 +164,14 @@ def test_bank_pi_search_on_a_known_loop():
     assert np.linalg.eigvals(loop.A).real.max() < 0.0
 
 
-def _hale10_loop(a_reading: str):
-    """hale10's inner-loop plant and the pipeline's controller for ``a_reading`` (sb10fd at 1.2 gamma_opt)."""
-    af = load_airframe("hale10")
-    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af)
-    n = af.n
-    controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
-    Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
-    outputs = list(Gn.output_labels)
-    surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
-    rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
-    W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
-    gp = sy.generalized_plant(Gn, wt.sensitivity_weights(outputs, a_reading=a_reading),
-                              wt.design_control_weights(controls, a_reading), W_A, controls, dist, rates, surfaces)
-    K = sy.synthesize(gp, gamma=pl.DEFAULT_GAMMA_FACTOR * sy.synthesize(gp).gamma).K
-    return Gn, K, rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs), surfaces, rates
-
-
 def test_hale10_robust_reading_passes_the_small_gain_test_and_shaped_fails_on_the_rudder():
     """The claims of weights.ROBUST_SENSITIVITY on the full airframe: without the yaw-rate hold the law is
     robustly stable against Eq. 30; with it the peak is > 1 and lies on the rudder's response to r."""
-    Gn, K, test, surfaces, rates = _hale10_loop("robust")
-    rs = test.check(K)
+    d = _design_loop("hale10", "robust")
+    rs = d["test"].check(d["K"])
     assert rs.nominal_stable and rs.peak < 1.0
-    Gn, K, test, surfaces, rates = _hale10_loop("shaped")
+    d = _design_loop("hale10", "shaped")
+    Gn, K, test, surfaces = d["Gn"], d["K"], d["test"], d["surfaces"]
     rs = test.check(K)
     assert rs.nominal_stable and rs.peak > 1.0
     w = np.array([rs.frequency])
