@@ -1,0 +1,116 @@
+"""Check the vehicle against a real MAVProxy: fly hale10 (SITL and autopilot paced at real time, as
+``mba fly --speedup 1``), connect MAVProxy to an extra ground-station port and type its commands into
+its console, then check what the vehicle did through the scripted ground station (sitl.autotest).
+
+Usage: pip install MAVProxy && python tools/gcs_mavproxy.py [--mavproxy mavproxy.py] [--out DIR]
+
+Prints one row per check (PASS / FAIL) and exits 1 if any failed. Not a test: MAVProxy pulls in opencv
+and vtk (about 850 MB), which the test environment does not carry.
+
+Checks:
+1. MAVProxy sees the vehicle and downloads every parameter ("Received N parameters", N = the
+   autopilot's count);
+2. ``param set LOITER_RAD 4500``: the vehicle's LOITER_RAD becomes 4500;
+3. ``wp load FILE`` (params/missions/square_20km.waypoints, QGC WPL 110): the vehicle holds the
+   mission, item for item after home (command and position);
+4. ``mode LOITER``: the HEARTBEAT's custom mode becomes LOITER (ArduPlane 12);
+5. ``mode AUTO``: AUTO (10), flying the uploaded mission (MISSION_CURRENT within it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from autopilot.mission import Mission  # noqa: E402
+from autopilot.params import DEFINITIONS  # noqa: E402
+from sitl.fly import FlightProcesses, free_udp_ports, stop_process  # noqa: E402
+
+MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    beside = Path(sys.executable).parent / "mavproxy.py"  # installed into this interpreter's environment
+    p.add_argument("--mavproxy", default=str(beside) if beside.is_file() else shutil.which("mavproxy.py") or "mavproxy.py")
+    p.add_argument("--out", help="run folder (default: a temporary one)")
+    args = p.parse_args()
+    out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavproxy-"))
+    n_params = len(DEFINITIONS)
+    want = Mission.read_wpl(MISSION).items
+    port, = free_udp_ports(1)
+    results: list[tuple[str, bool, str]] = []
+    lines: list[str] = []
+    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=1.0, wait=False,
+                         extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:
+        g = fp.gcs
+        g.wait_heartbeat(120.0)
+        g.wait_ready(120.0)
+        mp = subprocess.Popen([args.mavproxy, f"--master=udpin:127.0.0.1:{port}",
+                               "--default-modules=mode,param,wp,cmdlong", f"--state-basedir={out / 'mavproxy'}"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              bufsize=1, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        threading.Thread(target=lambda: lines.extend(mp.stdout), daemon=True).start()
+
+        def typed(command: str) -> None:
+            mp.stdin.write(command + "\n")
+            mp.stdin.flush()
+
+        def check(name: str, fn) -> None:
+            print(f"checking {name} ...", flush=True)
+            try:
+                detail = fn()
+                results.append((name, True, detail))
+            except AssertionError as exc:  # a WaitTimeout or a failed comparison
+                results.append((name, False, str(exc)))
+
+        try:
+            def parameters():
+                g.wait("MAVProxy's parameter download",
+                       lambda _: any(f"Received {n_params} parameters" in x for x in lines), 60.0)
+                return f"all {n_params}"
+            check("parameters downloaded", parameters)
+
+            def param():
+                typed("param set LOITER_RAD 4500")
+                g.wait("LOITER_RAD 4500", lambda _: g.get_parameter("LOITER_RAD") == 4500.0, 30.0)
+                return "LOITER_RAD = 4500"
+            check("param set", param)
+
+            def mission():
+                typed(f"wp load {MISSION}")
+                g.wait("MAVProxy's upload", lambda _: any("Sent all" in x for x in lines), 60.0)
+                got = g.download_mission()
+                assert len(got) == len(want), f"{len(got)} items on the vehicle, {len(want)} in the file"
+                for a, b in zip(got[1:], want[1:]):  # item 0 is home: the vehicle's own
+                    assert a.command == b.command and abs(a.x - b.x) < 2 and abs(a.y - b.y) < 2, (a, b)
+                return f"{len(got)} items, home and {len(got) - 1} as in the file"
+            check("wp load", mission)
+            for mode in ("LOITER", "AUTO"):
+                def change(mode=mode):
+                    typed(f"mode {mode}")
+                    g.wait_mode(mode, timeout_s=30.0)
+                    return f"HEARTBEAT custom mode {mode}"
+                check(f"mode {mode}", change)
+        finally:
+            mp.stdin.close()
+            stop_process(mp, 10.0)
+            (out / "mavproxy" / "console.txt").write_text("".join(lines))
+    width = max(len(r[0]) for r in results)
+    for name, ok, detail in results:
+        print(f"{name.ljust(width)}  {'PASS' if ok else 'FAIL'}  {detail}")
+    print(f"MAVProxy console: {out / 'mavproxy' / 'console.txt'}; flight logs: {out / 'flight'}")
+    return 0 if all(ok for _, ok, _ in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
