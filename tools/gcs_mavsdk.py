@@ -1,0 +1,122 @@
+"""Check the vehicle against MAVSDK (the native ``mavsdk`` >= 4 binding, MAVSDK's C++ core): fly hale10
+(SITL and autopilot paced at real time), connect MAVSDK as a ground station to an extra port, use its
+plugins as an application would, and check what the vehicle did through the scripted ground station
+(sitl.autotest).
+
+Usage: pip install "mavsdk>=4" && python tools/gcs_mavsdk.py [--out DIR]
+
+Prints one row per check (PASS / FAIL) and exits 1 if any failed. Not a test: the suite does not carry
+MAVSDK's native library.
+
+Checks:
+1. discovery: an ArduPilot fixed-wing autopilot (``autopilot_type``, ``vehicle_type``);
+2. Telemetry: armed, position within 1 km and 50 m of the vehicle's own GLOBAL_POSITION_INT;
+3. Param: ``get_param_float('LOITER_RAD')`` equals the vehicle's, ``set_param_float`` changes it;
+4. MissionRaw: ``import_mission_planner_mission`` of params/missions/square_20km.waypoints (QGC WPL 110),
+   ``upload_mission``: the vehicle holds as many items; ``download_mission`` gives them back;
+5. MissionRaw ``start_mission``: AUTO (ArduPlane 10), Telemetry flight mode MISSION;
+6. Action ``hold``: LOITER (12), flight mode HOLD;
+7. Action ``return_to_launch``: RTL (11), flight mode RETURN_TO_LAUNCH.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sitl.fly import FlightProcesses, free_udp_ports  # noqa: E402
+
+MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
+
+
+def main() -> int:
+    from mavsdk import Autopilot, ComponentType, Configuration, Mavsdk, Vehicle
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission_raw import MissionRaw
+    from mavsdk.plugins.param import Param
+    from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", help="run folder (default: a temporary one)")
+    args = p.parse_args()
+    out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavsdk-"))
+    port, = free_udp_ports(1)
+    results: list[tuple[str, bool, str]] = []
+    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=1.0, wait=False,
+                         extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:
+        g = fp.gcs
+        g.wait_heartbeat(120.0)
+        g.wait_ready(120.0)
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = sdk.first_autopilot(30.0)
+        if system is None:
+            print("discovery  FAIL  MAVSDK found no autopilot within 30 s")
+            return 1
+        tel, par, act, mis = Telemetry(system), Param(system), Action(system), MissionRaw(system)
+
+        def check(name: str, fn) -> None:
+            print(f"checking {name} ...", flush=True)
+            try:
+                results.append((name, True, fn()))
+            except Exception as exc:  # a WaitTimeout, a failed comparison or a MAVSDK error result
+                results.append((name, False, f"{type(exc).__name__}: {exc}"))
+
+        def discovery():
+            kinds = (Autopilot(system.autopilot_type()), Vehicle(system.vehicle_type()))
+            assert kinds == (Autopilot.ARDUPILOT, Vehicle.FIXED_WING), kinds
+            return f"{kinds[0].name}, {kinds[1].name}"
+
+        def telemetry():
+            g.wait("telemetry", lambda _: tel.armed(), 10.0)
+            pos, own = tel.position(), g.wait_message("GLOBAL_POSITION_INT", 5.0)
+            north = math.radians(pos.latitude_deg - own.lat * 1e-7) * 6.371e6
+            assert abs(north) < 1000.0 and abs(pos.absolute_altitude_m - own.alt * 1e-3) < 50.0, (pos, own)
+            return f"armed, {pos.latitude_deg:.5f} deg, {pos.absolute_altitude_m:.0f} m"
+
+        def param():
+            got = par.get_param_float("LOITER_RAD")
+            assert got == g.get_parameter("LOITER_RAD"), got
+            par.set_param_float("LOITER_RAD", 4500.0)
+            assert g.get_parameter("LOITER_RAD") == 4500.0
+            return f"read {got:g}, set 4500"
+
+        def mission():
+            items = mis.import_mission_planner_mission(str(MISSION)).mission_items
+            mis.upload_mission(items)
+            on_vehicle = g.download_mission()
+            assert len(on_vehicle) == len(items), (len(on_vehicle), len(items))
+            back = mis.download_mission()
+            assert len(back) == len(items), (len(back), len(items))
+            return f"{len(items)} items up and down"
+
+        def mode(name: str, action, want: FlightMode):
+            def run():
+                action()
+                g.wait_mode(name, timeout_s=30.0)
+                g.wait(f"MAVSDK flight mode {want.name}", lambda _: FlightMode(tel.flight_mode()) == want, 10.0)
+                return f"{name}, MAVSDK {want.name}"
+            return run
+
+        check("discovery", discovery)
+        check("telemetry", telemetry)
+        check("param", param)
+        check("mission upload", mission)
+        check("start_mission", mode("AUTO", mis.start_mission, FlightMode.MISSION))
+        check("hold", mode("LOITER", act.hold, FlightMode.HOLD))
+        check("return_to_launch", mode("RTL", act.return_to_launch, FlightMode.RETURN_TO_LAUNCH))
+    width = max(len(r[0]) for r in results)
+    for name, ok, detail in results:
+        print(f"{name.ljust(width)}  {'PASS' if ok else 'FAIL'}  {detail}")
+    print(f"flight logs: {out / 'flight'}")
+    return 0 if all(ok for _, ok, _ in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
