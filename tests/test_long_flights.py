@@ -2,8 +2,9 @@
 nonlinear plant, in process: 10 simulated minutes of Dryden turbulence holding altitude and heading
 (hale10 and demo3), and estimator errors against the ground truth over them.
 
-Turbulence: 1.46 m/s rms (scenario S5's level: MIL-HDBK-1797's 1e-4 exceedance curve at 20 km; its
-"moderate" curve is zero there), scale length the airframe default, from t = 20 s.
+Turbulence: Dryden, scale length the airframe default, from t = 20 s, at 0.5 m/s rms on hale10 (scenario
+S5's level) and 0.3 m/s on demo3 (CASES). MIL-HDBK-1797's 1e-4 exceedance curve gives 1.46 m/s at 20 km
+(its "moderate" curve is zero there); the committed hale10 law still diverges at 1.0 m/s.
 """
 
 import math
