@@ -971,8 +971,10 @@ class Estimator:
         self._diff = np.zeros(n)
         self._gps_p = np.zeros((n, 3))
         self._gps_v = np.zeros((n, 3))
-        self._gps_t = np.full(n, -np.inf)  # time of the last fix (s)
-        self._gps_a = np.zeros((n, 3))  # low-passed derivative of the GPS velocity (m/s^2, NED)
+        self._gps_fix_t = np.full(n, -np.inf)  # time of the last fix (s)
+        self._gps_t = np.full(n, -np.inf)  # time of the last fix that passed its gate (s)
+        self._gps_v_ok = np.zeros((n, 3))  # its velocity (m/s, NED)
+        self._gps_a = np.zeros((n, 3))  # low-passed derivative of the gated GPS velocities (m/s^2, NED)
         self._gps_a_n = np.zeros(n, dtype=int)  # fixes in that derivative since its last restart
         self._enc = np.zeros(2 * J)
         # joint filters
@@ -1100,14 +1102,7 @@ class Estimator:
         if self._origin is None:
             self._origin = tuple(float(x) for x in fix)
         p = self._ned(*fix)
-        dt = s.t_s - self._gps_t[k]
-        if 0.0 < dt <= GPS_ACCEL_MAX_GAP_S:  # a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt
-            self._gps_a[k] += min(dt / GPS_ACCEL_TAU_S, 1.0) * ((v - self._gps_v[k]) / dt - self._gps_a[k])
-            self._gps_a_n[k] += 1
-        elif dt > GPS_ACCEL_MAX_GAP_S:  # first fix or a gap: start again (a repeated time stamp changes nothing)
-            self._gps_a[k], self._gps_a_n[k] = 0.0, 0
-        self._gps_t[k] = max(self._gps_t[k], s.t_s)
-        self._gps_p[k], self._gps_v[k] = p, v
+        self._gps_p[k], self._gps_v[k], self._gps_fix_t[k] = p, v, s.t_s
         self._mon["gps"].observe(k, s.t_s, tuple(p), self._sgp)
 
     def _on_encoder(self, s: EncoderSample) -> None:
@@ -1532,9 +1527,26 @@ class Estimator:
             return
         if accept.any():
             gps.used |= accept
+            self._gps_differentiate(accept)
             if not _filterpy_update(nav, z[accept].mean(axis=0), self._H_gps, lambda x: self._H_gps @ x,
                                     R1 / accept.sum()):
                 gps.fail(accept)
+
+    def _gps_differentiate(self, rows: np.ndarray) -> None:
+        """Advance the velocity derivative of the receivers whose new fix passed its gate (a glitch that
+        fails it never reaches the accelerometer update): a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt;
+        a gap longer than GPS_ACCEL_MAX_GAP_S restarts it."""
+        for k in np.flatnonzero(rows):
+            t, v = self._gps_fix_t[k], self._gps_v[k]
+            dt = t - self._gps_t[k]
+            if dt <= 0.0:
+                continue
+            if dt <= GPS_ACCEL_MAX_GAP_S:
+                self._gps_a[k] += min(dt / GPS_ACCEL_TAU_S, 1.0) * ((v - self._gps_v_ok[k]) / dt - self._gps_a[k])
+                self._gps_a_n[k] += 1
+            else:
+                self._gps_a[k], self._gps_a_n[k] = 0.0, 0
+            self._gps_t[k], self._gps_v_ok[k] = t, v
 
     def _baro_update(self, t: float, dp) -> None:
         baro = self._mon["baro"]

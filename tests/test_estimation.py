@@ -25,6 +25,7 @@ Bounds (after CONVERGED_S), from the noise levels of design-basis Sect. 3:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -224,8 +225,9 @@ HEALTH = (("gps", "fresh"), ("airspeed", "frozen"), ("airspeed", "used"), ("gyro
           ("mag", "fault"), ("baro", "fault"), ("airspeed", "fault"), ("gps", "fault"), ("encoder", "fault"))
 
 
-def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float = 0.0) -> Run:
-    """Fly the truth through SensorSuite and the estimator; ``faults``: (t_s, method, sensor, aircraft[, value])."""
+def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float = 0.0, tamper=None) -> Run:
+    """Fly the truth through SensorSuite and the estimator; ``faults``: (t_s, method, sensor, aircraft[, value]);
+    ``tamper(msgs)``, if given, may replace the messages of each step before they are pushed."""
     af, history = truth_history(name, TRUTH_S if not skid_deg else duration_s, skid_deg)
     history = history[:int(round(duration_s / DT_S)) + 1]
     n, r = af.n, af.root_index
@@ -241,6 +243,8 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float 
             _, method, *args = pending.pop(0)
             getattr(suite, method)(*args)
         msgs = messages(suite.sample(tr), n)
+        if tamper is not None:
+            msgs = tamper(msgs)
         t0 = time.perf_counter()
         for msg in msgs:
             est.push(msg)
@@ -370,6 +374,31 @@ def test_attitude_accuracy_in_a_skid():
     assert err[..., 0].max() < 0.5 * DEG
     assert err[..., 1].max() < 0.5 * DEG
     assert err[..., 2].max() < 2.0 * DEG
+
+
+def test_gps_velocity_glitch_in_the_turn():
+    """One GPS fix of the root with its velocity 20 m/s off (in the turn): the fix fails its gate, and the
+    GPS-velocity derivative that feeds the accelerometer update must not take it either (taken, the
+    low-passed derivative jumps by 10 m/s^2, and the attitude was 4.6 deg off and flagged invalid).
+    Attitude stays < 0.5 deg and valid."""
+    af = load_airframe("hale10")
+    r = af.root_index
+    done = []
+
+    def glitch(msgs):
+        out = []
+        for m in msgs:
+            if not done and isinstance(m, GpsSample) and m.aircraft == r and m.t_s >= TURN_START_S + 15.0:
+                m = dataclasses.replace(m, vel_ned_m_s=tuple(np.add(m.vel_ned_m_s, (20.0, 0.0, 0.0))))
+                done.append(m.t_s)
+            out.append(m)
+        return out
+
+    R = run("hale10", TURN_START_S + 40.0, tamper=glitch)
+    assert done
+    err = np.abs(R.euler_err[_window(R, CONVERGED_S)])
+    assert err[..., :2].max() < 0.5 * DEG, np.degrees(err[..., :2].max())
+    assert R.flags["attitude_valid"][_window(R, CONVERGED_S)].all()
 
 
 def test_navigation_accuracy(nominal):
