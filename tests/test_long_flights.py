@@ -71,10 +71,10 @@ def fly(airframe: str, duration_s: float, scenario_text: str | None = None, seed
 
 # Bounds: about 1.5 x what the committed laws give (seed 4): hale10 at 0.5 m/s: altitude 21 m, heading
 # 1.8 deg, bank differences 2.2 deg, airspeed 2.5 m/s (above the 1.198 m/s stall margin: a known
-# shortfall of the law); estimator: attitude 0.80 deg, altitude 0.23 m, airspeed 0.35 m/s, heading
-# 0.78 deg. (Before the accelerometer update used the GPS acceleration: attitude 3.6 deg, heading 6.4 deg,
+# shortfall of the law); estimator: attitude 0.90 deg, altitude 0.23 m, airspeed 0.35 m/s, heading
+# 0.79 deg. (Before the accelerometer update used the GPS acceleration: attitude 3.6 deg, heading 6.4 deg,
 # and the flown heading 9.8 deg.) demo3 diverges at 0.5 m/s and flies 0.3 m/s: altitude 6.1 m, heading
-# 0.9 deg, bank differences 1.0 deg, airspeed 0.36 m/s; estimator 0.42 deg, 0.18 m, 0.36 m/s, 0.53 deg.
+# 1.0 deg, bank differences 1.2 deg, airspeed 0.36 m/s; estimator 0.51 deg, 0.19 m, 0.36 m/s, 0.64 deg.
 CASES = {"hale10": (0.5, dict(alt_m=32.0, heading_deg=3.0, bank_diff_deg=3.5, airspeed_m_s=4.0,
                               att_err_deg=1.2, alt_est_err_m=1.0, airspeed_est_err_m_s=1.0, heading_est_err_deg=1.5)),
          "demo3": (0.3, dict(alt_m=10.0, heading_deg=2.0, bank_diff_deg=2.0, airspeed_m_s=1.0,
