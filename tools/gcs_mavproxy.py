@@ -28,14 +28,11 @@ import tempfile
 import threading
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from gcs_check import MISSION, Checks, flight_with_gcs_port
 
-from autopilot.mission import Mission  # noqa: E402
-from autopilot.params import DEFINITIONS  # noqa: E402
-from sitl.fly import FlightProcesses, free_udp_ports, stop_process  # noqa: E402
-
-MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
+from autopilot.mission import Mission
+from autopilot.params import DEFINITIONS
+from sitl.fly import stop_process
 
 
 def main() -> int:
@@ -47,14 +44,8 @@ def main() -> int:
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavproxy-"))
     n_params = len(DEFINITIONS)
     want = Mission.read_wpl(MISSION).items
-    port, = free_udp_ports(1)
-    results: list[tuple[str, bool, str]] = []
-    lines: list[str] = []
-    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=1.0, wait=False,
-                         extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:
-        g = fp.gcs
-        g.wait_heartbeat(120.0)
-        g.wait_ready(120.0)
+    checks, lines = Checks(), []
+    with flight_with_gcs_port(out) as (g, port):
         mp = subprocess.Popen([args.mavproxy, f"--master=udpin:127.0.0.1:{port}",
                                "--default-modules=mode,param,wp,cmdlong", f"--state-basedir={out / 'mavproxy'}"],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -65,51 +56,43 @@ def main() -> int:
             mp.stdin.write(command + "\n")
             mp.stdin.flush()
 
-        def check(name: str, fn) -> None:
-            print(f"checking {name} ...", flush=True)
-            try:
-                detail = fn()
-                results.append((name, True, detail))
-            except AssertionError as exc:  # a WaitTimeout or a failed comparison
-                results.append((name, False, str(exc)))
+        def parameters():
+            g.wait("MAVProxy's parameter download", lambda _: any(f"Received {n_params} parameters" in x for x in lines),
+                   60.0)
+            return f"all {n_params}"
+
+        def param():
+            typed("param set LOITER_RAD 4500")
+            g.wait("LOITER_RAD 4500", lambda _: g.get_parameter("LOITER_RAD") == 4500.0, 30.0)
+            return "LOITER_RAD = 4500"
+
+        def mission():
+            typed(f"wp load {MISSION}")
+            g.wait("MAVProxy's upload", lambda _: any("Sent all" in x for x in lines), 60.0)
+            got = g.download_mission()
+            assert len(got) == len(want), f"{len(got)} items on the vehicle, {len(want)} in the file"
+            for a, b in zip(got[1:], want[1:]):  # item 0 is home: the vehicle's own
+                assert a.command == b.command and abs(a.x - b.x) < 2 and abs(a.y - b.y) < 2, (a, b)
+            return f"{len(got)} items, home and {len(got) - 1} as in the file"
+
+        def mode(name: str):
+            def change():
+                typed(f"mode {name}")
+                g.wait_mode(name, timeout_s=30.0)
+                return f"HEARTBEAT custom mode {name}"
+            return change
 
         try:
-            def parameters():
-                g.wait("MAVProxy's parameter download",
-                       lambda _: any(f"Received {n_params} parameters" in x for x in lines), 60.0)
-                return f"all {n_params}"
-            check("parameters downloaded", parameters)
-
-            def param():
-                typed("param set LOITER_RAD 4500")
-                g.wait("LOITER_RAD 4500", lambda _: g.get_parameter("LOITER_RAD") == 4500.0, 30.0)
-                return "LOITER_RAD = 4500"
-            check("param set", param)
-
-            def mission():
-                typed(f"wp load {MISSION}")
-                g.wait("MAVProxy's upload", lambda _: any("Sent all" in x for x in lines), 60.0)
-                got = g.download_mission()
-                assert len(got) == len(want), f"{len(got)} items on the vehicle, {len(want)} in the file"
-                for a, b in zip(got[1:], want[1:]):  # item 0 is home: the vehicle's own
-                    assert a.command == b.command and abs(a.x - b.x) < 2 and abs(a.y - b.y) < 2, (a, b)
-                return f"{len(got)} items, home and {len(got) - 1} as in the file"
-            check("wp load", mission)
-            for mode in ("LOITER", "AUTO"):
-                def change(mode=mode):
-                    typed(f"mode {mode}")
-                    g.wait_mode(mode, timeout_s=30.0)
-                    return f"HEARTBEAT custom mode {mode}"
-                check(f"mode {mode}", change)
+            checks.run("parameters downloaded", parameters)
+            checks.run("param set", param)
+            checks.run("wp load", mission)
+            checks.run("mode LOITER", mode("LOITER"))
+            checks.run("mode AUTO", mode("AUTO"))
         finally:
             mp.stdin.close()
             stop_process(mp, 10.0)
             (out / "mavproxy" / "console.txt").write_text("".join(lines))
-    width = max(len(r[0]) for r in results)
-    for name, ok, detail in results:
-        print(f"{name.ljust(width)}  {'PASS' if ok else 'FAIL'}  {detail}")
-    print(f"MAVProxy console: {out / 'mavproxy' / 'console.txt'}; flight logs: {out / 'flight'}")
-    return 0 if all(ok for _, ok, _ in results) else 1
+    return checks.report(f"MAVProxy console: {out / 'mavproxy' / 'console.txt'}; flight logs: {out / 'flight'}")
 
 
 if __name__ == "__main__":

@@ -27,12 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from sitl.fly import FlightProcesses, free_udp_ports  # noqa: E402
-
-MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
+from gcs_check import MISSION, Checks, flight_with_gcs_port
 
 
 def main() -> int:
@@ -46,13 +41,8 @@ def main() -> int:
     p.add_argument("--out", help="run folder (default: a temporary one)")
     args = p.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavsdk-"))
-    port, = free_udp_ports(1)
-    results: list[tuple[str, bool, str]] = []
-    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=1.0, wait=False,
-                         extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:
-        g = fp.gcs
-        g.wait_heartbeat(120.0)
-        g.wait_ready(120.0)
+    checks = Checks()
+    with flight_with_gcs_port(out) as (g, port):
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = sdk.first_autopilot(30.0)
@@ -60,13 +50,6 @@ def main() -> int:
             print("discovery  FAIL  MAVSDK found no autopilot within 30 s")
             return 1
         tel, par, act, mis = Telemetry(system), Param(system), Action(system), MissionRaw(system)
-
-        def check(name: str, fn) -> None:
-            print(f"checking {name} ...", flush=True)
-            try:
-                results.append((name, True, fn()))
-            except Exception as exc:  # a WaitTimeout, a failed comparison or a MAVSDK error result
-                results.append((name, False, f"{type(exc).__name__}: {exc}"))
 
         def discovery():
             kinds = (Autopilot(system.autopilot_type()), Vehicle(system.vehicle_type()))
@@ -104,18 +87,14 @@ def main() -> int:
                 return f"{name}, MAVSDK {want.name}"
             return run
 
-        check("discovery", discovery)
-        check("telemetry", telemetry)
-        check("param", param)
-        check("mission upload", mission)
-        check("start_mission", mode("AUTO", mis.start_mission, FlightMode.MISSION))
-        check("hold", mode("LOITER", act.hold, FlightMode.HOLD))
-        check("return_to_launch", mode("RTL", act.return_to_launch, FlightMode.RETURN_TO_LAUNCH))
-    width = max(len(r[0]) for r in results)
-    for name, ok, detail in results:
-        print(f"{name.ljust(width)}  {'PASS' if ok else 'FAIL'}  {detail}")
-    print(f"flight logs: {out / 'flight'}")
-    return 0 if all(ok for _, ok, _ in results) else 1
+        checks.run("discovery", discovery)
+        checks.run("telemetry", telemetry)
+        checks.run("param", param)
+        checks.run("mission upload", mission)
+        checks.run("start_mission", mode("AUTO", mis.start_mission, FlightMode.MISSION))
+        checks.run("hold", mode("LOITER", act.hold, FlightMode.HOLD))
+        checks.run("return_to_launch", mode("RTL", act.return_to_launch, FlightMode.RETURN_TO_LAUNCH))
+    return checks.report(f"flight logs: {out / 'flight'}")
 
 
 if __name__ == "__main__":
