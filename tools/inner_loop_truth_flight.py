@@ -21,7 +21,8 @@ the altitude and heading of engagement, with ``--pitch-step DEG`` (attitude dema
 engagement), ``--heading-step DEG`` (guidance demand 5 s after engagement) and ``--turbulence RMS``
 (on at 12 s); ``--truth-feedback`` replaces the estimate by the truth (attitudes, rates, airspeed,
 altitude, heading) to separate estimator problems from law problems. Prints the worst altitude, bank
-difference, airspeed and heading deviations, the pitch-step metrics and the largest heading rate.
+difference, airspeed and heading deviations, the worst roll/pitch estimate error of any aircraft
+(``att_est_err_deg``), the pitch-step metrics and the largest heading rate.
 """
 
 from __future__ import annotations
@@ -187,7 +188,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
         fc.estimator.step = truth_step
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
     rx = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
-    worst = {"dH_m": 0.0, "dphi_deg": 0.0, "dV_m_s": 0.0, "dpsi_deg": 0.0, "phi_deg": 0.0}
+    worst = {"dH_m": 0.0, "dphi_deg": 0.0, "dV_m_s": 0.0, "dpsi_deg": 0.0, "phi_deg": 0.0, "att_est_err_deg": 0.0}
     t_eng, diverged, rows = None, None, []
     for i in range(int(round(duration / sim.dt_s))):
         samples = sim.sample_sensors()
@@ -213,7 +214,8 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
         dev = {"dH_m": abs(sim.home.alt_m - sim.q[2] - fc.targets.altitude_m) if pitch_step_deg is None else 0.0,
                "dphi_deg": math.degrees(dphi), "dV_m_s": abs(sim.truth.airspeed_m_s[m] - fc.targets.airspeed_m_s),
                "dpsi_deg": abs(math.degrees(math.remainder(e[m, 2] - psi_ref, 2 * math.pi)))
-               if heading_step_deg is None else 0.0, "phi_deg": abs(math.degrees(e[m, 0]))}
+               if heading_step_deg is None else 0.0, "phi_deg": abs(math.degrees(e[m, 0])),
+               "att_est_err_deg": math.degrees(float(np.abs(fc.last_estimate.euler_rad[:, :2] - e[:, :2]).max()))}
         worst = {k: max(worst[k], v) for k, v in dev.items()}
         rows.append((sim.t_s, e[m, 1] - fc.theta_trim, e[m, 2]))
         if every and i % int(round(every / sim.dt_s)) == 0:
