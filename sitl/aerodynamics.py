@@ -70,6 +70,7 @@ class PanelCounts:
 def aircraft_surfaces(af: Airframe, k: int, wing_roll_rad: float, counts: PanelCounts):
     """Lifting surfaces of aircraft index k in its body axes, each with its control channel."""
     w, ht, vt = af.wing, af.horizontal_tail, af.vertical_tail
+    polar = af.airfoil.polar() if af.aero_model == "polar" else None
     c = w.chord_m
     x_le = af.mass.cg_chord_fraction * c
     half = w.span_m / 2.0
@@ -83,8 +84,8 @@ def aircraft_surfaces(af: Airframe, k: int, wing_roll_rad: float, counts: PanelC
             n_chord=counts.wing_chord,
             n_span=(counts.tip_span or counts.wing_span_half) if outer else counts.wing_span_half,
             spacing="sine_tip" if outer else "uniform", control_chord_fraction=w.flap_chord_fraction,
-            control_channel=control_index(k, channel), zero_lift_angle=w.zero_lift_angle_rad, cl_max=w.cl_max,
-            cd0_share=True, name=f"wing_{side}_{k + 1}"))
+            control_channel=control_index(k, channel), zero_lift_angle=w.zero_lift_angle_rad,
+            cl_max=polar.cl_max if polar else w.cl_max, cd0_share=True, polar=polar, name=f"wing_{side}_{k + 1}"))
     x_qc_wing = x_le - 0.25 * c
     c_ht = ht.area_m2 / ht.span_m
     x_le_ht = x_qc_wing - ht.arm_m + 0.25 * c_ht

@@ -141,6 +141,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "encoder_rate_hz": Key("float", "Hz", "joint angle encoder sample rate", **_POSITIVE),
         "encoder_resolution_deg": Key("float", "deg", "joint angle encoder quantisation step", **_NONNEGATIVE),
     },
+    "airfoil": {
+        "name": Key("str", "-", "wing section (airfoil) name"),
+        "polar_file": Key("str", "-", "section polar table in params/polars (tools/section_polar.py)"),
+        "reynolds": Key("float", "-", "chord Reynolds number of the polar (design point)", **_POSITIVE),
+        "source": Key("str", "-", "where the coordinates and the polar come from"),
+    },
     "reference": {
         "total_span_m": Key("float", "m", "whole-formation span (paper Table 1)", **_POSITIVE),
         "aspect_ratio": Key("float", "-", "whole-formation aspect ratio", **_POSITIVE),
@@ -152,7 +158,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 """Every key of an airframe file, by section ("" = top level)."""
 
-OPTIONAL_SECTIONS = frozenset({"reference"})
+OPTIONAL_SECTIONS = frozenset({"reference", "airfoil"})
 """Sections that may be absent; when present, their required keys are required."""
 
 
@@ -317,6 +323,27 @@ class Sensors:
 
 
 @dataclass(frozen=True)
+class Airfoil:
+    """[airfoil]: the wing section and its polar (used by the 'polar' aerodynamic model)."""
+
+    name: str
+    polar_file: str
+    reynolds: float
+    source: str
+
+    def polar(self):
+        """The section polar (:class:`sitl.polar.SectionPolar`), read once per file."""
+        from .polar import load_polar_cached
+
+        return load_polar_cached(self.polar_file)
+
+
+AERO_MODELS = ("linear", "polar")
+"""Aerodynamic models: 'linear' = the paper's lattice (no stall, one C_D0); 'polar' = strips follow the
+section polar of [airfoil] (stall, profile drag per strip; sitl.vlm, *Section polars*)."""
+
+
+@dataclass(frozen=True)
 class Reference:
     """[reference]: whole-formation paper numbers, for cross-checks only."""
 
@@ -339,6 +366,7 @@ SECTION_CLASSES: dict[str, type] = {
     "engine": Engine,
     "actuators": Actuators,
     "sensors": Sensors,
+    "airfoil": Airfoil,
     "reference": Reference,
 }
 
@@ -363,9 +391,13 @@ class Airframe:
     engine: Engine
     actuators: Actuators
     sensors: Sensors
+    airfoil: Airfoil | None
     reference: Reference | None
     source: Path
     config_hash: str
+    aero_model: str = "linear"
+    """'linear' or 'polar' (AERO_MODELS): a choice of plant model, not of the vehicle, so not hashed;
+    'polar' by default when the file has an [airfoil]; :func:`with_aero` picks the other"""
 
     @property
     def n(self) -> int:
@@ -412,7 +444,8 @@ def with_overrides(airframe: Airframe, overrides: Mapping[str, Any]) -> Airframe
             raise AirframeError(f"{origin}: {dotted}: unknown section [{section}]{_suggest(section, SCHEMA)}")
         target = content.setdefault(section, {}) if section else content
         target[key] = value
-    return _build(content, airframe.source, origin)
+    built = _build(content, airframe.source, origin)
+    return with_aero(built, airframe.aero_model) if built.airfoil is not None else built
 
 
 def formation_mass_geometry(af: Airframe) -> dict[str, np.ndarray]:
@@ -511,8 +544,27 @@ def _build(content: Mapping[str, Any], source: Path, origin: str) -> Airframe:
         values = clean.get(section)
         sections[section] = None if values is None else cls(
             **{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+    if sections["airfoil"] is not None:
+        from .polar import PolarError
+
+        try:
+            sections["airfoil"].polar()
+        except PolarError as exc:
+            raise AirframeError(f"{origin}: airfoil.polar_file: {exc}") from None
     return Airframe(name=clean["name"], description=clean["description"], **sections,
-                    source=source, config_hash=digest)
+                    source=source, config_hash=digest,
+                    aero_model="polar" if sections["airfoil"] is not None else "linear")
+
+
+def with_aero(airframe: Airframe, model: str | None) -> Airframe:
+    """The airframe with the aerodynamic model ``model`` ('linear' | 'polar'; None: unchanged)."""
+    if model is None or model == airframe.aero_model:
+        return airframe
+    if model not in AERO_MODELS:
+        raise AirframeError(f"unknown aerodynamic model {model!r}: expected one of {', '.join(AERO_MODELS)}")
+    if model == "polar" and airframe.airfoil is None:
+        raise AirframeError(f"{airframe.source}: the 'polar' aerodynamic model needs an [airfoil] section")
+    return dataclasses.replace(airframe, aero_model=model)
 
 
 def _validate(content: Mapping[str, Any]) -> dict[str, Any]:

@@ -48,7 +48,7 @@ from .wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _t
 @njit(cache=True)
 def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
            owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-           clmax, clmin, n_owner, q, u, delta, wind_ned, rho, g):
+           clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g):
     """qdot, udot, applied force and torque (body axes), strip c_l and the air speed of every panel."""
     R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
     n_p = owner.shape[0]
@@ -59,7 +59,7 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
             wb[i, j] = C[k, 0, j] * wind_ned[i, 0] + C[k, 1, j] * wind_ned[i, 1] + C[k, 2, j] * wind_ned[i, 2]
     force, moment, f_ind, gamma, cl, flag = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
                                                       e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
-                                                      v, w, wb, delta, rho)
+                                                      polar, v, w, wb, delta, rho)
     n_b = mass.shape[0]
     F = force.copy()
     for k in range(n_b):
@@ -75,22 +75,22 @@ def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt):
     """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end."""
     (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
     (owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
-     clmin, n_owner) = vlm_args
+     clmin, n_owner, polar) = vlm_args
     q2 = q + 0.5 * dt * q1d
     u2 = u + 0.5 * dt * u1d
     q2d, u2d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, q2, u2, d1, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q2, u2, d1, w1, rho, g)
     q3 = q + 0.5 * dt * q2d
     u3 = u + 0.5 * dt * u2d
     q3d, u3d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, q3, u3, d1, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q3, u3, d1, w1, rho, g)
     q4 = q + dt * q3d
     u4 = u + dt * u3d
     q4d, u4d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, q4, u4, d2, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q4, u4, d2, w1, rho, g)
     qn = q + dt / 6.0 * (q1d + 2.0 * q2d + 2.0 * q3d + q4d)
     un = u + dt / 6.0 * (u1d + 2.0 * u2d + 2.0 * u3d + u4d)
     qn[3:7] /= math.sqrt(qn[3] ** 2 + qn[4] ** 2 + qn[5] ** 2 + qn[6] ** 2)
@@ -251,7 +251,7 @@ class Simulator:
         lat.precompute()
         self._vlm_args = (lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
                           lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
-                          lat.strip_cl_max, lat.strip_cl_min, lat.n_owners)
+                          lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args)
         self._wing_strips = np.array([lat.surfaces[s].name.startswith("wing") for s in lat.strip_surface])
         self.applied_events: list[tuple[float, str]] = []
         self._wind_args = self._compile_wind(self.wind)

@@ -94,6 +94,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 import scipy.linalg
+from scipy.interpolate import PchipInterpolator
 from numba import njit
 
 FOUR_PI = 4.0 * math.pi
@@ -141,7 +142,10 @@ class LiftingSurface:
     cl_max: float = math.inf
     cl_min: float = -math.inf
     cd0_share: bool = True
-    """carries a share (by area) of its owner's zero-lift drag"""
+    """carries a share (by area) of its owner's zero-lift drag (ignored with a polar)"""
+    polar: object = None
+    """section polar (:class:`sitl.polar.SectionPolar`): strip lift follows it past the linear range and
+    the profile drag comes from it (module docstring, *Section polars*); None: the linear lattice"""
     name: str = ""
 
     @property
@@ -482,14 +486,63 @@ class Lattice:
         with np.errstate(divide="ignore", invalid="ignore"):
             w = np.where(a_owner[self.owner] > 0, a_share / a_owner[self.owner], 0.0)
         self._cd0w = self.cd0[self.owner] * self.s_ref[self.owner] * w
+        self._collect_polars([s for s, _ in surfaces])
         # assembly in the reference geometry
         A_mat, Wn, Wt = _assemble(self, np.repeat(np.eye(3)[None], N, axis=0), self.offsets, self.wake_dir)
         self.aic = A_mat
         self.lu = scipy.linalg.lu_factor(A_mat)
         self._Wn, self._Wt = Wn, Wt
         self._K = None
+        self._strip_response()
         if precompute:
             self.precompute()
+
+    def _collect_polars(self, surfaces) -> None:
+        """Strips with a section polar, their tables (padded to one length) and the lattice's own section."""
+        polars: list = []
+        strip_polar = np.full(self.n_strips, -1, dtype=np.int64)
+        a0_lat = np.zeros(self.n_strips)
+        for s in range(self.n_strips):
+            surf = surfaces[self.strip_surface[s]]
+            a0_lat[s] = surf.zero_lift_angle
+            if surf.polar is None:
+                continue
+            if not any(surf.polar is p for p in polars):
+                polars.append(surf.polar)
+            strip_polar[s] = next(i for i, p in enumerate(polars) if p is surf.polar)
+            self.strip_cl_max[s] = surf.polar.cl_max
+        self.polars = polars
+        self.strip_polar = strip_polar
+        self.polar_strips = np.flatnonzero(strip_polar >= 0).astype(np.int64)
+        m = max((p.alpha_rad.size for p in polars), default=2)
+        P = max(len(polars), 1)
+        self._pol_a0, self._pol_da = np.zeros(P), np.ones(P)
+        self._pol_n = np.full(P, 2, dtype=np.int64)
+        self._pol_cl, self._pol_cd = np.zeros((P, m)), np.zeros((P, m))
+        self._pol_scl, self._pol_scd = np.zeros((P, m)), np.zeros((P, m))
+        for i, p in enumerate(polars):
+            k = p.alpha_rad.size
+            self._pol_a0[i], self._pol_da[i], self._pol_n[i] = p.alpha_rad[0], p.alpha_step_rad, k
+            self._pol_cl[i, :k], self._pol_cd[i, :k] = p.cl, p.cd
+            self._pol_cl[i, k:], self._pol_cd[i, k:] = p.cl[-1], p.cd[-1]
+            # monotone cubic (PCHIP) node slopes, per rad
+            self._pol_scl[i, :k] = PchipInterpolator(p.alpha_rad, p.cl).derivative()(p.alpha_rad)
+            self._pol_scd[i, :k] = PchipInterpolator(p.alpha_rad, p.cd).derivative()(p.alpha_rad)
+        panel_polar = strip_polar[self.strip] >= 0
+        self._cd0w = np.where(panel_polar, 0.0, self._cd0w)  # the polar's c_d replaces the C_D0 share
+        self._a0_lat = np.ascontiguousarray(a0_lat[self.polar_strips])
+        self._lxn = np.ascontiguousarray(np.cross(_unit(self.l), self.n_base))
+
+    def _strip_response(self) -> None:
+        """Strip circulations per unit normal-wash: SK (S_p x n) rows of A^-1 summed over each polar strip,
+        H (S_p x S_p) = SK summed over the columns of each polar strip."""
+        self._SK, self._H = _strip_matrices(self, lambda E: scipy.linalg.lu_solve(self.lu, E, trans=1).T)
+
+    @property
+    def polar_args(self) -> tuple:
+        """The section-polar arrays of the compiled kernels (:func:`_decamber`)."""
+        return (self.polar_strips, self.strip_polar, self._SK, self._H, self._lxn, self._a0_lat, self._pol_a0,
+                self._pol_da, self._pol_n, self._pol_cl, self._pol_cd, self._pol_scl, self._pol_scd, self.area)
 
     def precompute(self):
         """Build K = [A^-1; Wn A^-1; Wt A^-1] (3n x n) for the fast path from the LU factors."""
@@ -535,6 +588,17 @@ class Lattice:
             if mask.any():
                 best = min(best, float(np.min(h[mask] / width[mask])))
         return best
+
+
+def _strip_matrices(lat: Lattice, solve_transposed):
+    """SK (S_p x n) and H (S_p x S_p) of :meth:`Lattice._strip_response`; ``solve_transposed(E)`` returns
+    (A^-T E)^T, i.e. E^T A^-1, for the indicator columns E (n x S_p) of the polar strips."""
+    ps = lat.polar_strips
+    E = np.zeros((lat.n_panels, ps.size))
+    for k, s in enumerate(ps):
+        E[lat.strip_ptr[s]:lat.strip_ptr[s + 1], k] = 1.0
+    SK = solve_transposed(E) if ps.size else np.zeros((0, lat.n_panels))
+    return np.ascontiguousarray(SK), np.ascontiguousarray(SK @ E)
 
 
 def _default_rot(lat, rotations):
@@ -689,23 +753,129 @@ def _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin
     return force, moment, f_ind, cl, flag
 
 
+DECAMBER_ITERATIONS = 40
+"""Most strip iterations of the section-polar correction."""
+DECAMBER_TOLERANCE_RAD = 1e-11
+"""The iteration stops when no strip rotation changes by more than this (the count depends only on the
+inputs, so a step stays deterministic)."""
+DECAMBER_RELAXATION = 1.0
+"""Relaxation of the strip iteration. With the 2-D update a spanwise-smooth error dies in one step; an
+error that alternates from strip to strip decays by about 1 - kappa - (a_p / 2 pi)(1 - kappa) per step
+(kappa: the lattice's response to it relative to 2-D, a_p: the polar's local slope), slowly at c_l,max and
+still below 1 for the gentle post-stall slopes of the committed polars (>= -2.2 per rad)."""
+
+
+@njit(cache=True, inline="always")
+def _table(a0, da, n, row, slope, alpha):
+    """Cubic Hermite interpolation (node slopes ``slope``, per rad) on a uniform grid: C1, so that finite-
+    difference Jacobians do not depend on the step; below the grid the first slope, above it held."""
+    x = (alpha - a0) / da
+    if x <= 0.0:
+        return row[0] + (alpha - a0) * slope[0]
+    if x >= n - 1:
+        return row[n - 1]
+    i = int(x)
+    t = x - i
+    t2 = t * t
+    t3 = t2 * t
+    return ((2.0 * t3 - 3.0 * t2 + 1.0) * row[i] + (t3 - 2.0 * t2 + t) * da * slope[i]
+            + (-2.0 * t3 + 3.0 * t2) * row[i + 1] + (t3 - t2) * da * slope[i + 1])
+
+
+@njit(cache=True)
+def _decamber(polar, b, vc, vm, strip_ptr, strip_chord):
+    """Strip rotations theta (rad) that make every polar strip's lattice c_l equal its polar's c_l(alpha_e).
+
+    Strip s with circulation Gamma_s, air speed V_s and chord c_s has c_l,lat = 2 Gamma_s / (V_s c_s); the
+    lattice's own section is thin-airfoil, c_l,lat = 2 pi (alpha_e + theta_s - alpha_0,lat), so the
+    effective angle of attack (geometric + induced) is alpha_e = c_l,lat / (2 pi) - theta_s + alpha_0,lat.
+    Rotating the strip's normals by theta_s about the bound vortex adds theta_s T_s to its normal-wash,
+    T_s = mean over the strip of v_coll . (l^ x n), so Gamma_s = Gamma_s,0 + sum_s' H_ss' T_s' theta_s'.
+    Jacobi iteration: theta_s += w (c_l,polar(alpha_e) - c_l,lat) / (2 pi). Returns theta, T and the
+    profile drag coefficient c_d(alpha_e) of every polar strip."""
+    (ps, spol, SK, H, lxn, a0lat, pa0, pda, pn, pcl, pcd, pscl, pscd, area) = polar
+    n_p = ps.shape[0]
+    g0 = _matvec(SK, b)
+    T = np.empty(n_p)
+    V = np.empty(n_p)
+    for k in range(n_p):
+        s = ps[k]
+        t = 0.0
+        vx = vy = vz = 0.0
+        for i in range(strip_ptr[s], strip_ptr[s + 1]):
+            t += vc[i, 0] * lxn[i, 0] + vc[i, 1] * lxn[i, 1] + vc[i, 2] * lxn[i, 2]
+            vx += vm[i, 0]
+            vy += vm[i, 1]
+            vz += vm[i, 2]
+        m = strip_ptr[s + 1] - strip_ptr[s]
+        T[k] = t / m
+        V[k] = math.sqrt(vx * vx + vy * vy + vz * vz) / m
+    theta = np.zeros(n_p)
+    y = np.zeros(n_p)
+    alpha_e = np.empty(n_p)
+    two_pi = 2.0 * math.pi
+    g = g0
+    for it in range(DECAMBER_ITERATIONS + 1):
+        if it > 0:
+            for k in range(n_p):
+                y[k] = T[k] * theta[k]
+            g = g0 + _matvec(H, y)
+        largest = 0.0
+        for k in range(n_p):
+            s = ps[k]
+            c = 2.0 * g[k] / (V[k] * strip_chord[s]) if V[k] > 0.0 else 0.0
+            ae = c / two_pi - theta[k] + a0lat[k]
+            alpha_e[k] = ae
+            i = spol[s]
+            d = DECAMBER_RELAXATION * (_table(pa0[i], pda[i], pn[i], pcl[i], pscl[i], ae) - c) / two_pi
+            if it < DECAMBER_ITERATIONS:
+                theta[k] += d
+            largest = max(largest, abs(d))
+        if largest < DECAMBER_TOLERANCE_RAD:
+            break
+    cd = np.empty(n_p)
+    for k in range(n_p):
+        i = spol[ps[k]]
+        cd[k] = pcd[i, 0] if alpha_e[k] < pa0[i] else _table(pa0[i], pda[i], pn[i], pcd[i], pscd[i], alpha_e[k])
+    return theta, T, cd
+
+
+@njit(cache=True)
+def _polar_rhs(polar, b, vc, vm, strip_ptr, strip_chord, cd0w):
+    """Normal-wash with the polar strips' rotations and the per-panel profile-drag weights (m^2)."""
+    ps = polar[0]
+    area = polar[13]
+    cdw = cd0w.copy()
+    if ps.shape[0] == 0:
+        return b, cdw
+    theta, T, cd = _decamber(polar, b, vc, vm, strip_ptr, strip_chord)
+    out = b.copy()
+    for k in range(ps.shape[0]):
+        s = ps[k]
+        for i in range(strip_ptr[s], strip_ptr[s + 1]):
+            out[i] += theta[k] * T[k]
+            cdw[i] = cd[k] * area[i]
+    return out, cdw
+
+
 @njit(cache=True)
 def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-          clmax, clmin, n_owner, v_body, omega, wind, delta, rho):
-    """One frozen-geometry evaluation: velocities, RHS, K b, Kutta-Joukowski loads."""
+          clmax, clmin, n_owner, polar, v_body, omega, wind, delta, rho):
+    """One frozen-geometry evaluation: velocities, RHS, section-polar correction, K b, Kutta-Joukowski loads."""
     vc, vm = _velocities(owner, coll, mid, v_body, omega, wind)
     return _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-                            clmax, clmin, n_owner, vc, vm, delta, rho)
+                            clmax, clmin, n_owner, polar, vc, vm, delta, rho)
 
 
 @njit(cache=True)
 def _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-                     clmax, clmin, n_owner, vc, vm, delta, rho):
-    b = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
+                     clmax, clmin, n_owner, polar, vc, vm, delta, rho):
+    b0 = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
+    b, cdw = _polar_rhs(polar, b0, vc, vm, strip_ptr, strip_chord, cd0w)
     sol = _matvec(K, b)
     n = owner.shape[0]
     gamma = sol[:n]
-    force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
+    force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cdw, strip_ptr, strip_chord, clmax,
                                             clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
     return force, moment, f_ind, gamma, cl, flag
 
@@ -755,8 +925,8 @@ def evaluate(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1
         return evaluate_velocities(lat, vc, vm, delta, rho)
     return _result(_step(lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
                          lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
-                         lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, vb, om, _wind(lat, wind_body),
-                         _delta(lat, delta), float(rho)))
+                         lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args, vb, om,
+                         _wind(lat, wind_body), _delta(lat, delta), float(rho)))
 
 
 def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> VLMResult:
@@ -769,15 +939,17 @@ def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> V
         return _result(_step_velocities(lat.owner, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
                                         lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr,
                                         lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
-                                        vc, vm, d, float(rho)))
-    b = _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d)
+                                        lat.polar_args, vc, vm, d, float(rho)))
+    b, cdw = _polar_rhs(lat.polar_args, _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d), vc, vm,
+                        lat.strip_ptr, lat.strip_chord, lat._cd0w)
     gamma = scipy.linalg.lu_solve(lat.lu, b)
     return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, lat._Wn @ gamma,
-                           lat._Wt @ gamma, rho))
+                           lat._Wt @ gamma, rho, cdw))
 
 
-def _finish(lat, mid, l, e1xl, e2xl, vm, gamma, wn, wt, rho):
-    force, moment, f_ind, cl, flag = _loads(lat.owner, mid, l, e1xl, e2xl, lat._cd0w, lat.strip_ptr,
+def _finish(lat, mid, l, e1xl, e2xl, vm, gamma, wn, wt, rho, cdw=None):
+    cdw = lat._cd0w if cdw is None else cdw
+    force, moment, f_ind, cl, flag = _loads(lat.owner, mid, l, e1xl, e2xl, cdw, lat.strip_ptr,
                                             lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
                                             np.ascontiguousarray(vm), gamma, wn, wt, float(rho))
     return force, moment, f_ind, gamma, cl, flag
@@ -800,8 +972,14 @@ def solve_full(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho
     # the tangency and KJ terms are frame invariant: normals, velocities and l rotate together with the
     # owner, so they are evaluated in owner axes; only the influence matrices see the displacement
     b = _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, _delta(lat, delta))
+    polar = lat.polar_args
+    if lat.polar_strips.size:  # the strip response of the displaced geometry
+        SK, H = _strip_matrices(lat, lambda E: np.linalg.solve(A_mat.T, E).T)
+        polar = polar[:2] + (SK, H) + polar[4:]
+    b, cdw = _polar_rhs(polar, b, vc, vm, lat.strip_ptr, lat.strip_chord, lat._cd0w)
     gamma = np.linalg.solve(A_mat, b)
-    return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, Wn @ gamma, Wt @ gamma, rho))
+    return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, Wn @ gamma, Wt @ gamma, rho,
+                           cdw))
 
 
 def frozen_geometry_error(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1.225,
