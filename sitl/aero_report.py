@@ -43,10 +43,15 @@ def rigid_coefficients(af: Airframe, alpha_rad: float, beta_rad: float = 0.0, mo
     total = coeffs(res.force_body.sum(axis=0), M_tot, S * af.n, b * af.n)
     total["L_over_D"] = total["CL"] / total["CD"]
     per = [dict(aircraft=k + 1, **coeffs(res.force_body[k], res.moment_body[k], S, b)) for k in range(af.n)]
-    return {"airframe": af.name, "alpha_deg": float(np.degrees(alpha_rad)), "beta_deg": float(np.degrees(beta_rad)),
-            "airspeed_m_s": V, "altitude_m": h, "rho_kg_m3": rho, "panels": model.aero.n_panels,
+    from .trim import stall_margin
+
+    margin = stall_margin(model, res.strip_cl)
+    return {"airframe": af.name, "aero_model": af.aero_model, "alpha_deg": float(np.degrees(alpha_rad)),
+            "beta_deg": float(np.degrees(beta_rad)), "airspeed_m_s": V, "altitude_m": h, "rho_kg_m3": rho,
+            "panels": model.aero.n_panels, "CL": total["CL"], "CD": total["CD"], "Cm": total["Cm"],
             "total": total, "per_aircraft": per, "strip_cl_max": float(res.strip_cl.max()),
-            "near_stall_strips": int(res.near_stall.sum())}
+            "near_stall_strips": int(res.near_stall.sum()), "max_cl_over_clmax": margin["max_cl_over_clmax"],
+            "max_cl_over_clmax_aircraft": margin["aircraft"], "max_cl_over_clmax_y_m": margin["y_m"]}
 
 
 def format_coefficients(r: dict) -> str:
@@ -57,5 +62,7 @@ def format_coefficients(r: dict) -> str:
     lines.append(f"{'total':>9}" + "".join(f"{r['total'][k]:>10.5f}" for k in keys) + f"   L/D {r['total']['L_over_D']:.2f}")
     for p in r["per_aircraft"]:
         lines.append(f"{'AC' + str(p['aircraft']):>9}" + "".join(f"{p[k]:>10.5f}" for k in keys))
-    lines.append(f"largest strip c_l {r['strip_cl_max']:.3f}, {r['near_stall_strips']} strips above 0.9 c_l,max")
+    lines.append(f"largest strip c_l {r['strip_cl_max']:.3f}, {r['near_stall_strips']} strips above 0.9 c_l,max; "
+                 f"largest c_l/c_l,max {r['max_cl_over_clmax']:.3f} (AC{r['max_cl_over_clmax_aircraft']}, "
+                 f"y = {r['max_cl_over_clmax_y_m']:+.1f} m); aerodynamic model {r['aero_model']}")
     return "\n".join(lines)

@@ -10,9 +10,9 @@ import numpy as np
 
 
 def _airframe(args):
-    from .airframe import load_airframe
+    from .airframe import load_airframe, with_aero
 
-    return load_airframe(args.airframe)
+    return with_aero(load_airframe(args.airframe), getattr(args, "aero", None))
 
 
 def _bench(args) -> int:
@@ -125,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
         s = sub.add_parser(name, help=help_)
         s.add_argument("--airframe", default="hale10", help="airframe name in params/airframes or a TOML path")
         s.add_argument("--json", action="store_true", help="print one JSON object")
+        if name != "autopilot":  # a choice of plant model: the flight code has none
+            s.add_argument("--aero", choices=["linear", "polar"], default=None,
+                           help="aerodynamic model: 'polar' (section polars, stall; the default when the airframe "
+                                "names an [airfoil]) or 'linear' (the paper's lattice)")
         s.set_defaults(func=func)
         return s
 

@@ -104,7 +104,7 @@ class FlightProcesses:
 
     def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
                  realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
-                 extra_autopilot_args=(), wait: bool = True):
+                 extra_autopilot_args=(), wait: bool = True, aero: str | None = None):
         from .autotest import GroundStation
 
         self.run_dir = Path(run_dir)
@@ -121,6 +121,8 @@ class FlightProcesses:
         self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
         if scenario_file:
             self.sitl_cmd += ["--scenario", str(scenario_file)]
+        if aero:
+            self.sitl_cmd += ["--aero", aero]
         self.ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind",
                             f"127.0.0.1:{p_ap}", "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog",
                             str(self.run_dir / "autopilot.tlog"), "--state-dir", str(self.run_dir / "state"),
@@ -159,9 +161,11 @@ class FlightProcesses:
 
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
-        duration_s: float | None = None, report: bool = True, controller: str | None = None, log=print) -> dict:
+        duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
+        log=print) -> dict:
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
-    ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz)."""
+    ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
+    the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's)."""
     from . import report as rep
     from .scenario import load_scenario
 
@@ -175,10 +179,12 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"
     flown: list[FlownCommand] = []
     script_error = None
+    aero = aero or (scen.aero if scen is not None else None) or af.aero_model
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
-                         seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else ())
+                         seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
+                         aero=aero)
     with fp:
-        log(f"mba fly: {af.name}, {scen_name}, {duration:g} s simulated, "
+        log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, "
             f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
             f"{fp.sitl.pid}, autopilot pid {fp.autopilot.pid}; run folder {run_dir}")
         try:
@@ -192,7 +198,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
             log(f"mba fly: script: {exc}")
     with atomic_write(run_dir / "gcs.json", "w") as fh:
         json.dump([asdict(c) for c in flown], fh, indent=1)
-    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "duration_s": duration,
+    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
                "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
                "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
                "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:]}
@@ -268,7 +274,7 @@ def _fly_mission(gcs, path: str) -> list[FlownCommand]:
 def main_from_args(args) -> int:
     s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
             speedup=args.speedup, seed=args.seed, duration_s=args.duration, controller=args.controller,
-            log=(lambda s: None) if args.json else print)
+            aero=args.aero, log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(s, default=_jsonable))
     else:

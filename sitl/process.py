@@ -360,12 +360,13 @@ def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
 
 
 def main_from_args(args) -> int:
-    from .airframe import load_airframe
+    from .airframe import load_airframe, with_aero
     from .aerodynamics import control_names
     from .scenario import load_scenario
 
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, control_names(af.n)) if args.scenario else None
+    af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),

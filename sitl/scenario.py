@@ -4,6 +4,7 @@ A scenario is TOML::
 
     name = "S2 gust"
     duration_s = 120.0              # optional: how long ``mba fly`` runs it
+    aero = "polar"                  # optional: aerodynamic model, "linear" | "polar" (--aero overrides it)
     [wind]                          # optional steady wind, NED, m/s
     north_m_s = 0.0
     east_m_s = 5.0
@@ -73,7 +74,7 @@ _EVENT_KEYS = {
     "actuator_stuck": ({"channel"}, {"value_deg", "value_n"}),
     "actuator_free": ({"channel"}, set()),
 }
-_TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed", "command"}
+_TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed", "command", "aero"}
 
 
 class ScenarioError(ValueError):
@@ -98,6 +99,8 @@ class Scenario:
     steady_wind_ned_m_s: tuple[float, float, float]
     events: tuple[Event, ...] = field(default_factory=tuple)
     seed: int | None = None
+    aero: str | None = None
+    """aerodynamic model of the plant ('linear' | 'polar'); None: the airframe's default"""
 
 
 def _event_lines(text: str) -> list[int]:
@@ -149,6 +152,9 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
     seed = data.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ScenarioError(f"{source}:{_key_line(text, 'seed')}: 'seed' must be a non-negative integer")
+    aero = data.get("aero")
+    if aero is not None and aero not in ("linear", "polar"):
+        raise ScenarioError(f"{source}:{_key_line(text, 'aero')}: 'aero' must be \"linear\" or \"polar\", got {aero!r}")
     wind = data.get("wind", {})
     if not isinstance(wind, dict):
         raise ScenarioError(f"{source}:{_key_line(text, 'wind')}: 'wind' must be a table")
@@ -226,7 +232,7 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
                 p["value_n"] = _number(where, "value_n", ev["value_n"], nonneg=True)
         events.append(Event(t_s, kind, p, line))
     events.sort(key=lambda e: e.t_s)
-    return Scenario(str(data.get("name", Path(source).stem)), source, duration, steady, tuple(events), seed)
+    return Scenario(str(data.get("name", Path(source).stem)), source, duration, steady, tuple(events), seed, aero)
 
 
 def load_scenario(path, n_aircraft: int, channel_names: list[str]) -> Scenario:

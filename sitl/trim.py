@@ -51,6 +51,15 @@ class TrimResult:
     strip_cl_max: float
     near_stall_strips: int
     iterations: int
+    aero_model: str = "linear"
+    max_cl_over_clmax: float = float("nan")
+    """largest wing-strip c_l / c_l,max (the section's: the polar's, or the airframe's for 'linear')"""
+    max_cl_over_clmax_aircraft: int = 0
+    """1-based aircraft of that strip"""
+    max_cl_over_clmax_y_m: float = float("nan")
+    """span station of that strip, m right of the formation centre (reference geometry)"""
+    profile_drag_coefficient: float = float("nan")
+    """(drag - induced drag) / (q S): the lattice's profile drag, to compare with the airframe's C_D0"""
 
     def as_dict(self) -> dict:
         """JSON-ready summary in the units of the trim table (degrees at the edge)."""
@@ -63,7 +72,11 @@ class TrimResult:
             "CL": self.lift_coefficient, "CD": self.drag_coefficient, "L_over_D": self.lift_to_drag,
             "power_required_w": self.power_required_w, "weight_residual": self.weight_residual,
             "strip_cl_max": self.strip_cl_max, "near_stall_strips": self.near_stall_strips,
-            "iterations": self.iterations,
+            "iterations": self.iterations, "aero_model": self.aero_model,
+            "max_cl_over_clmax": self.max_cl_over_clmax,
+            "max_cl_over_clmax_aircraft": self.max_cl_over_clmax_aircraft,
+            "max_cl_over_clmax_y_m": self.max_cl_over_clmax_y_m,
+            "profile_drag_coefficient": self.profile_drag_coefficient,
         }
 
 
@@ -157,6 +170,9 @@ def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | Non
     qS = 0.5 * rho * V * V * model.aero.s_wing_m2 * n
     m_total = af.mass.mass_kg * n
     weight_residual = float(np.linalg.norm(m_total * udot[0:3]) / W)
+    ind = res.force_induced_body.sum(axis=0)
+    profile = drag + (ind[0] * ca + ind[2] * sa)
+    margin = stall_margin(model, res.strip_cl)
     return TrimResult(
         airframe=af.name, altitude_m=h, airspeed_m_s=V, rho_kg_m3=float(rho), alpha_rad=float(alpha),
         pitch_rad=np.full(n, alpha), elevator_rad=np.asarray(elev), flap_rad=np.asarray(flap),
@@ -164,7 +180,19 @@ def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | Non
         thrust_n=np.full(n, thrust), q=q, u=u, controls=controls, lift_coefficient=float(lift / qS),
         drag_coefficient=float(drag / qS), lift_to_drag=float(lift / drag), power_required_w=float(thrust * n * V),
         weight_residual=weight_residual, max_udot=udot, strip_cl_max=float(res.strip_cl.max()),
-        near_stall_strips=int(res.near_stall.sum()), iterations=it)
+        near_stall_strips=int(res.near_stall.sum()), iterations=it, aero_model=af.aero_model,
+        max_cl_over_clmax=margin["max_cl_over_clmax"], max_cl_over_clmax_aircraft=margin["aircraft"],
+        max_cl_over_clmax_y_m=margin["y_m"], profile_drag_coefficient=float(profile / qS))
+
+
+def stall_margin(model: FlightModel, strip_cl: np.ndarray) -> dict:
+    """Largest wing-strip c_l / c_l,max, its 1-based aircraft and span station (m right of the centre)."""
+    lat = model.aero.lattice
+    wing = np.array([lat.surfaces[s].name.startswith("wing_") for s in lat.strip_surface])
+    ratio = np.where(wing, strip_cl / lat.strip_cl_max, -np.inf)
+    i = int(np.argmax(ratio))
+    y = lat.offsets[lat.strip_owner[i], 1] + lat.strip_mid[i, 1]
+    return {"max_cl_over_clmax": float(ratio[i]), "aircraft": int(lat.strip_owner[i]) + 1, "y_m": float(y)}
 
 
 def format_trim_table(t: TrimResult) -> str:
@@ -176,6 +204,9 @@ def format_trim_table(t: TrimResult) -> str:
                      f"{np.degrees(t.flap_rad[k]):>9.4f} {np.degrees(t.aileron_rad[k]):>12.4f} {t.thrust_n[k]:>9.3f}")
     lines += [f"alpha {np.degrees(t.alpha_rad):.4f} deg   C_L {t.lift_coefficient:.4f}   C_D {t.drag_coefficient:.5f}"
               f"   L/D {t.lift_to_drag:.2f}   power required {t.power_required_w / 1000:.3f} kW",
-              f"largest strip c_l {t.strip_cl_max:.3f} ({t.near_stall_strips} strips above 0.9 c_l,max)   "
+              f"largest strip c_l {t.strip_cl_max:.3f} ({t.near_stall_strips} strips above 0.9 c_l,max); "
+              f"largest c_l/c_l,max {t.max_cl_over_clmax:.3f} on AC{t.max_cl_over_clmax_aircraft} at "
+              f"y = {t.max_cl_over_clmax_y_m:+.1f} m",
+              f"aerodynamic model {t.aero_model}: profile drag C_D,p {t.profile_drag_coefficient:.5f}   "
               f"weight residual {t.weight_residual:.2e}   Newton iterations {t.iterations}"]
     return "\n".join(lines)
