@@ -80,13 +80,21 @@ def bench_plant(airframe: str = "hale10", sizes=(1, 3, 10), sim_s: float = 20.0)
 
 
 def bench_aero(airframe: str = "hale10") -> list[dict]:
-    """One evaluation of all formation forces (vortex lattice, frozen geometry) for the airframe."""
+    """One evaluation of all formation forces (vortex lattice, frozen geometry) and one SITL step, for
+    each aerodynamic model of the airframe (the section-polar correction's cost is the difference)."""
+    from .airframe import AERO_MODELS, with_aero
+
+    base = load_airframe(airframe)
+    models = AERO_MODELS if base.airfoil is not None else ("linear",)
+    return [_bench_aero_model(with_aero(base, m)) for m in models]
+
+
+def _bench_aero_model(af) -> dict:
     from .aerodynamics import FormationAero
     from .atmosphere import density_kg_m3
     from .plant import formation_from_airframe
     from .simulator import Simulator
 
-    af = load_airframe(airframe)
     f = formation_from_airframe(af)
     aero = FormationAero(af, f)
     V = af.design_point.airspeed_m_s
@@ -102,8 +110,8 @@ def bench_aero(airframe: str = "hale10") -> list[dict]:
     sim.step(cmd)
     n_step = 300
     t_step = _best_time_s(lambda: [sim.step(cmd) for _ in range(n_step)], repeat=3) / n_step
-    return [{"N": af.n, "panels": aero.n_panels, "aero_eval_us": round(t_eval * 1e6, 2),
-             "sim_step_us": round(t_step * 1e6, 1), "sim_rtf": round(sim.dt_s / t_step, 1)}]
+    return {"aero": af.aero_model, "N": af.n, "panels": aero.n_panels, "aero_eval_us": round(t_eval * 1e6, 2),
+            "sim_step_us": round(t_step * 1e6, 1), "sim_rtf": round(sim.dt_s / t_step, 1)}
 
 
 def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
