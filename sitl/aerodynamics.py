@@ -56,13 +56,17 @@ class PanelCounts:
     the joints (``tip_span`` on the two halves at the formation tips, sine spacing towards the tip;
     0: as the others). Tailplane halves ``htail_span_half`` x ``htail_chord``, cosine (clustered at the fin
     junction, where the tailplane is the fin's end plate). Fin ``vtail_span`` x ``vtail_chord``, cosine.
+    Three chordwise tailplane panels (the elevator hinge a panel edge, one panel behind it): with one,
+    the elevator has no flap pitching moment and the trimmed formation's C_m moved by 0.011 (hale10)
+    and 0.022 (demo3) against a fine lattice, the trim elevator by 0.6 and 1.1 deg; with three, by
+    less than 0.001 and 0.1 deg (``tests/test_vlm_artefacts.py``).
     """
 
     wing_span_half: int = 4
     wing_chord: int = 2
     tip_span: int = 0
     htail_span_half: int = 2
-    htail_chord: int = 1
+    htail_chord: int = 3
     vtail_span: int = 3
     vtail_chord: int = 1
 

@@ -23,11 +23,19 @@ stream, no roll-up, no unsteady shedding (quasi-steady loads). Velocities follow
 Plotkin 2001, Eq. 10.115; a semi-infinite leg from T along unit d gives
 v = Gamma/(4 pi) (d x r)/(|d x r|^2 + rc^2) (1 + d.r/|r|), r = P - T). Core ``rc``: ``core_fraction`` x
 the source strip width (default 0, only a 0/0 guard), plus, on the semi-infinite legs only,
-``wake_core_growth`` (default 0.1) x the distance beyond half a local chord behind the trailing edge.
-The growing core stands in for the diffusion of the real wake and keeps a tail that sits in the wake of
-a discretised wing from feeling the individual legs (without it, C_m of a formation whose tails lie in the
-wing plane jumps by a few per cent with the spanwise panel layout); it does not act on any point within
-half a chord behind a trailing edge, so single surfaces and wing-to-wing interaction are unaffected.
+``wake_core_growth`` (default 0.1) x the distance beyond half a local chord behind the trailing edge,
+acting only on the velocity component along the normal of the source's wake sheet (the unit vector
+perpendicular to ``wake_dir`` and to the source's bound vortex). The growing core stands in for the
+diffusion of the real wake and keeps a tail that sits in the wake of a discretised wing from feeling the
+individual legs in its normal wash (without it, C_m of a formation whose tails lie in the wing plane jumps
+by a few per cent with the spanwise panel layout). It is kept off the in-sheet (sidewash) component:
+a Lorentzian core rc reduces the tangential velocity of a vortex sheet, which is its jump gamma/2 at any
+height, by the factor h / sqrt(h^2 + rc^2) at a height h above it; at a fin rising from a tailplane
+0.4 m above the wing wake (core 0.5-0.7 m there) that cut the sidewash of the wing's antisymmetric
+loading in roll, and with it C_Yp by 27 % and C_np by 5 % against an uncored lattice (AeroSandbox).
+A horizontal tail only feels the normal component, so the treatment of its interaction with a wing is
+unchanged. The core does not act on any point within half a chord behind a trailing edge, so single
+surfaces and wing-to-wing interaction are unaffected.
 
 *Tangency* at the collocation point c_i: 3/4 panel chord, at the span station eta(t_mid) where eta(t) is
 the surface's spacing law and t_mid the parameter mid-point of the strip (the mid-angle of a cosine
@@ -330,30 +338,38 @@ def _seg(px, py, pz, ax, ay, az, bx, by, bz, rc2):
 
 
 @njit(cache=True, inline="always")
-def _semi(px, py, pz, ax, ay, az, dx, dy, dz, rc2, scale2, growth, free_len):
-    """Velocity at P of a unit semi-infinite vortex from A along unit d (vorticity along d); the core
-    radius grows by ``growth`` per metre beyond ``free_len`` downstream of A."""
+def _semi(px, py, pz, ax, ay, az, dx, dy, dz, rc2, scale2, growth, free_len, nx, ny, nz):
+    """Velocity at P of a unit semi-infinite vortex from A along unit d (vorticity along d). The core
+    radius grows by ``growth`` per metre beyond ``free_len`` downstream of A; the grown core acts only on
+    the component along the unit normal n of the source's wake sheet (module docstring), the in-sheet
+    component keeps the core ``rc2`` alone."""
     rx, ry, rz = px - ax, py - ay, pz - az
     r = math.sqrt(rx * rx + ry * ry + rz * rz)
     cx = dy * rz - dz * ry
     cy = dz * rx - dx * rz
     cz = dx * ry - dy * rx
-    s = dx * rx + dy * ry + dz * rz - free_len
+    along = dx * rx + dy * ry + dz * rz
+    s = along - free_len
     grown = growth * s if s > 0.0 else 0.0
-    den = cx * cx + cy * cy + cz * cz + rc2 + grown * grown
+    den = cx * cx + cy * cy + cz * cz + rc2
     if r == 0.0 or den <= 1e-24 * scale2:
         return 0.0, 0.0, 0.0
-    k = (1.0 + (dx * rx + dy * ry + dz * rz) / r) / (FOUR_PI * den)
+    k = (1.0 + along / r) / (FOUR_PI * den)
+    if grown > 0.0:
+        kn = ((1.0 + along / r) / (FOUR_PI * (den + grown * grown)) - k) * (cx * nx + cy * ny + cz * nz)
+        return k * cx + kn * nx, k * cy + kn * ny, k * cz + kn * nz
     return k * cx, k * cy, k * cz
 
 
 @njit(cache=True)
-def _influence(points, dirs, A, B, TA, TB, wake, rc2, growth, free_len):
+def _influence(points, dirs, A, B, TA, TB, wake, rc2, growth, free_len, sheet_n):
     """M[i, j] = (velocity at points[i] induced by unit horseshoe j) . dirs[i]   (1/m).
 
     Horseshoe j: infinity -> TA_j -> A_j -> B_j -> TB_j -> infinity, the semi-infinite legs along the unit
     vector ``wake``; in the reference geometry (wake along the chords) TA->A and B->TB are collinear with
-    the legs, so this is the classical horseshoe with straight trailing legs from A and B."""
+    the legs, so this is the classical horseshoe with straight trailing legs from A and B. ``growth`` and
+    ``free_len`` (n,) set the grown core of the semi-infinite legs, which acts only along ``sheet_n`` (n, 3),
+    the unit normal of source j's wake sheet (:func:`_semi`)."""
     m = points.shape[0]
     n = A.shape[0]
     out = np.empty((m, n))
@@ -368,11 +384,12 @@ def _influence(points, dirs, A, B, TA, TB, wake, rc2, growth, free_len):
             tbx, tby, tbz = TB[j, 0], TB[j, 1], TB[j, 2]
             s2 = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
             r = rc2[j]
-            u1, v1, w1 = _semi(px, py, pz, tax, tay, taz, dx, dy, dz, r, s2, growth, free_len[j])
+            fl, nx, ny, nz = free_len[j], sheet_n[j, 0], sheet_n[j, 1], sheet_n[j, 2]
+            u1, v1, w1 = _semi(px, py, pz, tax, tay, taz, dx, dy, dz, r, s2, growth, fl, nx, ny, nz)
             u2, v2, w2 = _seg(px, py, pz, tax, tay, taz, ax, ay, az, r)
             u3, v3, w3 = _seg(px, py, pz, ax, ay, az, bx, by, bz, r)
             u4, v4, w4 = _seg(px, py, pz, bx, by, bz, tbx, tby, tbz, r)
-            u5, v5, w5 = _semi(px, py, pz, tbx, tby, tbz, dx, dy, dz, r, s2, growth, free_len[j])
+            u5, v5, w5 = _semi(px, py, pz, tbx, tby, tbz, dx, dy, dz, r, s2, growth, fl, nx, ny, nz)
             out[i, j] = (ex * (u2 + u3 + u4 + u5 - u1) + ey * (v2 + v3 + v4 + v5 - v1)
                          + ez * (w2 + w3 + w4 + w5 - w1))
     return out
@@ -392,7 +409,8 @@ class Lattice:
     wake_dir : unit vector, direction of the trailing legs (downstream) in the common frame (default -x)
     core_fraction : vortex core radius / source strip width (default 0)
     wake_core_growth : growth of the core radius of the semi-infinite legs per metre beyond half a chord
-        behind the trailing edge (default 0.1; module docstring)
+        behind the trailing edge, acting only on the velocity normal to the source's wake sheet (default
+        0.1; module docstring)
     precompute : build the fast-path matrix K (costs an n^3 inverse; skip for very fine lattices, which
         then use the LU factors in :func:`evaluate`)
 
@@ -557,9 +575,14 @@ def _assemble(lat: Lattice, R, p, wake):
     rc2 = (lat.core_fraction * np.linalg.norm(lat.l, axis=1)) ** 2
     wake = np.ascontiguousarray(_unit(np.asarray(wake, float)))
     g, fl = lat.wake_core_growth, lat._free_len
-    A_mat = _influence(coll, n0, A, B, TA, TB, wake, rc2, g, fl)
-    Wn = _influence(mid, n0, A, B, TA, TB, wake, rc2, g, fl)
-    Wt = _influence(mid, e2, A, B, TA, TB, wake, rc2, g, fl)
+    # wake-sheet normal of every source: perpendicular to the trailing legs and to its bound vortex
+    sn = np.cross(wake[None, :], tr(lat.l, False))
+    sn_norm = np.linalg.norm(sn, axis=1, keepdims=True)
+    sn = np.ascontiguousarray(np.where(sn_norm > 1e-9 * np.linalg.norm(lat.l, axis=1, keepdims=True),
+                                       sn / np.maximum(sn_norm, 1e-300), n0))
+    A_mat = _influence(coll, n0, A, B, TA, TB, wake, rc2, g, fl, sn)
+    Wn = _influence(mid, n0, A, B, TA, TB, wake, rc2, g, fl, sn)
+    Wt = _influence(mid, e2, A, B, TA, TB, wake, rc2, g, fl, sn)
     return A_mat, Wn, Wt
 
 
