@@ -778,7 +778,7 @@ def _loads(owner, mid, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin
 
 DECAMBER_ITERATIONS = 40
 """Most strip iterations of the section-polar correction."""
-DECAMBER_TOLERANCE_RAD = 1e-11
+DECAMBER_TOLERANCE_RAD = 1e-9
 """The iteration stops when no strip rotation changes by more than this (the count depends only on the
 inputs, so a step stays deterministic)."""
 DECAMBER_RELAXATION = 1.0
