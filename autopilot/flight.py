@@ -25,6 +25,7 @@ from .guidance import OuterLoops
 from .inner_loop import InnerLoop
 from .messages import Demand, Estimate
 from .params import ParamStore, cruise_airspeed_m_s
+from .stall import StallMarginEstimator
 
 
 def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
@@ -89,6 +90,7 @@ class FlightCode:
         self.dt_s = self.law.dt_s
         self.theta_trim = float(s["trim_alpha_rad"])
         self.estimator = Estimator(af, rate_hz=1.0 / self.dt_s)
+        self.stall = StallMarginEstimator(af)  # c_l / c_l,max per aircraft, for the telemetry only
         # the PI bank gains designed with this law (mba design: bank_kp, bank_ki); without them the
         # paper's integral law with BANK_K
         ki = s.get("bank_ki")
@@ -108,6 +110,7 @@ class FlightCode:
     def push(self, samples) -> None:
         for s in samples:
             self.estimator.push(s)
+            self.stall.push(s)
 
     def outputs(self, est: Estimate, yaw_rate_fed: float) -> dict:
         """The inner loop's named outputs from the estimate (rad, rad/s, m/s)."""
@@ -134,6 +137,7 @@ class FlightCode:
         """Run the estimator to ``t_s`` (s) and update ``ready``; :meth:`step` at the same time reuses it,
         so a flight mode can decide its demand on this loop's estimate."""
         est = self.estimator.step(t_s)
+        self.stall.step(t_s)
         self.last_estimate, self._estimated_at = est, t_s
         valid = est.attitude_valid and est.altitude_valid and est.heading_valid and est.airspeed_valid
         if not valid:

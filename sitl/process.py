@@ -34,6 +34,7 @@ import time
 import numpy as np
 from numba import njit
 
+from . import stall
 from .actuators import channel_names
 from .airframe import GAUSS_T, Airframe
 from .link import HOST, LinkTimeout, SitlLink
@@ -113,10 +114,13 @@ def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) ->
     if sim.step_count % truth_every_steps(sim, truth_rate_hz) == 0:
         encode = mav.mba_truth_encode
         airspeed = tr.airspeed_m_s.tolist()
+        sm = stall.for_simulator(sim)
+        worst, where = sm.worst(sm.ratio(tr.strip_cl))
+        at = [int(sm.span_index[s]) if s >= 0 and sm.span_index[s] < 255 else 255 for s in where.tolist()]
         for k, (qk, wk, pk, vk, a, b) in enumerate(zip(quat.tolist(), w.tolist(), pos.tolist(), vn.tolist(),
                                                         alpha.tolist(), beta.tolist())):
             out.append(encode(t_us, k, qk, wk[0], wk[1], wk[2], pk[0], pk[1], pk[2], vk[0], vk[1], vk[2],
-                              airspeed[k], a, b))
+                              airspeed[k], a, b, float(worst[k]), at[k]))
     m = f.root
     lat, lon, alt = _geodetic(sim, pos[m])
     out.append(mav.hil_state_quaternion_encode(

@@ -1,7 +1,7 @@
 """Ground-truth log of a SITL run: every state, control and load at the physics rate.
 
 File format: one NumPy ``.npz`` (``numpy.load``), written to a temporary file and renamed when the run
-ends, with these arrays (K samples, N aircraft, S lattice strips, SI units):
+ends, with these arrays (K samples, N aircraft, S lattice strips, W wing strips, SI units):
 
 | key | shape | content |
 | --- | --- | --- |
@@ -19,9 +19,19 @@ ends, with these arrays (K samples, N aircraft, S lattice strips, SI units):
 | ``strip_cl`` | (K, S) | section lift coefficient of every strip |
 | ``strip_airspeed_m_s`` | (K, S) | local airspeed of every strip |
 | ``wind_ned_m_s`` | (K, N, 3) | mean wind over every aircraft's panels |
+| ``wing_cl_over_clmax`` | (K, W) | stall margin c_l / c_l,max of every wing strip, spanwise order (``wing_strips``) |
+| ``max_cl_over_clmax`` | (K, N) | largest c_l / c_l,max over every aircraft's wing strips (its worst strip) |
+| ``max_cl_over_clmax_strip`` | (K, N) | lattice strip index of that worst strip (int; -1: no wing strip) |
 | ``strip_owner``, ``strip_is_wing`` | (S,) | aircraft index and wing flag of every strip |
+| ``strip_cl_max`` | (S,) | c_l,max of every strip (``Lattice.strip_cl_max``, the value of the margins) |
+| ``wing_strips`` | (W,) | lattice strip indices of the W wing strips, left tip -> right tip of the formation |
+| ``wing_strip_owner``, ``wing_strip_eta`` | (W,) | their aircraft and station on their surface (``strip_eta``) |
+| ``wing_strip_y_m`` | (W,) | spanwise coordinate of their mid points in the reference geometry (common frame y, m) |
 | ``control_names`` | (5N,) | channel names |
 | ``config_json`` | () | JSON: airframe name, config hash, seed, dt, scenario source and events |
+
+Stall margin (:mod:`sitl.stall`): c_l / c_l,max of the wing strips (surfaces named ``wing_*``) at every
+sample, from ``strip_cl`` and ``strip_cl_max``; 1 = local stall, the paper's limit is 0.9.
 
 Determinism: in lockstep the same seed, scenario and command sequence give a bit-identical file's arrays.
 """
@@ -34,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from . import multibody as mb
+from . import stall
 from .atomic import atomic_write
 
 
@@ -45,7 +56,9 @@ class TruthLog:
         self.rows: dict[str, list] = {k: [] for k in (
             "t_s", "q", "u", "udot", "euler_rad", "position_ned_m", "airspeed_m_s", "controls", "commands",
             "force_body_n", "torque_body_n_m", "joint_force_n", "joint_moment_n_m", "strip_cl",
-            "strip_airspeed_m_s", "wind_ned_m_s")}
+            "strip_airspeed_m_s", "wind_ned_m_s", "wing_cl_over_clmax", "max_cl_over_clmax",
+            "max_cl_over_clmax_strip")}
+        self.stall = stall.for_simulator(sim)
 
     def record(self, truth, commands) -> None:
         f = self.sim.formation
@@ -67,6 +80,11 @@ class TruthLog:
         r["strip_cl"].append(truth.strip_cl)
         r["strip_airspeed_m_s"].append(truth.strip_airspeed_m_s)
         r["wind_ned_m_s"].append(truth.wind_ned_cg_m_s)
+        ratio = self.stall.ratio(truth.strip_cl)
+        worst, where = self.stall.worst(ratio)
+        r["wing_cl_over_clmax"].append(ratio)
+        r["max_cl_over_clmax"].append(worst)
+        r["max_cl_over_clmax_strip"].append(where)
 
     def arrays(self) -> dict:
         out = {k: np.asarray(v) for k, v in self.rows.items()}
@@ -74,6 +92,12 @@ class TruthLog:
         lat = sim.lattice
         out["strip_owner"] = lat.strip_owner.copy()
         out["strip_is_wing"] = sim._wing_strips.copy()
+        out["strip_cl_max"] = np.asarray(lat.strip_cl_max, float).copy()
+        sm = self.stall
+        out["wing_strips"] = sm.wing_strips.copy()
+        out["wing_strip_owner"] = sm.owner.copy()
+        out["wing_strip_eta"] = sm.eta.copy()
+        out["wing_strip_y_m"] = sm.y_m.copy()
         out["control_names"] = np.array(sim.model.control_names)
         sc = sim.scenario
         config = {"airframe": sim.airframe.name, "config_hash": sim.airframe.config_hash, "seed": sim.seed,

@@ -196,7 +196,8 @@ def mission_current(v):
 
 
 def formation_shape(v):
-    """MBA_FORMATION_SHAPE: neighbour bank and pitch differences, local airspeeds along the span."""
+    """MBA_FORMATION_SHAPE: neighbour bank and pitch differences, local airspeeds along the span and the
+    stall margin c_l / c_l,max of every aircraft from its own sensors (:mod:`autopilot.stall`)."""
     est = v.fc.last_estimate
     if est is None:
         return None
@@ -208,10 +209,14 @@ def formation_shape(v):
     pitch[:n - 1] = np.diff(e[:, 1])
     local = np.full(10, np.nan)
     local[:n] = local_airspeeds(v)
+    stall = np.full(10, np.nan)
+    sm = getattr(v.fc, "stall", None)
+    if sm is not None:
+        stall[:n] = sm.margin[:n]
     return d.MAVLink_mba_formation_shape_message(int(est.t_s * 1e6), bank.tolist(), pitch.tolist(),
                                                  float(np.nanmin(local)),
                                                  float(np.abs(est.rates_body_rad_s[:, 2]).max()), n - 1,
-                                                 local.tolist())
+                                                 local.tolist(), stall.tolist())
 
 
 def local_airspeeds(v) -> np.ndarray:

@@ -108,6 +108,9 @@
       <field type="float" name="airspeed" units="m/s">True airspeed at the CG.</field>
       <field type="float" name="alpha" units="rad">Angle of attack at the CG.</field>
       <field type="float" name="beta" units="rad">Sideslip angle at the CG.</field>
+      <extensions/>
+      <field type="float" name="stall_margin">Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips.</field>
+      <field type="uint8_t" name="stall_strip">Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none.</field>
     </message>
     <message id="42204" name="MBA_FORMATION_SHAPE">
       <description>Autopilot to GCS: estimated shape of the formation.</description>
@@ -119,6 +122,7 @@
       <field type="uint8_t" name="count">Number of valid entries of bank_diff and pitch_diff (N - 1).</field>
       <extensions/>
       <field type="float[10]" name="local_airspeed" units="m/s">Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN.</field>
+      <field type="float[10]" name="stall_margin">Estimated stall margin of aircraft k (k = 0..N-1), c_l / c_l,max: c_l = 2 m a_z / (rho V^2 S) from the aircraft's own accelerometer (normal specific force a_z, low-passed), pitot airspeed V and air density rho (baro and temperature), m its mass, S its wing area, over the wing's c_l,max. An aircraft-mean lift coefficient (tail load included), not the worst strip. NaN from N on and where a sensor is missing.</field>
     </message>
     <message id="42205" name="MBA_LOOP_TIMING">
       <description>Autopilot to GCS: timing of the control loop since its start.</description>

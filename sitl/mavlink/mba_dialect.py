@@ -6718,22 +6718,22 @@ class MAVLink_mba_truth_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_TRUTH
     msgname = "MBA_TRUTH"
-    fieldnames = ["time_usec", "aircraft", "q", "rollspeed", "pitchspeed", "yawspeed", "x", "y", "z", "vx", "vy", "vz", "airspeed", "alpha", "beta"]
-    ordered_fieldnames = ["time_usec", "q", "rollspeed", "pitchspeed", "yawspeed", "x", "y", "z", "vx", "vy", "vz", "airspeed", "alpha", "beta", "aircraft"]
-    fieldtypes = ["uint64_t", "uint8_t", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float"]
+    fieldnames = ["time_usec", "aircraft", "q", "rollspeed", "pitchspeed", "yawspeed", "x", "y", "z", "vx", "vy", "vz", "airspeed", "alpha", "beta", "stall_margin", "stall_strip"]
+    ordered_fieldnames = ["time_usec", "q", "rollspeed", "pitchspeed", "yawspeed", "x", "y", "z", "vx", "vy", "vz", "airspeed", "alpha", "beta", "aircraft", "stall_margin", "stall_strip"]
+    fieldtypes = ["uint64_t", "uint8_t", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "rollspeed": "rad/s", "pitchspeed": "rad/s", "yawspeed": "rad/s", "x": "m", "y": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "airspeed": "m/s", "alpha": "rad", "beta": "rad"}
-    native_format = bytearray(b"<QfffffffffffffB")
-    orders = [0, 14, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
-    lengths = [1, 4, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QfffffffffffffBfB")
+    orders = [0, 14, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 15, 16]
+    lengths = [1, 4, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 73
-    unpacker = struct.Struct("<Q4fffffffffffffB")
+    unpacker = struct.Struct("<Q4fffffffffffffBfB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float):
+    def __init__(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float, stall_margin: float = 0, stall_strip: int = 0):
         MAVLink_message.__init__(self, MAVLink_mba_truth_message.id, MAVLink_mba_truth_message.msgname)
         self._fieldnames = MAVLink_mba_truth_message.fieldnames
         self._instance_field = MAVLink_mba_truth_message.instance_field
@@ -6753,9 +6753,11 @@ class MAVLink_mba_truth_message(MAVLink_message):
         self.airspeed = airspeed
         self.alpha = alpha
         self.beta = beta
+        self.stall_margin = stall_margin
+        self.stall_strip = stall_strip
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.q[0], self.q[1], self.q[2], self.q[3], self.rollspeed, self.pitchspeed, self.yawspeed, self.x, self.y, self.z, self.vx, self.vy, self.vz, self.airspeed, self.alpha, self.beta, self.aircraft), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.q[0], self.q[1], self.q[2], self.q[3], self.rollspeed, self.pitchspeed, self.yawspeed, self.x, self.y, self.z, self.vx, self.vy, self.vz, self.airspeed, self.alpha, self.beta, self.aircraft, self.stall_margin, self.stall_strip), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6770,22 +6772,22 @@ class MAVLink_mba_formation_shape_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_FORMATION_SHAPE
     msgname = "MBA_FORMATION_SHAPE"
-    fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed"]
-    ordered_fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed"]
-    fieldtypes = ["uint64_t", "float", "float", "float", "float", "uint8_t", "float"]
+    fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed", "stall_margin"]
+    ordered_fieldnames = ["time_usec", "bank_diff", "pitch_diff", "min_airspeed", "max_yaw_rate", "count", "local_airspeed", "stall_margin"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "float", "uint8_t", "float", "float"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "bank_diff": "rad", "pitch_diff": "rad", "min_airspeed": "m/s", "max_yaw_rate": "rad/s", "local_airspeed": "m/s"}
-    native_format = bytearray(b"<QffffBf")
-    orders = [0, 1, 2, 3, 4, 5, 6]
-    lengths = [1, 9, 9, 1, 1, 1, 10]
-    array_lengths = [0, 9, 9, 0, 0, 0, 10]
+    native_format = bytearray(b"<QffffBff")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7]
+    lengths = [1, 9, 9, 1, 1, 1, 10, 10]
+    array_lengths = [0, 9, 9, 0, 0, 0, 10, 10]
     crc_extra = 170
-    unpacker = struct.Struct("<Q9f9fffB10f")
+    unpacker = struct.Struct("<Q9f9fffB10f10f")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)):
+    def __init__(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), stall_margin: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)):
         MAVLink_message.__init__(self, MAVLink_mba_formation_shape_message.id, MAVLink_mba_formation_shape_message.msgname)
         self._fieldnames = MAVLink_mba_formation_shape_message.fieldnames
         self._instance_field = MAVLink_mba_formation_shape_message.instance_field
@@ -6797,9 +6799,10 @@ class MAVLink_mba_formation_shape_message(MAVLink_message):
         self.max_yaw_rate = max_yaw_rate
         self.count = count
         self.local_airspeed = local_airspeed
+        self.stall_margin = stall_margin
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.bank_diff[0], self.bank_diff[1], self.bank_diff[2], self.bank_diff[3], self.bank_diff[4], self.bank_diff[5], self.bank_diff[6], self.bank_diff[7], self.bank_diff[8], self.pitch_diff[0], self.pitch_diff[1], self.pitch_diff[2], self.pitch_diff[3], self.pitch_diff[4], self.pitch_diff[5], self.pitch_diff[6], self.pitch_diff[7], self.pitch_diff[8], self.min_airspeed, self.max_yaw_rate, self.count, self.local_airspeed[0], self.local_airspeed[1], self.local_airspeed[2], self.local_airspeed[3], self.local_airspeed[4], self.local_airspeed[5], self.local_airspeed[6], self.local_airspeed[7], self.local_airspeed[8], self.local_airspeed[9]), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.bank_diff[0], self.bank_diff[1], self.bank_diff[2], self.bank_diff[3], self.bank_diff[4], self.bank_diff[5], self.bank_diff[6], self.bank_diff[7], self.bank_diff[8], self.pitch_diff[0], self.pitch_diff[1], self.pitch_diff[2], self.pitch_diff[3], self.pitch_diff[4], self.pitch_diff[5], self.pitch_diff[6], self.pitch_diff[7], self.pitch_diff[8], self.min_airspeed, self.max_yaw_rate, self.count, self.local_airspeed[0], self.local_airspeed[1], self.local_airspeed[2], self.local_airspeed[3], self.local_airspeed[4], self.local_airspeed[5], self.local_airspeed[6], self.local_airspeed[7], self.local_airspeed[8], self.local_airspeed[9], self.stall_margin[0], self.stall_margin[1], self.stall_margin[2], self.stall_margin[3], self.stall_margin[4], self.stall_margin[5], self.stall_margin[6], self.stall_margin[7], self.stall_margin[8], self.stall_margin[9]), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17662,7 +17665,7 @@ class MAVLink(object):
         """
         self.send(self.mba_joint_encoders_encode(time_usec, angles, count), force_mavlink1=force_mavlink1)
 
-    def mba_truth_encode(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float) -> MAVLink_mba_truth_message:
+    def mba_truth_encode(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float, stall_margin: float = 0, stall_strip: int = 0) -> MAVLink_mba_truth_message:
         """
         SITL ground truth of one aircraft, for logs and tests only: the
         autopilot's estimator must not use it (its link layer hands it
@@ -17683,11 +17686,13 @@ class MAVLink(object):
         airspeed                  : True airspeed at the CG. [m/s] (type:float)
         alpha                     : Angle of attack at the CG. [rad] (type:float)
         beta                      : Sideslip angle at the CG. [rad] (type:float)
+        stall_margin              : Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips. (type:float)
+        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none. (type:uint8_t)
 
         """
-        return MAVLink_mba_truth_message(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta)
+        return MAVLink_mba_truth_message(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta, stall_margin, stall_strip)
 
-    def mba_truth_send(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float, force_mavlink1: bool = False) -> None:
+    def mba_truth_send(self, time_usec: int, aircraft: int, q: Sequence[float], rollspeed: float, pitchspeed: float, yawspeed: float, x: float, y: float, z: float, vx: float, vy: float, vz: float, airspeed: float, alpha: float, beta: float, stall_margin: float = 0, stall_strip: int = 0, force_mavlink1: bool = False) -> None:
         """
         SITL ground truth of one aircraft, for logs and tests only: the
         autopilot's estimator must not use it (its link layer hands it
@@ -17708,26 +17713,13 @@ class MAVLink(object):
         airspeed                  : True airspeed at the CG. [m/s] (type:float)
         alpha                     : Angle of attack at the CG. [rad] (type:float)
         beta                      : Sideslip angle at the CG. [rad] (type:float)
+        stall_margin              : Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips. (type:float)
+        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none. (type:uint8_t)
 
         """
-        self.send(self.mba_truth_encode(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta), force_mavlink1=force_mavlink1)
+        self.send(self.mba_truth_encode(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta, stall_margin, stall_strip), force_mavlink1=force_mavlink1)
 
-    def mba_formation_shape_encode(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> MAVLink_mba_formation_shape_message:
-        """
-        Autopilot to GCS: estimated shape of the formation.
-
-        time_usec                 : Estimate time. [us] (type:uint64_t)
-        bank_diff                 : Bank angle of aircraft k + 1 minus bank angle of aircraft k, k = 0..N-2. [rad] (type:float)
-        pitch_diff                : Pitch angle of aircraft k + 1 minus pitch angle of aircraft k, k = 0..N-2. [rad] (type:float)
-        min_airspeed              : Lowest local true airspeed over the formation. [m/s] (type:float)
-        max_yaw_rate              : Largest yaw rate magnitude over the aircraft. [rad/s] (type:float)
-        count                     : Number of valid entries of bank_diff and pitch_diff (N - 1). (type:uint8_t)
-        local_airspeed            : Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN. [m/s] (type:float)
-
-        """
-        return MAVLink_mba_formation_shape_message(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed)
-
-    def mba_formation_shape_send(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), force_mavlink1: bool = False) -> None:
+    def mba_formation_shape_encode(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), stall_margin: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> MAVLink_mba_formation_shape_message:
         """
         Autopilot to GCS: estimated shape of the formation.
 
@@ -17738,9 +17730,26 @@ class MAVLink(object):
         max_yaw_rate              : Largest yaw rate magnitude over the aircraft. [rad/s] (type:float)
         count                     : Number of valid entries of bank_diff and pitch_diff (N - 1). (type:uint8_t)
         local_airspeed            : Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN. [m/s] (type:float)
+        stall_margin              : Estimated stall margin of aircraft k (k = 0..N-1), c_l / c_l,max: c_l = 2 m a_z / (rho V^2 S) from the aircraft's own accelerometer (normal specific force a_z, low-passed), pitot airspeed V and air density rho (baro and temperature), m its mass, S its wing area, over the wing's c_l,max. An aircraft-mean lift coefficient (tail load included), not the worst strip. NaN from N on and where a sensor is missing. (type:float)
 
         """
-        self.send(self.mba_formation_shape_encode(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed), force_mavlink1=force_mavlink1)
+        return MAVLink_mba_formation_shape_message(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed, stall_margin)
+
+    def mba_formation_shape_send(self, time_usec: int, bank_diff: Sequence[float], pitch_diff: Sequence[float], min_airspeed: float, max_yaw_rate: float, count: int, local_airspeed: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), stall_margin: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0), force_mavlink1: bool = False) -> None:
+        """
+        Autopilot to GCS: estimated shape of the formation.
+
+        time_usec                 : Estimate time. [us] (type:uint64_t)
+        bank_diff                 : Bank angle of aircraft k + 1 minus bank angle of aircraft k, k = 0..N-2. [rad] (type:float)
+        pitch_diff                : Pitch angle of aircraft k + 1 minus pitch angle of aircraft k, k = 0..N-2. [rad] (type:float)
+        min_airspeed              : Lowest local true airspeed over the formation. [m/s] (type:float)
+        max_yaw_rate              : Largest yaw rate magnitude over the aircraft. [rad/s] (type:float)
+        count                     : Number of valid entries of bank_diff and pitch_diff (N - 1). (type:uint8_t)
+        local_airspeed            : Estimated true airspeed at the centre of aircraft k (k = 0..N-1): formation airspeed minus yaw rate times the aircraft's spanwise distance from the formation centre (positive right). Entries from N on are NaN. [m/s] (type:float)
+        stall_margin              : Estimated stall margin of aircraft k (k = 0..N-1), c_l / c_l,max: c_l = 2 m a_z / (rho V^2 S) from the aircraft's own accelerometer (normal specific force a_z, low-passed), pitot airspeed V and air density rho (baro and temperature), m its mass, S its wing area, over the wing's c_l,max. An aircraft-mean lift coefficient (tail load included), not the worst strip. NaN from N on and where a sensor is missing. (type:float)
+
+        """
+        self.send(self.mba_formation_shape_encode(time_usec, bank_diff, pitch_diff, min_airspeed, max_yaw_rate, count, local_airspeed, stall_margin), force_mavlink1=force_mavlink1)
 
     def mba_loop_timing_encode(self, time_usec: int, loop_count: int, overruns: int, period_mean: int, period_max: int, period_p99: int, compute_mean: int, compute_max: int, compute_p99: int) -> MAVLink_mba_loop_timing_message:
         """

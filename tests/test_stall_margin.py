@@ -1,0 +1,153 @@
+"""Local stall margin c_l / c_l,max: ground truth of the lattice (truth log, MBA_TRUTH) and the autopilot's
+estimate from its sensors (MBA_FORMATION_SHAPE.stall_margin)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from autopilot.gcs import telemetry
+from autopilot.hal import decode
+from autopilot.stall import StallMarginEstimator
+from sitl import multibody as mb
+from sitl.aerodynamics import control_names
+from sitl.airframe import load_airframe
+from sitl.atmosphere import density_kg_m3
+from sitl.mavlink import dialect
+from sitl.process import sensor_messages, truth_messages
+from sitl.scenario import parse_scenario
+from sitl.simulator import Simulator
+from sitl.stall import StallMargins
+from sitl.truthlog import TruthLog
+
+AF = load_airframe("demo3")
+N = AF.n
+
+
+@pytest.fixture(scope="module")
+def gust_log():
+    """1 s of demo3 at trim controls with a 2 m/s upward 1 - cos gust (6.25 m) on AC1 only at 0.2 s."""
+    text = '[[event]]\nt_s = 0.2\ntype = "gust"\naircraft = [1]\namplitude_m_s = 2.0\nlength_m = 6.25\n'
+    sim = Simulator(AF, seed=0, scenario=parse_scenario(text, "gust.toml", N, control_names(N)))
+    log = TruthLog(sim)
+    trim = sim.trim.controls
+    mav = dialect.MAVLink(None)
+    truth_msgs = []
+    for _ in range(100):
+        log.record(sim.truth, trim)
+        truth_msgs.append([m for m in truth_messages(mav, sim, 100.0) if m.get_type() == "MBA_TRUTH"])
+        sim.step(trim)
+    return sim, log.arrays(), truth_msgs
+
+
+def test_wing_strips_run_left_tip_to_right_tip(gust_log):
+    sim, a, _ = gust_log
+    lat = sim.lattice
+    w = a["wing_strips"]
+    names = [lat.surfaces[lat.strip_surface[s]].name for s in w]
+    assert all(n.startswith("wing_") for n in names)
+    assert w.size == sum(lat.surfaces[s].name.startswith("wing_") for s in lat.strip_surface)
+    assert np.all(np.diff(a["wing_strip_y_m"]) > 0)  # strictly spanwise, left to right
+    assert np.all(np.diff(a["wing_strip_owner"]) >= 0) and a["wing_strip_owner"][0] == 0
+    assert a["wing_strip_owner"][-1] == N - 1
+    np.testing.assert_array_equal(a["wing_strip_eta"], lat.strip_eta[w])
+
+
+def test_logged_margins_are_strip_cl_over_cl_max(gust_log):
+    _, a, _ = gust_log
+    K = a["t_s"].size
+    w = a["wing_strips"]
+    ratio = a["strip_cl"][:, w] / a["strip_cl_max"][w]
+    assert a["wing_cl_over_clmax"].shape == (K, w.size)
+    np.testing.assert_allclose(a["wing_cl_over_clmax"], ratio, rtol=0, atol=0)
+    for k in range(N):
+        own = a["wing_strip_owner"] == k
+        np.testing.assert_array_equal(a["max_cl_over_clmax"][:, k], ratio[:, own].max(axis=1))
+        at = a["max_cl_over_clmax_strip"][:, k]
+        assert np.all(a["strip_owner"][at] == k) and np.all(a["strip_is_wing"][at])
+        np.testing.assert_array_equal(a["strip_cl"][np.arange(K), at] / a["strip_cl_max"][at],
+                                      a["max_cl_over_clmax"][:, k])
+
+
+def test_gust_on_one_aircraft_raises_its_worst_margin_above_its_neighbours(gust_log):
+    _, a, _ = gust_log
+    worst = a["max_cl_over_clmax"]
+    trim = worst[0]
+    assert np.all((trim > 0.1) & (trim < 0.5)), trim  # demo3 cruises at C_L 0.27, c_l,max 1.38
+    peak = worst.max(axis=0)
+    assert peak[0] > trim[0] + 0.15, (peak, trim)  # 2 m/s at 14 m/s: ~8 deg more angle of attack
+    assert peak[0] > 1.5 * peak[1:].max(), peak
+    i = int(np.argmax(worst[:, 0]))
+    assert 0.2 < a["t_s"][i] < 1.0
+
+
+def test_mba_truth_carries_the_worst_strip(gust_log):
+    _, a, msgs = gust_log
+    i = int(np.argmax(a["max_cl_over_clmax"][:, 0]))
+    truth = msgs[i]
+    assert [m.aircraft for m in truth] == list(range(N))
+    pos = {int(s): j for j, s in enumerate(a["wing_strips"])}
+    for k, m in enumerate(truth):
+        assert m.stall_margin == pytest.approx(a["max_cl_over_clmax"][i, k], rel=1e-6)
+        assert m.stall_strip == pos[int(a["max_cl_over_clmax_strip"][i, k])]
+    wire = dialect.MAVLink(None)
+    back = dialect.MAVLink(None).parse_buffer(truth[0].pack(wire))[0]
+    assert back.stall_margin == pytest.approx(truth[0].stall_margin, rel=1e-6)
+
+
+def test_sensor_estimate_matches_the_truth_mean_cl_in_steady_flight():
+    """3 s of trimmed demo3 through the MAVLink wire and the HAL: the autopilot's c_l / c_l,max of every
+    aircraft (accelerometer, pitot, baro, temperature) against the truth's lift / (q S) / c_l,max,
+    computed from the truth's aerodynamic force (total load minus weight) and the CG dynamic pressure.
+    Sensor noise (pitot 0.1 m/s at 14 m/s: 1.4 % per sample in V^2) is low-passed over 0.5 s: within 2 %
+    (0.6 % seen); within 4 % of the wing strips' area-weighted mean c_l / c_l,max (1.8 % seen)."""
+    sim = Simulator(AF, seed=5)
+    tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
+    rx = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+    est = StallMarginEstimator(AF)
+    S = AF.wing.span_m * AF.wing.chord_m
+    sm = StallMargins(sim.lattice)
+    rel, mean_err = [], []
+    for _ in range(300):
+        for m in rx.parse_buffer(b"".join(m.pack(tx) for m in sensor_messages(tx, sim, sim.sample_sensors()))) or []:
+            for s in decode(m, N):
+                est.push(s)
+        margin = est.step(sim.t_s).copy()
+        if sim.t_s >= 1.5:
+            tr = sim.truth
+            C = mb.body_attitudes(sim.formation, tr.q)
+            aero_z = tr.force_body_n[:, 2] - AF.mass.mass_kg * sim.g_m_s2 * C[:, 2, 2]
+            rho = density_kg_m3(AF.design_point.altitude_m - tr.q[2])
+            cl_truth = -aero_z / (0.5 * rho * tr.airspeed_m_s ** 2 * S)
+            rel.append(margin / (cl_truth / AF.wing.cl_max) - 1.0)
+            # the same against the area-weighted mean of the wing strips' c_l / c_l,max
+            ratio = sm.ratio(tr.strip_cl)
+            area = sim.lattice.strip_width[sm.wing_strips] * sim.lattice.strip_chord[sm.wing_strips]
+            wmean = np.array([np.sum((ratio * area)[sm.owner == k]) / np.sum(area[sm.owner == k]) for k in range(N)])
+            mean_err.append(margin / wmean - 1.0)
+        sim.step(sim.trim.controls)
+    rel, mean_err = np.abs(rel), np.abs(mean_err)
+    assert np.all(np.isfinite(rel))
+    assert rel.max() < 0.02, rel.max(axis=0)
+    assert mean_err.max() < 0.04, mean_err.max(axis=0)
+
+
+def test_estimate_is_nan_without_a_pitot_sample():
+    est = StallMarginEstimator(AF)
+    from autopilot.messages import BaroSample, ImuSample
+    for k in range(N):
+        est.push(ImuSample(k, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.8)))
+        est.push(BaroSample(k, 0.0, 99500.0, 287.0))
+    assert np.all(np.isnan(est.step(0.0)))
+
+
+def test_formation_shape_sends_the_estimated_stall_margin():
+    stall = SimpleNamespace(margin=np.array([0.2, 0.25, 0.3]))
+    est = SimpleNamespace(t_s=1.0, euler_rad=np.zeros((N, 3)), rates_body_rad_s=np.zeros((N, 3)), airspeed_m_s=14.0)
+    v = SimpleNamespace(fc=SimpleNamespace(last_estimate=est, af=AF, stall=stall))
+    msg = telemetry.formation_shape(v)
+    back = dialect.MAVLink(None).parse_buffer(msg.pack(dialect.MAVLink(None)))[0]
+    np.testing.assert_allclose(back.stall_margin[:N], stall.margin, rtol=1e-6)
+    assert np.all(np.isnan(back.stall_margin[N:]))
