@@ -274,7 +274,7 @@ def main_from_args(args) -> int:
     else:
         m = s.get("metrics", {})
         keys = ("final_heading_error_deg", "final_altitude_error_m", "max_bank_difference_any_deg",
-                "max_yaw_rate_deg_s", "max_local_airspeed_drop_m_s", "time_thrust_saturated_s")
+                "max_yaw_rate_deg_s", "max_local_airspeed_drop_m_s", "max_cl_over_clmax", "time_thrust_saturated_s")
         if m:
             print("mba fly: " + ", ".join(f"{k} {m[k]:.3g}" for k in keys if isinstance(m.get(k), (int, float))))
         print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"

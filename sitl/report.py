@@ -46,6 +46,10 @@ Definitions of the metrics (every key carries its unit):
   Theta_i (left side), Theta_right - Theta_i (right side); "neighbour" = between adjacent aircraft; "any" =
   the largest minus the smallest; all of deviations from the trim shape (t = 0).
 - local airspeed: every wing strip of the lattice; the drop is relative to its value at t = 0 (trim).
+- stall margin: c_l / c_l,max of every wing strip (truth log ``wing_cl_over_clmax``, :mod:`sitl.stall`;
+  1 = local stall, the paper's requirement 0.9); ``max_cl_over_clmax`` is the largest over the flight and
+  every wing strip, with its aircraft (1-based), time and spanwise station; per aircraft in
+  ``max_cl_over_clmax_per_aircraft``; time above 0.9 = time during which any wing strip is above 0.9.
 - yaw rate: body yaw rate r of the main aircraft (the paper's formation yaw rate); turn rate = d psi/dt.
 - surfaces: RMS over every surface of a type and every sample, of the deflection about trim and of its
   rate; aileron = flap_right - flap_left of each aircraft (the paper's xi).
@@ -90,6 +94,7 @@ SPEED_BAND_M_S = 0.1
 FINAL_FRACTION = 0.1
 
 AIRSPEED_DROP_LIMIT_M_S = 1.198  # paper Sect. 3.1
+CL_OVER_CLMAX_LIMIT = 0.9  # paper Sect. 3.1: the wing stays below 90 % of C_Lmax
 YAW_RATE_LIMIT_DEG_S = 0.64  # paper Sect. 3.1
 
 
@@ -354,6 +359,7 @@ class _Flight:
     wing_speed: np.ndarray  # (K, W)
     wing_owner: np.ndarray  # (W,)
     wing_span_m: np.ndarray  # (W,) spanwise station
+    wing_margin: np.ndarray  # (K, W) c_l / c_l,max of the wing strips (NaN where the log has none)
     controls: np.ndarray
     commands: np.ndarray
     names: list
@@ -415,6 +421,21 @@ def _span_stations(af, log, wing_idx, owner) -> np.ndarray:
     return out
 
 
+def _wing_margins(log: dict, af, wing_idx: np.ndarray, k: int) -> np.ndarray:
+    """c_l / c_l,max (K, W) of the wing strips ``wing_idx`` (lattice order): the log's ``wing_cl_over_clmax``
+    (spanwise order, ``wing_strips``), else ``strip_cl`` over ``strip_cl_max`` (or the wing's c_l,max for a
+    log without it); NaN when the log has neither."""
+    n_s = np.asarray(log["strip_owner"]).size
+    full = np.full((k, n_s), np.nan)
+    if "wing_cl_over_clmax" in log and "wing_strips" in log and np.asarray(log["wing_cl_over_clmax"]).shape[0] == k:
+        full[:, np.asarray(log["wing_strips"], int)] = np.asarray(log["wing_cl_over_clmax"], float)
+        return full[:, wing_idx]
+    if "strip_cl" in log and np.asarray(log["strip_cl"]).shape == (k, n_s):
+        cl_max = np.asarray(log["strip_cl_max"], float) if "strip_cl_max" in log else np.full(n_s, af.wing.cl_max)
+        return np.asarray(log["strip_cl"], float)[:, wing_idx] / cl_max[wing_idx]
+    return full[:, wing_idx]
+
+
 def _flight(log: dict, commands, airframe) -> _Flight:
     af = _airframe(airframe, log)
     cmds = _commands(commands)
@@ -441,7 +462,8 @@ def _flight(log: dict, commands, airframe) -> _Flight:
     targets = command_targets(cmds, t, heading[0], altitude[0], airspeed[0, m])
     events = _config(log).get("events", [])
     return _Flight(t, n, m, r, euler, d_euler, altitude, heading, airspeed, wing_speed, owner_all[wing_idx],
-                   _span_stations(af, log, wing_idx, owner_all[wing_idx]), np.asarray(log["controls"], float),
+                   _span_stations(af, log, wing_idx, owner_all[wing_idx]), _wing_margins(log, af, wing_idx, t.size),
+                   np.asarray(log["controls"], float),
                    np.asarray(log["commands"], float), [str(s) for s in np.asarray(log["control_names"])],
                    yaw_rate, turn_rate, _euler_body_rates(t, euler), targets, cmds, af, events,
                    (np.asarray(log["joint_force_n"], float), np.asarray(log["joint_moment_n_m"], float))
@@ -541,6 +563,51 @@ def metrics(truth_log, commands, airframe) -> dict:
     return _metrics(f)
 
 
+def _worst_per_aircraft(f: _Flight) -> np.ndarray:
+    """Largest c_l / c_l,max over every aircraft's wing strips (K, N); NaN without data."""
+    out = np.full((f.t.size, f.n), np.nan)
+    for k in range(f.n):
+        sel = f.wing_owner == k
+        r = f.wing_margin[:, sel]
+        if r.size:
+            ok = np.isfinite(r).any(axis=1)
+            out[ok, k] = np.nanmax(r[ok], axis=1)
+    return out
+
+
+def _stall_metrics(f: _Flight) -> dict:
+    """The stall-margin metrics (module docstring); NaN without strip data."""
+    nan = float("nan")
+    r = f.wing_margin
+    out: dict = {}
+    per = []
+    if r.size == 0 or not np.isfinite(r).any():
+        out.update(max_cl_over_clmax=nan, max_cl_over_clmax_aircraft=nan, max_cl_over_clmax_time_s=nan,
+                   max_cl_over_clmax_span_m=nan, trim_max_cl_over_clmax=nan, time_cl_over_clmax_above_0_9_s=nan)
+        out["max_cl_over_clmax_per_aircraft"] = per
+        return out
+    flat = np.where(np.isfinite(r), r, -np.inf)
+    i, s = np.unravel_index(int(np.argmax(flat)), r.shape)
+    out["max_cl_over_clmax"] = float(r[i, s])
+    out["max_cl_over_clmax_aircraft"] = int(f.wing_owner[s]) + 1
+    out["max_cl_over_clmax_time_s"] = float(f.t[i])
+    out["max_cl_over_clmax_span_m"] = float(f.wing_span_m[s])
+    out["trim_max_cl_over_clmax"] = float(np.nanmax(r[0])) if np.isfinite(r[0]).any() else nan
+    out["time_cl_over_clmax_above_0_9_s"] = _time_where(f.t, (flat > CL_OVER_CLMAX_LIMIT).any(axis=1))
+    for k in range(f.n):
+        sel = np.nonzero(f.wing_owner == k)[0]
+        rk = flat[:, sel]
+        if not sel.size or not np.isfinite(rk).any():
+            per.append({"aircraft": k + 1, "max_cl_over_clmax": nan, "time_s": nan, "span_m": nan})
+            continue
+        ik, sk = np.unravel_index(int(np.argmax(rk)), rk.shape)
+        per.append({"aircraft": k + 1, "max_cl_over_clmax": float(rk[ik, sk]), "time_s": float(f.t[ik]),
+                    "span_m": float(f.wing_span_m[sel[sk]]),
+                    "trim_max_cl_over_clmax": float(np.max(rk[0])) if np.isfinite(rk[0]).any() else nan})
+    out["max_cl_over_clmax_per_aircraft"] = per
+    return out
+
+
 def _metrics(f: _Flight) -> dict:
     af, t, m = f.af, f.t, f.m
     out: dict = {"airframe": af.name, "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "samples": int(t.size)}
@@ -568,6 +635,7 @@ def _metrics(f: _Flight) -> dict:
     out["local_airspeed_margin_m_s"] = AIRSPEED_DROP_LIMIT_M_S - float(drop[k, s])
     out["min_local_airspeed_m_s"] = float(f.wing_speed.min())
     out["max_local_airspeed_m_s"] = float(f.wing_speed.max())
+    out.update(_stall_metrics(f))
     v = f.airspeed[:, m]
     out["max_airspeed_error_m_s"] = float(np.abs(v - f.targets["airspeed_m_s"]).max())
     out["max_airspeed_drop_main_m_s"] = float((v[0] - v).max())
@@ -671,6 +739,7 @@ _R = "requirements"
 PAPER_REFERENCE: dict[str, dict[str, tuple[str, str]]] = {
     _R: {
         "max_local_airspeed_drop_m_s": ("<= 1.198 (stall margin at 90 % of C_Lmax)", "Sect. 3.1"),
+        "max_cl_over_clmax": ("<= 0.9 (90 % of C_Lmax; here local, every wing strip)", "Sect. 3.1"),
         "max_yaw_rate_deg_s": ("<= 0.64 (1.198 m/s over the half span)", "Sect. 3.1"),
         "trim_thrust_fraction_of_max": ("about 0.5 (engines at half power in steady flight)", "Sect. 3.2.2"),
     },
@@ -828,6 +897,9 @@ def plot_flight(f: _Flight, out_dir: Path) -> list[str]:
     _png(fig, out_dir / "airspeed_span.png")
     plt.close(fig)
     files.append("airspeed_span.png")
+    # stall margin along the span over time
+    if np.isfinite(f.wing_margin).any():
+        files.append(plot_stall_margin(f, out_dir))
     # surfaces
     fig, ax = new(4, "control surface deflections")
     for a, kind, label in zip(ax, ("elevator", "flap_left", "flap_right", "rudder"),
@@ -889,6 +961,56 @@ def plot_flight(f: _Flight, out_dir: Path) -> list[str]:
     return files
 
 
+STALL_PLOT_MAX_COLUMNS = 1500
+"""Time columns of the span x time map of stall_margin.png (longer logs: the largest value of each block)."""
+
+
+def plot_stall_margin(f: _Flight, out_dir: Path, name: str = "stall_margin.png") -> str:
+    """``stall_margin.png``: c_l / c_l,max of the wing strips along the span over time (map), and the worst
+    strip of every aircraft over time with the 0.9 (paper) and 1.0 (stall) lines; returns the file name."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = f.t
+    order = np.argsort(f.wing_span_m, kind="stable")
+    ys = f.wing_span_m[order]
+    r = f.wing_margin[:, order]
+    block = max(1, int(math.ceil(t.size / STALL_PLOT_MAX_COLUMNS)))
+    if block > 1:  # keep the peaks: the largest value of each block of samples
+        n_b = t.size // block
+        tm = t[:n_b * block].reshape(n_b, block)[:, 0]
+        rm = np.nanmax(r[:n_b * block].reshape(n_b, block, -1), axis=1)
+    else:
+        tm, rm = t, r
+    worst = _worst_per_aircraft(f)
+    top = max(1.0, float(np.nanmax(r)))
+    fig, ax = plt.subplots(2, 1, figsize=(8, 7.0), sharex=True, gridspec_kw={"height_ratios": [3, 2]},
+                           layout="constrained")
+    fig.suptitle(f"{f.af.name}: local stall margin c_l / c_l,max of the wing strips "
+                 f"(white: {CL_OVER_CLMAX_LIMIT:g} contour and joints)", fontsize=10)
+    mesh = ax[0].pcolormesh(tm, ys, rm.T, shading="nearest", cmap="viridis", vmin=min(0.0, float(np.nanmin(r))),
+                            vmax=top)
+    cb = fig.colorbar(mesh, ax=ax[0], location="top", pad=0.02, fraction=0.06, aspect=40)
+    cb.set_label("c_l / c_l,max", fontsize=8)
+    if np.nanmax(r) > CL_OVER_CLMAX_LIMIT:
+        ax[0].contour(tm, ys, rm.T, levels=[CL_OVER_CLMAX_LIMIT], colors="w", linewidths=0.8)
+    for k in range(f.n):  # joints between the aircraft
+        sel = f.wing_owner[order] == k
+        if k and sel.any():
+            ax[0].axhline(ys[sel][0] - 0.5 * (ys[sel][0] - ys[np.nonzero(sel)[0][0] - 1]), color="w", lw=0.4, alpha=0.6)
+    ax[0].set_ylabel("spanwise station (m, t = 0)")
+    _marks(ax[0], f)
+    _all_aircraft(ax[1], f, t, worst, "worst strip c_l / c_l,max", legend=True)
+    ax[1].axhline(CL_OVER_CLMAX_LIMIT, color="k", ls="-.", lw=0.8)
+    ax[1].axhline(1.0, color="tab:red", ls="-", lw=0.8)
+    ax[1].set_xlabel("time (s)")
+    _png(fig, out_dir / name)
+    plt.close(fig)
+    return name
+
+
 # --------------------------------------------------------------------------- the report page
 def _jsonable(x):
     if isinstance(x, dict):
@@ -926,6 +1048,25 @@ def _table_rows(summary: dict, ref: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def _stall_rows(summary: dict) -> list[tuple[str, str, str, str]]:
+    return [(str(d["aircraft"]), _fmt(d.get("max_cl_over_clmax")), _fmt(d.get("time_s")), _fmt(d.get("span_m")))
+            for d in summary.get("max_cl_over_clmax_per_aircraft", [])]
+
+
+def _stall_markdown(summary: dict) -> list[str]:
+    rows = _stall_rows(summary)
+    if not rows:
+        return []
+    lines = ["", "## Local stall margin", "",
+             f"Largest c_l / c_l,max of any wing strip: {_fmt(summary.get('max_cl_over_clmax'))} (AC"
+             f"{_fmt(summary.get('max_cl_over_clmax_aircraft'))} at t = {_fmt(summary.get('max_cl_over_clmax_time_s'))} s, "
+             f"station {_fmt(summary.get('max_cl_over_clmax_span_m'))} m); the paper's limit is "
+             f"{CL_OVER_CLMAX_LIMIT:g}, 1 is the local stall. Per aircraft (worst wing strip):", "",
+             "| aircraft | max c_l / c_l,max | time (s) | spanwise station (m) |", "| --- | --- | --- | --- |"]
+    lines += [f"| AC{a} | {v} | {t} | {y} |" for a, v, t, y in rows]
+    return lines
+
+
 def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, title: str) -> str:
     lines = [f"# Flight report: {title}", "", f"Airframe `{f.af.name}`, {summary['duration_s']:.1f} s simulated, "
              f"{summary['samples']} samples.", ""]
@@ -939,6 +1080,7 @@ def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight,
               "`sitl/report.py`.", "", "## Metrics against the paper", "",
               "| metric | this run | paper | source |", "| --- | --- | --- | --- |"]
     lines += [f"| `{k}` | {v} | {p} | {s} |" for k, v, p, s in _table_rows(summary, ref)]
+    lines += _stall_markdown(summary)
     if summary.get("commands"):
         lines += ["", "## Per command", ""]
         for d in summary["commands"]:
@@ -957,6 +1099,10 @@ def _html(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, tit
     cmds = "".join(f"<li>{e(c.describe())}</li>" for c in f.cmds)
     evs = "".join(f"<li>t = {float(x[0]):g} s: {e(str(x[1]))}</li>" for x in f.events)
     imgs = "\n".join(f'<p><img src="{e(n)}" alt="{e(n)}" style="max-width:100%"></p>' for n in files)
+    stall = "".join(f"<tr><td>AC{e(a)}</td><td>{e(v)}</td><td>{e(t)}</td><td>{e(y)}</td></tr>"
+                    for a, v, t, y in _stall_rows(summary))
+    stall = ("<h2>Local stall margin</h2>\n<table><tr><th>aircraft</th><th>max c_l / c_l,max</th><th>time (s)</th>"
+             f"<th>spanwise station (m)</th></tr>\n{stall}\n</table>\n") if stall else ""
     return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{e(title)}</title>"
             "<style>body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}</style></head><body>\n"
@@ -966,7 +1112,7 @@ def _html(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, tit
             + (f"<p>Ground-station commands:</p><ul>{cmds}</ul>\n" if cmds else "")
             + (f"<p>SITL events:</p><ul>{evs}</ul>\n" if evs else "")
             + "<h2>Metrics against the paper</h2>\n<table><tr><th>metric</th><th>this run</th><th>paper</th>"
-            f"<th>source</th></tr>\n{rows}\n</table>\n<h2>Plots</h2>\n{imgs}\n</body></html>\n")
+            f"<th>source</th></tr>\n{rows}\n</table>\n{stall}<h2>Plots</h2>\n{imgs}\n</body></html>\n")
 
 
 def write_report(run_dir, truth_log_path, commands, airframe, paper_reference=None, title: str | None = None) -> dict:

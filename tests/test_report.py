@@ -152,6 +152,40 @@ def test_constant_thrust_power_energy_and_saturation_time():
     assert m["trim_thrust_fraction_of_max"] == pytest.approx(0.5)
 
 
+def test_stall_margin_metrics_from_strip_cl():
+    """Wing strips at c_l 0.5 (c_l,max 1.38); a strip of AC4 peaks at 1.3 x 0.9 c_l,max at 12 s, one of AC2
+    at 0.8 at 5 s; a tail strip (not a wing) higher still is left out. Old logs (strip_cl only) and new
+    ones (wing_cl_over_clmax) give the same metrics."""
+    t = time(20.0)
+    n_s = STRIPS_PER_AC * N
+    cl_max = AF.wing.cl_max
+    cl = np.full((t.size, n_s), 0.5)
+    a4, a2, tail = 3 * STRIPS_PER_AC + 1, 1 * STRIPS_PER_AC + 2, 7 * STRIPS_PER_AC
+    cl[:, a4] += (1.3 * 0.9 * cl_max - 0.5) * np.exp(-((t - 12.0) / 0.5) ** 2)
+    cl[:, a2] += (0.8 * cl_max - 0.5) * np.exp(-((t - 5.0) / 0.5) ** 2)
+    cl[:, tail] = 1.2 * cl_max
+    log = synthetic(t)
+    log["strip_cl"] = cl
+    log["strip_is_wing"][tail] = False
+    m = metrics(log, [], AF)
+    assert m["max_cl_over_clmax"] == pytest.approx(1.17, rel=1e-9)
+    assert m["max_cl_over_clmax_aircraft"] == 4
+    assert m["max_cl_over_clmax_time_s"] == pytest.approx(12.0)
+    assert m["trim_max_cl_over_clmax"] == pytest.approx(0.5 / cl_max, rel=1e-6)
+    above = 2 * 0.5 * math.sqrt(math.log((1.3 * 0.9 * cl_max - 0.5) / (0.9 * cl_max - 0.5)))  # width of the peak above 0.9
+    assert m["time_cl_over_clmax_above_0_9_s"] == pytest.approx(above, abs=2 * DT)
+    per = {d["aircraft"]: d for d in m["max_cl_over_clmax_per_aircraft"]}
+    assert per[2]["max_cl_over_clmax"] == pytest.approx(0.8, rel=1e-9) and per[2]["time_s"] == pytest.approx(5.0)
+    assert per[8]["max_cl_over_clmax"] == pytest.approx(0.5 / cl_max)  # its tail strip does not count
+    # the same through the truth log's own margin arrays (spanwise order, any permutation of the strips)
+    wing = np.nonzero(log["strip_is_wing"])[0][::-1]
+    log2 = dict(log, wing_strips=wing, wing_cl_over_clmax=cl[:, wing] / cl_max, strip_cl=np.zeros_like(cl))
+    m2 = metrics(log2, [], AF)
+    for key in ("max_cl_over_clmax", "max_cl_over_clmax_aircraft", "max_cl_over_clmax_time_s",
+                "time_cl_over_clmax_above_0_9_s"):
+        assert m2[key] == pytest.approx(m[key], rel=1e-12)
+
+
 def test_yaw_rate_airspeed_drop_and_shape_differences():
     t = time(30.0)
     r = math.radians(0.5) * np.sin(0.3 * t)
@@ -267,6 +301,10 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
     data = json.loads((run / "summary.json").read_text())
     assert data["max_vertical_wind_m_s"] == pytest.approx(6.36, abs=0.5)  # mean over AC2's panels
     assert data["max_local_airspeed_drop_m_s"] > 0.0
+    assert "stall_margin.png" in pngs and "## Local stall margin" in md and "| `max_cl_over_clmax` |" in md
+    assert data["max_cl_over_clmax_aircraft"] == 2  # the gust is on AC2
+    assert 0.3 < data["trim_max_cl_over_clmax"] < data["max_cl_over_clmax"]
+    assert len(data["max_cl_over_clmax_per_aircraft"]) == N and 0.5 < data["max_cl_over_clmax_time_s"] <= 3.0
     assert data["commands"][0]["type"] == "heading"
     assert (run / "report.html").read_text().count("<img") == len(pngs)
     assert not list(run.glob(".*.tmp"))
