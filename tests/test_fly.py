@@ -43,3 +43,53 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
     while (msg := log.recv_match()) is not None:
         kinds.add(msg.get_type())
     assert {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= kinds
+    # the local stall margin: truth in the log and the report, the autopilot's estimate in its telemetry
+    assert "stall_margin.png" in (out / "report.md").read_text() and (out / "stall_margin.png").is_file()
+    assert 0.0 < m["max_cl_over_clmax"] < 2.0 and 1 <= m["max_cl_over_clmax_aircraft"] <= 10
+    _estimate_follows_the_truth_mean_cl(out)
+
+
+def _tlog_messages(path, kind):
+    """Messages ``kind`` of a tlog (8-byte time stamp + MAVLink 2 packet per record) in the project dialect."""
+    from sitl.mavlink import dialect
+
+    mav = dialect.MAVLink(None)
+    data, i, out = Path(path).read_bytes(), 0, []
+    while i + 8 + 12 <= len(data):
+        p = data[i + 8:]
+        n = 12 + p[1] + (13 if p[2] & 1 else 0)
+        msg = mav.parse_char(bytearray(p[:n])) if p[0] == 0xFD else None
+        if msg is not None and msg.get_type() == kind:
+            out.append(msg)
+        i += 8 + n
+    return out
+
+
+def _estimate_follows_the_truth_mean_cl(out):
+    """MBA_FORMATION_SHAPE.stall_margin (accelerometer, pitot, baro of every aircraft) against the truth's
+    lift / (q S) / c_l,max of every aircraft at the same time, in cruise before the altitude command
+    (10-25 s): within 6 % (4 % seen on AC2: the estimate is low-passed over 0.5 s, the truth is not, and the
+    outer aircraft move on their joints)."""
+    import numpy as np
+
+    from sitl import multibody as mb
+    from sitl.airframe import load_airframe
+    from sitl.atmosphere import density_kg_m3
+    from sitl.flightmodel import FlightModel
+
+    af = load_airframe("hale10")
+    shapes = [m for m in _tlog_messages(out / "autopilot.tlog", "MBA_FORMATION_SHAPE") if 10.0 <= m.time_usec / 1e6 <= 25.0]
+    assert len(shapes) > 20
+    with np.load(out / "truth.npz") as z:
+        t, q, force, v = z["t_s"], z["q"], z["force_body_n"], z["airspeed_m_s"]
+    formation = FlightModel(af).formation
+    S = af.wing.span_m * af.wing.chord_m
+    rel = []
+    for msg in shapes:
+        i = int(np.argmin(np.abs(t - msg.time_usec / 1e6)))
+        C = mb.body_attitudes(formation, q[i])
+        aero_z = force[i, :, 2] - af.mass.mass_kg * mb.G0_M_S2 * C[:, 2, 2]
+        cl = -aero_z / (0.5 * density_kg_m3(af.design_point.altitude_m - q[i, 2]) * v[i] ** 2 * S)
+        rel.append(np.asarray(msg.stall_margin[:af.n]) / (cl / af.wing.cl_max) - 1.0)
+    rel = np.abs(rel)
+    assert np.all(np.isfinite(rel)) and rel.max() < 0.06, rel.max(axis=0)

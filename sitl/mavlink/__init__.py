@@ -7,8 +7,10 @@ with ``python -m sitl.mavlink.generate``). Project messages (ids 42200-42206):
   attempt);
 - ``MBA_ACTUATOR_COMMANDS`` (autopilot -> SITL): the 5 N commands answering a frame;
 - ``MBA_JOINT_ENCODERS`` (SITL -> autopilot): the 2 (N - 1) joint angles;
-- ``MBA_TRUTH`` (SITL -> logs and tests): ground truth of one aircraft, never for the estimator;
-- ``MBA_FORMATION_SHAPE``, ``MBA_LOOP_TIMING`` (autopilot -> GCS): formation shape and loop timing;
+- ``MBA_TRUTH`` (SITL -> logs and tests): ground truth of one aircraft, never for the estimator
+  (extensions: its worst wing strip's c_l / c_l,max ``stall_margin`` and where, ``stall_strip``);
+- ``MBA_FORMATION_SHAPE``, ``MBA_LOOP_TIMING`` (autopilot -> GCS): formation shape (extensions: local
+  airspeeds, the estimated ``stall_margin`` c_l / c_l,max of every aircraft) and loop timing;
 - ``MBA_SIM_EVENT`` (control channel -> SITL): gusts, turbulence, sensor and actuator faults.
 
 Standard messages used by the link: ``HIL_SENSOR`` and ``HIL_GPS`` (``id`` = aircraft index 0..N-1) and
