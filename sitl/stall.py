@@ -44,6 +44,13 @@ class StallMargins:
         self.n = int(lat.n_owners)
         self.span_index = np.full(lat.n_strips, -1, dtype=np.int64)  # lattice strip -> spanwise position
         self.span_index[self.wing_strips] = np.arange(self.wing_strips.size)
+        groups = [np.nonzero(self.owner == k)[0] for k in range(self.n)]
+        width = max([g.size for g in groups], default=0)
+        self._group = np.zeros((self.n, max(width, 1)), dtype=np.int64)  # spanwise positions of every aircraft
+        self._member = np.zeros((self.n, max(width, 1)), dtype=bool)
+        for k, g in enumerate(groups):
+            self._group[k, :g.size], self._member[k, :g.size] = g, True
+        self._has = self._member.any(axis=1)
 
     def ratio(self, strip_cl, strip_cl_max=None) -> np.ndarray:
         """c_l / c_l,max (W,) of the wing strips in spanwise order (``strip_cl`` (S,) of the lattice;
@@ -56,13 +63,13 @@ class StallMargins:
         """Largest c_l / c_l,max of every aircraft (N,) and the lattice strip where it occurs (N,; -1 and
         NaN for an aircraft without wing strips), from the spanwise ``ratio`` (W,) of :meth:`ratio`."""
         ratio = np.asarray(ratio, float)
-        worst = np.full(self.n, np.nan)
-        where = np.full(self.n, -1, dtype=np.int64)
-        for k in range(self.n):
-            sel = np.nonzero(self.owner == k)[0]
-            if sel.size:
-                i = sel[int(np.argmax(ratio[sel]))]
-                worst[k], where[k] = ratio[i], self.wing_strips[i]
+        if not ratio.size:
+            return np.full(self.n, np.nan), np.full(self.n, -1, dtype=np.int64)
+        vals = np.where(self._member, ratio[self._group], -np.inf)
+        j = np.argmax(vals, axis=1)
+        pos = self._group[np.arange(self.n), j]
+        worst = np.where(self._has, ratio[pos], np.nan)
+        where = np.where(self._has, self.wing_strips[pos], -1)
         return worst, where
 
 
