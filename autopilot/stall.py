@@ -47,7 +47,8 @@ class StallMarginEstimator:
         self.n = af.n
         self.mass_kg = float(af.mass.mass_kg)
         self.area_m2 = float(af.wing.span_m * af.wing.chord_m)
-        self.cl_max = float(af.wing.cl_max)
+        # the section's c_l,max: its polar's when the airframe names an airfoil (vehicle data), else the file's
+        self.cl_max = float(af.airfoil.polar().cl_max if af.airfoil is not None else af.wing.cl_max)
         self._alt0 = float(af.design_point.altitude_m)
         self.reset()
 
