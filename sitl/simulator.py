@@ -48,8 +48,9 @@ from .wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _t
 @njit(cache=True)
 def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
            owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-           clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g):
-    """qdot, udot, applied force and torque (body axes), strip c_l and the air speed of every panel."""
+           clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
+    """qdot, udot, applied force and torque (body axes), strip c_l, the air speed of every panel and the
+    polar strips' rotations (started from ``theta0``, :func:`sitl.vlm._decamber`)."""
     R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
     n_p = owner.shape[0]
     wb = np.empty((n_p, 3))
@@ -57,9 +58,9 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
         k = owner[i]
         for j in range(3):
             wb[i, j] = C[k, 0, j] * wind_ned[i, 0] + C[k, 1, j] * wind_ned[i, 1] + C[k, 2, j] * wind_ned[i, 2]
-    force, moment, f_ind, gamma, cl, flag = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
+    force, moment, f_ind, gamma, cl, flag, theta = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
                                                       e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
-                                                      polar, v, w, wb, delta, rho)
+                                                      polar, v, w, wb, delta, rho, theta0)
     n_b = mass.shape[0]
     F = force.copy()
     for k in range(n_b):
@@ -67,30 +68,31 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
             F[k, j] += mass[k] * g * C[k, 2, j]  # weight in body axes, m C^T [0, 0, g]
         F[k, 0] += delta[5 * k + 4]  # thrust along body x through the CG
     udot = mb._udot(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, moment)
-    return mb._qdot(q, u), udot, F, moment, cl, flag, wb
+    return mb._qdot(q, u), udot, F, moment, cl, flag, wb, theta
 
 
 @njit(cache=True)
-def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt):
-    """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end."""
+def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta1):
+    """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end. The strip
+    iteration of every stage starts from the previous stage's rotations (``theta1``: stage 1's)."""
     (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
     (owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
      clmin, n_owner, polar) = vlm_args
     q2 = q + 0.5 * dt * q1d
     u2 = u + 0.5 * dt * u1d
-    q2d, u2d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+    q2d, u2d, _, _, _, _, _, th2 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q2, u2, d1, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q2, u2, d1, w1, rho, g, theta1)
     q3 = q + 0.5 * dt * q2d
     u3 = u + 0.5 * dt * u2d
-    q3d, u3d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+    q3d, u3d, _, _, _, _, _, th3 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q3, u3, d1, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q3, u3, d1, w1, rho, g, th2)
     q4 = q + dt * q3d
     u4 = u + dt * u3d
-    q4d, u4d, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
+    q4d, u4d, _, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
                                      mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q4, u4, d2, w1, rho, g)
+                                     strip_chord, clmax, clmin, n_owner, polar, q4, u4, d2, w1, rho, g, th3)
     qn = q + dt / 6.0 * (q1d + 2.0 * q2d + 2.0 * q3d + q4d)
     un = u + dt / 6.0 * (u1d + 2.0 * u2d + 2.0 * u3d + u4d)
     qn[3:7] /= math.sqrt(qn[3] ** 2 + qn[4] ** 2 + qn[5] ** 2 + qn[6] ** 2)
@@ -253,6 +255,7 @@ class Simulator:
                           lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
                           lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args)
         self._wing_strips = np.array([lat.surfaces[s].name.startswith("wing") for s in lat.strip_surface])
+        self._theta = vlm.NO_START  # polar strips' rotations of the last truth evaluation (warm start)
         self.applied_events: list[tuple[float, str]] = []
         self._wind_args = self._compile_wind(self.wind)
         self._wind_compiled = self.wind
@@ -379,7 +382,9 @@ class Simulator:
         pos, C = mb.body_poses(self.formation, self.q)
         w0 = self._wind_at_points(self.t_s, pos, C)
         rho = density_kg_m3(self._alt0 - self.q[2])
-        qd, ud, F, T, cl, flag, wb = _stage(*self._mb_args, *self._vlm_args, self.q, self.u, c, w0, rho, self.g_m_s2)
+        qd, ud, F, T, cl, flag, wb, theta = _stage(*self._mb_args, *self._vlm_args, self.q, self.u, c, w0, rho,
+                                                   self.g_m_s2, self._theta)
+        self._theta = theta  # the next look starts from it (deterministic: the same sequence, the same start)
         self._stage1 = (qd, ud, c)
         return self._truth_record(ud, F, T, cl, wb, c, w0, pos)
 
@@ -432,7 +437,7 @@ class Simulator:
         w1 = self._wind_at_points(self.t_s + dt / 2, pos + dt / 2 * np.einsum("kij,kj->ki", C, v), C)
         rho = density_kg_m3(self._alt0 - self.q[2])
         self.q, self.u = _rk4_plant(self._mb_args, self._vlm_args, self.q, self.u, q1d, u1d, d1, d2, w1,
-                                    rho, self.g_m_s2, dt)
+                                    rho, self.g_m_s2, dt, self._theta)
         self.step_count += 1
         self.t_s = self.step_count * dt
         self.truth = self._evaluate_truth()

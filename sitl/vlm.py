@@ -806,7 +806,7 @@ def _table(a0, da, n, row, slope, alpha):
 
 
 @njit(cache=True)
-def _decamber(polar, b, vc, vm, strip_ptr, strip_chord):
+def _decamber(polar, b, vc, vm, strip_ptr, strip_chord, theta0):
     """Strip rotations theta (rad) that make every polar strip's lattice c_l equal its polar's c_l(alpha_e).
 
     Strip s with circulation Gamma_s, air speed V_s and chord c_s has c_l,lat = 2 Gamma_s / (V_s c_s); the
@@ -815,7 +815,8 @@ def _decamber(polar, b, vc, vm, strip_ptr, strip_chord):
     Rotating the strip's normals by theta_s about the bound vortex adds theta_s T_s to its normal-wash,
     T_s = mean over the strip of v_coll . (l^ x n), so Gamma_s = Gamma_s,0 + sum_s' H_ss' T_s' theta_s'.
     Jacobi iteration: theta_s += w (c_l,polar(alpha_e) - c_l,lat) / (2 pi). Returns theta, T and the
-    profile drag coefficient c_d(alpha_e) of every polar strip."""
+    profile drag coefficient c_d(alpha_e) of every polar strip. ``theta0``: the start (a previous solution,
+    e.g. the SITL's last stage; length 0: zeros); the answer does not depend on it beyond the tolerance."""
     (ps, spol, SK, H, lxn, a0lat, pa0, pda, pn, pcl, pcd, pscl, pscd, area) = polar
     n_p = ps.shape[0]
     g0 = _matvec(SK, b)
@@ -833,13 +834,14 @@ def _decamber(polar, b, vc, vm, strip_ptr, strip_chord):
         m = strip_ptr[s + 1] - strip_ptr[s]
         T[k] = t / m
         V[k] = math.sqrt(vx * vx + vy * vy + vz * vz) / m
-    theta = np.zeros(n_p)
+    theta = theta0.copy() if theta0.shape[0] == n_p else np.zeros(n_p)
     y = np.zeros(n_p)
     alpha_e = np.empty(n_p)
     two_pi = 2.0 * math.pi
     g = g0
+    warm = theta0.shape[0] == n_p
     for it in range(DECAMBER_ITERATIONS + 1):
-        if it > 0:
+        if it > 0 or warm:
             for k in range(n_p):
                 y[k] = T[k] * theta[k]
             g = g0 + _matvec(H, y)
@@ -864,43 +866,44 @@ def _decamber(polar, b, vc, vm, strip_ptr, strip_chord):
 
 
 @njit(cache=True)
-def _polar_rhs(polar, b, vc, vm, strip_ptr, strip_chord, cd0w):
+def _polar_rhs(polar, b, vc, vm, strip_ptr, strip_chord, cd0w, theta0):
     """Normal-wash with the polar strips' rotations and the per-panel profile-drag weights (m^2)."""
     ps = polar[0]
     area = polar[13]
     cdw = cd0w.copy()
     if ps.shape[0] == 0:
-        return b, cdw
-    theta, T, cd = _decamber(polar, b, vc, vm, strip_ptr, strip_chord)
+        return b, cdw, np.zeros(0)
+    theta, T, cd = _decamber(polar, b, vc, vm, strip_ptr, strip_chord, theta0)
     out = b.copy()
     for k in range(ps.shape[0]):
         s = ps[k]
         for i in range(strip_ptr[s], strip_ptr[s + 1]):
             out[i] += theta[k] * T[k]
             cdw[i] = cd[k] * area[i]
-    return out, cdw
+    return out, cdw, theta
 
 
 @njit(cache=True)
 def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-          clmax, clmin, n_owner, polar, v_body, omega, wind, delta, rho):
-    """One frozen-geometry evaluation: velocities, RHS, section-polar correction, K b, Kutta-Joukowski loads."""
+          clmax, clmin, n_owner, polar, v_body, omega, wind, delta, rho, theta0):
+    """One frozen-geometry evaluation: velocities, RHS, section-polar correction, K b, Kutta-Joukowski loads;
+    also the polar strips' rotations (the next call's ``theta0``)."""
     vc, vm = _velocities(owner, coll, mid, v_body, omega, wind)
     return _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-                            clmax, clmin, n_owner, polar, vc, vm, delta, rho)
+                            clmax, clmin, n_owner, polar, vc, vm, delta, rho, theta0)
 
 
 @njit(cache=True)
 def _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-                     clmax, clmin, n_owner, polar, vc, vm, delta, rho):
+                     clmax, clmin, n_owner, polar, vc, vm, delta, rho, theta0):
     b0 = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
-    b, cdw = _polar_rhs(polar, b0, vc, vm, strip_ptr, strip_chord, cd0w)
+    b, cdw, theta = _polar_rhs(polar, b0, vc, vm, strip_ptr, strip_chord, cd0w, theta0)
     sol = _matvec(K, b)
     n = owner.shape[0]
     gamma = sol[:n]
     force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cdw, strip_ptr, strip_chord, clmax,
                                             clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
-    return force, moment, f_ind, gamma, cl, flag
+    return force, moment, f_ind, gamma, cl, flag, theta
 
 
 # --------------------------------------------------------------------------- public evaluation
@@ -929,8 +932,12 @@ def panel_air_velocity(lat: Lattice, v_body, omega_body, wind_body=None):
                        np.ascontiguousarray(omega_body, dtype=float), _wind(lat, wind_body))
 
 
+NO_START = np.zeros(0)
+"""``theta0`` of a cold start of the strip iteration."""
+
+
 def _result(out):
-    force, moment, f_ind, gamma, cl, flag = out
+    force, moment, f_ind, gamma, cl, flag = out[:6]
     return VLMResult(force, moment, gamma, cl, flag, f_ind)
 
 
@@ -949,7 +956,7 @@ def evaluate(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1
     return _result(_step(lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
                          lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
                          lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args, vb, om,
-                         _wind(lat, wind_body), _delta(lat, delta), float(rho)))
+                         _wind(lat, wind_body), _delta(lat, delta), float(rho), NO_START))
 
 
 def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> VLMResult:
@@ -962,9 +969,9 @@ def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> V
         return _result(_step_velocities(lat.owner, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
                                         lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr,
                                         lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
-                                        lat.polar_args, vc, vm, d, float(rho)))
-    b, cdw = _polar_rhs(lat.polar_args, _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d), vc, vm,
-                        lat.strip_ptr, lat.strip_chord, lat._cd0w)
+                                        lat.polar_args, vc, vm, d, float(rho), NO_START))
+    b, cdw, _ = _polar_rhs(lat.polar_args, _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d), vc, vm,
+                           lat.strip_ptr, lat.strip_chord, lat._cd0w, NO_START)
     gamma = scipy.linalg.lu_solve(lat.lu, b)
     return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, lat._Wn @ gamma,
                            lat._Wt @ gamma, rho, cdw))
@@ -999,7 +1006,7 @@ def solve_full(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho
     if lat.polar_strips.size:  # the strip response of the displaced geometry
         SK, H = _strip_matrices(lat, lambda E: np.linalg.solve(A_mat.T, E).T)
         polar = polar[:2] + (SK, H) + polar[4:]
-    b, cdw = _polar_rhs(polar, b, vc, vm, lat.strip_ptr, lat.strip_chord, lat._cd0w)
+    b, cdw, _ = _polar_rhs(polar, b, vc, vm, lat.strip_ptr, lat.strip_chord, lat._cd0w, NO_START)
     gamma = np.linalg.solve(A_mat, b)
     return _result(_finish(lat, lat.mid, lat.l, lat._e1xl, lat._e2xl, vm, gamma, Wn @ gamma, Wt @ gamma, rho,
                            cdw))

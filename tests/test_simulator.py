@@ -1,6 +1,8 @@
 """The SITL's compiled plant path against the reference flight model, and trim held in the SITL."""
 
 import numpy as np
+
+from sitl import vlm
 import pytest
 
 from sitl import multibody as mb
@@ -28,11 +30,16 @@ def test_compiled_stage_equals_the_flight_model(sim):
         c = sim.trim.controls + rng.normal(0, 0.02, sim.trim.controls.size)
         wind_ned = rng.normal(0, 1.0, (sim.lattice.n_panels, 3))
         rho = float(density_kg_m3(150.0 - q[2]))
-        qd, ud, F, T, cl, flag, wb = _stage(*sim._mb_args, *sim._vlm_args, q, u, c, wind_ned, rho, model.g_m_s2)
+        qd, ud, F, T, cl, flag, wb, theta = _stage(*sim._mb_args, *sim._vlm_args, q, u, c, wind_ned, rho,
+                                                   model.g_m_s2, vlm.NO_START)
         C = mb.body_attitudes(f, q)
         wind_body = np.einsum("nji,nj->ni", C[sim.lattice.owner], wind_ned)
         ref = model.accelerations(q, u, c, wind_body, rho_kg_m3=rho)
         np.testing.assert_allclose(ud, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+        # a warm start of the strip iteration (as the SITL's stages use) lands on the same answer
+        warm = _stage(*sim._mb_args, *sim._vlm_args, q, u, c, wind_ned, rho, model.g_m_s2,
+                      theta + rng.normal(0.0, 0.01, theta.size))[1]
+        np.testing.assert_allclose(warm, ref, rtol=1e-7, atol=1e-7 * np.abs(ref).max())
         np.testing.assert_allclose(qd, mb.kinematics_rates(f, q, u), rtol=1e-12, atol=1e-14)
 
 
