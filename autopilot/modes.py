@@ -369,6 +369,17 @@ class ModeManager:
         w = 0.0 if est is None else math.hypot(*self._wind(est))
         return nav.min_turn_radius(self.p, v, self.half_span_m, w)
 
+    def _restart_slew(self, heading_des: float) -> None:
+        """A new heading target that lies on the other side of the present heading from the slewed command
+        (a reversal while the command leads the turn) restarts the slew from the present heading, so the
+        formation turns the new way at once instead of first following the old command back."""
+        est = self._est
+        if self._psi_cmd is None or est is None:
+            return
+        lead = wrap_pi(self._psi_cmd - est.heading_rad)
+        if lead * wrap_pi(heading_des - est.heading_rad) < 0.0:
+            self._psi_cmd = est.heading_rad
+
     def _guidance(self, est, dt: float, heading_des: float) -> Demand:
         """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""
         if self._psi_cmd is None:
@@ -734,6 +745,7 @@ class ModeManager:
         if self._mode not in (CRUISE, GUIDED):
             return self._refuse(DENIED, f"change heading: not in {self.mode_name} (CRUISE or GUIDED)")
         self._hdg, self._hdg_course = nav.wrap_2pi(float(heading_rad)), bool(course)
+        self._restart_slew(self._hdg)
         if self._mode == GUIDED:
             self._guided_heading, self._circle = True, None
         self._event(INFO, f"{'course' if course else 'heading'} target {math.degrees(self._hdg):.1f} deg")

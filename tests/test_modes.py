@@ -424,3 +424,28 @@ def test_refusals_change_nothing():
     # mode-dependent refusals
     r.mm.set_mode(M.FBWA, r.t)
     assert r.mm.change_altitude(ALT0 + 10)[0] == M.DENIED and r.mm.change_heading(1.0)[0] == M.DENIED
+
+
+def test_a_reversed_heading_command_turns_the_new_way_at_once():
+    """+60 deg, then -60 deg while the slewed command leads the lagging formation: the next demand lies
+    on the new side of the present heading (the slew restarts there) and the turn reverses in one step."""
+    r = Run(dt=0.5)
+    r.run(11)
+    assert r.mm.change_heading(math.radians(60.0))[0] == M.ACCEPTED
+    r.run(40, until=lambda run: run.sim.psi > math.radians(20.0))
+    lead = nav.wrap_pi(r.mm._psi_cmd - r.sim.psi)
+    assert lead > math.radians(1.0)  # the command leads the turn: the case that used to lag
+    assert r.mm.change_heading(math.radians(-60.0))[0] == M.ACCEPTED
+    psi0 = r.sim.psi
+    dem = r.step()
+    assert nav.wrap_pi(dem.heading_rad - psi0) <= 0.0
+    r.step()
+    assert nav.wrap_pi(r.sim.psi - psi0) < 0.0
+    # a new target on the same side keeps the lead (no glitch in a turn that goes on)
+    r2 = Run(dt=0.5)
+    r2.run(11)
+    r2.mm.change_heading(math.radians(60.0))
+    r2.run(40, until=lambda run: run.sim.psi > math.radians(20.0))
+    before = r2.mm._psi_cmd
+    r2.mm.change_heading(math.radians(90.0))
+    assert r2.mm._psi_cmd == before
