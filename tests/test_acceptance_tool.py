@@ -101,6 +101,8 @@ def test_s2_limits_and_departure_fail_with_its_time():
     assert acc.verdict(dep) == "FAIL"
     assert dep[0]["check"] == "no departure" and dep[0]["status"] == "FAIL" and dep[0]["value"] == 31.25
     assert "31.25" in dep[0]["note"]
+    assert status(dep, "bank difference <") == "FAIL"  # its window was not flown, whatever the short log says
+    assert acc.verdict(acc.judge("S2", dict(good, flown_s=40.0, bank_recovery_s=1.0))) == "FAIL"  # stopped early
     assert "31.25" in acc.table([{"case": "S2", "what": "x", "duration_s": 80.0, "checks": dep, "result": "FAIL"}])
 
 

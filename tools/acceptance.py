@@ -303,14 +303,17 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
 
 
 # --------------------------------------------------------------------------- the judge (no flights)
-def _check(name, value, op, limit, unit="", needs_s=None, flown_s=None, info=False) -> dict:
-    """One row: PASS/FAIL of ``value op limit``; SKIP when the window it needs (``needs_s``, simulated time)
-    was not flown as planned; NaN (undefined: e.g. never settled) is FAIL; ``info`` rows have no verdict."""
+def _check(name, value, op, limit, unit="", needs_s=None, planned_s=None, flown_s=None, info=False) -> dict:
+    """One row: PASS/FAIL of ``value op limit``; SKIP when the window it needs (up to ``needs_s``, simulated
+    time) is not in the planned flight (``--quick``), FAIL when it was planned but not flown (a departure);
+    NaN (undefined: e.g. never settled) is FAIL; ``info`` rows have no verdict."""
     v = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
     if info:
         status = "INFO"
-    elif needs_s is not None and flown_s is not None and flown_s + 1e-6 < needs_s:
+    elif needs_s is not None and planned_s is not None and planned_s + 1e-6 < needs_s:
         status = "SKIP"
+    elif needs_s is not None and flown_s is not None and flown_s + 0.1 < needs_s:
+        status = "FAIL"  # planned but not flown (a departure, a flight that stopped early)
     elif not math.isfinite(v):
         status = "FAIL"
     else:
@@ -332,7 +335,8 @@ def judge(kind: str, met: dict, limits: dict = LIMITS) -> list[dict]:
     rows.append(dep)
 
     def c(name, key, op, lim, unit="", needs=None, info=False):
-        rows.append(_check(name, met.get(key, math.nan), op, lim, unit, needs_s=needs, flown_s=planned, info=info))
+        rows.append(_check(name, met.get(key, math.nan), op, lim, unit, needs_s=needs, planned_s=planned,
+                           flown_s=flown, info=info))
 
     if kind == "S1":
         t0 = met.get("command_t_s", 20.0)
@@ -366,10 +370,10 @@ def judge(kind: str, met: dict, limits: dict = LIMITS) -> list[dict]:
         c("altitude deviation", "max_altitude_deviation_m", "<=", L["S5_altitude_m"], "m")
         c("heading deviation", "max_heading_deviation_deg", "<=", L["S5_heading_deg"], "deg")
         rows.append(_check("turbulence flown", met.get("turbulence_s", math.nan), ">=", 600.0, "s",
-                           needs_s=620.0, flown_s=planned))
+                           needs_s=620.0, planned_s=planned, flown_s=flown))
     else:
         raise ValueError(f"unknown case kind {kind!r}")
-    if departed:  # nothing after the departure counts as a pass of a windowed criterion
+    if departed:  # a departed flight passes nothing it did not fly
         for r in rows[1:]:
             if r["status"] == "SKIP":
                 r["status"] = "FAIL"
