@@ -194,6 +194,18 @@ def _departure_time_from_log(run_dir: Path) -> float | None:
     return float(m.group(1)) if m else None
 
 
+def _why_not_flown(run_dir: Path, summary: dict) -> str:
+    """The autopilot's refusal, else the SITL's last word, else the harness error."""
+    for name, key in (("autopilot.log", "refusing to fly"), ("sitl.log", "mba sitl: ")):
+        try:
+            lines = [ln.strip() for ln in (run_dir / name).read_text().splitlines() if key in ln]
+        except OSError:
+            continue
+        if lines:
+            return lines[-1][:300]
+    return str(summary.get("harness_error") or summary.get("script_error") or "unknown")
+
+
 def _command_times(summary: dict, planned: list) -> list[float]:
     """Simulated times the commands were sent (summary metrics, else gcs.json, else planned)."""
     cm = (summary.get("metrics") or {}).get("commands") or []
@@ -216,7 +228,8 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
     out: dict = {"planned_s": flown_planned_s, "sitl_exit": summary.get("sitl_exit"),
                  "script_error": summary.get("script_error")}
     if not log or "t_s" not in log or np.asarray(log["t_s"]).size < 2:
-        out.update(flown_s=0.0, departed=True, departure_time_s=nan, departure_reason="no truth log")
+        out.update(flown_s=0.0, departed=True, departure_time_s=nan, flew=False,
+                   departure_reason="no flight (empty or missing truth log): " + _why_not_flown(run_dir, summary))
         return out
     t = np.asarray(log["t_s"], float)
     euler = np.asarray(log["euler_rad"], float)
@@ -229,11 +242,11 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
     reasons, times = [], []
     if summary.get("sitl_exit") == 3:
         td = _departure_time_from_log(run_dir)
-        reasons.append("plant left its range (SITL exit 3)")
         times.append(td if td is not None else float(t[-1]))
+        reasons.append(f"plant left its range at {times[-1]:.2f} s (SITL exit 3)")
     if (bd > lim).any():
-        reasons.append(f"bank difference beyond {lim:g} deg")
         times.append(float(t[int(np.argmax(bd > lim))]))
+        reasons.append(f"bank difference beyond {lim:g} deg at {times[-1]:.2f} s")
     out["departed"] = bool(reasons)
     out["departure_time_s"] = min(times) if times else nan
     out["departure_reason"] = "; ".join(reasons)
@@ -308,17 +321,22 @@ def _check(name, value, op, limit, unit="", needs_s=None, planned_s=None, flown_
     time) is not in the planned flight (``--quick``), FAIL when it was planned but not flown (a departure);
     NaN (undefined: e.g. never settled) is FAIL; ``info`` rows have no verdict."""
     v = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+    note = ""
     if info:
         status = "INFO"
     elif needs_s is not None and planned_s is not None and planned_s + 1e-6 < needs_s:
         status = "SKIP"
     elif needs_s is not None and flown_s is not None and flown_s + 0.1 < needs_s:
         status = "FAIL"  # planned but not flown (a departure, a flight that stopped early)
+        note = f"window to {needs_s:.4g} s not flown (flown to {flown_s:.4g} s)"
     elif not math.isfinite(v):
         status = "FAIL"
     else:
         status = "PASS" if (v <= limit if op == "<=" else v >= limit) else "FAIL"
-    return {"check": name, "value": v, "op": op, "limit": limit, "unit": unit, "status": status}
+    row = {"check": name, "value": v, "op": op, "limit": limit, "unit": unit, "status": status}
+    if note:
+        row["note"] = note
+    return row
 
 
 def judge(kind: str, met: dict, limits: dict = LIMITS) -> list[dict]:
@@ -329,9 +347,10 @@ def judge(kind: str, met: dict, limits: dict = LIMITS) -> list[dict]:
     rows = []
     departed = bool(met.get("departed"))
     t_dep = met.get("departure_time_s", math.nan)
+    when = "did not fly" if met.get("flew") is False else f"departed at {t_dep:.2f} s"
     dep = {"check": "no departure", "value": t_dep if departed else math.nan, "op": "", "limit": math.nan,
            "unit": "s", "status": "FAIL" if departed else "PASS",
-           "note": f"departed at {t_dep:.2f} s: {met.get('departure_reason', '')}" if departed else ""}
+           "note": f"{when}: {met.get('departure_reason', '')}" if departed else ""}
     rows.append(dep)
 
     def c(name, key, op, lim, unit="", needs=None, info=False):
