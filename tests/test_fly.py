@@ -90,6 +90,6 @@ def _estimate_follows_the_truth_mean_cl(out):
         C = mb.body_attitudes(formation, q[i])
         aero_z = force[i, :, 2] - af.mass.mass_kg * mb.G0_M_S2 * C[:, 2, 2]
         cl = -aero_z / (0.5 * density_kg_m3(af.design_point.altitude_m - q[i, 2]) * v[i] ** 2 * S)
-        rel.append(np.asarray(msg.stall_margin[:af.n]) / (cl / af.wing.cl_max) - 1.0)
+        rel.append(np.asarray(msg.stall_margin[:af.n]) / (cl / af.airfoil.polar().cl_max) - 1.0)
     rel = np.abs(rel)
     assert np.all(np.isfinite(rel)) and rel.max() < 0.06, rel.max(axis=0)
