@@ -111,8 +111,10 @@ def _design(args) -> int:
         print(json.dumps(summary))
     else:
         keys = ("gamma", "full_order", "reduced_order", "robust_peak", "closed_loop_max_real", "uncertain_A",
-                "uncertain_B", "samples", "bank_gain")
-        print({k: summary[k] for k in keys})
+                "uncertain_B", "samples", "bank_gain", "disk_margin_input", "disk_margin_input_frequency_rad_s",
+                "disk_margin_input_direction", "disk_margin_output", "disk_margin_output_frequency_rad_s",
+                "disk_margin_output_direction")
+        print({k: summary.get(k) for k in keys})
         print(f"report in {out}/ (summary.json and PNG plots)")
     return 0
 
@@ -152,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
     from .design.pipeline import DEFAULT_A_READING
 
-    ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["shaped", "robust", "mixed", "inverse", "as_printed"],
+    ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["margin", "shaped", "robust", "mixed", "inverse", "as_printed"],
                     help=f"how Eq. 27's A is read (sitl.design.weights; default {DEFAULT_A_READING})")
     ds.add_argument("--gamma-factor", type=float, default=1.2,
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")

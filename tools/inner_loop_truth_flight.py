@@ -12,6 +12,8 @@ step of ``--step-deg`` is commanded at ``--step-at`` s; ``--turbulence RMS`` swi
 turbulence of that rms (m/s) at ``--turbulence-at`` s. Every ``--every`` s a line shows altitude change,
 airspeed, main-aircraft pitch and bank, the largest bank and pitch differences, thrust, elevator of
 aircraft 1 and the share of law outputs that were limited. At the end: the worst deviations.
+``--scenario FILE`` flies a scenario file's events (S2: the 1 - cos gust on AC2) and reports the gust
+metrics (largest bank difference, last time above 0.5 deg, longest surface time at a position limit).
 ``--ideal-actuators`` (diagnosis only) lifts the surface rate and position limits of the simulated
 actuators (the law's own limits stay).
 
@@ -68,8 +70,14 @@ def truth_outputs(sim: Simulator, n: int, m: int, rr: int) -> tuple[dict, np.nda
 
 def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0, step_at: float = 10.0,
         washout: bool = False, turbulence: float = 0.0, turbulence_at: float = 5.0, seed: int = 1,
-        ideal_actuators: bool = False, controller=None, every: float = 5.0, bank_k: float = 0.0, log=print) -> dict:
-    """Fly and return the worst deviations (after ``step_at``/``turbulence_at`` as relevant)."""
+        ideal_actuators: bool = False, controller=None, every: float = 5.0, bank_k: float = 0.0, log=print,
+        scenario: str | None = None) -> dict:
+    """Fly and return the worst deviations (after ``step_at``/``turbulence_at`` as relevant).
+
+    ``scenario``: a scenario file (e.g. params/scenarios/S2.toml) whose events the plant flies (instead of
+    ``turbulence``); the result then has ``gust`` metrics from the first event on: the largest bank
+    difference (deg), when it last exceeded 0.5 deg (s after the event), and the longest time any surface
+    (physical channel) sat at its position limit (s)."""
     af = load_airframe(airframe)
     n, m, rr = af.n, af.root_index, af.formation.right_pitch_reference - 1
     cf = ex.load_controller(controller or ex.controllers_dir() / f"{af.name}.npz", af.config_hash, af.name)
@@ -80,7 +88,21 @@ def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0,
     if ideal_actuators:
         af_sim = dataclasses.replace(af, actuators=dataclasses.replace(af.actuators, limit_deg=89.0,
                                                                        rate_limit_deg_s=1e5))
-    sim = Simulator(af_sim, seed=seed, scenario=turbulence_scenario(turbulence, turbulence_at) if turbulence else None)
+    if scenario:
+        from sitl.actuators import channel_names
+        from sitl.scenario import load_scenario
+
+        scen = load_scenario(scenario, n, channel_names(n))
+        t_event = min(ev.t_s for ev in scen.events)
+    else:
+        scen = turbulence_scenario(turbulence, turbulence_at) if turbulence else None
+        t_event = None
+    sim = Simulator(af_sim, seed=seed, scenario=scen)
+    lim_rad = af.actuators.limit_rad
+    surf_idx = np.array([i for i in range(5 * n) if i % 5 != 4])
+    at_limit_s = np.zeros(surf_idx.size)
+    longest_limit_s = 0.0
+    gust = {"max_dphi_deg": 0.0, "last_above_0p5_deg_s": 0.0}
     dt, t_d, x_w = sim.dt_s, 0.2, 0.0
     theta0, v0 = sim.trim.alpha_rad, sim.trim.airspeed_m_s
     h0 = -sim.q[2]
@@ -125,14 +147,26 @@ def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0,
         hist["t"].append(sim.t_s)
         hist["theta_left"].append(e[m, 1] - theta0)
         hist["theta_right"].append(e[rr, 1] - theta0)
+        if t_event is not None and sim.t_s >= t_event:
+            gust["max_dphi_deg"] = max(gust["max_dphi_deg"], math.degrees(dphi))
+            if dphi > math.radians(0.5):
+                gust["last_above_0p5_deg_s"] = sim.t_s - t_event
         sim.step(c)
+        pos = sim.actuators.positions()[surf_idx]
+        at = np.abs(pos) >= lim_rad * (1.0 - 1e-6)
+        at_limit_s = np.where(at, at_limit_s + dt, 0.0)
+        longest_limit_s = max(longest_limit_s, float(at_limit_s.max()))
         if every and i % int(round(every / dt)) == 0:
             log(f"t {sim.t_s:6.1f} s  dH {-sim.q[2] - h0:8.2f} m  V {y['V']:.3f} m/s  theta {math.degrees(e[m, 1]):7.3f}  "
                 f"phi {math.degrees(e[m, 0]):7.3f}  max dphi {math.degrees(dphi):6.3f}  max dtheta {math.degrees(dth):6.3f} deg  "
                 f"thrust {c[4]:6.2f} N  elevator_1 {math.degrees(c[2]):6.2f} deg  limited {n_sat / max(n_steps, 1):.2f}")
+    gust["longest_surface_at_limit_s"] = longest_limit_s
     out = {"limited_channels": {nm: round(int(c) / max(n_steps, 1), 3) for nm, c in zip(names, sat_count) if c},
+           "surfaces": {"longest_at_limit_s": longest_limit_s},
            "diverged_at_s": diverged, "worst": worst, "limited_fraction": n_sat / max(n_steps, 1),
            "history": {k: np.array(v) for k, v in hist.items()}}
+    if t_event is not None:
+        out["gust"] = gust
     if step_deg:
         out["step"] = step_metrics(out["history"]["t"], out["history"]["theta_left"], step_at, math.radians(step_deg))
     return out
@@ -259,6 +293,7 @@ def main() -> None:
     p.add_argument("--pitch-step", type=float, default=None, help="--flight-code: attitude pitch step (deg)")
     p.add_argument("--heading-step", type=float, default=None, help="--flight-code: heading step (deg)")
     p.add_argument("--truth-feedback", action="store_true", help="--flight-code: the truth instead of the estimate")
+    p.add_argument("--scenario", default=None, help="fly this scenario file's events (e.g. params/scenarios/S2.toml)")
     a = p.parse_args()
     if a.flight_code:
         r = fly_flight_code(a.airframe, a.duration, a.turbulence, a.pitch_step, a.heading_step, a.truth_feedback,
@@ -266,10 +301,13 @@ def main() -> None:
         print({k: (v if not isinstance(v, dict) else {kk: round(vv, 3) for kk, vv in v.items()}) for k, v in r.items()})
         return
     r = fly(a.airframe, a.duration, a.step_deg, a.step_at, a.washout, a.turbulence, a.turbulence_at, a.seed,
-            a.ideal_actuators, a.controller, a.every, a.bank_k)
+            a.ideal_actuators, a.controller, a.every, a.bank_k, scenario=a.scenario)
     print("diverged at", r["diverged_at_s"], "worst", {k: round(v, 3) for k, v in r["worst"].items()},
           "limited fraction", round(r["limited_fraction"], 3))
     print("limited share per channel", r["limited_channels"])
+    if "gust" in r:
+        print("gust", {k: round(v, 3) for k, v in r["gust"].items()})
+    print("longest surface time at a position limit (s)", round(r["surfaces"]["longest_at_limit_s"], 2))
     if "step" in r:
         print("step", {k: round(v, 3) for k, v in r["step"].items()})
 

@@ -195,7 +195,7 @@ class DiskMargins:
                 "nominally_stable": self.nominally_stable}
 
 
-def default_grid(dt: float | None, n: int = 500) -> np.ndarray:
+def default_grid(dt: float | None, n: int = 300) -> np.ndarray:
     """Log grid from 1e-5 rad/s to 0.999 x Nyquist (discrete) or 1e3 rad/s (continuous)."""
     top = 0.999 * math.pi / dt if dt else 1e3
     return np.logspace(-5, math.log10(top), n)
@@ -215,9 +215,11 @@ def _closed_loop_stable(L: ct.StateSpace) -> bool:
 
 
 def disk_margins(L: ct.StateSpace, channels: list[str] | None = None, omega: np.ndarray | None = None,
-                 refine_peak: bool = True) -> DiskMargins:
+                 refine_peak: bool = True, max_refine: int = 40) -> DiskMargins:
     """Disk margins of the negative-feedback loop around the square loop transfer L (continuous or
-    discrete). ``channels``: names of the loop channels (default L's input names)."""
+    discrete). ``channels``: names of the loop channels (default L's input names); at most
+    ``max_refine`` grid points get the BFGS refinement of the upper bound (in decreasing order of their
+    Osborne bound; the others keep that bound, so the result stays a guaranteed margin)."""
     dt = L.dt if L.isdtime(strict=True) else None
     omega = default_grid(dt) if omega is None else np.asarray(omega, float)
     channels = list(channels or L.input_labels)
@@ -240,8 +242,8 @@ def disk_margins(L: ct.StateSpace, channels: list[str] | None = None, omega: np.
     for k in range(omega.size):
         mu_up[k] = mu_upper(Mw[k], refine=False)[0]
     best = 0.0
-    for k in np.argsort(-mu_up):
-        if mu_up[k] <= best:
+    for j, k in enumerate(np.argsort(-mu_up)):
+        if mu_up[k] <= best or j >= max_refine:  # beyond max_refine the Osborne values stay (still bounds)
             break
         mu_up[k] = mu_upper(Mw[k])[0]
         best = max(best, mu_up[k])
@@ -327,10 +329,13 @@ class LoopMargins:
     """Disk margins at the plant input and output of one law."""
 
     input: DiskMargins
-    output: DiskMargins
+    output: DiskMargins | None
 
     def summary(self) -> dict:
         i, o = self.input, self.output
+        if o is None:
+            return {"disk_margin_input": i.alpha, "disk_margin_input_frequency_rad_s": i.frequency,
+                    "disk_margin_input_direction": i.worst_channels(), "input": i.summary()}
         return {"disk_margin_input": i.alpha, "disk_margin_input_frequency_rad_s": i.frequency,
                 "disk_margin_input_direction": i.worst_channels(),
                 "disk_margin_output": o.alpha, "disk_margin_output_frequency_rad_s": o.frequency,
@@ -361,13 +366,14 @@ def sampled_loop(Gn: ct.StateSpace, K: ct.StateSpace, controls: list[str], outpu
 
 def loop_margins(Gn: ct.StateSpace, K: ct.StateSpace, controls: list[str], outputs: list[str],
                  actuators: bool = True, delay_samples: int = 0, omega: np.ndarray | None = None,
-                 **act) -> LoopMargins:
+                 output: bool = True, **act) -> LoopMargins:
     """Disk margins at the plant input (L = K G, channels ``controls``) and output (L = G K, channels
     ``outputs``) of the loop u = K e, e = r - y (the law's sign convention: L = K G with negative
-    feedback)."""
+    feedback); ``output`` False skips the output loop."""
     g, k = sampled_loop(Gn, K, controls, outputs, actuators, delay_samples, **act)
     Li = ct.series(g, k)  # u -> y -> u: K G
     Lo = ct.series(k, g)  # e -> u -> y: G K
     Li = ct.ss(Li.A, Li.B, Li.C, Li.D, Li.dt, inputs=list(controls), outputs=list(controls))
     Lo = ct.ss(Lo.A, Lo.B, Lo.C, Lo.D, Lo.dt, inputs=list(outputs), outputs=list(outputs))
-    return LoopMargins(disk_margins(Li, list(controls), omega), disk_margins(Lo, list(outputs), omega))
+    return LoopMargins(disk_margins(Li, list(controls), omega),
+                       disk_margins(Lo, list(outputs), omega) if output else None)

@@ -105,6 +105,8 @@ from ..flightmodel import FlightModel
 from ..linearize import jacobians, linearize, paper_state_names
 from . import discretise as dz
 from . import export as ex
+from . import lqr as lq
+from . import margins as mg
 from . import normalise as nm
 from . import outer_loops as ol
 from . import reduction as rd
@@ -114,13 +116,18 @@ from . import uncertainty as un
 from . import weights as wt
 
 DEG = math.pi / 180.0
-CACHE_VERSION = "2"
-DEFAULT_A_READING = "shaped"
+CACHE_VERSION = "3"
+DEFAULT_A_READING = "margin"
 """Reading of Eq. 27 (sitl.design.weights): 'shaped' = yaw-rate hold, integral-like shape differences, slow
 airspeed, penalised thrust (weights.SHAPED_SENSITIVITY); 'robust' = 'shaped' without the yaw-rate hold
 (weights.ROBUST_SENSITIVITY); 'mixed' = inverse for theta_left/right and V, as printed else."""
 DEFAULT_GAMMA_FACTOR = 1.2
 """The controller is the sb10fd central controller at this multiple of the optimal gamma (None: optimum)."""
+MAX_ORDER = 61
+"""Highest order of the reduced controller (paper: 61)."""
+MARGIN_TARGET = 0.5
+"""Input disk margin (sampled loop) that the reduced controller must keep."""
+
 
 
 RANGE_OF_INTEREST = {
@@ -136,6 +143,9 @@ SLOW_POLE_NOTE = ("stable zero of the spectral factor of the surface control pen
                   "residue 0.04-0.4 normalised); kept, since moving it means changing Eq. 28 or Eq. 30")
 
 READING_CHOICES = {
+    "margin": "margin: output weights of 'robust' (no yaw-rate hold at DC), input-disturbance channels "
+              "weights.INPUT_WEIGHT, control weight boost weights.CONTROL_BOOST, on the plant with actuators; "
+              "the input disk margin of the sampled loop is the design target",
     "shaped": "shaped: p, q as printed; r DC 20 at 0.1 rad/s; shape differences DC 100 at 1 rad/s; theta_left/right DC 100 at "
               "0.5 rad/s; V DC 100 at 0.05 rad/s; thrust weight Eq. 28 at 0.5 rad/s x 10 (weights.SHAPED_SENSITIVITY)",
     "robust": "robust: as shaped but r as printed (no yaw-rate hold) and theta_left/right DC 3.3 at 0.5 rad/s "
@@ -277,13 +287,24 @@ def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: in
 def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int = 7210,
                a_reading: str = DEFAULT_A_READING, gamma_factor: float | None = DEFAULT_GAMMA_FACTOR,
                regularisation: float = 0.0, seed: int = 0, progress: bool = True, export: bool = True,
-               export_dir: Path | None = None, sensitivity: wt.ParamTable | None = None, log=print) -> dict:
+               export_dir: Path | None = None, sensitivity: wt.ParamTable | None = None,
+               actuators: bool = True, input_weight: wt.ParamTable | None = None,
+               control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
+               gamma_start: float = 100.0, gtol: float = 0.02, log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
     choices are ``a_reading='as_printed'`` (or ``'inverse'``) with ``gamma_factor=None`` (the central
     controller at the optimal gamma). ``export_dir``: where NAME.npz goes (default params/controllers);
-    ``sensitivity``: the 'shaped' rules ``(regex, (w_BW, M, a))`` instead of weights.SHAPED_SENSITIVITY."""
+    ``sensitivity``: the table reading's rules ``(regex, (w_BW, M, a))`` instead of weights' table;
+    ``actuators``: synthesis on the plant with the actuator models (sitl.design.margins.actuated_plant);
+    ``input_weight`` / ``control_boost`` / ``disk_margin_weight``: the 'margin' reading's input-disturbance
+    rules, control-weight boost and disk-margin channel weight (defaults weights.INPUT_WEIGHT,
+    weights.CONTROL_BOOST, weights.DISK_MARGIN_WEIGHT); ``max_order``, ``margin_target``: balanced truncation to the lowest order
+    (at most ``max_order``, None: the paper's small-gain criterion) whose sampled loop keeps the input
+    disk margin >= ``margin_target`` (or the full order's, if lower); ``gamma_start``, ``gtol``: the
+    first upper gamma and the tolerance of the gamma bisection (relative in the 'margin' reading, sb10ad's
+    GTOL otherwise)."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
@@ -333,24 +354,44 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 2. weights
     W_S = wt.sensitivity_weights(outputs, params=sensitivity, a_reading=a_reading)
-    W_u = wt.design_control_weights(controls, a_reading)
+    W_u = wt.design_control_weights(controls, a_reading, boost=control_boost)
+    in_rules = (wt.INPUT_WEIGHT if input_weight is None else input_weight) if a_reading == "margin" else ()
+    G_design = mg.actuated_plant(Gn, controls) if actuators else Gn
+    design_disturbances = list(disturbances)
+    if in_rules:
+        G_design = sy.with_input_disturbance(G_design, controls, wt.input_weights(controls, in_rules))
+        design_disturbances += [f"di_{u}" for u in controls]
+    w_dm = (wt.DISK_MARGIN_WEIGHT if disk_margin_weight == "default" else disk_margin_weight) \
+        if a_reading == "margin" else None
+    if w_dm:
+        c_dm = wt.DISK_MARGIN_INPUT_SCALE
+        unit = wt.diagonal([ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[c_dm]], inputs=[f"dm_{u}"],
+                                  outputs=[u]) for u in controls])
+        G_design = sy.with_input_disturbance(G_design, controls, unit, prefix="dm_")
+        design_disturbances += [f"dm_{u}" for u in controls]
     W_A = wt.diagonal([_relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
 
     # 4. synthesis
     t = time.perf_counter()
     key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation,
                     repr(sensitivity or (wt.reading_table(a_reading) if a_reading in wt.TABLE_READINGS else None)),
-                    wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN)
+                    wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN, actuators, repr(in_rules),
+                    repr(control_boost if control_boost is not None else wt.CONTROL_BOOST), gamma_start, gtol, w_dm, wt.DISK_MARGIN_INPUT_SCALE)
     syn = cache.get(key)
     if syn is None:
-        gp = sy.generalized_plant(Gn, W_S, W_u, W_A, controls, disturbances, rates, surfaces,
+        gp = sy.generalized_plant(G_design, W_S, W_u, W_A, controls, design_disturbances, rates, surfaces,
                                   regularisation=regularisation)
+        if w_dm:
+            gp = sy.with_disk_margin_channel(gp, w_dm, prefix="dm_", input_scale=wt.DISK_MARGIN_INPUT_SCALE)
         t_syn = time.perf_counter()
-        result = sy.synthesize(gp)  # sb10ad: the optimal gamma (and its central controller)
+        if a_reading == "margin":  # bisection over sb10ad JOB = 4 (several times faster at this order)
+            gamma_opt, result = sy.gamma_bisection(gp, gamma_hi=gamma_start, rtol=gtol)
+        else:
+            result = sy.synthesize(gp, gamma_start=gamma_start, gtol=gtol)  # sb10ad: the optimal gamma
+            gamma_opt = float(result.gamma)
         t_opt = time.perf_counter() - t_syn
-        gamma_opt = float(result.gamma)
-        if gamma_factor is not None:  # sb10fd: the better-conditioned central controller at factor x optimum
-            result = sy.synthesize(gp, gamma=gamma_factor * gamma_opt)
+        if gamma_factor is not None:  # the better-conditioned central controller at factor x optimum
+            result = sy.synthesize(gp, gamma=gamma_factor * gamma_opt, suboptimal_routine="sb10ad")
         cl_norm = float(_hinf_norm_grid(result.closed_loop))
         syn = {"K": _pack(result.K), "gamma": float(result.gamma), "gamma_opt": gamma_opt,
                "synthesis_call_s": time.perf_counter() - t_syn, "sb10ad_s": t_opt,
@@ -363,27 +404,37 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 5. robust stability
     t = time.perf_counter()
-    test = rb.SmallGainTest(Gn, W_A, rates, surfaces, controls, outputs)
+    test = rb.SmallGainTest(mg.actuated_plant(Gn, controls) if actuators else Gn, W_A, rates, surfaces, controls,
+                            outputs)
     rs = test.check(K)
     times["5 robust stability"] = time.perf_counter() - t
     log(f"small gain: peak {rs.peak:.4f} at {rs.frequency:.3g} rad/s, margin {1 / rs.peak:.3f}, "
         f"nominal closed loop max real part {rs.max_real_pole:.4g}")
 
-    # 6. balanced truncation
+    # 6. balanced truncation: the paper's small-gain criterion, or (max_order given) the input disk margin
     t = time.perf_counter()
-    key = Cache.key("reduction", key)
+    key = Cache.key("reduction", key, max_order, margin_target)
     red = cache.get(key)
     if red is None:
-        curve = rd.reduction_curve(K, test)
-        low = curve.lowest_order
-        red = {"orders": [int(o) for o in curve.orders], "margins": [float(m) for m in curve.margins],
-               "lowest": low, "K_red": _pack(curve.controller(low) if low is not None else K)}
+        if max_order is None:
+            curve = rd.reduction_curve(K, test)
+            low = curve.lowest_order
+            red = {"orders": [int(o) for o in curve.orders], "margins": [float(m) for m in curve.margins],
+                   "lowest": low, "K_red": _pack(curve.controller(low) if low is not None else K),
+                   "criterion": "small gain (Eq. 30)"}
+        else:
+            dm = lambda k: mg.loop_margins(Gn, dz.discretise(k, 1.0 / dz.RATE_HZ), controls, outputs,
+                                           output=False, omega=mg.default_grid(1.0 / dz.RATE_HZ, 150)).input.alpha
+            res_red = rd.reduce_by_margin(K, dm, max_order, margin_target)
+            red = {"orders": res_red["orders"], "margins": res_red["margins"], "lowest": res_red["order"],
+                   "K_red": _pack(res_red["K"]), "criterion": res_red["criterion"]}
         cache.put(key, red)
     low = red["lowest"]
     K_red = _unpack(red["K_red"])
     rs_red = test.check(K_red)
     times["6 reduction"] = time.perf_counter() - t
-    log(f"balanced truncation: lowest robustly stable order {low} (paper: 61), margin {1 / rs_red.peak:.3f}")
+    log(f"balanced truncation ({red['criterion']}): order {K_red.nstates} (paper: 61), small-gain margin "
+        f"{1 / rs_red.peak:.3f}")
     W_fit = wt.diagonal([_relabel(bound.weight, f"zA_{u}", u) for u in surfaces], name="W_A_fit")
     rs_sampled = rb.SmallGainTest(Gn, W_fit, rates, surfaces, controls, outputs).check(K_red)
 
@@ -391,14 +442,16 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     t = time.perf_counter()
     # the path as flown (autopilot.guidance default yaw_feedback='coordinated': plain yaw-rate feedback,
     # the coordinated-turn reference being a feedforward), and with the paper's washout for comparison
-    g_bank = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs, washout_s=None)
-    g_bank_wo = _bank_path(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
+    # the loop analyses use the plant the law was designed on (with the actuators if ``actuators``)
+    G_loop = mg.actuated_plant(Gn, controls) if actuators else Gn
+    g_bank = _bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs, washout_s=None)
+    g_bank_wo = _bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
     g2 = ol.second_order_model(g_bank)
     choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
     k_stable = full_order_bank_limit(g_bank)
     k_stable_wo = full_order_bank_limit(g_bank_wo)
     bank = bank_gain_by_response(g_bank, k_max=k_stable)
-    lat = _lateral_paths(lm, af, G, Gn, D_u, D_e, K_red, controls, outputs)
+    lat = _lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
     pi = heading_pi_by_response(lat, ol.K_PHI_PSI, af.design_point.airspeed_m_s)
     times["7 outer loops"] = time.perf_counter() - t
     log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
@@ -412,14 +465,35 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     # 8. discretisation
     t = time.perf_counter()
     K_d = dz.discretise(K_red, dt=1.0 / dz.RATE_HZ)
-    G_cl = rb._sub(Gn, outputs, controls)
+    G_cl = rb._sub(G_loop, outputs, controls)
     rho_d = dz.closed_loop_spectral_radius(G_cl, _order_controller(K_d, controls, outputs))
     times["8 discretisation"] = time.perf_counter() - t
     log(f"Tustin at {dz.RATE_HZ:g} Hz: discrete closed-loop spectral radius {rho_d:.6f}")
 
+    # 8b. disk margins of the sampled loop (actuators, ZOH at the law's rate) and of the LQR baseline
+    t = time.perf_counter()
+    lm_law = mg.loop_margins(Gn, K_d, controls, outputs)
+    lm_full = mg.loop_margins(Gn, dz.discretise(K, 1.0 / dz.RATE_HZ), controls, outputs, output=False)
+    key_lqr = Cache.key("lqr", af.config_hash, repr(lq.BRYSON_STATE_MAX))
+    lqr_rec = cache.get(key_lqr)
+    if lqr_rec is None:
+        K_lqr, lqr_poles = lq.bryson_lqr(Gn, controls)
+        plant_x, law_x = lq.state_feedback_loop(Gn, K_lqr, controls, 1.0 / dz.RATE_HZ)
+        lm_lqr = mg.loop_margins(plant_x, law_x, controls, list(plant_x.output_labels))
+        lqr_rec = {"summary": lm_lqr.summary(), "max_real": float(lqr_poles.real.max()),
+                   "omega": lm_lqr.input.omega, "sigma_s": lm_lqr.input.sigma_s, "mu": lm_lqr.input.mu_upper}
+        cache.put(key_lqr, lqr_rec)
+    times["8b disk margins"] = time.perf_counter() - t
+    dmi, dmo = lm_law.input, lm_law.output
+    log(f"disk margins (sampled loop, actuators): input {dmi.alpha:.3f} at {dmi.frequency:.3g} rad/s "
+        f"{dmi.worst_channels()}, unstructured {dmi.unstructured_alpha:.3f}, input sensitivity peak "
+        f"{dmi.sensitivity_peak:.3g} at {dmi.sensitivity_peak_frequency:.3g} rad/s; output {dmo.alpha:.3f} at "
+        f"{dmo.frequency:.3g} rad/s {dmo.worst_channels()}; full order input {lm_full.input.alpha:.3f}; LQR "
+        f"input {lqr_rec['summary']['disk_margin_input']:.3f}, output {lqr_rec['summary']['disk_margin_output']:.3f}")
+
     # report
     t = time.perf_counter()
-    cl_poles = rb.closed_loop_poles(rb._sub(Gn, outputs, controls), _order_controller(K_red, controls, outputs))
+    cl_poles = rb.closed_loop_poles(rb._sub(G_loop, outputs, controls), _order_controller(K_red, controls, outputs))
     summary = {
         "airframe": af.name, "config_hash": af.config_hash, "gamma": syn["gamma"], "full_order": int(K.nstates),
         "reduced_order": int(K_red.nstates), "robust_peak": float(rs_red.peak), "robust_peak_full": float(rs.peak),
@@ -447,13 +521,27 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "trim_alpha_rad": float(lm.trim.alpha_rad), "trim_airspeed_m_s": float(lm.trim.airspeed_m_s),
         "trim_altitude_m": float(lm.trim.altitude_m),
         "disturbances": disturbances, "outputs": outputs, "open_loop_unstable": int(np.sum(G.poles().real > 1e-9)),
-        "margin_vs_order": {"orders": red["orders"], "margins": red["margins"]},
+        "margin_vs_order": {"orders": red["orders"], "margins": red["margins"], "criterion": red["criterion"]},
+        **{k: v for k, v in lm_law.summary().items() if k not in ("input", "output")},
+        "disk_margins": {"input": dmi.summary(), "output": dmo.summary(),
+                         "full_order_input": lm_full.input.summary(), "target_input": margin_target,
+                         "loop": "sampled at the law's rate: plant with actuators (2nd order 18.95 rad/s, zeta 0.7; "
+                                 "thrust 0.5 s) by ZOH, the exported discrete law; no extra compute delay "
+                                 "(commands from the samples at t are applied over [t, t + dt])"},
+        "lqr_baseline": dict(lqr_rec["summary"], closed_loop_max_real=lqr_rec["max_real"],
+                             weights="Bryson: sitl.design.lqr.BRYSON_STATE_MAX, R = I (normalised inputs)"),
+        "design_plant": {"actuators": actuators, "input_weight": [list(r) for r in in_rules],
+                         "disk_margin_weight": w_dm, "disk_margin_input_scale": wt.DISK_MARGIN_INPUT_SCALE,
+                         "control_boost": [list(r) for r in (control_boost if control_boost is not None
+                                                             else wt.CONTROL_BOOST)] if a_reading == "margin" else []},
         "stage_times_s": None,
     }
-    _plots(out_dir, Gn, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
+    _plots(out_dir, G_loop, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
+    _margin_plot(out_dir, lm_law, lqr_rec, af)
     times["report"] = time.perf_counter() - t
     if export:
         summary_export = {k: v for k, v in summary.items() if k not in ("margin_vs_order",)}
+        summary_export["disk_margins"] = {k: v for k, v in summary["disk_margins"].items()}
         nc = len(controls)
         path = ex.save_controller(af.name, K_d, D_u[:nc, :nc], D_e, summary_export, af.config_hash, af.name,
                                   folder=export_dir)
@@ -783,6 +871,36 @@ def _plots(out_dir, Gn, K, W_S, W_u, unc, w_a, red, cl_poles, controls, outputs,
     fig.savefig(out_dir / "margin_vs_order.png", dpi=110)
     plt.close(fig)
     _responses(out_dir, Gu, Gn, Kc, controls, outputs, af)
+
+
+def _margin_plot(out_dir, lm_law, lqr_rec, af) -> None:
+    """input_sensitivity.png: singular values of the input sensitivity S_i and the mu upper bound of
+    S_i - I/2 (1 / disk margin) of the sampled loop, with the LQR baseline's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5))
+    d = lm_law.input
+    axes[0].semilogx(d.omega, 20 * np.log10(d.sigma_s), color="0.6", lw=0.6)
+    axes[0].semilogx(d.omega, 20 * np.log10(d.sigma_s[:, 0]), "b", lw=1.5, label="sigma_max(S_i), H-infinity law")
+    axes[0].semilogx(lqr_rec["omega"], 20 * np.log10(lqr_rec["sigma_s"][:, 0]), "g--", label="sigma_max(S_i), LQR")
+    axes[0].set_ylabel("dB")
+    axes[0].set_title(f"{af.name}: input sensitivity (sampled loop with actuators)")
+    for ax, (w, mu, lab, style) in zip([axes[1]] * 3, ((d.omega, d.mu_upper, "mu(S_i - I/2), H-inf law", "b"),
+                                                        (d.omega, d.sigma_m, "sigma_max(S_i - I/2), H-inf law", "b:"),
+                                                        (lqr_rec["omega"], lqr_rec["mu"], "mu(S_i - I/2), LQR", "g--"))):
+        ax.loglog(w, mu, style, label=lab)
+    axes[1].axhline(2.0, color="r", lw=0.8, label="disk margin 0.5")
+    axes[1].set_title(f"input disk margin {d.alpha:.3f} at {d.frequency:.3g} rad/s (1 / peak of mu)")
+    for ax in axes:
+        ax.set_xlabel("frequency (rad/s)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "input_sensitivity.png", dpi=110)
+    plt.close(fig)
 
 
 def _responses(out_dir, Gu, Gn, Kc, controls, outputs, af) -> None:

@@ -12,6 +12,10 @@ n_u states (A11, B1, C1, D); 'matchdc' (MATLAB's default) residualises the other
 A21, ..., D - C2 A22^-1 B2), matching the DC gain. States whose Hankel singular value is below
 1e-12 sigma_1 are dropped as non-minimal. Order r runs from n_u + k (the minimal realisation) down to
 n_u; the full original controller is checked as well.
+
+:func:`reduce_by_margin` is the alternative stop criterion of the pipeline: the lowest order up to a cap
+whose loop keeps a margin (the input disk margin of the sampled loop) at or above a target, found by
+bisection over the balanced orders (a margin function of the controller is passed in).
 """
 
 from __future__ import annotations
@@ -136,3 +140,37 @@ def reduction_curve(K: ct.StateSpace, test: SmallGainTest, method: str = "trunca
     orders = [K.nstates] + [r for r in range(bal.n_minimal, bal.n_unstable - 1, -1) if r != K.nstates]
     results = tuple(test.check(K if r == K.nstates else bal.reduce(r, method)) for r in orders)
     return ReductionCurve(np.array(orders), results, bal, method)
+
+
+def reduce_by_margin(K: ct.StateSpace, margin, max_order: int, target: float, method: str = "truncate") -> dict:
+    """Lowest order r <= ``max_order`` with margin(K_r) >= min(target, margin(K)) (0 for an unstable loop),
+    by bisection between n_unstable and ``max_order`` (assumes the margin grows with the order). If even
+    ``max_order`` fails, the orders above it are tried upwards in steps of 10 up to the full order.
+    Returns dict(order, K, orders, margins, criterion)."""
+    bal = BalancedController(K)
+    full = margin(K)
+    goal = min(target, full)
+    tried: dict[int, float] = {}
+
+    def ok(r: int) -> bool:
+        if r not in tried:
+            tried[r] = margin(K if r >= bal.n_minimal else bal.reduce(r, method))
+        return tried[r] >= goal
+
+    hi = min(max_order, bal.n_minimal)
+    while not ok(hi) and hi < bal.n_minimal:
+        hi = min(hi + 10, bal.n_minimal)
+    lo = bal.n_unstable
+    if ok(hi):
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if ok(mid):
+                hi = mid
+            else:
+                lo = mid
+    order = hi if ok(hi) else K.nstates
+    K_r = K if order >= bal.n_minimal else bal.reduce(order, method)
+    rows = sorted(tried.items(), reverse=True)
+    return {"order": int(K_r.nstates), "K": K_r, "orders": [int(r) for r, _ in rows],
+            "margins": [float(m) for _, m in rows],
+            "criterion": f"input disk margin >= {goal:.3g} (target {target:g}, full order {full:.3g}), order <= {max_order}"}

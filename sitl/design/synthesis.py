@@ -114,8 +114,26 @@ class Synthesis:
         return self.K.nstates
 
 
+def with_input_disturbance(G: ct.StateSpace, controls: list[str], W_I: ct.StateSpace,
+                           prefix: str = "di_") -> ct.StateSpace:
+    """G with extra inputs ``di_<u>`` that add W_I(s) di to the control inputs ``controls`` (the
+    input-disturbance / input-multiplicative-uncertainty channels: with them in w and W_u u in z the
+    synthesis bounds W_u T_i W_I, T_i = K G (I + K G)^-1 the input complementary sensitivity, and through
+    the error outputs W_S S_o G W_I). W_I is diagonal over ``controls`` (inputs and outputs in that order);
+    its states are appended to G's (names wI_...)."""
+    iu = [G.input_index[u] for u in controls]
+    nx, nw = G.nstates, W_I.nstates
+    A = np.block([[G.A, G.B[:, iu] @ W_I.C], [np.zeros((nw, nx)), W_I.A]])
+    B = np.block([[G.B, G.B[:, iu] @ W_I.D], [np.zeros((nw, G.ninputs)), W_I.B]])
+    C = np.hstack([G.C, G.D[:, iu] @ W_I.C])
+    D = np.hstack([G.D, G.D[:, iu] @ W_I.D])
+    return ct.ss(A, B, C, D, inputs=list(G.input_labels) + [prefix + u for u in controls],
+                 outputs=list(G.output_labels), states=list(G.state_labels) + [f"wI_x{i}" for i in range(nw)],
+                 name=G.name)
+
+
 def synthesize(gp: GeneralizedPlant, gamma: float | None = None, gamma_start: float = 1e4,
-               gtol: float = 1e-3) -> Synthesis:
+               gtol: float = 1e-3, suboptimal_routine: str = "sb10fd") -> Synthesis:
     """H-infinity controller for P: optimal (``gamma`` None) or suboptimal at the given ``gamma``.
 
     Optimal: SLICOT sb10ad by bisection (JOB = 1) from ``gamma_start`` (raised x100 until admissible)
@@ -123,7 +141,9 @@ def synthesize(gp: GeneralizedPlant, gamma: float | None = None, gamma_start: fl
     ``control.hinfsyn`` calls the same routine with fixed settings (gamma0 = 1e100, bisection then
     scanning, GTOL = sqrt(eps)); on the test plants that scan ends so close to the optimum that the
     controller is ill-conditioned (X-Riccati rcond ~ 1e-19, ||F_l(P, K)|| ~26 x gamma) and it is ~100 x
-    slower, so sb10ad is called directly. Suboptimal: sb10fd at ``gamma`` (MATLAB hinfsyn's gamTry).
+    slower, so sb10ad is called directly. Suboptimal: sb10fd at ``gamma`` (MATLAB hinfsyn's gamTry), or
+    with ``suboptimal_routine='sb10ad'`` its JOB = 4 (same central controller, several times faster on
+    the 200-state plants).
     """
     P = gp.P
     n, m, p = P.nstates, P.ninputs, P.noutputs
@@ -138,12 +158,80 @@ def synthesize(gp: GeneralizedPlant, gamma: float | None = None, gamma_start: fl
                     raise
                 g0 *= 100.0
         gam, (ak, bk, ck, dk), rcond = out[0], out[1:5], out[9]
+    elif suboptimal_routine == "sb10ad":  # JOB = 4: the central controller at the given gamma only
+        out = slycot.sb10ad(n, m, p, gp.n_con, gp.n_meas, gamma, P.A, P.B, P.C, P.D, job=4)
+        gam, (ak, bk, ck, dk), rcond = gamma, out[1:5], out[9]
     else:
         ak, bk, ck, dk, rcond = slycot.sb10fd(n, m, p, gp.n_con, gp.n_meas, gamma, P.A, P.B, P.C, P.D)
         gam = gamma
     K = ct.ss(ak, bk, ck, dk, inputs=list(P.output_labels[-gp.n_meas:]),
               outputs=list(gp.controls), states=[f"xK_{i}" for i in range(ak.shape[0])], name="K")
     return Synthesis(K, lft(P, K), float(gam), np.asarray(rcond))
+
+
+def with_disk_margin_channel(gp: GeneralizedPlant, weight: float, prefix: str = "di_", input_scale: float = 1.0
+                             ) -> GeneralizedPlant:
+    """gp with the outputs zdm_<u> = (weight / c) (u + c d_u / 2) added before the measurements, d_u the
+    inputs ``prefix<u>`` of a plant built by :func:`with_input_disturbance` with W_I = c I (c =
+    ``input_scale``). From d_u the closed loop maps to zdm by weight (S_i - I/2), S_i = (I + K G)^-1 the
+    input sensitivity, whose peak is 1 / the unstructured input disk margin (balanced skew;
+    sitl.design.margins): ||F_l(P, K)|| <= gamma then gives an input disk margin >= weight / gamma. The
+    split matters for the other channels: the control signal itself is penalised by weight / c (from the
+    references and gusts), the plant sees input disturbances of size c."""
+    P = gp.P
+    ins = list(P.input_labels)
+    id_ = [ins.index(prefix + u) for u in gp.controls]
+    iu = [ins.index(u) for u in gp.controls]
+    nu = len(gp.controls)
+    c = np.zeros((nu, P.nstates))
+    d = np.zeros((nu, P.ninputs))
+    d[np.arange(nu), id_] = 0.5 * weight
+    d[np.arange(nu), iu] = weight / input_scale
+    nz = P.noutputs - gp.n_meas
+    C = np.vstack([P.C[:nz], c, P.C[nz:]])
+    D = np.vstack([P.D[:nz], d, P.D[nz:]])
+    outs = list(P.output_labels[:nz]) + [f"zdm_{u}" for u in gp.controls] + list(P.output_labels[nz:])
+    Pn = ct.ss(P.A, P.B, C, D, inputs=ins, outputs=outs, states=list(P.state_labels), name=P.name)
+    return GeneralizedPlant(Pn, gp.n_meas, gp.n_con, gp.outputs, gp.controls, gp.disturbances, gp.delta_outputs,
+                            gp.delta_inputs, gp.regularisation)
+
+
+def gamma_bisection(gp: GeneralizedPlant, gamma_hi: float = 1e3, rtol: float = 0.02, max_iter: int = 40,
+                    lo_ratio: float = 20.0) -> tuple[float, Synthesis]:
+    """Smallest admissible gamma to relative tolerance ``rtol`` by bisection (in log gamma) over the
+    suboptimal problem (sb10ad JOB = 4 at each trial: feasible iff the routine returns a controller
+    with a stable closed loop); ``gamma_hi`` is raised x10 until admissible. Returns (gamma, its
+    central controller); the search starts on [gamma_hi / lo_ratio, gamma_hi]. Each trial costs one pair of Riccati solves, so this is several times faster
+    than sb10ad's own bisection (JOB = 1) on the 200-state plants."""
+
+    def trial(g):
+        try:
+            syn = synthesize(gp, gamma=g, suboptimal_routine="sb10ad")
+        except (SlycotArithmeticError, ValueError, np.linalg.LinAlgError):
+            return None
+        if syn.closed_loop.nstates and np.max(np.linalg.eigvals(syn.closed_loop.A).real) >= 0.0:
+            return None
+        return syn
+
+    hi, best = gamma_hi, None
+    for _ in range(12):
+        best = trial(hi)
+        if best is not None:
+            break
+        hi *= 10.0
+    if best is None:
+        raise ValueError(f"no admissible gamma up to {hi:g}")
+    lo = hi / lo_ratio
+    for _ in range(max_iter):
+        if hi / lo < 1.0 + rtol:
+            break
+        mid = float(np.sqrt(lo * hi))
+        syn = trial(mid)
+        if syn is None:
+            lo = mid
+        else:
+            hi, best = mid, syn
+    return hi, best
 
 
 def lft(P: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:

@@ -41,8 +41,8 @@ PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
 )
 """Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
 
-A_READINGS = ("inverse", "as_printed", "mixed", "shaped", "robust")
-TABLE_READINGS = ("shaped", "robust")
+A_READINGS = ("inverse", "as_printed", "mixed", "shaped", "robust", "margin")
+TABLE_READINGS = ("shaped", "robust", "margin")
 """Readings given by a table of ``(regex, (w_BW, M, a))`` with a used directly (see SHAPED_SENSITIVITY)."""
 
 SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
@@ -88,6 +88,36 @@ where |w_a| is 0.7-0.9, so holding r there needs |K S| on (rudder, r) of about 1
 test cannot pass. Without the hold the formation does not coordinate its turns (linear r/Phi_main ~ 0 at
 low frequency instead of g/V): the heading loop around this law is unstable for every bank gain, so it
 is a design-study option, not the flown default."""
+
+MARGIN_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = ROBUST_SENSITIVITY
+"""The 'margin' reading (the design default since the input disk margin became the target): the output
+weights of 'robust' (no yaw-rate hold through the rudder at DC; shape differences, left/right pitch and
+airspeed held), used together with the input-disturbance channels :data:`INPUT_WEIGHT` and the control
+weight boost :data:`CONTROL_BOOST` (see :func:`input_weights`, :func:`design_control_weights`)."""
+
+INPUT_WEIGHT: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+"""Input-disturbance channels of the 'margin' reading: rules ``(regex over the law inputs, (k_lo, k_hi,
+w_c))``, w_I = (k_hi s + k_lo w_c)/(s + w_c) (DC gain k_lo, high-frequency gain k_hi, corner w_c rad/s),
+normalised units. With them the synthesis bounds W_u T_i w_I (T_i the input complementary sensitivity):
+large k_lo forces loop gain on the slow unstable modes, which the law otherwise stabilises with a loop
+gain of barely more than one (input disk margin 0.14-0.3 at DC on hale10). Empty by default: the
+disk-margin channel (:data:`DISK_MARGIN_WEIGHT`) does this job directly; e.g.
+``(("(elevator|aileron)_\\d+|rudder|thrust", (30.0, 3.0, 0.5)),)`` gave 0.31 (worst at 10 rad/s)."""
+
+DISK_MARGIN_WEIGHT: float | None = 15.0
+"""Weight w of the disk-margin channel of the 'margin' reading (sitl.design.synthesis.with_disk_margin_channel):
+input disturbances c dm_<u> (c = :data:`DISK_MARGIN_INPUT_SCALE`) and the outputs (w / c)(u + c dm/2), i.e.
+w (S_i - I/2) from dm in the closed loop, so that ||F_l(P, K)|| <= gamma guarantees an input disk margin
+>= w / gamma (unstructured, hence also simultaneous); None: no channel."""
+DISK_MARGIN_INPUT_SCALE: float = 15.0
+"""Split c of the disk-margin channel: the plant sees input disturbances c dm, the control signal is
+penalised by w / c. With c = 1 (w = 15) the flat control penalty 15 made the law too weak for the S2 gust
+(hale10: gamma 641-820, departure 19 s after the gust); with c = w the control penalty is 1 and the
+margin channel is carried by the input disturbances (hale10: gamma 51, input disk margin 0.77)."""
+
+CONTROL_BOOST: tuple[tuple[str, tuple[float, float]], ...] = ()
+"""Low-frequency boost of the control weight in the 'margin' reading: rules ``(regex, (b, w0))``, W_u times
+(s + b w0)/(s + w0) (DC gain x b, unchanged above w0): washes a channel out at DC (e.g. the rudder)."""
 
 THRUST_BANDWIDTH = 0.5
 """Corner (rad/s) of the thrust control weight in the 'shaped' reading (Eq. 28 with w_act = 0.5 rad/s)."""
@@ -164,10 +194,10 @@ def diagonal(weights: Sequence[ct.StateSpace], name: str = "W") -> ct.StateSpace
 
 
 def reading_table(a_reading: str) -> tuple[tuple[str, tuple[float, float, float]], ...]:
-    """The rules of a table reading ('shaped' or 'robust')."""
+    """The rules of a table reading ('shaped', 'robust' or 'margin')."""
     if a_reading not in TABLE_READINGS:
         raise ValueError(f"{a_reading!r} is not a table reading {TABLE_READINGS}")
-    return SHAPED_SENSITIVITY if a_reading == "shaped" else ROBUST_SENSITIVITY
+    return {"shaped": SHAPED_SENSITIVITY, "robust": ROBUST_SENSITIVITY, "margin": MARGIN_SENSITIVITY}[a_reading]
 
 
 def shaped_steady_error_bound(name: str, a_reading: str = "shaped") -> float:
@@ -208,12 +238,42 @@ def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thru
     return diagonal(ws, name="W_u")
 
 
-def design_control_weights(controls: Sequence[str], a_reading: str) -> ct.StateSpace:
-    """W_u of the pipeline: Eq. 28 on every channel; in the 'shaped' reading the thrust channel is
-    Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN` (also in 'robust')."""
-    if a_reading in TABLE_READINGS:
-        return control_weights(controls, thrust_bandwidth=THRUST_BANDWIDTH, thrust_gain=THRUST_WEIGHT_GAIN)
-    return control_weights(controls)
+def design_control_weights(controls: Sequence[str], a_reading: str,
+                           boost: Sequence[tuple[str, tuple[float, float]]] | None = None) -> ct.StateSpace:
+    """W_u of the pipeline: Eq. 28 on every channel; in the table readings the thrust channel is
+    Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN`; in 'margin' the channels
+    matching ``boost`` (default :data:`CONTROL_BOOST`) are multiplied by (s + b w0)/(s + w0)."""
+    if a_reading not in TABLE_READINGS:
+        return control_weights(controls)
+    W = control_weights(controls, thrust_bandwidth=THRUST_BANDWIDTH, thrust_gain=THRUST_WEIGHT_GAIN)
+    rules = (CONTROL_BOOST if boost is None else boost) if a_reading == "margin" else ()
+    if not rules:
+        return W
+    parts = []
+    for i, u in enumerate(controls):
+        j = slice(2 * i, 2 * i + 2)  # control_weights: two states per channel, block diagonal
+        w = ct.ss(W.A[j, j], W.B[j, i:i + 1], W.C[i:i + 1, j], W.D[i:i + 1, i:i + 1])
+        for pattern, (b, w0) in rules:
+            if re.fullmatch(pattern, u):
+                w = ct.series(ct.ss(ct.tf([1.0, b * w0], [1.0, w0])), w)
+        parts.append(ct.ss(w.A, w.B, w.C, w.D, inputs=[u], outputs=[f"zu_{u}"],
+                           states=[f"wu_{u}_x{k}" for k in range(w.nstates)]))
+    return diagonal(parts, name="W_u")
+
+
+def input_weights(controls: Sequence[str], rules: ParamTable | None = None) -> ct.StateSpace:
+    """Diagonal w_I over ``controls`` (inputs di_<u>, outputs <u>) from ``rules`` (default
+    :data:`INPUT_WEIGHT`): w_I = (k_hi s + k_lo w_c)/(s + w_c), or the constant k_lo if k_lo = k_hi."""
+    rules = INPUT_WEIGHT if rules is None else rules
+    ws = []
+    for u in controls:
+        k_lo, k_hi, wc = lookup(u, rules)
+        if k_lo == k_hi:
+            ws.append(ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[float(k_lo)]],
+                            inputs=[f"di_{u}"], outputs=[u], name=f"wI_{u}"))
+        else:
+            ws.append(_siso([k_hi, k_lo * wc], [1.0, wc], f"wI_{u}", f"di_{u}", u))
+    return diagonal(ws, name="W_I")
 
 
 def additive_weights(inputs: Sequence[str], gain: float = 1.0) -> ct.StateSpace:
