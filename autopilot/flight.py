@@ -93,7 +93,8 @@ class FlightCode:
         # paper's integral law with BANK_K
         ki = s.get("bank_ki")
         self.outer = OuterLoops(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0,
-                                bank_kp=float(s.get("bank_kp", 0.0)), bank_ki=None if ki is None else float(ki))
+                                bank_kp=float(s.get("bank_kp", 0.0)), bank_ki=None if ki is None else float(ki),
+                                heading_k=None if s.get("heading_k") is None else float(s["heading_k"]))
         self.targets: Targets | None = None
         self.engaged = False
         self.commands = self.trim.copy()

@@ -22,7 +22,9 @@ Per loop of period dt (discretised exactly for the first-order parts):
   divergence, +0.0017 1/s on hale10) and falls back on K_P = 0, K_I = BANK_K without them;
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
-- heading law: Phi_cmd = HDG_K wrap(Psi_cmd - Psi), |Phi_cmd| <= min(BANK_LIM, Phi_r) where Phi_r is the
+- heading law: Phi_cmd = k wrap(Psi_cmd - Psi), k = HDG_K, capped by the controller's designed heading gain
+  (``heading_k`` of the design summary, chosen with the PI bank gains on the linear heading loop) when
+  it has one, |Phi_cmd| <= min(BANK_LIM, Phi_r) where Phi_r is the
   bank of a coordinated turn at the yaw-rate limit, tan Phi_r = r_max V / g, and r_max = min(YAW_RATE_MAX,
   AIRSPD_MARGIN / half span): the local airspeed never drops more than the margin.
 
@@ -71,12 +73,13 @@ class OuterLoops:
     """Washout, bank loop, altitude and heading laws with their limits (states: washout, xi_bank)."""
 
     def __init__(self, params, theta_trim_rad: float, half_span_m: float, yaw_feedback: str = "coordinated",
-                 bank_kp: float = 0.0, bank_ki: float | None = None):
+                 bank_kp: float = 0.0, bank_ki: float | None = None, heading_k: float | None = None):
         if yaw_feedback not in ("coordinated", "washout"):
             raise ValueError(f"yaw_feedback must be 'coordinated' or 'washout', got {yaw_feedback!r}")
         self.yaw_feedback = yaw_feedback
         self.bank_kp = float(bank_kp)
         self.bank_ki = None if bank_ki is None else float(bank_ki)
+        self.heading_k = None if heading_k is None else float(heading_k)
         self.p = params
         self.theta_trim = float(theta_trim_rad)
         self.half_span_m = float(half_span_m)
@@ -95,7 +98,8 @@ class OuterLoops:
 
     def bank_command(self, psi_cmd_rad: float, psi_rad: float, airspeed_m_s: float) -> float:
         lim = bank_limit(self.p, airspeed_m_s, self.half_span_m)
-        return max(-lim, min(lim, self.p["HDG_K"] * wrap_pi(psi_cmd_rad - psi_rad)))
+        k = self.p["HDG_K"] if self.heading_k is None else min(self.p["HDG_K"], self.heading_k)
+        return max(-lim, min(lim, k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
              bank_cmd: float, airspeed_cmd: float) -> OuterCommands:

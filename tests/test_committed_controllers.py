@@ -2,7 +2,8 @@
 
 Fails when an airframe's configuration changed after its controller was designed (the hash no longer
 matches: re-run ``mba design --airframe NAME``), and when the committed discrete law no longer
-stabilises the airframe's current linear model at its sample time.
+stabilises the airframe's current linear model, with the actuator models it was designed on, at its
+sample time, or its simultaneous input disk margin (sampled loop) falls below the design target.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import pytest
 from sitl.airframe import load_airframe
 from sitl.design import discretise as dz
 from sitl.design import export as ex
+from sitl.design import margins as mg
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
@@ -38,5 +40,11 @@ def test_committed_controller_matches_its_airframe(name):
     Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     controls = [str(u) for u in cf.K.output_labels]
     outputs = [str(e).removeprefix("e_") for e in cf.K.input_labels]
-    rho = dz.closed_loop_spectral_radius(rb._sub(Gn, outputs, controls), cf.K)
+    # the law is designed on the plant with the actuators (sitl.design.margins.actuated_plant), as it flies
+    Ga = mg.actuated_plant(Gn, controls)
+    rho = dz.closed_loop_spectral_radius(rb._sub(Ga, outputs, controls), cf.K)
     assert rho < 1.0
+    # the input disk margin recorded in the summary is that of this law on the current plant
+    dm = mg.loop_margins(Gn, cf.K, controls, outputs, output=False, omega=mg.default_grid(cf.K.dt, 150)).input
+    assert dm.alpha == pytest.approx(cf.summary["disk_margin_input"], rel=0.05)
+    assert dm.alpha >= min(pl.MARGIN_TARGET, cf.summary["disk_margins"]["full_order_input"]["alpha"]) * 0.95

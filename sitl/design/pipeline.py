@@ -452,7 +452,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     k_stable_wo = full_order_bank_limit(g_bank_wo)
     bank = bank_gain_by_response(g_bank, k_max=k_stable)
     lat = _lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
-    pi = heading_pi_by_response(lat, ol.K_PHI_PSI, af.design_point.airspeed_m_s)
+    pi = heading_gain_search(lat, af.design_point.airspeed_m_s)
     times["7 outer loops"] = time.perf_counter() - t
     log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
         f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order integral bank "
@@ -513,6 +513,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                       "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),
         "bank_kp": float(pi["kp"]), "bank_ki": float(pi["ki"]), "bank_pi_response": pi,
+        "heading_k": float(pi["heading_k"]),
         "bank_gain_full_order_stable_max_washout": float(k_stable_wo),
         "bank_gain_root_locus_order": int(g2.nstates), "bank_step_response": bank, "bank_gain_paper": ol.K_BANK,
         "bank_gain_criterion_met": bool(choice.criterion_met), "bank_gain_full_order_stable_max": float(k_stable), "discrete_spectral_radius": float(rho_d),
@@ -773,6 +774,26 @@ def heading_loop(paths: ct.StateSpace, kp: float, ki: float, k_psi: float, airsp
     b = np.vstack([B @ Uq, [[ki * (k_psi - dq)]], D[1:2] @ Uq])
     cc = np.vstack([np.eye(1, n + 2, n + 1), Cz])
     return ct.ss(a, b, cc, np.array([[0.0], [dq]]), inputs=["psi_cmd"], outputs=["psi", paths.output_labels[0]])
+
+
+HEADING_K_GRID = (ol.K_PHI_PSI, 0.1, 0.05, 0.02)
+"""Heading-law gains tried, largest first (paper 0.25): the first whose linear heading loop meets the
+criterion of :func:`heading_pi_by_response` is exported as ``heading_k`` with its PI bank gains."""
+
+
+def heading_gain_search(paths: ct.StateSpace, airspeed_m_s: float, k_grid=HEADING_K_GRID,
+                        horizon_s: float = 600.0) -> dict:
+    """The largest heading gain of ``k_grid`` (and its PI bank gains) whose linear heading loop meets the
+    criterion; without the yaw-rate hold the inner loop coordinates turns only below ~0.02 rad/s (adverse
+    yaw above), so the paper's 0.25 closes no loop there. Returns heading_pi_by_response's dict with
+    ``heading_k`` (the last gain tried and ``criterion_met`` False if none qualifies)."""
+    row = {}
+    for k in k_grid:
+        row = heading_pi_by_response(paths, k, airspeed_m_s, horizon_s=horizon_s if k < ol.K_PHI_PSI else 300.0)
+        row["heading_k"] = float(k)
+        if row["criterion_met"]:
+            return row
+    return row
 
 
 def heading_pi_by_response(paths: ct.StateSpace, k_psi: float, airspeed_m_s: float, kps=None, kis=None,
