@@ -20,14 +20,28 @@ Stages (each cached in ``<out>/cache`` under a hash of its inputs, so a re-run i
 7. outer loops: the bank loop on the full-order path xi_bank -> Phi_main (the paper's root locus on
    the balanced-truncated second-order model is reported alongside), PI gains for the flight code,
    guidance limits;
-8. Tustin discretisation at the autopilot rate and the discrete closed-loop check;
+8. Tustin discretisation at the autopilot rate and the discrete closed-loop check; disk margins of the
+   sampled loop (sitl.design.margins) and of the LQR baseline (sitl.design.lqr);
 9. export to ``params/controllers/NAME.npz`` with the airframe's configuration hash.
 
 Design configuration (the defaults of :func:`run_design`; every choice is also written to summary.json
 under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` or ``'inverse'`` with
 ``gamma_factor=None``):
 
-* Weights (``a_reading='shaped'``, the default since the turbulence and pitch-step divergences of the
+* Weights (``a_reading='margin'``, the default since the input disk margin became the design target):
+  the output weights of 'robust' (no yaw-rate hold through the rudder at DC), Eq. 28 (thrust as in
+  'shaped'), Eq. 30, and a disk-margin channel (weights.DISK_MARGIN_WEIGHT, DISK_MARGIN_INPUT_SCALE;
+  synthesis.with_disk_margin_channel): input disturbances at the 22 law outputs and the output
+  w (S_i - I/2), so that gamma bounds the input disk margin from below. The synthesis plant carries the
+  actuator models (margins.actuated_plant: second order 18.95 rad/s, zeta 0.7 on every surface channel,
+  0.5 s on thrust). The balanced truncation keeps the input disk margin of the sampled loop
+  (``margin_target``, order ``max_order`` = 61); the disk margins of the exported law (input and
+  output, margins.loop_margins: actuators, ZOH at 100 Hz, the discrete law), of the full-order law and
+  of a Bryson full-state LQR (lqr.py) are in summary.json (``disk_margin_input``, ``disk_margins``,
+  ``lqr_baseline``) and input_sensitivity.png. The heading gain is designed with the PI bank gains
+  (:func:`heading_gain_search`, exported as ``heading_k``): without the yaw-rate hold the formation
+  coordinates its turns only below ~0.02 rad/s. Findings and figures: docs/design-notes.md.
+* Weights (``a_reading='shaped'``, the default before 'margin', after the turbulence and pitch-step divergences of the
   'mixed' law): weights.SHAPED_SENSITIVITY - rates as printed; the formation yaw rate held at DC (DC gain
   20, 0.1 rad/s); the 17 shape differences integral-like (DC gain 100, 1 rad/s, peak 2); theta_left/right
   DC 100 at 0.5 rad/s; V DC 100 at 0.05 rad/s; thrust control weight Eq. 28 at 0.5 rad/s times 10. Cause
@@ -300,9 +314,11 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     ``actuators``: synthesis on the plant with the actuator models (sitl.design.margins.actuated_plant);
     ``input_weight`` / ``control_boost`` / ``disk_margin_weight``: the 'margin' reading's input-disturbance
     rules, control-weight boost and disk-margin channel weight (defaults weights.INPUT_WEIGHT,
-    weights.CONTROL_BOOST, weights.DISK_MARGIN_WEIGHT); ``max_order``, ``margin_target``: balanced truncation to the lowest order
-    (at most ``max_order``, None: the paper's small-gain criterion) whose sampled loop keeps the input
-    disk margin >= ``margin_target`` (or the full order's, if lower); ``gamma_start``, ``gtol``: the
+    weights.CONTROL_BOOST, weights.DISK_MARGIN_WEIGHT); ``max_order``, ``margin_target``: balanced
+    truncation to ``max_order`` (None: the paper's small-gain criterion, lowest robustly stable order) if
+    its sampled loop keeps the input disk margin >= ``margin_target`` (or the full order's, if lower),
+    else to the next order up (steps of 10) that does (the lowest such order flew the S2 gust worse:
+    hale10 order 52, margin 0.52, 6.8 deg of bank difference against 5.5 at full order); ``gamma_start``, ``gtol``: the
     first upper gamma and the tolerance of the gamma bisection (relative in the 'margin' reading, sb10ad's
     GTOL otherwise)."""
     if gamma_factor is not None and gamma_factor < 1.0:
@@ -413,7 +429,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 6. balanced truncation: the paper's small-gain criterion, or (max_order given) the input disk margin
     t = time.perf_counter()
-    key = Cache.key("reduction", key, max_order, margin_target)
+    key = Cache.key("reduction", key, max_order, margin_target, "cap")
     red = cache.get(key)
     if red is None:
         if max_order is None:
@@ -825,7 +841,8 @@ def heading_pi_by_response(paths: ct.StateSpace, k_psi: float, airspeed_m_s: flo
                 continue
             over = 100.0 * (float(y.max()) - final) / final
             rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
-            row.update(rise_s=rise, overshoot_pct=over, final=final, criterion_met=True)
+            # (criterion_met only within the overshoot bound: the fallback row is this same dict)
+            row.update(rise_s=rise, overshoot_pct=over, final=final, criterion_met=over <= overshoot_max_pct)
             if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
                 best = row
     return best or stable or {"kp": 0.0, "ki": 0.0, "max_real": None, "rise_s": None, "overshoot_pct": None,

@@ -142,11 +142,12 @@ def reduction_curve(K: ct.StateSpace, test: SmallGainTest, method: str = "trunca
     return ReductionCurve(np.array(orders), results, bal, method)
 
 
-def reduce_by_margin(K: ct.StateSpace, margin, max_order: int, target: float, method: str = "truncate") -> dict:
-    """Lowest order r <= ``max_order`` with margin(K_r) >= min(target, margin(K)) (0 for an unstable loop),
-    by bisection between n_unstable and ``max_order`` (assumes the margin grows with the order). If even
-    ``max_order`` fails, the orders above it are tried upwards in steps of 10 up to the full order.
-    Returns dict(order, K, orders, margins, criterion)."""
+def reduce_by_margin(K: ct.StateSpace, margin, max_order: int, target: float, method: str = "truncate",
+                     lowest: bool = False) -> dict:
+    """Order ``max_order`` if margin(K_r) >= min(target, margin(K)) there (0 for an unstable loop), else
+    the orders above it upwards in steps of 10 up to the full order; with ``lowest`` the lowest order
+    r <= ``max_order`` that keeps the margin, by bisection between n_unstable and ``max_order`` (assumes
+    the margin grows with the order). Returns dict(order, K, orders, margins, criterion)."""
     bal = BalancedController(K)
     full = margin(K)
     goal = min(target, full)
@@ -161,7 +162,7 @@ def reduce_by_margin(K: ct.StateSpace, margin, max_order: int, target: float, me
     while not ok(hi) and hi < bal.n_minimal:
         hi = min(hi + 10, bal.n_minimal)
     lo = bal.n_unstable
-    if ok(hi):
+    if lowest and ok(hi):
         while hi - lo > 1:
             mid = (lo + hi) // 2
             if ok(mid):
@@ -173,4 +174,5 @@ def reduce_by_margin(K: ct.StateSpace, margin, max_order: int, target: float, me
     rows = sorted(tried.items(), reverse=True)
     return {"order": int(K_r.nstates), "K": K_r, "orders": [int(r) for r, _ in rows],
             "margins": [float(m) for _, m in rows],
-            "criterion": f"input disk margin >= {goal:.3g} (target {target:g}, full order {full:.3g}), order <= {max_order}"}
+            "criterion": f"input disk margin >= {goal:.3g} (target {target:g}, full order {full:.3g}), "
+                         f"{'lowest order' if lowest else 'order'} <= {max_order}"}
