@@ -89,3 +89,36 @@ def test_actuated_plant_and_sampled_loop():
     # SISO: input and output margins coincide
     assert lm.input.alpha == pytest.approx(lm.output.alpha, rel=1e-6)
     assert set(lm.summary()) >= {"disk_margin_input", "disk_margin_output", "disk_margin_input_direction"}
+
+
+def test_disk_margin_channel_is_w_times_input_sensitivity_minus_half():
+    """synthesis.with_disk_margin_channel: from dm the closed loop is w (S_i - I/2), and gamma bounds
+    the unstructured input disk margin from below (alpha >= w / gamma)."""
+    from sitl.design import synthesis as sy
+    from sitl.design import weights as wt
+    from sitl.design.robustness import FrequencyResponse
+
+    G = ct.ss([[-1.0, 0.0], [1.0, -0.5]], [[1.0, 0.3], [0.0, 0.0]], [[1.0, 0.0], [0.0, 1.0]], np.zeros((2, 2)),
+              inputs=["u1", "w"], outputs=["y1", "y2"])
+    c, w = 4.0, 2.0
+    unit = wt.diagonal([ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[c]], inputs=["dm_u1"],
+                              outputs=["u1"])])
+    Gd = sy.with_input_disturbance(G, ["u1"], unit, prefix="dm_")
+    W_S = wt.sensitivity_weights(["y1", "y2"], params={"y1": (1.0, 2.0, 100.0), "y2": (1.0, 2.0, 100.0)},
+                                 a_reading="as_printed")
+    W_u = wt.control_weights(["u1"])
+    W_A = wt.diagonal([ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1e-3]], inputs=["u1"],
+                             outputs=["zA_u1"])])
+    gp = sy.generalized_plant(Gd, W_S, W_u, W_A, ["u1"], ["w", "dm_u1"], ["y1"], ["u1"])
+    gp = sy.with_disk_margin_channel(gp, w, prefix="dm_", input_scale=c)
+    gamma, syn = sy.gamma_bisection(gp, gamma_hi=100.0, rtol=0.01)
+    cl = syn.closed_loop
+    om = np.logspace(-2, 2, 30)
+    h = FrequencyResponse(cl)(om)[:, list(cl.output_labels).index("zdm_u1"), list(cl.input_labels).index("dm_u1")]
+    g = FrequencyResponse(ct.ss(G.A, G.B[:, :1], G.C, G.D[:, :1]))(om)
+    k = FrequencyResponse(syn.K)(om)
+    s_i = 1.0 / (1.0 + (k @ g)[:, 0, 0])
+    assert np.allclose(h, w * (s_i - 0.5), rtol=1e-6, atol=1e-9)
+    assert gamma >= 0.5 * w  # D11 = w/2: the channel alone needs gamma >= w/2
+    L = ct.series(ct.ss(G.A, G.B[:, :1], G.C, G.D[:, :1]), syn.K)
+    assert mg.disk_margins(L).unstructured_alpha >= w / (1.01 * gamma)

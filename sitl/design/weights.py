@@ -15,6 +15,10 @@ Sensitivity weight, Eq. 27:  w_S = (s/M + w_BW) / (s + w_BW a),  a = A_eff.
         maximum), 'as_printed' for the others (the 21 rates, whose plant rows vanish at DC so that
         |S(0)| = 1 whatever the controller - the inverse reading there forces gamma >= 100 sqrt(2) - and the
         17 shape differences, which stay damped but carry no integral demand).
+    'shaped', 'robust', 'margin': tables of (w_BW, M, a) per output (SHAPED_SENSITIVITY, ROBUST_SENSITIVITY,
+        MARGIN_SENSITIVITY); 'margin' (the pipeline default) adds the disk-margin channel
+        (DISK_MARGIN_WEIGHT, DISK_MARGIN_INPUT_SCALE), optional input-disturbance weights (INPUT_WEIGHT,
+        :func:`input_weights`) and low-frequency control-weight boosts (CONTROL_BOOST).
 Control weight, Eq. 28:  W_u = (s/w_act + 1)^2 / (10 (s/(10 w_act) + 1)^2),  w_act = 18.95 rad/s.
     DC gain 0.1, high-frequency gain 10; rises above the actuator bandwidth. Proper, two states.
     (Eq. 28 is printed below Table 2 of the paper's text; it is used exactly as printed.)
