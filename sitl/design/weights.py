@@ -93,10 +93,17 @@ test cannot pass. Without the hold the formation does not coordinate its turns (
 low frequency instead of g/V): the heading loop around this law is unstable for every bank gain, so it
 is a design-study option, not the flown default."""
 
-MARGIN_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = ROBUST_SENSITIVITY
+MARGIN_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    (r"[pq]_\d+", (10.0, 1.15, 100.0)),
+    (r"r", (10.0, 1.15, 100.0)),
+    (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
+    (r"theta_(left|right)", (0.5, 1.5, 1e-4)),
+    (r"V", (0.05, 1.5, 0.01)),
+)
 """The 'margin' reading (the design default since the input disk margin became the target): the output
-weights of 'robust' (no yaw-rate hold through the rudder at DC; shape differences, left/right pitch and
-airspeed held), used together with the input-disturbance channels :data:`INPUT_WEIGHT` and the control
+weights of 'robust' (no yaw-rate hold through the rudder at DC; shape differences and airspeed held)
+but left/right pitch integral-like (DC gain 1e4: with gamma ~50-60 a DC gain of 3.3 left 89 % of a pitch
+command as steady error, hale10 flew a 5 deg step to 0.8 deg), used together with the input-disturbance channels :data:`INPUT_WEIGHT` and the control
 weight boost :data:`CONTROL_BOOST` (see :func:`input_weights`, :func:`design_control_weights`)."""
 
 INPUT_WEIGHT: tuple[tuple[str, tuple[float, float, float]], ...] = ()
