@@ -179,3 +179,14 @@ def test_acceptance_json_is_written_atomically(tmp_path):
     acc.write_json(tmp_path / "acceptance.json", {"x": math.nan})
     assert (tmp_path / "acceptance.json").read_text().strip().startswith("{")
     assert [p.name for p in tmp_path.iterdir()] == ["acceptance.json"]  # no temporary file left
+
+
+def test_bank_differences_are_the_papers_against_the_main_aircraft():
+    """Neighbours of the main aircraft banked +3 and -3 deg: dPhi_i of Eq. 18 is 3 deg, any pair 6 deg;
+    wrapped across +-180 deg."""
+    euler = np.zeros((2, 3, 3))
+    euler[1, :, 0] = np.radians([3.0, 0.0, -3.0])
+    assert acc.shape_difference_history(euler, 1)[1] == pytest.approx(3.0)
+    assert acc.bank_difference_history(euler)[1] == pytest.approx(6.0)
+    euler[:, :, 0] += np.radians(178.0)
+    assert acc.shape_difference_history(euler, 1)[1] == pytest.approx(3.0)

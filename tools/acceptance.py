@@ -28,8 +28,11 @@ parameters are the same on both airframes).
 Every case also checks "no departure": the plant leaving its range (the SITL's exit code 3) or bank
 differences beyond 90 deg is a FAIL with its time. Definitions (ours, where the limits leave a choice):
 
-* bank differences: deviations from the first sample (trim) of every aircraft's bank, the largest difference
-  between any two aircraft at each time, wrapped to +-180 deg (as sitl.report's max_bank_difference_any_deg);
+* bank differences: the paper's dPhi_i = Phi_main - Phi_i (Eq. 18), deviations from the first sample (trim),
+  the largest over the aircraft at each time, wrapped to +-180 deg (as sitl.report's
+  max_bank_shape_difference_deg). The largest difference between any two aircraft (sitl.report's
+  max_bank_difference_any_deg, up to twice as large when neighbours of the main aircraft move opposite)
+  is reported beside it and decides a departure (beyond 90 deg);
 * S2 "after the gust": from the gust's end on the aircraft it hits (onset + length / design airspeed); the time
   is that of the last sample with a bank difference above 0.5 deg; "at its limit": |deflection| >= limit_deg of
   the airframe's [actuators], the time counted per surface channel (cumulative over the flight), the worst one;
@@ -138,6 +141,14 @@ def bank_difference_history(euler_rad: np.ndarray) -> np.ndarray:
     return out
 
 
+def shape_difference_history(euler_rad: np.ndarray, root: int) -> np.ndarray:
+    """The paper's bank differences (Eq. 18): the largest |dPhi_i| = |Phi_main - Phi_i| (deg) at every
+    sample, deviations from the first sample, wrapped to +-180 deg. ``euler_rad``: (K, N, 3)."""
+    phi = np.degrees(np.unwrap(np.asarray(euler_rad, float)[..., 0], axis=0))
+    d = phi - phi[0]
+    return np.abs(_wrap_deg(d[:, root:root + 1] - d)).max(axis=1)
+
+
 def time_at_limit_per_channel(t, controls, names, limit_deg) -> tuple[float, str]:
     """(s, channel) the surface longest at its position limit, cumulative over the flight."""
     t = np.asarray(t, float)
@@ -235,8 +246,10 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
     euler = np.asarray(log["euler_rad"], float)
     m = af.root_index
     out["flown_s"] = float(t[-1])
-    bd = bank_difference_history(euler)
+    bd_any = bank_difference_history(euler)
+    bd = shape_difference_history(euler, m)  # judged: the paper's dPhi_i against the main aircraft
     out["max_bank_difference_deg"] = float(bd.max())
+    out["max_bank_difference_any_pair_deg"] = float(bd_any.max())
     # departure
     lim = LIMITS["departure_bank_difference_deg"]
     reasons, times = [], []
@@ -244,8 +257,8 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
         td = _departure_time_from_log(run_dir)
         times.append(td if td is not None else float(t[-1]))
         reasons.append(f"plant left its range at {times[-1]:.2f} s (SITL exit 3)")
-    if (bd > lim).any():
-        times.append(float(t[int(np.argmax(bd > lim))]))
+    if (bd_any > lim).any():
+        times.append(float(t[int(np.argmax(bd_any > lim))]))
         reasons.append(f"bank difference beyond {lim:g} deg at {times[-1]:.2f} s")
     out["departed"] = bool(reasons)
     out["departure_time_s"] = min(times) if times else nan
