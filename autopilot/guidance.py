@@ -20,6 +20,8 @@ Per loop of period dt (discretised exactly for the first-order parts):
   controller's design summary (``bank_kp``, ``bank_ki``: chosen by ``mba design`` on the linear heading
   loop of that law, hale10 0.02 / 0, demo3 0 / 0: with integral action on r any K_I > 0 leaves a slow
   divergence, +0.0017 1/s on hale10) and falls back on K_P = 0, K_I = BANK_K without them;
+- turn feed-forward: the airspeed reference rises by TURN_V_FF x (half span) x g sin(Phi_cmd) / V, the
+  speed the inner wing tip loses in a coordinated turn at the commanded bank;
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
 - heading law: Phi_cmd = k wrap(Psi_cmd - Psi), k = HDG_K, capped by the controller's designed heading gain
@@ -119,4 +121,8 @@ class OuterLoops:
             x_new = self.xi_bank  # conditional integration: no wind-up while the sum is limited
         self.xi_bank = x_new
         xi = max(-lim, min(lim, p_part + self.xi_bank))
-        return OuterCommands(theta_cmd + xi, theta_cmd - xi, airspeed_cmd, r_w, theta_cmd, bank_cmd, xi)
+        # turn feed-forward: the inner wing tip flies at V - r b/2, so the reference rises by r b/2 at the
+        # coordinated yaw rate of the commanded bank, r = g sin(Phi_cmd) / V
+        r_coord = G * math.sin(bank_cmd) / max(airspeed_m_s, 1.0)
+        v_ref = airspeed_cmd + self.p["TURN_V_FF"] * self.half_span_m * abs(r_coord)
+        return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

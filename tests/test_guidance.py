@@ -88,3 +88,21 @@ def test_pi_bank_loop_proportional_part_and_no_wind_up():
     c = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=33.15, theta_cmd=0.05, bank_cmd=-1 * DEG,
                 airspeed_cmd=33.15)
     assert c.xi_bank < 0.0  # the error reverses: the command follows at once
+
+
+def test_turn_feed_forward_keeps_the_inner_tip_airspeed():
+    """In a coordinated turn at the commanded bank the inner tip flies at V - r b/2 (r = g sin(Phi)/V):
+    the airspeed reference rises by exactly that, and not at all with TURN_V_FF = 0 or wings level."""
+    V, phi = 33.15, math.radians(1.5)
+    ol = loops()
+    oc = ol.step(0.01, yaw_rate=0.0, bank=phi, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=V)
+    r = 9.80665 * math.sin(phi) / V
+    assert oc.airspeed == pytest.approx(V + HALF_SPAN * r, rel=1e-12)
+    assert oc.airspeed - HALF_SPAN * r == pytest.approx(V)  # the inner tip at the commanded airspeed
+    level = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=0.0, airspeed_cmd=V)
+    assert level.airspeed == V
+    p = ParamStore()
+    p.set("TURN_V_FF", 0.0)
+    off = OuterLoops(p, 0.05, HALF_SPAN).step(0.01, yaw_rate=0.0, bank=phi, airspeed_m_s=V, theta_cmd=0.05,
+                                              bank_cmd=phi, airspeed_cmd=V)
+    assert off.airspeed == V
