@@ -175,9 +175,10 @@ class FlightCode:
             return self.commands  # nothing trustworthy to fly on: hold the last (trim) commands
         if demand.kind == "guidance":
             theta_cmd = self.outer.pitch_command(demand.altitude_m, est.altitude_m)
-            bank_cmd = self.outer.bank_command(demand.heading_rad, est.heading_rad, est.airspeed_m_s)
+            bank_cmd = self.outer.bank_command(demand.heading_rad, est.heading_rad, est.airspeed_m_s, self.dt_s)
         elif demand.kind == "attitude":
             theta_cmd, bank_cmd = float(demand.pitch_rad), float(demand.bank_rad)
+            self.outer.bank_command(est.heading_rad, est.heading_rad, est.airspeed_m_s)  # forget the reference
         else:
             raise ValueError(f"unknown demand kind {demand.kind!r}")
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),

@@ -24,7 +24,9 @@ Per loop of period dt (discretised exactly for the first-order parts):
   speed the inner wing tip loses in a coordinated turn at the commanded bank;
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
-- heading law: Phi_cmd = k wrap(Psi_cmd - Psi), k = HDG_K, capped by the controller's designed heading gain
+- heading law: Phi_cmd = HDG_FF atan(r_ref V / g) + k wrap(Psi_cmd - Psi), the first term the turn
+  feed-forward (r_ref: the rate of the slewed heading reference), k = HDG_K, capped by the controller's
+  designed heading gain
   (``heading_k`` of the design summary, chosen with the PI bank gains on the linear heading loop) when
   it has one, |Phi_cmd| <= min(BANK_LIM, Phi_r) where Phi_r is the
   bank of a coordinated turn at the yaw-rate limit, tan Phi_r = r_max V / g, and r_max = min(YAW_RATE_MAX,
@@ -87,21 +89,33 @@ class OuterLoops:
         self.half_span_m = float(half_span_m)
         self.x_wash = 0.0
         self.xi_bank = 0.0
+        self._psi_ref_prev: float | None = None
 
     def reset(self, yaw_rate_rad_s: float = 0.0) -> None:
         """Start without a transient: washout state at the present yaw rate, no differential pitch."""
         self.x_wash = float(yaw_rate_rad_s)
         self.xi_bank = 0.0
+        self._psi_ref_prev = None
 
     def pitch_command(self, h_cmd_m: float, h_m: float) -> float:
         lim = self.p.si("PITCH_LIM")
         k_th = lim / self.p["ALT_ERR_FULL"]
         return self.theta_trim + max(-lim, min(lim, k_th * (h_cmd_m - h_m)))
 
-    def bank_command(self, psi_cmd_rad: float, psi_rad: float, airspeed_m_s: float) -> float:
+    def bank_command(self, psi_cmd_rad: float, psi_rad: float, airspeed_m_s: float, dt_s: float | None = None
+                     ) -> float:
+        """Heading law with the turn feed-forward: Phi_cmd = Phi_ff + k wrap(Psi_cmd - Psi), Phi_ff =
+        HDG_FF atan(r_ref V / g), r_ref the rate of the (slewed) heading reference over ``dt_s`` (None: no
+        feed-forward), limited to the yaw-rate limit; the sum within the bank limit."""
         lim = bank_limit(self.p, airspeed_m_s, self.half_span_m)
         k = self.p["HDG_K"] if self.heading_k is None else min(self.p["HDG_K"], self.heading_k)
-        return max(-lim, min(lim, k * wrap_pi(psi_cmd_rad - psi_rad)))
+        ff = 0.0
+        if dt_s and self._psi_ref_prev is not None:
+            r_max = yaw_rate_limit(self.p, self.half_span_m)
+            r_ref = max(-r_max, min(r_max, wrap_pi(psi_cmd_rad - self._psi_ref_prev) / dt_s))
+            ff = self.p["HDG_FF"] * math.atan(r_ref * max(airspeed_m_s, 1.0) / G)
+        self._psi_ref_prev = psi_cmd_rad if dt_s else None
+        return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
              bank_cmd: float, airspeed_cmd: float) -> OuterCommands:

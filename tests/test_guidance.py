@@ -106,3 +106,20 @@ def test_turn_feed_forward_keeps_the_inner_tip_airspeed():
     off = OuterLoops(p, 0.05, HALF_SPAN).step(0.01, yaw_rate=0.0, bank=phi, airspeed_m_s=V, theta_cmd=0.05,
                                               bank_cmd=phi, airspeed_cmd=V)
     assert off.airspeed == V
+
+
+def test_heading_feed_forward_banks_for_the_reference_rate():
+    """A heading reference slewing at r_ref, flown on track (no heading error): the bank command is that
+    of the coordinated turn, atan(r_ref V / g); none without dt or with HDG_FF = 0."""
+    V, r_ref, dt = 33.15, math.radians(0.4), 0.01
+    ol = loops()
+    psi = 0.3
+    ol.bank_command(psi, psi, V, dt)
+    cmd = ol.bank_command(psi + r_ref * dt, psi + r_ref * dt, V, dt)
+    assert cmd == pytest.approx(math.atan(r_ref * V / 9.80665), rel=1e-9)
+    assert ol.bank_command(0.5, 0.5, V) == 0.0
+    p = ParamStore()
+    p.set("HDG_FF", 0.0)
+    off = OuterLoops(p, 0.05, HALF_SPAN)
+    off.bank_command(psi, psi, V, dt)
+    assert off.bank_command(psi + r_ref * dt, psi + r_ref * dt, V, dt) == 0.0
