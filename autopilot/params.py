@@ -49,8 +49,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
-    ParamDef("HDG_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
-             "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),
+    ParamDef("HDG_FF", "-", 0.0, 2.0, 0.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
+             "coordinated turn at the heading reference's rate, atan(r_ref V / g) (off: with the committed "
+             "hale10 bank loop, PI 0 / 0.002 1/s, it winds the formation into a spiral)"),
     ParamDef("TURN_V_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the airspeed reference: + TURN_V_FF x half "
              "span x the coordinated yaw rate at the commanded bank (keeps the inner wing tip's airspeed)"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),

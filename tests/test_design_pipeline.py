@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from sitl.airframe import load_airframe
+from sitl.airframe import load_airframe, with_aero
 from sitl.design import discretise as dz
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
@@ -25,10 +25,11 @@ from sitl.flightmodel import FlightModel
 from sitl.linearize import linearize
 
 
-def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING) -> dict:
-    """The pipeline's pieces for ``airframe``: normalised plant, Eq. 30 weight, the sb10fd controller at
-    DEFAULT_GAMMA_FACTOR x gamma_opt for ``a_reading``, and the small-gain test."""
-    af = load_airframe(airframe)
+def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None) -> dict:
+    """The pipeline's pieces for ``airframe`` (``aero``: its aerodynamic model, default the airframe's):
+    normalised plant, Eq. 30 weight, the sb10fd controller at DEFAULT_GAMMA_FACTOR x gamma_opt for
+    ``a_reading``, and the small-gain test."""
+    af = with_aero(load_airframe(airframe), aero)
     G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af)
     n = af.n
     controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
@@ -165,12 +166,13 @@ def test_bank_pi_search_on_a_known_loop():
 
 
 def test_hale10_robust_reading_passes_the_small_gain_test_and_shaped_fails_on_the_rudder():
-    """The claims of weights.ROBUST_SENSITIVITY on the full airframe: without the yaw-rate hold the law is
-    robustly stable against Eq. 30; with it the peak is > 1 and lies on the rudder's response to r."""
-    d = _design_loop("hale10", "robust")
+    """The claims of weights.ROBUST_SENSITIVITY on the full airframe, on the paper's (linear) aerodynamics
+    they were made for: without the yaw-rate hold the law is robustly stable against Eq. 30; with it the
+    peak is > 1 and lies on the rudder's response to r. (On the polar plant the 'robust' peak is 1.10.)"""
+    d = _design_loop("hale10", "robust", aero="linear")
     rs = d["test"].check(d["K"])
     assert rs.nominal_stable and rs.peak < 1.0
-    d = _design_loop("hale10", "shaped")
+    d = _design_loop("hale10", "shaped", aero="linear")
     Gn, K, test, surfaces = d["Gn"], d["K"], d["test"], d["surfaces"]
     rs = test.check(K)
     assert rs.nominal_stable and rs.peak > 1.0

@@ -113,6 +113,7 @@ def test_heading_feed_forward_banks_for_the_reference_rate():
     of the coordinated turn, atan(r_ref V / g); none without dt or with HDG_FF = 0."""
     V, r_ref, dt = 33.15, math.radians(0.4), 0.01
     ol = loops()
+    ol.p.set("HDG_FF", 1.0)
     psi = 0.3
     ol.bank_command(psi, psi, V, dt)
     cmd = ol.bank_command(psi + r_ref * dt, psi + r_ref * dt, V, dt)
