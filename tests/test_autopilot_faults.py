@@ -5,6 +5,7 @@ wind), both back; and a frozen gyro on one aircraft."""
 import math
 
 import numpy as np
+import pytest
 
 from autopilot.hal import decode
 from autopilot.vehicle import Vehicle

@@ -9,6 +9,7 @@ below what a diverging loop (degrees within seconds) produces.
 import math
 
 import numpy as np
+import pytest
 
 from autopilot.flight import FlightCode
 from autopilot.hal import decode
