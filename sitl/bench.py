@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+import math
 import time
 
 import numpy as np
@@ -81,37 +82,51 @@ def bench_plant(airframe: str = "hale10", sizes=(1, 3, 10), sim_s: float = 20.0)
 
 def bench_aero(airframe: str = "hale10") -> list[dict]:
     """One evaluation of all formation forces (vortex lattice, frozen geometry) and one SITL step, for
-    each aerodynamic model of the airframe (the section-polar correction's cost is the difference)."""
-    from .airframe import AERO_MODELS, with_aero
-
-    base = load_airframe(airframe)
-    models = AERO_MODELS if base.airfoil is not None else ("linear",)
-    return [_bench_aero_model(with_aero(base, m)) for m in models]
-
-
-def _bench_aero_model(af) -> dict:
+    each aerodynamic model of the airframe. The models are timed in alternation, best of many short
+    batches, so that load on the machine does not fall on one of them: the section-polar correction's
+    cost is the difference (``vs_linear``: step time relative to the linear model's)."""
     from .aerodynamics import FormationAero
+    from .airframe import AERO_MODELS, with_aero
     from .atmosphere import density_kg_m3
     from .plant import formation_from_airframe
     from .simulator import Simulator
 
-    f = formation_from_airframe(af)
-    aero = FormationAero(af, f)
-    V = af.design_point.airspeed_m_s
-    q, u = f.reference_state(euler_rad=(0.0, 0.05, 0.0), velocity_body_m_s=(V, 0.0, 0.05 * V))
-    rho = density_kg_m3(af.design_point.altitude_m)
-    c = np.zeros(5 * af.n)
-    v, w = mb.body_velocities(f, q, u)
-    aero.evaluate_body(v, w, c, rho)
-    n_call = 5000
-    t_eval = _best_time_s(lambda: [aero.evaluate_body(v, w, c, rho) for _ in range(n_call)]) / n_call
-    sim = Simulator(af)
-    cmd = sim.trim.controls
-    sim.step(cmd)
-    n_step = 300
-    t_step = _best_time_s(lambda: [sim.step(cmd) for _ in range(n_step)], repeat=3) / n_step
-    return {"aero": af.aero_model, "N": af.n, "panels": aero.n_panels, "aero_eval_us": round(t_eval * 1e6, 2),
-            "sim_step_us": round(t_step * 1e6, 1), "sim_rtf": round(sim.dt_s / t_step, 1)}
+    base = load_airframe(airframe)
+    models = AERO_MODELS if base.airfoil is not None else ("linear",)
+    setups = {}
+    for m in models:
+        af = with_aero(base, m)
+        f = formation_from_airframe(af)
+        aero = FormationAero(af, f)
+        V = af.design_point.airspeed_m_s
+        q, u = f.reference_state(euler_rad=(0.0, 0.05, 0.0), velocity_body_m_s=(V, 0.0, 0.05 * V))
+        rho = density_kg_m3(af.design_point.altitude_m)
+        c = np.zeros(5 * af.n)
+        v, w = mb.body_velocities(f, q, u)
+        aero.evaluate_body(v, w, c, rho)
+        sim = Simulator(af)
+        cmd = sim.trim.controls
+        for _ in range(20):
+            sim.step(cmd)
+        setups[m] = (af, aero, (v, w, c, rho), sim, cmd)
+    best_eval = {m: math.inf for m in models}
+    best_step = {m: math.inf for m in models}
+    for _ in range(40):
+        for m, (af, aero, (v, w, c, rho), sim, cmd) in setups.items():
+            t0 = time.perf_counter()
+            for _ in range(100):
+                aero.evaluate_body(v, w, c, rho)
+            best_eval[m] = min(best_eval[m], (time.perf_counter() - t0) / 100)
+            t0 = time.perf_counter()
+            for _ in range(20):
+                sim.step(cmd)
+            best_step[m] = min(best_step[m], (time.perf_counter() - t0) / 20)
+    rows = []
+    for m, (af, aero, _, sim, _) in setups.items():
+        rows.append({"aero": m, "N": af.n, "panels": aero.n_panels, "aero_eval_us": round(best_eval[m] * 1e6, 2),
+                     "sim_step_us": round(best_step[m] * 1e6, 1), "sim_rtf": round(sim.dt_s / best_step[m], 1),
+                     "vs_linear": round(best_step[m] / best_step[models[0]], 3)})
+    return rows
 
 
 def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
