@@ -187,12 +187,12 @@ def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | Non
 
 def stall_margin(model: FlightModel, strip_cl: np.ndarray) -> dict:
     """Largest wing-strip c_l / c_l,max, its 1-based aircraft and span station (m right of the centre)."""
-    lat = model.aero.lattice
-    wing = np.array([lat.surfaces[s].name.startswith("wing_") for s in lat.strip_surface])
-    ratio = np.where(wing, strip_cl / lat.strip_cl_max, -np.inf)
+    from .stall import StallMargins
+
+    sm = StallMargins(model.aero.lattice)
+    ratio = sm.ratio(strip_cl)
     i = int(np.argmax(ratio))
-    y = lat.offsets[lat.strip_owner[i], 1] + lat.strip_mid[i, 1]
-    return {"max_cl_over_clmax": float(ratio[i]), "aircraft": int(lat.strip_owner[i]) + 1, "y_m": float(y)}
+    return {"max_cl_over_clmax": float(ratio[i]), "aircraft": int(sm.owner[i]) + 1, "y_m": float(sm.y_m[i])}
 
 
 def format_trim_table(t: TrimResult) -> str:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 
@@ -66,10 +65,6 @@ def normalised_plant(af, scale: float = 1.0) -> ct.StateSpace:
                   states=list(G.state_labels))
     Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     return Gn
-
-
-def _freq(sys_: ct.StateSpace, omega: np.ndarray) -> np.ndarray:
-    return rb.freqresp(sys_, omega)
 
 
 def nu_gap(P1: np.ndarray, P2: np.ndarray) -> float:
@@ -121,10 +116,10 @@ def main(argv=None) -> int:
         rho = dz.closed_loop_spectral_radius(rb._sub(Ga, outputs, controls), cf.K)
         lmg = mg.loop_margins(Gn, cf.K, controls, outputs, omega=omega)
         g, k = mg.sampled_loop(Gn, cf.K, controls, outputs)
-        P = _freq(g, omega)
+        P = rb.freqresp(g, omega)
         if nominal is None:
             nominal = P
-            b = stability_margin_b(nominal, -_freq(k, omega))  # the law's u = K e, e = r - y: u = -K y
+            b = stability_margin_b(nominal, -rb.freqresp(k, omega))  # the law's u = K e, e = r - y: u = -K y
         row = {"case": name, "spectral_radius": float(rho), "stable": bool(rho < 1.0),
                "disk_margin_input": float(lmg.input.alpha), "disk_margin_output": float(lmg.output.alpha),
                "nu_gap_pointwise": float(nu_gap(nominal, P)), "b_PK_nominal": float(b),
