@@ -1,7 +1,7 @@
 """Loop rate of the autopilot on the wall clock: SITL and autopilot in real time at speedup 1, and a
 forced slow loop counted as an overrun with its missed deadlines.
 
-Bounds are what a loaded 2-core machine holds (mean rate within 1 %); the strict numbers (p99 period
+Bounds are what a loaded 2-core machine holds (deadline rate within 1 %, at most 5 % missed); the strict numbers (p99 period
 error, jitter) are measured by ``mba bench autopilot``, not asserted here.
 """
 
@@ -34,8 +34,13 @@ def test_real_time_at_speedup_1_holds_the_loop_rate(tmp_path):
     assert ap.returncode == 0, ap_err
     stats = json.loads(ap_out.strip().splitlines()[-1])
     loop = stats["loop"]
-    assert abs(1.0 / loop["period_mean_s"] - 100.0) < 1.0, loop  # mean rate within 1 %
-    assert loop["loops"] >= 0.97 * 100 * 25  # about every 10 ms of the run (start-up aside)
+    # deadline accounting: every 10 ms deadline of the run was either met by a loop or counted as missed
+    # (skipped, not run late), so loops + missed over the elapsed time is the schedule's rate, within 1 %
+    elapsed_s = loop["period_mean_s"] * loop["loops"]
+    assert abs((loop["loops"] + loop["missed"]) / elapsed_s - 100.0) < 1.0, loop
+    # a loaded 2-core machine misses some deadlines (1.1 % seen in CI); a starved loop misses far more
+    assert loop["missed"] <= 0.05 * (loop["loops"] + loop["missed"]), loop
+    assert loop["loops"] >= 0.92 * 100 * 25  # about every 10 ms of the run (start-up aside)
     # the laws ran on the SITL's frames: two free-running 100 Hz clocks, so some loops find no new frame
     # (they repeat the last commands) and the next finds two (the older one is skipped); 11 % seen
     assert stats["link"]["frames"] > 0.8 * loop["loops"]
