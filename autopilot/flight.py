@@ -91,12 +91,9 @@ class FlightCode:
         self.theta_trim = float(s["trim_alpha_rad"])
         self.estimator = Estimator(af, rate_hz=1.0 / self.dt_s)
         self.stall = StallMarginEstimator(af)  # c_l / c_l,max per aircraft, for the telemetry only
-        # the PI bank gains designed with this law (mba design: bank_kp, bank_ki); without them the
-        # paper's integral law with BANK_K
-        ki = s.get("bank_ki")
-        self.outer = OuterLoops(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0,
-                                bank_kp=float(s.get("bank_kp", 0.0)), bank_ki=None if ki is None else float(ki),
-                                heading_k=None if s.get("heading_k") is None else float(s["heading_k"]))
+        # the outer loops designed with this law (mba design's summary: turn or bank loop gains, heading gain)
+        self.outer = OuterLoops.from_summary(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0, s,
+                                             self.controller.K.input_labels)
         self.targets: Targets | None = None
         self.engaged = False
         self.commands = self.trim.copy()
@@ -127,6 +124,7 @@ class FlightCode:
             if k > r:
                 y[f"dtheta_{k + 1}"] = float(e[r, 1] - e[k, 1])
         y["theta_left"], y["theta_right"], y["V"] = float(e[m, 1]), float(e[r, 1]), float(est.airspeed_m_s)
+        y["phi"] = float(e[m, 0])  # the main aircraft's bank, for a law designed with it (BANK_OUTPUT)
         return y
 
     @property
@@ -186,7 +184,8 @@ class FlightCode:
                              airspeed_cmd=demand.airspeed_m_s)
         self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
-        ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed}
+        ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed,
+                                     "phi": oc.bank_cmd}
         err = {k: ref[k] - y[k] for k in y}
         if not self.engaged:
             u0 = self.commands_to_law(self.commands)

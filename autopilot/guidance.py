@@ -13,13 +13,18 @@ Per loop of period dt (discretised exactly for the first-order parts):
   up to K ~ 0.004 1/s. With the coordinated reference and the committed laws (integral action on r,
   sitl.design.weights.SHAPED_SENSITIVITY) the inner loop holds the yaw rate of a coordinated turn at
   the commanded bank: hale10 turns 95 deg at up to 0.53 deg/s, demo3 in ~200 s;
-- bank loop: PI, xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main),
-  |xi_bank| <= XI_BANK_LIM (the integrator stops while the sum is at the limit: anti-windup);
-  theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank. The paper's law (Eq. 35) is
-  the integral part alone (K_P = 0, K_I = BANK_K). The flight code takes K_P and K_I from the committed
-  controller's design summary (``bank_kp``, ``bank_ki``: chosen by ``mba design`` on the linear heading
-  loop of that law, hale10 0.02 / 0, demo3 0 / 0: with integral action on r any K_I > 0 leaves a slow
-  divergence, +0.0017 1/s on hale10) and falls back on K_P = 0, K_I = BANK_K without them;
+- bank: with a law designed with the main aircraft's bank as an output (``bank_held``: the controller's
+  inputs include ``e_phi``), the inner loop holds Phi_main at Phi_cmd with every surface, and the
+  left/right pitch difference turns the formation: xi_bank = K_P e_r + x_i, dx_i/dt = K_I e_r, e_r =
+  r_cmd - r, r_cmd = g tan(Phi_cmd) / V (the yaw rate of a coordinated turn at the commanded bank),
+  plus the feed-forward K_F r_cmd (``yaw_ff``: the xi_bank that gives r_cmd in the steady turn),
+  |xi_bank| <= XI_BANK_LIM with conditional integration. K_P, K_I come from the controller's design
+  summary (``yaw_kp``, ``yaw_ki``; negative on hale10: a higher left wing, xi > 0, yaws the formation
+  left by its differential drag). The yaw rate fed to the inner loop is then r - r_cmd.
+  Otherwise (a law without ``e_phi``, e.g. the paper-literal design readings) the paper's bank loop:
+  xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main), the same limit; K_P, K_I
+  from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
+  theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank;
 - turn feed-forward: the airspeed reference rises by TURN_V_FF x (half span) x g sin(Phi_cmd) / V, the
   speed the inner wing tip loses in a coordinated turn at the commanded bank;
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
@@ -74,22 +79,39 @@ class OuterCommands:
 
 
 class OuterLoops:
-    """Washout, bank loop, altitude and heading laws with their limits (states: washout, xi_bank)."""
+    """Washout, bank or turn loop, altitude and heading laws with their limits (states: washout, xi_bank's
+    integrator, the previous heading reference)."""
 
     def __init__(self, params, theta_trim_rad: float, half_span_m: float, yaw_feedback: str = "coordinated",
-                 bank_kp: float = 0.0, bank_ki: float | None = None, heading_k: float | None = None):
+                 bank_kp: float = 0.0, bank_ki: float | None = None, heading_k: float | None = None,
+                 bank_held: bool = False, yaw_kp: float = 0.0, yaw_ki: float = 0.0, yaw_ff: float = 0.0):
         if yaw_feedback not in ("coordinated", "washout"):
             raise ValueError(f"yaw_feedback must be 'coordinated' or 'washout', got {yaw_feedback!r}")
         self.yaw_feedback = yaw_feedback
         self.bank_kp = float(bank_kp)
         self.bank_ki = None if bank_ki is None else float(bank_ki)
         self.heading_k = None if heading_k is None else float(heading_k)
+        self.bank_held = bool(bank_held)
+        self.yaw_kp, self.yaw_ki, self.yaw_ff = float(yaw_kp), float(yaw_ki), float(yaw_ff)
         self.p = params
         self.theta_trim = float(theta_trim_rad)
         self.half_span_m = float(half_span_m)
         self.x_wash = 0.0
         self.xi_bank = 0.0
         self._psi_ref_prev: float | None = None
+
+    @classmethod
+    def from_summary(cls, params, theta_trim_rad: float, half_span_m: float, summary: dict, law_inputs
+                     ) -> "OuterLoops":
+        """The outer loops designed with a law: gains from its design summary, ``bank_held`` when the law
+        takes the bank error ``e_phi`` (or ``phi``)."""
+        ki = summary.get("bank_ki")
+        hk = summary.get("heading_k")
+        held = any(str(x) in ("e_phi", "phi") for x in law_inputs)
+        return cls(params, theta_trim_rad, half_span_m, bank_kp=float(summary.get("bank_kp", 0.0)),
+                   bank_ki=None if ki is None else float(ki), heading_k=None if hk is None else float(hk),
+                   bank_held=held, yaw_kp=float(summary.get("yaw_kp", 0.0)), yaw_ki=float(summary.get("yaw_ki", 0.0)),
+                   yaw_ff=float(summary.get("yaw_ff", 0.0)))
 
     def reset(self, yaw_rate_rad_s: float = 0.0) -> None:
         """Start without a transient: washout state at the present yaw rate, no differential pitch."""
@@ -119,17 +141,23 @@ class OuterLoops:
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
              bank_cmd: float, airspeed_cmd: float) -> OuterCommands:
-        """One loop: washout and bank integrator advanced by ``dt_s``; returns the inner-loop references."""
+        """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references."""
+        v = max(airspeed_m_s, 1.0)
         a = 1.0 - math.exp(-dt_s / self.p["WASHOUT_TD"])
         self.x_wash += a * (yaw_rate - self.x_wash)
-        if self.yaw_feedback == "washout":
-            r_w = yaw_rate - self.x_wash
+        if self.bank_held:
+            r_cmd = G * math.tan(bank_cmd) / v  # coordinated turn at the commanded bank
+            r_w = yaw_rate - r_cmd
+            kp, ki, err = self.yaw_kp, self.yaw_ki, r_cmd - yaw_rate
+            ff = self.yaw_ff * r_cmd
         else:
-            r_w = yaw_rate - G * math.sin(bank_cmd) / max(airspeed_m_s, 1.0)
+            r_w = yaw_rate - self.x_wash if self.yaw_feedback == "washout" else yaw_rate - G * math.sin(bank_cmd) / v
+            kp = self.bank_kp
+            ki = self.p["BANK_K"] if self.bank_ki is None else self.bank_ki
+            err = bank_cmd - bank
+            ff = 0.0
         lim = self.p.si("XI_BANK_LIM")
-        ki = self.p["BANK_K"] if self.bank_ki is None else self.bank_ki
-        err = bank_cmd - bank
-        p_part = self.bank_kp * err
+        p_part = ff + kp * err
         x_new = max(-lim, min(lim, self.xi_bank + dt_s * ki * err))  # self.xi_bank: the integrator state
         if abs(p_part + x_new) > lim and abs(x_new) > abs(self.xi_bank):
             x_new = self.xi_bank  # conditional integration: no wind-up while the sum is limited
@@ -137,6 +165,6 @@ class OuterLoops:
         xi = max(-lim, min(lim, p_part + self.xi_bank))
         # turn feed-forward: the inner wing tip flies at V - r b/2, so the reference rises by r b/2 at the
         # coordinated yaw rate of the commanded bank, r = g sin(Phi_cmd) / V
-        r_coord = G * math.sin(bank_cmd) / max(airspeed_m_s, 1.0)
+        r_coord = G * math.sin(bank_cmd) / v
         v_ref = airspeed_cmd + self.p["TURN_V_FF"] * self.half_span_m * abs(r_coord)
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

@@ -378,15 +378,15 @@ class ModeManager:
             return
         lead = wrap_pi(self._psi_cmd - est.heading_rad)
         if lead * wrap_pi(heading_des - est.heading_rad) < 0.0:
-            self._psi_cmd = est.heading_rad
+            self._psi_cmd, self._psi_rate = est.heading_rad, 0.0
 
     def _guidance(self, est, dt: float, heading_des: float) -> Demand:
         """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""
         if self._psi_cmd is None:
-            self._psi_cmd = est.heading_rad
+            self._psi_cmd, self._psi_rate = est.heading_rad, 0.0
         rate = nav.turn_rate_max(self.p, self._airspeed(est), self.half_span_m)
-        step = max(-rate * dt, min(rate * dt, wrap_pi(heading_des - self._psi_cmd)))
-        self._psi_cmd = nav.wrap_2pi(self._psi_cmd + step)
+        self._psi_cmd, self._psi_rate = nav.slew_heading(self._psi_cmd, getattr(self, "_psi_rate", 0.0), heading_des,
+                                                         rate, self.p.si("TURN_ACC"), dt)
         self.nav_bearing_rad = self._psi_cmd
         self.alt_error_m = self._alt - est.altitude_m
         return Demand("guidance", altitude_m=self._alt, heading_rad=self._psi_cmd,

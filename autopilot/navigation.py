@@ -92,6 +92,24 @@ def turn_rate_max(params, airspeed_m_s: float, half_span_m: float) -> float:
     return G * math.tan(bank_limit(params, v, half_span_m)) / v
 
 
+def slew_heading(psi_rad: float, rate_rad_s: float, target_rad: float, rate_max_rad_s: float,
+                 accel_rad_s2: float, dt_s: float) -> tuple[float, float]:
+    """One step of the heading reference toward ``target_rad``: (heading rad in [0, 2 pi), rate rad/s).
+
+    The rate is limited to +-rate_max and changes by at most accel dt per step (a trapezoidal profile:
+    it brakes at the rate sqrt(2 accel |remaining|) so the reference stops on the target); accel <= 0:
+    no acceleration limit (the rate jumps to +-rate_max)."""
+    rem = wrap_pi(target_rad - psi_rad)
+    if accel_rad_s2 <= 0.0:
+        step = max(-rate_max_rad_s * dt_s, min(rate_max_rad_s * dt_s, rem))
+        return wrap_2pi(psi_rad + step), step / dt_s
+    v_stop = math.copysign(min(rate_max_rad_s, math.sqrt(2.0 * accel_rad_s2 * abs(rem))), rem)
+    rate = rate_rad_s + max(-accel_rad_s2 * dt_s, min(accel_rad_s2 * dt_s, v_stop - rate_rad_s))
+    if abs(rem) <= abs(rate) * dt_s:
+        return wrap_2pi(target_rad), 0.0
+    return wrap_2pi(psi_rad + rate * dt_s), rate
+
+
 def min_turn_radius(params, airspeed_m_s: float, half_span_m: float, wind_m_s: float = 0.0) -> float:
     """Tightest ground circle (m) guidance lays out: TURN_MARGIN (V + W)^2 / (V r_turn)."""
     v = max(airspeed_m_s, 1.0)

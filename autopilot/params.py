@@ -43,17 +43,19 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.0, "bank loop integral gain dxi_bank/dt = K (Phi_cmd - Phi), used "
              "only with a controller file without PI bank gains (mba design: bank_kp, bank_ki); the paper's 2 "
              "destabilises the committed inner loops, and any K > 0 leaves a slow divergence on hale10"),
-    ParamDef("BANK_LIM", "deg", 0.1, 10.0, 1.95, "largest bank command (coordinated turn within YAW_RATE_MAX)"),
+    ParamDef("BANK_LIM", "deg", 0.1, 10.0, 2.1, "largest bank command (its coordinated turn, 0.62 deg/s at "
+             "hale10's 33.15 m/s, also sets the heading reference's turn rate; both within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
-    ParamDef("HDG_FF", "-", 0.0, 2.0, 0.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
-             "coordinated turn at the heading reference's rate, atan(r_ref V / g) (off: with the committed "
-             "hale10 bank loop, PI 0 / 0.002 1/s, it winds the formation into a spiral)"),
+    ParamDef("HDG_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
+             "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),
     ParamDef("TURN_V_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the airspeed reference: + TURN_V_FF x half "
              "span x the coordinated yaw rate at the commanded bank (keeps the inner wing tip's airspeed)"),
+    ParamDef("TURN_ACC", "deg/s/s", 0.0, 10.0, 0.1, "largest change of the heading reference's rate (its turn "
+             "starts and stops in YAW_RATE_MAX / TURN_ACC seconds); 0: the rate jumps to the turn rate"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
     ParamDef("AIRSPD_MARGIN", "m/s", 0.1, 10.0, 1.198, "allowed drop of local airspeed anywhere on the span"),
     ParamDef("AIRSPD_CRUISE", "m/s", 0.0, 100.0, 0.0, "commanded true airspeed; 0: the airframe's design airspeed "

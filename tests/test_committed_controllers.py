@@ -29,9 +29,18 @@ def test_committed_controller_matches_its_airframe(name):
     cf = ex.load_controller(path, af.config_hash, af.name)  # raises ControllerMismatch if stale
     assert cf.K.isdtime(strict=True) and cf.K.dt == pytest.approx(0.01)
     assert len(cf.summary["trim_controls"]) == 5 * af.n
-    # the flight code's outer loops take their PI bank gains from the design summary
-    assert cf.summary["bank_kp"] >= 0.0 and cf.summary["bank_ki"] >= 0.0
-    assert cf.summary["bank_pi_response"]["criterion_met"]
+    # the flight code's outer loops take their gains from the design summary: with a law that holds the
+    # bank (input e_phi), the turn loop through the pitch difference, whose gains have the sign of the
+    # plant's r / xi_bank (a stabilising loop), and the heading gain
+    s = cf.summary
+    if "e_phi" in cf.K.input_labels:
+        turn = s["turn_loop"]
+        assert s["yaw_kp"] * turn["r_xi_dc"] > 0.0 and s["yaw_ki"] * turn["r_xi_dc"] >= 0.0
+        assert 0.0 < s["heading_k"] <= 0.5
+        assert turn["s3"]["settle_s"] is not None and turn["s3"]["overshoot_deg"] <= 3.0
+    else:
+        assert s["bank_kp"] >= 0.0 and s["bank_ki"] >= 0.0
+        assert s["bank_pi_response"]["criterion_met"]
     other = load_airframe("demo3" if name == "hale10" else "hale10")
     with pytest.raises(ex.ControllerMismatch, match="config hash"):
         ex.load_controller(path, other.config_hash, other.name)

@@ -124,3 +124,40 @@ def test_heading_feed_forward_banks_for_the_reference_rate():
     off = OuterLoops(p, 0.05, HALF_SPAN)
     off.bank_command(psi, psi, V, dt)
     assert off.bank_command(psi + r_ref * dt, psi + r_ref * dt, V, dt) == 0.0
+
+
+def test_turn_loop_of_a_bank_holding_law_feeds_forward_and_integrates_the_yaw_rate_error():
+    p = ParamStore()
+    v = 33.15
+    ol = OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-10.0, yaw_ki=-0.1, yaw_ff=-0.85)
+    phi = 2.0 * DEG
+    r_cmd = 9.80665 * math.tan(phi) / v  # the coordinated turn at the commanded bank
+    c = ol.step(0.01, yaw_rate=r_cmd, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=v)
+    # on the commanded yaw rate: no error, xi is the feed-forward alone; the yaw rate fed back is r - r_cmd
+    assert c.xi_bank == pytest.approx(-0.85 * r_cmd, rel=1e-12)
+    assert c.yaw_rate_washed == pytest.approx(0.0, abs=1e-15)
+    assert c.theta_left - c.theta_right == pytest.approx(2.0 * c.xi_bank)
+    # a yaw-rate shortfall e_r for T seconds: xi = ff + kp e_r + ki e_r T (the bank error plays no part)
+    ol.reset()
+    e_r = 0.001
+    for k in range(1, 201):
+        c = ol.step(0.01, yaw_rate=r_cmd - e_r, bank=-5 * DEG, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi,
+                    airspeed_cmd=v)
+        assert c.xi_bank == pytest.approx(-0.85 * r_cmd - 10.0 * e_r - 0.1 * e_r * 0.01 * k, rel=1e-9)
+    # saturated at XI_BANK_LIM: the integrator stops (conditional integration), the sum stays at the limit
+    lim = p.si("XI_BANK_LIM")
+    for _ in range(2000):
+        c = ol.step(0.01, yaw_rate=r_cmd - 0.01, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi,
+                    airspeed_cmd=v)
+    assert c.xi_bank == pytest.approx(-lim)
+    held = ol.xi_bank
+    c = ol.step(0.01, yaw_rate=r_cmd - 0.01, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=v)
+    assert ol.xi_bank == held
+
+
+def test_outer_loops_from_a_design_summary_hold_the_bank_only_for_a_law_with_a_bank_input():
+    s = {"bank_kp": 0.02, "bank_ki": 0.001, "heading_k": 0.1, "yaw_kp": -5.0, "yaw_ki": -0.03, "yaw_ff": -0.8}
+    held = OuterLoops.from_summary(ParamStore(), 0.05, HALF_SPAN, s, ["e_q_1", "e_phi"])
+    assert held.bank_held and (held.yaw_kp, held.yaw_ki, held.yaw_ff) == (-5.0, -0.03, -0.8)
+    paper = OuterLoops.from_summary(ParamStore(), 0.05, HALF_SPAN, s, ["e_q_1", "e_r"])
+    assert not paper.bank_held and (paper.bank_kp, paper.bank_ki, paper.heading_k) == (0.02, 0.001, 0.1)

@@ -79,7 +79,7 @@ def test_turn_radius_is_never_tighter_than_the_yaw_rate_limit():
     r_yaw = yaw_rate_limit(p, HALF_SPAN)
     r_turn = nav.turn_rate_max(p, 33.15, HALF_SPAN)
     assert r_turn <= r_yaw + 1e-15
-    assert r_turn == pytest.approx(9.80665 * math.tan(1.95 * DEG) / 33.15)  # BANK_LIM binds at the defaults
+    assert r_turn == pytest.approx(9.80665 * math.tan(p.si("BANK_LIM")) / 33.15)  # BANK_LIM binds at the defaults
     assert nav.min_turn_radius(p, 33.15, HALF_SPAN) >= 33.15 / r_yaw
     assert nav.min_turn_radius(p, 33.15, HALF_SPAN, 5.0) == pytest.approx(
         nav.TURN_MARGIN * 38.15 ** 2 / (33.15 * r_turn))
@@ -94,3 +94,30 @@ def test_waypoint_acceptance_and_turn_distance():
     assert not nav.waypoint_reached(5000.0, 4000.0, 200.0)
     assert nav.waypoint_reached(5000.0, -1.0, 200.0)  # past the finish line
     assert nav.waypoint_reached(5000.0, 2900.0, 200.0, 3000.0)  # fly-by: the turn begins
+
+
+@pytest.mark.parametrize("target_deg", [95.0, -60.0, 1.0])
+def test_heading_reference_is_a_trapezoid_that_stops_on_the_target(target_deg):
+    r_max, acc, dt = 0.62 * DEG, 0.1 * DEG, 0.01
+    psi, rate, t = 0.0, 0.0, 0.0
+    rates = []
+    target = math.radians(target_deg) % (2 * math.pi)
+    while t < 400.0:
+        psi_new, rate_new = nav.slew_heading(psi, rate, target, r_max, acc, dt)
+        assert abs(rate_new) <= r_max + 1e-15
+        assert abs(rate_new - rate) <= acc * dt * (1 + 1e-9) or rate_new == 0.0
+        psi, rate, t = psi_new, rate_new, t + dt
+        rates.append(rate)
+        if psi == target and rate == 0.0:
+            break
+    assert psi == target and rate == 0.0
+    theta = abs(math.radians(target_deg))
+    # closed form: a trapezoid takes theta / r_max + r_max / acc when it reaches r_max, else 2 sqrt(theta / acc)
+    t_closed = theta / r_max + r_max / acc if theta > r_max ** 2 / acc else 2 * math.sqrt(theta / acc)
+    assert t == pytest.approx(t_closed, abs=0.3)
+    assert max(abs(x) for x in rates) == pytest.approx(min(r_max, math.sqrt(theta * acc)), rel=0.02)
+
+
+def test_heading_reference_without_an_acceleration_limit_jumps_to_the_turn_rate():
+    psi, rate = nav.slew_heading(0.0, 0.0, 1.0, 0.01, 0.0, 0.01)
+    assert rate == pytest.approx(0.01) and psi == pytest.approx(1e-4)

@@ -65,6 +65,7 @@ def truth_outputs(sim: Simulator, n: int, m: int, rr: int) -> tuple[dict, np.nda
         if k > rr:
             y[f"dtheta_{k + 1}"] = e[rr, 1] - e[k, 1]
     y["theta_left"], y["theta_right"], y["V"] = e[m, 1], e[rr, 1], sim.truth.airspeed_m_s[m]
+    y["phi"] = e[m, 0]
     return y, e, w
 
 
@@ -193,7 +194,8 @@ def step_metrics(t, y, t0: float, size: float) -> dict:
 
 def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulence: float = 0.0,
                     pitch_step_deg: float | None = None, heading_step_deg: float | None = None,
-                    truth_feedback: bool = False, seed: int = 2, every: float = 0.0, log=print) -> dict:
+                    truth_feedback: bool = False, seed: int = 2, every: float = 0.0, log=print,
+                    controller=None) -> dict:
     """The whole flight code in lockstep (see the module docstring); returns the worst deviations."""
     import dataclasses as dc
 
@@ -209,7 +211,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
     sim = Simulator(af, seed=seed, scenario=turbulence_scenario(turbulence, 12.0) if turbulence else None)
     p = ParamStore()
 
-    fc = FlightCode(af, p)
+    fc = FlightCode(af, p, controller_path=controller)
     if truth_feedback:
         real = fc.estimator.step
 
@@ -297,7 +299,7 @@ def main() -> None:
     a = p.parse_args()
     if a.flight_code:
         r = fly_flight_code(a.airframe, a.duration, a.turbulence, a.pitch_step, a.heading_step, a.truth_feedback,
-                            a.seed if a.seed != 1 else 2, a.every)
+                            a.seed if a.seed != 1 else 2, a.every, controller=a.controller)
         print({k: (v if not isinstance(v, dict) else {kk: round(vv, 3) for kk, vv in v.items()}) for k, v in r.items()})
         return
     r = fly(a.airframe, a.duration, a.step_deg, a.step_at, a.washout, a.turbulence, a.turbulence_at, a.seed,

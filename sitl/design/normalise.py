@@ -42,9 +42,11 @@ PAPER_OUTPUT_MAX: tuple[tuple[str, float], ...] = (
     (r"r", 0.64 * DEG),
     (r"d(phi|theta)_\d+|theta_(left|right)", 5.0 * DEG),
     (r"V", 1.198),
+    (r"phi", 2.0 * DEG),
 )
 """D_e (paper Sect. 3.2.1): 5 deg/s pitch/roll rates, 0.64 deg/s yaw rate, 5 deg shape differences and
-left/right pitch, 1.198 m/s airspeed."""
+left/right pitch, 1.198 m/s airspeed; ours: 2 deg of main-aircraft bank (about the bank limit of a turn
+at the yaw-rate limit)."""
 
 SURFACE_PATTERN = r"(elevator|aileron)_\d+|rudder"
 """The 21 aerodynamic surface inputs that carry the additive uncertainty (Sect. 3.2.1)."""

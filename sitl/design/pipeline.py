@@ -122,6 +122,7 @@ from . import export as ex
 from . import lqr as lq
 from . import margins as mg
 from . import normalise as nm
+from . import heading as hd
 from . import outer_loops as ol
 from . import reduction as rd
 from . import robustness as rb
@@ -221,12 +222,24 @@ def control_map(n: int, physical_inputs: list[str]) -> tuple[np.ndarray, list[st
     return M, names
 
 
-def inner_loop_plant(lm, af: Airframe) -> ct.StateSpace:
-    """The design plant (physical units, named) from the reduced linear model."""
+BANK_OUTPUT = True
+"""The design plant has the main aircraft's bank angle as an output (``phi``, rad): the inner loop holds
+the bank the heading law commands, with every surface, instead of an outer bank loop through the
+left/right pitch difference alone."""
+
+
+def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT) -> ct.StateSpace:
+    """The design plant (physical units, named) from the reduced linear model; ``bank_output``: with the
+    main aircraft's bank angle Phi_main as the last output ``phi`` (rad)."""
     red = lm.reduced
     M, names = control_map(af.n, list(red.input_labels))
     outs = [_rename_output(y, af) for y in red.output_labels]
-    return ct.ss(red.A, red.B @ M, red.C, red.D @ M, states=list(red.state_labels), inputs=names, outputs=outs,
+    C, D = red.C, red.D @ M
+    if bank_output:
+        C = np.vstack([C, np.eye(1, red.nstates, list(red.state_labels).index(f"Phi_{af.root_index + 1}"))])
+        D = np.vstack([D, np.zeros((1, D.shape[1]))])
+        outs = outs + ["phi"]
+    return ct.ss(red.A, red.B @ M, C, D, states=list(red.state_labels), inputs=names, outputs=outs,
                  name=f"{af.name}_inner")
 
 
@@ -467,8 +480,12 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     k_stable = full_order_bank_limit(g_bank)
     k_stable_wo = full_order_bank_limit(g_bank_wo)
     bank = bank_gain_by_response(g_bank, k_max=k_stable)
-    lat = _lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
-    pi = heading_gain_search(lat, af.design_point.airspeed_m_s)
+    if "phi" in outputs:  # the law holds the bank: the turn loop replaces the PI bank loop (8a)
+        pi = {"kp": 0.0, "ki": 0.0, "heading_k": None, "criterion_met": None, "rise_s": None,
+              "overshoot_pct": None, "max_real": None, "note": "not used: the law holds the bank (turn loop, 8a)"}
+    else:
+        lat = _lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
+        pi = heading_gain_search(lat, af.design_point.airspeed_m_s)
     times["7 outer loops"] = time.perf_counter() - t
     log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
         f"(criterion {'met' if choice.criterion_met else 'NOT met'}; paper 2); the full-order integral bank "
@@ -485,6 +502,22 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     rho_d = dz.closed_loop_spectral_radius(G_cl, _order_controller(K_d, controls, outputs))
     times["8 discretisation"] = time.perf_counter() - t
     log(f"Tustin at {dz.RATE_HZ:g} Hz: discrete closed-loop spectral radius {rho_d:.6f}")
+
+    # 8a. with the bank held by the law: the turn loop (xi_bank from the yaw-rate error) and the heading
+    # gain, chosen by flying the flight code's outer loops on the discrete inner closed loop
+    turn = None
+    if "phi" in outputs:
+        t = time.perf_counter()
+        from autopilot.params import ParamStore
+
+        paths = hd.lateral_paths(Gn, K_d, D_e, controls, outputs, f"Phi_{af.root_index + 1}")
+        turn = hd.choose_turn_gains(paths, ParamStore(), af.design_point.airspeed_m_s, af.n * af.wing.span_m / 2.0)
+        times["8a turn loop"] = time.perf_counter() - t
+        log(f"turn loop: xi_bank = {turn['yaw_ff']:.3g} r_cmd + {turn['yaw_kp']:.3g} e_r + {turn['yaw_ki']:.3g} "
+            f"int e_r, heading gain {turn['heading_k']:.3g} (limits {'met' if turn['criterion_met'] else 'NOT met'}): "
+            f"S3 within 2 deg after {turn['s3']['settle_s']} s, overshoot {turn['s3']['overshoot_deg']:.2f} deg, "
+            f"yaw rate {turn['s3']['yaw_rate_max_deg_s']:.3f} deg/s; reversal yaw rate "
+            f"{turn['reversal']['yaw_rate_max_deg_s']:.3f} deg/s")
 
     # 8b. disk margins of the sampled loop (actuators, ZOH at the law's rate) and of the LQR baseline
     t = time.perf_counter()
@@ -529,7 +562,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                       "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),
         "bank_kp": float(pi["kp"]), "bank_ki": float(pi["ki"]), "bank_pi_response": pi,
-        "heading_k": float(pi["heading_k"]),
+        "heading_k": float(pi["heading_k"] if turn is None else turn["heading_k"]),
+        **({} if turn is None else {"yaw_kp": float(turn["yaw_kp"]), "yaw_ki": float(turn["yaw_ki"]),
+                                    "yaw_ff": float(turn["yaw_ff"]), "turn_loop": turn}),
         "bank_gain_full_order_stable_max_washout": float(k_stable_wo),
         "bank_gain_root_locus_order": int(g2.nstates), "bank_step_response": bank, "bank_gain_paper": ol.K_BANK,
         "bank_gain_criterion_met": bool(choice.criterion_met), "bank_gain_full_order_stable_max": float(k_stable), "discrete_spectral_radius": float(rho_d),

@@ -41,7 +41,7 @@ OMEGA_ACTUATOR = 18.95
 
 PAPER_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
     (r"[pq]_\d+|r|d(phi|theta)_\d+", (10.0, 1.15, 100.0)),
-    (r"theta_(left|right)|V", (5.0, 1.1, 100.0)),
+    (r"theta_(left|right)|V|phi", (5.0, 1.1, 100.0)),
 )
 """Table 2 as rules ``(regex, (w_BW rad/s, M, A as printed))`` over the output names of normalise.py."""
 
@@ -55,6 +55,7 @@ SHAPED_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
     (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
     (r"theta_(left|right)", (0.5, 1.5, 0.01)),
     (r"V", (0.05, 1.5, 0.01)),
+    (r"phi", (0.2, 2.0, 0.01)),
 )
 """The 'shaped' reading (the design default since the turbulence and pitch-step divergences): rules
 ``(regex, (w_BW rad/s, M, a))`` with a used directly (w_S = (s/M + w_BW)/(s + w_BW a), DC gain 1/a):
@@ -82,6 +83,7 @@ ROBUST_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
     (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
     (r"theta_(left|right)", (0.5, 1.5, 0.3)),
     (r"V", (0.05, 1.5, 0.01)),
+    (r"phi", (0.2, 2.0, 0.01)),
 )
 """The 'robust' reading: 'shaped' without the yaw-rate hold (r as printed, Table 2) and with a softer pitch
 hold (DC gain 3.3, steady error <= 30 % of 5 deg). On hale10 it passes the small-gain test against Eq. 30
@@ -99,6 +101,7 @@ MARGIN_SENSITIVITY: tuple[tuple[str, tuple[float, float, float]], ...] = (
     (r"d(phi|theta)_\d+", (1.0, 2.0, 0.01)),
     (r"theta_(left|right)", (0.5, 1.5, 1e-4)),
     (r"V", (0.05, 1.5, 0.01)),
+    (r"phi", (0.2, 2.0, 0.01)),
 )
 """The 'margin' reading (the design default since the input disk margin became the target): the output
 weights of 'robust' (no yaw-rate hold through the rudder at DC; shape differences and airspeed held)

@@ -1,0 +1,197 @@
+"""Turn and heading loops of a law that holds the bank: designed by flying the flight code's own outer loops.
+
+The inner loop closed around the plant (actuators, ZOH and the discrete law at its rate) is one linear
+discrete system from the outer loops' three references to the two signals they read back:
+
+    [Phi_main (rad), r (rad/s)] = P(z) [xi_bank (rad), r_ref (rad/s), phi_ref (rad)]
+
+(theta_left,cmd = +xi_bank, theta_right,cmd = -xi_bank; the yaw rate fed back is r - r_ref; the bank
+reference phi_ref). Around it :func:`fly_turn` runs the flight code's outer loops
+(:class:`autopilot.guidance.OuterLoops`, limits and anti-windup included) and its heading reference
+(:func:`autopilot.navigation.slew_heading`, the profile the guidance modes fly) sample by sample, and
+integrates the heading psi' = r. :func:`choose_turn_gains` picks the turn-loop gains (yaw_kp, yaw_ki:
+xi_bank from the yaw-rate error) and the heading gain on two manoeuvres, the S3 turn (+95 deg) and a
+reversal (+60 deg, then -60 deg after 60 s), against the acceptance limits: within 2 deg of the target
+in <= 160 s, overshoot <= 3 deg, yaw rate <= YAW_RATE_MAX. So the law the design analyses is the law
+the autopilot flies, not a continuous copy of it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from . import margins as mg
+from . import robustness as rb
+
+REFERENCES = ("xi_bank", "r_ref", "phi_ref")
+YAW_KP_GRID = (0.5, 1.0, 2.0, 5.0, 10.0)
+"""|K_P| of the turn loop tried (rad of xi_bank per rad/s of yaw-rate error); the sign is the plant's."""
+YAW_KI_GRID = (0.0, 0.03, 0.1)
+"""|K_I| of the turn loop tried (rad of xi_bank per rad of yaw-angle error)."""
+HEADING_K_GRID = (0.1, 0.25, 0.5)
+"""Heading gains tried (rad of bank per rad of heading error; the paper's 0.25)."""
+
+
+def lateral_paths(Gn: ct.StateSpace, K: ct.StateSpace, D_e: np.ndarray, controls: list[str],
+                  outputs: list[str], main_bank_state: str) -> ct.StateSpace:
+    """The discrete inner closed loop P(z) from [xi_bank, r_ref, phi_ref] (rad, rad/s, rad) to
+    [Phi_main (rad), r (rad/s)], on the plant with actuators, sampled by ZOH at K's rate (K discrete,
+    inputs e_<y> in ``outputs`` order, normalised by ``D_e``)."""
+    dt = K.dt
+    Ga = mg.actuated_plant(Gn, controls)
+    Gs = rb._sub(Ga, outputs, controls)
+    iphi = list(Ga.state_labels).index(main_bank_state)
+    C = np.vstack([Gs.C, np.eye(1, Gs.nstates, iphi)])
+    D = np.vstack([Gs.D, np.zeros((1, Gs.ninputs))])
+    gd = ct.sample_system(ct.ss(Gs.A, Gs.B, C, D), dt, method="zoh")
+    k = rb._sub(K, controls, [f"e_{y}" for y in outputs])
+    kd = ct.ss(k.A, k.B, k.C, k.D, dt)
+    ny = len(outputs)
+    loop = ct.feedback(ct.series(kd, gd), ct.ss([], [], [], np.hstack([np.eye(ny), np.zeros((ny, 1))]), dt),
+                       sign=-1)
+    de = np.diag(D_e) if np.ndim(D_e) == 2 else np.asarray(D_e)
+    de = dict(zip(outputs, de))
+    R = np.zeros((ny, 3))
+    R[outputs.index("theta_left"), 0] = 1.0 / de["theta_left"]
+    R[outputs.index("theta_right"), 0] = -1.0 / de["theta_right"]
+    R[outputs.index("r"), 1] = 1.0 / de["r"]
+    if "phi" in outputs:
+        R[outputs.index("phi"), 2] = 1.0 / de["phi"]
+    S = np.zeros((2, ny + 1))
+    S[0, -1] = 1.0
+    S[1, outputs.index("r")] = de["r"]
+    return ct.ss(loop.A, loop.B @ R, S @ loop.C, S @ loop.D @ R, dt, inputs=list(REFERENCES),
+                 outputs=["Phi_main", "r"])
+
+
+@dataclass(frozen=True)
+class TurnResult:
+    """One manoeuvre flown on P(z): time (s), heading, bank, yaw rate and xi_bank histories (rad, rad/s)."""
+
+    t: np.ndarray
+    psi: np.ndarray
+    phi: np.ndarray
+    r: np.ndarray
+    xi: np.ndarray
+    target_rad: float
+
+    def metrics(self, band_deg: float = 2.0) -> dict:
+        """Settling (last entry into the band around the final target, s), overshoot beyond it in the
+        direction of the last turn (deg), largest |r| (deg/s), largest |Phi| and |xi| (deg)."""
+        psi = np.degrees(self.psi)
+        tgt = math.degrees(self.target_rad)
+        out = np.nonzero(np.abs(psi - tgt) > band_deg)[0]
+        if out.size == 0:
+            t_in = 0.0
+        elif out[-1] + 1 < self.t.size:
+            t_in = float(self.t[out[-1] + 1])
+        else:
+            t_in = math.inf
+        sign = 1.0 if tgt >= psi[0] else -1.0
+        over = max(0.0, float(np.max(sign * (psi - tgt))))
+        return {"settle_s": t_in, "overshoot_deg": over, "yaw_rate_max_deg_s": float(np.degrees(np.abs(self.r).max())),
+                "bank_max_deg": float(np.degrees(np.abs(self.phi).max())),
+                "xi_max_deg": float(np.degrees(np.abs(self.xi).max())), "final_deg": float(psi[-1])}
+
+
+def fly_turn(paths: ct.StateSpace, outer, params, airspeed_m_s: float, half_span_m: float,
+             commands: tuple[tuple[float, float], ...], duration_s: float) -> TurnResult:
+    """Fly heading ``commands`` ((time s, target rad), ...) from heading 0 on P(z) with the flight code's
+    outer loops ``outer`` and heading reference; returns the histories."""
+    from autopilot import navigation as nav
+
+    A, B, C, D = paths.A, paths.B, paths.C, paths.D
+    dt = float(paths.dt)
+    n = int(round(duration_s / dt))
+    x = np.zeros(A.shape[0])
+    y = np.zeros(2)
+    psi = psi_cmd = rate = 0.0
+    target = 0.0
+    outer.reset(0.0)
+    hist = np.zeros((n, 5))
+    cmds = sorted(commands)
+    for i in range(n):
+        t = i * dt
+        while cmds and t >= cmds[0][0]:
+            target = cmds.pop(0)[1]
+        r_max = nav.turn_rate_max(params, airspeed_m_s, half_span_m)
+        psi_cmd, rate = nav.slew_heading(psi_cmd, rate, target, r_max, params.si("TURN_ACC"), dt)
+        phi, r = y
+        bank_cmd = outer.bank_command(psi_cmd, psi, airspeed_m_s, dt)
+        oc = outer.step(dt, yaw_rate=r, bank=phi, airspeed_m_s=airspeed_m_s, theta_cmd=0.0, bank_cmd=bank_cmd,
+                        airspeed_cmd=airspeed_m_s)
+        u = np.array([oc.xi_bank, r - oc.yaw_rate_washed, bank_cmd])
+        y = C @ x + D @ u
+        x = A @ x + B @ u
+        psi += dt * y[1]
+        hist[i] = (t, psi, y[0], y[1], oc.xi_bank)
+    wrapped = math.atan2(math.sin(target), math.cos(target))
+    return TurnResult(hist[:, 0], hist[:, 1], hist[:, 2], hist[:, 3], hist[:, 4], wrapped)
+
+
+S3 = (((0.0, math.radians(95.0)),), 200.0)
+REVERSAL = (((0.0, math.radians(60.0)), (60.0, math.radians(-60.0))), 320.0)
+LIMITS = {"settle_s": 160.0, "overshoot_deg": 3.0}
+
+
+def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_span_m: float,
+                      kp_grid=YAW_KP_GRID, ki_grid=YAW_KI_GRID, k_grid=HEADING_K_GRID) -> dict:
+    """The turn-loop and heading gains of the grids that fly S3 and the reversal within the limits with
+    the smallest S3 settling time (ties: the smaller gains); if none does (``criterion_met`` False), the
+    one with the smallest :func:`shortfall`. The turn-loop sign is that of the plant's DC gain r / xi_bank;
+    the feed-forward ``yaw_ff`` is the xi_bank of the steady turn."""
+    from autopilot.guidance import OuterLoops
+
+    dc = np.real(paths(np.exp(1j * 1e-7 * paths.dt)))
+    sign = float(np.sign(dc[1, 0])) or 1.0
+    # feed-forward: in the steady turn r = dc_r,phi (V/g) r_cmd + dc_r,rref r_cmd + dc_r,xi xi = r_cmd
+    ff = (1.0 - dc[1, 2] * airspeed_m_s / 9.80665 - dc[1, 1]) / dc[1, 0]
+    r_lim = math.degrees(params.si("YAW_RATE_MAX"))
+    rows = []
+    for kp, ki, hk in itertools.product(kp_grid, ki_grid, k_grid):
+        row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki, "heading_k": hk, "yaw_ff": ff}
+        for name, (cmds, dur) in (("s3", S3), ("reversal", REVERSAL)):
+            ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
+                            yaw_ki=sign * ki, yaw_ff=ff)
+            row[name] = fly_turn(paths, ol, params, airspeed_m_s, half_span_m, cmds, dur).metrics()
+        row["criterion_met"] = all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
+                                   and row[c]["overshoot_deg"] <= LIMITS["overshoot_deg"]
+                                   and row[c]["yaw_rate_max_deg_s"] <= r_lim for c in ("s3", "reversal"))
+        rows.append(row)
+    for r in rows:
+        r["cost"] = shortfall(r, r_lim)
+    ok = [r for r in rows if r["criterion_met"]]
+    best = min(ok or rows, key=lambda r: (r["cost"], r["s3"]["settle_s"], abs(r["yaw_kp"]), abs(r["yaw_ki"])))
+    table = [{k: r[k] for k in ("yaw_kp", "yaw_ki", "heading_k", "cost", "criterion_met")}
+             | {f"{c}_{m}": r[c][m] for c in ("s3", "reversal") for m in ("settle_s", "overshoot_deg", "yaw_rate_max_deg_s", "xi_max_deg")}
+             for r in rows]
+    return _json_safe(best | {"r_xi_dc": float(dc[1, 0]), "phi_ref_dc": float(dc[0, 2]), "candidates": len(rows),
+                              "meeting_limits": len(ok), "table": table})
+
+
+def _json_safe(x):
+    """The dict with every non-finite float (a manoeuvre that never settles: inf) as None."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_safe(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def shortfall(row: dict, yaw_rate_limit_deg_s: float) -> float:
+    """How far a candidate misses the limits (0 when it meets them): S3 settling beyond 160 s per 10 s,
+    overshoot beyond 3 deg per deg, yaw rate beyond the limit per 1 %, summed over S3 and the reversal
+    (whose settling is not limited)."""
+    cost = 0.0
+    for case in ("s3", "reversal"):
+        m = row[case]
+        if case == "s3":
+            cost += max(0.0, min(m["settle_s"], 1e3) - LIMITS["settle_s"]) / 10.0
+        cost += max(0.0, m["overshoot_deg"] - LIMITS["overshoot_deg"])
+        cost += max(0.0, m["yaw_rate_max_deg_s"] / yaw_rate_limit_deg_s - 1.0) * 100.0
+    return cost
