@@ -12,7 +12,8 @@ reference phi_ref). Around it :func:`fly_turn` runs the flight code's outer loop
 integrates the heading psi' = r. :func:`choose_turn_gains` picks the turn-loop gains (yaw_kp, yaw_ki:
 xi_bank from the yaw-rate error) and the heading gain on two manoeuvres, the S3 turn (+95 deg) and a
 reversal (+60 deg, then -60 deg after 60 s), against the acceptance limits: within 2 deg of the target
-in <= 160 s, overshoot <= 3 deg, yaw rate <= YAW_RATE_MAX. So the law the design analyses is the law
+in <= 160 s, overshoot <= 3 deg, yaw rate <= YAW_RATE_MAX; S3 is flown with the turn feed-forward off by
+-30 %, 0 and +30 % (:data:`FF_SCALES`) and judged by the worst of the three. So the law the design analyses is the law
 the autopilot flies, not a continuous copy of it.
 """
 
@@ -29,12 +30,16 @@ from . import margins as mg
 from . import robustness as rb
 
 REFERENCES = ("xi_bank", "r_ref", "phi_ref")
-YAW_KP_GRID = (0.5, 1.0, 2.0, 5.0, 10.0)
+YAW_KP_GRID = (2.0, 5.0, 10.0)
 """|K_P| of the turn loop tried (rad of xi_bank per rad/s of yaw-rate error); the sign is the plant's."""
-YAW_KI_GRID = (0.0, 0.03, 0.1)
+YAW_KI_GRID = (0.03, 0.1, 0.3)
 """|K_I| of the turn loop tried (rad of xi_bank per rad of yaw-angle error)."""
-HEADING_K_GRID = (0.1, 0.25, 0.5)
-"""Heading gains tried (rad of bank per rad of heading error; the paper's 0.25)."""
+HEADING_K_GRID = (0.1, 0.25)
+"""Heading gains tried (rad of bank per rad of heading error; the paper's 0.25, also HDG_K's default cap)."""
+FF_SCALES = (0.7, 1.0, 1.3)
+"""The feed-forward K_F is flown at these multiples of its model value: the nonlinear plant's steady turn
+needs another xi_bank than the linear model's (S3 on the full stack with K_I = 0 turned at 0.4 deg/s for
+the first 40 s where the linear model said 0.62), so a candidate is judged by its worst case over them."""
 
 
 def lateral_paths(Gn: ct.StateSpace, K: ct.StateSpace, D_e: np.ndarray, controls: list[str],
@@ -156,9 +161,13 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     for kp, ki, hk in itertools.product(kp_grid, ki_grid, k_grid):
         row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki, "heading_k": hk, "yaw_ff": ff}
         for name, (cmds, dur) in (("s3", S3), ("reversal", REVERSAL)):
-            ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
-                            yaw_ki=sign * ki, yaw_ff=ff)
-            row[name] = fly_turn(paths, ol, params, airspeed_m_s, half_span_m, cmds, dur).metrics()
+            runs = []
+            for scale in (FF_SCALES if name == "s3" else (1.0,)):
+                ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
+                                yaw_ki=sign * ki, yaw_ff=scale * ff)
+                runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, cmds, dur).metrics())
+            # the worst case over the feed-forward errors, criterion by criterion
+            row[name] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
         row["criterion_met"] = all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
                                    and row[c]["overshoot_deg"] <= LIMITS["overshoot_deg"]
                                    and row[c]["yaw_rate_max_deg_s"] <= r_lim for c in ("s3", "reversal"))
