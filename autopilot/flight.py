@@ -1,7 +1,7 @@
 """One loop of the flight code, free of I/O: estimate -> guidance -> inner loop -> mixing.
 
 Inputs are typed sensor samples (:mod:`autopilot.messages`), outputs the 5 N physical actuator commands
-(rad; thrust N) in the order of :func:`sitl.aerodynamics.control_names`. The inner-loop law comes from
+(rad; thrust N) in the order of :func:`sitl.models.aerodynamics.control_names`. The inner-loop law comes from
 the committed controller of the airframe; it is refused when its configuration hash does not match.
 
 Mixing (paper Eq. 19 and Sect. 3.2): elevator_k = trim + delta_e,k; flap_left,k = trim - xi_k / 2,
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.aerodynamics import control_names
-from sitl.airframe import Airframe
-from sitl.design.export import controllers_dir, load_controller
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.controller_file import controllers_dir, load_controller
 
 from .estimation import Estimator
 from .guidance import OuterLoops

@@ -1,6 +1,6 @@
 """The inner-loop law as a discrete state-space system, with saturation handling and bumpless transfer.
 
-The committed controller (``params/controllers/NAME.npz``, :mod:`sitl.design.export`) is the normalised
+The committed controller (``params/controllers/NAME.npz``, :mod:`autopilot.interface.controller_file`) is the normalised
 discrete law
 
     x[k+1] = A x[k] + B e_n[k],    u_n[k] = C x[k] + D e_n[k],    e_n = D_e^-1 e,   u = D_u u_n
@@ -67,7 +67,7 @@ class InnerLoop:
 
     @classmethod
     def from_file(cls, cf, u_min=None, u_max=None, **kw) -> "InnerLoop":
-        """From a loaded :class:`sitl.design.export.ControllerFile` (must be discrete)."""
+        """From a loaded :class:`autopilot.interface.controller_file.ControllerFile` (must be discrete)."""
         K = cf.K
         if not K.isdtime(strict=True):
             raise ValueError(f"{cf.path}: the controller is continuous; the autopilot needs the discrete law")

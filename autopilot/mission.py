@@ -46,7 +46,7 @@ skipped. Line i after the header is item seq i (the home item first); the index 
 from 0 (MAVProxy silently renumbers; a misnumbered file is refused here since DO_JUMP targets would
 silently change). The CURRENT column is written as 1 on the mission's current item and ignored on
 reading (a mission read from a file is not started). Errors name the file, the line and the reason;
-writing is atomic (:func:`sitl.atomic.atomic_write`).
+writing is atomic (:func:`autopilot.interface.atomic.atomic_write`).
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from sitl.atomic import atomic_write
-from sitl.mavlink import dialect as d
+from autopilot.interface.atomic import atomic_write
+from autopilot.interface.mavlink import dialect as d
 
 WPL_HEADER = "QGC WPL 110"
 

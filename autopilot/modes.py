@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 from .guidance import bank_limit, wrap_pi
 from .messages import Demand, Estimate

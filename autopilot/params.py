@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from sitl.atomic import atomic_write
+from autopilot.interface.atomic import atomic_write
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ import sys
 import time
 from pathlib import Path
 
-from sitl.airframe import load_airframe
-from sitl.link import HOST, AutopilotLink
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.link import HOST, AutopilotLink
 
 from .executive import LockstepClock, LoopStats, RealTimeScheduler
 from .hal import decode_frame

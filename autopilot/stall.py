@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from sitl.airframe import Airframe
-from sitl.atmosphere import R_AIR, density_kg_m3
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.atmosphere import R_AIR, density_kg_m3
 
 from .messages import AirspeedSample, BaroSample, ImuSample
 

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.airframe import Airframe
-from sitl.mavlink import dialect as d
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.mavlink import dialect as d
 
 from .flight import FlightCode, law_limits
 from .messages import Demand, GpsSample

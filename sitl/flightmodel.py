@@ -1,7 +1,7 @@
 """The nonlinear flight model used by trim, linearisation and the design toolchain.
 
-It couples the multibody equations (:mod:`sitl.multibody`), the formation vortex lattice
-(:mod:`sitl.aerodynamics`), gravity, thrust and the atmosphere, with the controls taken as the actual
+It couples the multibody equations (:mod:`sitl.models.multibody`), the formation vortex lattice
+(:mod:`sitl.models.aerodynamics`), gravity, thrust and the atmosphere, with the controls taken as the actual
 surface angles and thrusts (actuator and engine dynamics are left out, as in the paper's linear model).
 
 Two state layouts:
@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import multibody as mb
-from .aerodynamics import THRUST, FormationAero, PanelCounts, control_names
-from .airframe import Airframe
-from .atmosphere import density_kg_m3
+from sitl.models import multibody as mb
+from sitl.models.aerodynamics import THRUST, FormationAero, PanelCounts, control_names
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.atmosphere import density_kg_m3
 from .plant import formation_from_airframe
 
 

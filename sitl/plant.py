@@ -1,7 +1,7 @@
 """The plant executive: one small driver that runs the models of the formation (JSBSim style).
 
-Models, each with one job: mass geometry and equations of motion (:mod:`sitl.multibody`), gravity,
-engines (:mod:`sitl.propulsion`), atmosphere (:mod:`sitl.atmosphere`) and, through ``extra_loads``,
+Models, each with one job: mass geometry and equations of motion (:mod:`sitl.models.multibody`), gravity,
+engines (:mod:`sitl.models.propulsion`), atmosphere (:mod:`autopilot.interface.atmosphere`) and, through ``extra_loads``,
 anything that produces body-axis forces and torques (aerodynamics). The full state is
 ``x = [q, u, thrust_n]`` (docs/conventions.md for q and u; thrust of every engine in N); it is advanced
 by fixed-step classical RK4 with every model re-evaluated at each stage and the controls held.
@@ -14,9 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import multibody as mb
-from .airframe import Airframe, formation_mass_geometry
-from .propulsion import EngineModel
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import Airframe, formation_mass_geometry
+from sitl.models.propulsion import EngineModel
 
 LoadsFn = Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(t_s, q, u) -> (force_body (N,3) N, torque_body (N,3) N m) of an extra model."""

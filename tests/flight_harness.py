@@ -16,11 +16,11 @@ from autopilot.gcs.server import GroundStationServer
 from autopilot.hal import decode
 from autopilot.params import ParamStore
 from autopilot.vehicle import Vehicle
-from sitl import multibody as mb
-from sitl.airframe import load_airframe
-from sitl.mavlink import dialect
-from sitl.process import sensor_messages
-from sitl.simulator import Simulator
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.mavlink import dialect
+from sitl.executive.process import sensor_messages
+from sitl.executive.simulator import Simulator
 
 
 class InProcessFlight:

@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass
 from typing import Iterator
 
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 MAX_UDP = 65507
 """Largest UDP payload over IPv4 (bytes)."""

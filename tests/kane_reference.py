@@ -1,6 +1,6 @@
 """Independent symbolic reference model of the multibody plant (sympy KanesMethod).
 
-Built only from ``docs/conventions.md``; it shares no code with ``sitl.multibody``.
+Built only from ``docs/conventions.md``; it shares no code with ``sitl.models.multibody``.
 All parameters (masses, full inertia tensors, joint points), loads and g are symbols, so one
 lambdified model per N serves every random test case.  Use :func:`reference_model`.
 """

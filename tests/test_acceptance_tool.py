@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe
-from sitl.report import load_commands
-from sitl.scenario import load_scenario
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe
+from sitl.jobs.report import load_commands
+from sitl.executive.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 _spec = importlib.util.spec_from_file_location("acceptance_tool", ROOT / "tools" / "acceptance.py")

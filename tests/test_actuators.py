@@ -1,4 +1,4 @@
-"""sitl.actuators against the closed forms of a second-order servo, a first-order lag and the limits."""
+"""sitl.models.actuators against the closed forms of a second-order servo, a first-order lag and the limits."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from sitl import actuators as act
-from sitl.airframe import load_airframe
+from sitl.models import actuators as act
+from autopilot.interface.airframe import load_airframe
 
 AF = load_airframe("hale10")
 W = AF.actuators.bandwidth_rad_s

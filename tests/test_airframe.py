@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from sitl.airframe import (
+from autopilot.interface.airframe import (
     SCHEMA,
     SECTION_CLASSES,
     AirframeError,

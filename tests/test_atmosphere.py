@@ -1,4 +1,4 @@
-"""sitl.atmosphere against the published 1976 tables, JSBSim's FGStandardAtmosphere and hydrostatics.
+"""autopilot.interface.atmosphere against the published 1976 tables, JSBSim's FGStandardAtmosphere and hydrostatics.
 
 JSBSim (src/models/atmosphere/FGStandardAtmosphere.cpp) takes the altitude above sea level
 ``position/h-sl-ft`` as geometric, converts it to geopotential with the same r0 = 6 356 766 m and uses
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from sitl import atmosphere as atm
+from autopilot.interface import atmosphere as atm
 
 sys.path.insert(0, os.path.dirname(__file__))
 from jsbsim_rigid_body import FT_M, JSBSIM_ROOT, LBF_N, SLUG_KG  # noqa: E402

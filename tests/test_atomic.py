@@ -2,7 +2,7 @@
 
 import pytest
 
-from sitl.atomic import atomic_write
+from autopilot.interface.atomic import atomic_write
 
 
 def test_failed_write_changes_nothing(tmp_path):

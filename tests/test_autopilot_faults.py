@@ -9,13 +9,13 @@ import pytest
 
 from autopilot.hal import decode
 from autopilot.vehicle import Vehicle
-from sitl import multibody as mb
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe
-from sitl.mavlink import dialect
-from sitl.process import sensor_messages
-from sitl.scenario import parse_scenario
-from sitl.simulator import Simulator
+from sitl.models import multibody as mb
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.mavlink import dialect
+from sitl.executive.process import sensor_messages
+from sitl.executive.scenario import parse_scenario
+from sitl.executive.simulator import Simulator
 
 SCENARIO = """
 name = "faults"

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from sitl.airframe import load_airframe, with_overrides
-from sitl.design.export import controllers_dir
+from autopilot.interface.airframe import load_airframe, with_overrides
+from autopilot.interface.controller_file import controllers_dir
 
 from test_sitl_process import free_ports, stop
 

@@ -13,11 +13,11 @@ import pytest
 
 from autopilot.flight import FlightCode
 from autopilot.hal import decode
-from sitl import multibody as mb
-from sitl.airframe import load_airframe
-from sitl.mavlink import dialect
-from sitl.process import sensor_messages
-from sitl.simulator import Simulator
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.mavlink import dialect
+from sitl.executive.process import sensor_messages
+from sitl.executive.simulator import Simulator
 
 
 def test_hale10_holds_altitude_and_heading_in_calm_air():
@@ -77,7 +77,7 @@ def test_hale10_flies_through_dryden_turbulence():
     too (``python tools/inner_loop_truth_flight.py --flight-code --turbulence 0.3 --duration 610``:
     worst 19.5 m, 1.24 deg, 2.24 m/s). The law before the redesign diverged within 25 s at
     this level (bank differences above 45 deg)."""
-    from sitl.scenario import Event, Scenario
+    from sitl.executive.scenario import Event, Scenario
 
     af = load_airframe("hale10")
     scen = Scenario("turbulence", "<test>", None, (0.0, 0.0, 0.0),

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import pytest
 
-from sitl.airframe import load_airframe
+from autopilot.interface.airframe import load_airframe
 from sitl.design import discretise as dz
-from sitl.design import export as ex
+from autopilot.interface import controller_file as ex
 from sitl.design import margins as mg
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
 from sitl.flightmodel import FlightModel
-from sitl.linearize import linearize
+from sitl.analysis.linearize import linearize
 
 
 @pytest.mark.parametrize("name", ["demo3", "hale10"])

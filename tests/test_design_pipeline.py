@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from sitl.airframe import load_airframe, with_aero
+from autopilot.interface.airframe import load_airframe, with_aero
 from sitl.design import discretise as dz
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
@@ -22,7 +22,7 @@ from sitl.design import robustness as rb
 from sitl.design import synthesis as sy
 from sitl.design import weights as wt
 from sitl.flightmodel import FlightModel
-from sitl.linearize import linearize
+from sitl.analysis.linearize import linearize
 
 
 def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None) -> dict:

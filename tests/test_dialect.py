@@ -9,9 +9,9 @@ import struct
 import numpy as np
 import pytest
 
-from sitl.aerodynamics import control_names
-from sitl.mavlink import MAX_CHANNELS, MAX_JOINT_ANGLES, PROJECT_MESSAGES, array_length, dialect, generate
-from sitl.sensors import SENSORS
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.mavlink import MAX_CHANNELS, MAX_JOINT_ANGLES, PROJECT_MESSAGES, array_length, dialect, generate
+from sitl.models.sensors import SENSORS
 
 PROJECT_ENUMS = ("MBA_SIM_EVENT_TYPE", "MBA_SENSOR_ID")
 
@@ -38,7 +38,7 @@ def test_committed_dialect_matches_fresh_mavgen_run(fresh):
     pymavlink may add messages to common.xml without making the committed module wrong)."""
     assert fresh.WIRE_PROTOCOL_VERSION == dialect.WIRE_PROTOCOL_VERSION == "2.0"
     project_ids = {cls.id for cls in fresh.mavlink_map.values() if cls.msgname.startswith("MBA_")}
-    assert project_ids and project_ids <= set(dialect.mavlink_map), "regenerate: python -m sitl.mavlink.generate"
+    assert project_ids and project_ids <= set(dialect.mavlink_map), "regenerate: python -m autopilot.interface.mavlink.generate"
     for msg_id in set(fresh.mavlink_map) & set(dialect.mavlink_map):
         cls = fresh.mavlink_map[msg_id]
         assert _layout(dialect.mavlink_map[msg_id]) == _layout(cls), cls.msgname

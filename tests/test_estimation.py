@@ -1,14 +1,14 @@
 """Tests of the state estimator (autopilot/estimation.py) against the known truth of a synthetic flight.
 
 Truth: a prescribed smooth formation motion, made consistent with the multibody kinematics
-(``sitl.multibody``): the root flies level through an air mass moving with a constant 5 m/s wind, at
+(``sitl.models.multibody``): the root flies level through an air mass moving with a constant 5 m/s wind, at
 the design airspeed plus a slow +-0.5 m/s variation, zero sideslip and a constant angle of attack
 (pitch theta = atan(cos phi tan alpha) keeps the air path level); from ``TURN_START_S`` it rolls, over
 ``TURN_RAMP_S`` (1 - cos blend), into a coordinated turn at 0.5 deg/s (bank tan phi = V psi_dot / g,
 1.7 deg at 33 m/s); every joint oscillates by a few tenths of a degree. Rates, velocities and positions
 of every aircraft come from ``body_velocities`` / ``body_positions``; specific forces from a central
 difference of the NED velocities, f = C^T (a - g(h)); the root position from Simpson integration.
-This truth feeds the real ``sitl.sensors.SensorSuite``, whose samples reach the estimator as the typed
+This truth feeds the real ``sitl.models.sensors.SensorSuite``, whose samples reach the estimator as the typed
 messages the link layer produces.
 
 Bounds (after CONVERGED_S), from the noise levels of design-basis Sect. 3:
@@ -36,11 +36,11 @@ import pytest
 
 from autopilot.estimation import Estimator
 from autopilot.messages import AirspeedSample, BaroSample, EncoderSample, GpsSample, ImuSample
-from sitl import multibody as mb
-from sitl.airframe import GAUSS_T, load_airframe
-from sitl.atmosphere import G0, R0_EARTH_M
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import GAUSS_T, load_airframe
+from autopilot.interface.atmosphere import G0, R0_EARTH_M
 from sitl.plant import formation_from_airframe
-from sitl.sensors import GeodeticReference, SensorSuite, Truth
+from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
 
 DT_S = 0.01
 WIND_NED_M_S = np.array([3.0, -4.0, 0.0])

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from autopilot.flight import FlightCode, law_limits
-from sitl.airframe import load_airframe, with_overrides
-from sitl.design.export import ControllerMismatch
+from autopilot.interface.airframe import load_airframe, with_overrides
+from autopilot.interface.controller_file import ControllerMismatch
 
 
 def test_a_controller_of_another_configuration_is_refused_with_a_clear_message():

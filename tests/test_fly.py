@@ -51,7 +51,7 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
 
 def _tlog_messages(path, kind):
     """Messages ``kind`` of a tlog (8-byte time stamp + MAVLink 2 packet per record) in the project dialect."""
-    from sitl.mavlink import dialect
+    from autopilot.interface.mavlink import dialect
 
     mav = dialect.MAVLink(None)
     data, i, out = Path(path).read_bytes(), 0, []
@@ -72,9 +72,9 @@ def _estimate_follows_the_truth_mean_cl(out):
     outer aircraft move on their joints)."""
     import numpy as np
 
-    from sitl import multibody as mb
-    from sitl.airframe import load_airframe
-    from sitl.atmosphere import density_kg_m3
+    from sitl.models import multibody as mb
+    from autopilot.interface.airframe import load_airframe
+    from autopilot.interface.atmosphere import density_kg_m3
     from sitl.flightmodel import FlightModel
 
     af = load_airframe("hale10")

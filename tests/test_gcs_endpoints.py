@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from autopilot.gcs.endpoints import DEFAULT_ENDPOINTS, MAX_PACKETS_PER_DATAGRAM, EndpointSpec, GcsLinks
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 sys.path.insert(0, os.path.dirname(__file__))
 from gcs_fuzz import GroundStation, poll_stat, poll_until  # noqa: E402

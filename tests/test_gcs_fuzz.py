@@ -17,7 +17,7 @@ import time
 
 from autopilot.gcs.endpoints import GcsLinks
 from autopilot.gcs.signing import Signing
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 sys.path.insert(0, os.path.dirname(__file__))
 from gcs_fuzz import KINDS, GroundStation, fuzz_datagrams, poll_until  # noqa: E402

@@ -15,8 +15,8 @@ import pytest
 
 from autopilot.mission import Mission, MissionItem
 from autopilot.params import DEFINITIONS
-from sitl.autotest import CommandRefused, GroundStation
-from sitl.mavlink import dialect as d
+from sitl.jobs.autotest import CommandRefused, GroundStation
+from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
 from test_sitl_process import free_ports

@@ -17,7 +17,7 @@ from autopilot.gcs import signing as signing_mod
 from autopilot.gcs.endpoints import GcsLinks
 from autopilot.gcs.signing import (EPOCH_UNIX_S, TICKS_PER_S, Signing, SigningError, load_key, passphrase_key,
                                    unix_to_ticks, write_key_file)
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 sys.path.insert(0, os.path.dirname(__file__))
 from gcs_fuzz import GroundStation, poll_stat, poll_until  # noqa: E402

@@ -5,7 +5,7 @@ import os
 import time
 
 from autopilot.gcs.signing import write_key_file
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
 from test_sitl_process import free_ports

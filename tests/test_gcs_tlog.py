@@ -13,7 +13,7 @@ import pytest
 from autopilot.gcs.endpoints import GcsLinks
 from autopilot.gcs.signing import Signing
 from autopilot.gcs.tlog import TlogWriter
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 sys.path.insert(0, os.path.dirname(__file__))
 from gcs_fuzz import GroundStation, poll_until  # noqa: E402

@@ -6,11 +6,11 @@ import numpy as np
 
 from autopilot.estimation import Estimator
 from autopilot.hal import decode
-from sitl import multibody as mb
-from sitl.airframe import load_airframe
-from sitl.mavlink import dialect
-from sitl.process import sensor_messages
-from sitl.simulator import Simulator
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.mavlink import dialect
+from sitl.executive.process import sensor_messages
+from sitl.executive.simulator import Simulator
 
 
 def test_estimate_through_mavlink_matches_the_sitl_truth():

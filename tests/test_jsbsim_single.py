@@ -1,8 +1,8 @@
-"""N = 1 case of sitl.multibody against a JSBSim rigid body (tests/jsbsim_rigid_body.py), 30 s.
+"""N = 1 case of sitl.models.multibody against a JSBSim rigid body (tests/jsbsim_rigid_body.py), 30 s.
 
 Both sides fly the same initial state (tumbling at up to 0.3 rad/s, so the gyroscopic terms matter)
 under the same smooth body-axis force and moment history plus gravity, JSBSim at its 1/120 s frame
-with Adams-Bashforth 4, sitl.multibody with rk4_step at the same step and the loads taken at mid-step.
+with Adams-Bashforth 4, sitl.models.multibody with rk4_step at the same step and the loads taken at mid-step.
 
 Error budget (measured differences in brackets, all below 1/5 of the tolerance):
 - JSBSim's planet (see flat_earth.xml): g grows by 2 dh / r = 2.7e-6 over the 4.2 km fall, worth
@@ -22,7 +22,7 @@ import sys
 import numpy as np
 import pytest
 
-from sitl import multibody as mb
+from sitl.models import multibody as mb
 
 sys.path.insert(0, os.path.dirname(__file__))
 import jsbsim_rigid_body as jrb  # noqa: E402
@@ -64,7 +64,7 @@ def test_jsbsim_mass_properties_match_the_specification(body):
 @pytest.mark.parametrize("body", [jrb.RIGID, jrb.RIGID_IXZ], ids=lambda b: b.model)
 def test_jsbsim_accelerations_from_rest(body):
     """From rest: JSBSim's accelerations equal F/m + g and J^-1 M of the specified tensor (this pins
-    the sign of the XML ixz and the planet's gravity, independently of sitl.multibody)."""
+    the sign of the XML ixz and the planet's gravity, independently of sitl.models.multibody)."""
     force = np.array([120.0, -80.0, 50.0])
     moment = np.array([900.0, -300.0, 400.0])
     fdm = jrb.open_fdm(body, DT_S)
@@ -78,7 +78,7 @@ def test_jsbsim_accelerations_from_rest(body):
 
 
 def _multibody_trajectory(body: jrb.RigidBody, n_steps: int):
-    """Positions (m), Euler angles (rad), body velocities (m/s) and rates (rad/s) from sitl.multibody."""
+    """Positions (m), Euler angles (rad), body velocities (m/s) and rates (rad/s) from sitl.models.multibody."""
     formation = formation_of(body)
     q, u = formation.reference_state(euler_rad=EULER0_RAD, velocity_body_m_s=VELOCITY0_M_S)
     u[3:6] = RATES0_RAD_S

@@ -1,4 +1,4 @@
-"""sitl.multibody against an independent sympy KanesMethod reference (tests/kane_reference.py).
+"""sitl.models.multibody against an independent sympy KanesMethod reference (tests/kane_reference.py).
 
 Error measure everywhere: ||x_num - x_ref|| / max(||x_ref||, floor), floor = 1 in SI units
 (m/s^2 & rad/s^2 for udot, N for forces, N m for moments).
@@ -100,7 +100,7 @@ def joint_angles(q, n):
 
 
 # ----------------------------------------------------------------------------------------------
-# Self-checks of the reference (do not involve sitl.multibody)
+# Self-checks of the reference (do not involve sitl.models.multibody)
 # ----------------------------------------------------------------------------------------------
 
 def test_reference_builds_fast(setup):
@@ -146,12 +146,12 @@ def test_reference_newton_euler_consistency(setup):
 
 
 # ----------------------------------------------------------------------------------------------
-# sitl.multibody against the reference
+# sitl.models.multibody against the reference
 # ----------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def mb():
-    return pytest.importorskip("sitl.multibody")
+    return pytest.importorskip("sitl.models.multibody")
 
 
 def formation(mb, c):
@@ -195,7 +195,7 @@ def test_generalized_accelerations_with_gravity(setup, mb):
 def test_joint_loads_match_reference(setup, mb, g):
     n, ref, cases = setup
     if not hasattr(mb, "joint_loads"):
-        pytest.skip("sitl.multibody.joint_loads not implemented")
+        pytest.skip("sitl.models.multibody.joint_loads not implemented")
     r = root_index(n)
     for i, c in enumerate(cases):
         fm = formation(mb, c)
@@ -220,7 +220,7 @@ def test_joint_loads_match_reference(setup, mb, g):
 def test_mass_matrix_matches_reference(setup, mb):
     n, ref, cases = setup
     if not hasattr(mb, "mass_matrix"):
-        pytest.skip("sitl.multibody.mass_matrix not implemented")
+        pytest.skip("sitl.models.multibody.mass_matrix not implemented")
     for i, c in enumerate(cases[:20]):
         M_ref, _ = ref.mass_forcing(c["q"], c["u"], c["mass"], c["inertia"], c["jl"], c["jr"],
                                     c["force"], c["torque"])

@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from sitl.link import HOST, AutopilotLink, LinkTimeout, SitlLink
-from sitl.mavlink import AUTOPILOT_COMPONENT_ID, SITL_COMPONENT_ID, SYSTEM_ID, dialect
+from autopilot.interface.link import HOST, AutopilotLink, LinkTimeout, SitlLink
+from autopilot.interface.mavlink import AUTOPILOT_COMPONENT_ID, SITL_COMPONENT_ID, SYSTEM_ID, dialect
 
 N = 10
 FRAME_TYPES = {"HIL_SENSOR": N, "HIL_GPS": N, "MBA_JOINT_ENCODERS": 1, "MBA_TRUTH": N, "HIL_STATE_QUATERNION": 1}

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.mission import Mission, MissionError, MissionItem, validate_item
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 MISSIONS = Path(__file__).resolve().parent.parent / "params" / "missions"
 HEADER = "QGC WPL 110\n"

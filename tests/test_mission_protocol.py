@@ -7,7 +7,7 @@ from pymavlink.dialects.v20 import common as pymav
 
 from autopilot.gcs.mission_protocol import MISSION_FILE, MissionProtocol
 from autopilot.mission import Mission, MissionError, MissionItem
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 VEHICLE = (1, 1)
 GCS = (255, 190)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sitl import multibody as mb
+from sitl.models import multibody as mb
 
 
 def random_formation(rng, n, dihedral=True):

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import scipy.optimize as so
 
-import sitl.vlm as vlm
-from sitl.airframe import AirframeError, load_airframe, with_aero
+import sitl.models.vlm as vlm
+from autopilot.interface.airframe import AirframeError, load_airframe, with_aero
 from sitl.flightmodel import FlightModel
-from sitl.polar import PolarError, SectionPolar, load_polar
-from sitl.trim import trim
+from autopilot.interface.polar import PolarError, SectionPolar, load_polar
+from sitl.analysis.trim import trim
 
 POLAR = "fx63137_re669k.csv"
 

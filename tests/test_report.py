@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe
-from sitl.report import (Command, CommandError, load_commands, main, metrics, parse_commands, step_response,
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe
+from sitl.jobs.report import (Command, CommandError, load_commands, main, metrics, parse_commands, step_response,
                          write_report)
 
 AF = load_airframe("hale10")
@@ -272,10 +272,10 @@ def test_load_commands_names_an_unreadable_file(tmp_path):
 # --------------------------------------------------------------------------- a real short run
 def test_write_report_of_a_short_sitl_run(tmp_path):
     """hale10 held at trim commands for 3 s through a gust on AC2: PNGs, report.md referencing them, summary.json;
-    the same again through ``python -m sitl.report RUN_DIR``."""
-    from sitl.scenario import parse_scenario
-    from sitl.simulator import Simulator
-    from sitl.truthlog import TruthLog
+    the same again through ``python -m sitl.jobs.report RUN_DIR``."""
+    from sitl.executive.scenario import parse_scenario
+    from sitl.executive.simulator import Simulator
+    from sitl.executive.truthlog import TruthLog
 
     text = '[[event]]\nt_s = 0.5\ntype = "gust"\naircraft = [2]\namplitude_m_s = 6.36\nlength_m = 80.6125\n'
     scn = parse_scenario(text, "gust.toml", N, control_names(N))

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from sitl.aerodynamics import control_names
-from sitl.scenario import ScenarioError, parse_scenario
+from sitl.models.aerodynamics import control_names
+from sitl.executive.scenario import ScenarioError, parse_scenario
 
 GOOD = """name = "test"
 duration_s = 60.0

@@ -1,5 +1,5 @@
 """The reference scenario files S1..S5 and the demonstration mission: the SITL part loads through
-sitl.scenario, the ground-station part through sitl.report.load_commands, and they say what the design
+sitl.executive.scenario, the ground-station part through sitl.jobs.report.load_commands, and they say what the design
 basis (Sect. 5) and the paper ask for."""
 
 import math
@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from sitl import scenario as sc
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe
-from sitl.report import load_commands
+from sitl.executive import scenario as sc
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe
+from sitl.jobs.report import load_commands
 
 FOLDER = Path(__file__).resolve().parent.parent / "params" / "scenarios"
 NAMES = ["S1", "S2", "S3", "S4", "S5", "demo"]
@@ -67,7 +67,7 @@ def test_s3_heading_95_deg_and_s4_altitude_50_m():
 
 
 def test_s5_ten_minutes_of_dryden_turbulence_that_is_not_zero_at_20_km():
-    from sitl.wind import intensity
+    from sitl.models.wind import intensity
 
     on, off = sitl_scenario("S5").events
     assert (on.type, off.type) == ("turbulence_on", "turbulence_off")
@@ -86,7 +86,7 @@ def test_demo_is_a_heading_change_then_an_altitude_change():
 
 @pytest.mark.parametrize("name", ["S2", "S5"])
 def test_the_simulator_takes_the_wind_scenarios(name):
-    from sitl.simulator import Simulator
+    from sitl.executive.simulator import Simulator
 
     sim = Simulator(AF, seed=0, scenario=sitl_scenario(name))
     assert sim.wind.gusts or sim.wind.turbulence is not None

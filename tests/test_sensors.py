@@ -15,9 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from sitl import atmosphere as atm
-from sitl.airframe import GAUSS_T, load_airframe
-from sitl.sensors import (
+from autopilot.interface import atmosphere as atm
+from autopilot.interface.airframe import GAUSS_T, load_airframe
+from sitl.models.sensors import (
     EARTH_FIELD_NED_T,
     HIL_SENSOR_FIELDS_UPDATED,
     SENSORS,

@@ -2,15 +2,15 @@
 
 import numpy as np
 
-from sitl import vlm
+from sitl.models import vlm
 import pytest
 
-from sitl import multibody as mb
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe
-from sitl.atmosphere import density_kg_m3
-from sitl.scenario import parse_scenario
-from sitl.simulator import Simulator, _stage
+from sitl.models import multibody as mb
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.atmosphere import density_kg_m3
+from sitl.executive.scenario import parse_scenario
+from sitl.executive.simulator import Simulator, _stage
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,9 @@ import time
 import numpy as np
 import pytest
 
-from sitl.airframe import load_airframe
-from sitl.link import AutopilotLink
-from sitl.trim import trim
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface.link import AutopilotLink
+from sitl.analysis.trim import trim
 
 AF = load_airframe("demo3")
 TRIM = trim(AF).controls
@@ -152,7 +152,7 @@ def test_malformed_scenario_is_refused_before_the_run(tmp_path):
 
 def test_control_channel_injects_a_fault_at_its_time(tmp_path):
     """MBA_SIM_EVENT on the control port: a GPS dropout on aircraft 3 from t = 1 s; malformed ones refused."""
-    from sitl.mavlink import dialect
+    from autopilot.interface.mavlink import dialect
 
     (ctl_port,) = free_ports(1)
     proc, sitl_port, ap_port = start_sitl(tmp_path, "--duration", "2.0", "--timeout", "5", ctl_port=ctl_port)
@@ -163,7 +163,7 @@ def test_control_channel_injects_a_fault_at_its_time(tmp_path):
         with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
             first = ap.receive_frame(60.0)
             assert first is not None
-            gps_id = 6  # MBA_SENSOR_ID of "gps" (the order of sitl.sensors.SENSORS)
+            gps_id = 6  # MBA_SENSOR_ID of "gps" (the order of sitl.models.sensors.SENSORS)
             for msg in (mav.mba_sim_event_encode(1_000_000, 6, 2, gps_id, [0.0] * 4),   # dropout, AC3
                         mav.mba_sim_event_encode(0, 6, 99, gps_id, [0.0] * 4)):         # aircraft 99: refused
                 tx.sendto(msg.pack(mav), ("127.0.0.1", ctl_port))

@@ -11,16 +11,16 @@ import pytest
 from autopilot.gcs import telemetry
 from autopilot.hal import decode
 from autopilot.stall import StallMarginEstimator
-from sitl import multibody as mb
-from sitl.aerodynamics import control_names
-from sitl.airframe import load_airframe, with_aero
-from sitl.atmosphere import density_kg_m3
-from sitl.mavlink import dialect
-from sitl.process import sensor_messages, truth_messages
-from sitl.scenario import parse_scenario
-from sitl.simulator import Simulator
-from sitl.stall import StallMargins
-from sitl.truthlog import TruthLog
+from sitl.models import multibody as mb
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import load_airframe, with_aero
+from autopilot.interface.atmosphere import density_kg_m3
+from autopilot.interface.mavlink import dialect
+from sitl.executive.process import sensor_messages, truth_messages
+from sitl.executive.scenario import parse_scenario
+from sitl.executive.simulator import Simulator
+from sitl.models.stall import StallMargins
+from sitl.executive.truthlog import TruthLog
 
 AF = load_airframe("demo3")
 N = AF.n

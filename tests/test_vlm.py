@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl import vlm
+from sitl.models import vlm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import vlm_convergence as conv  # noqa: E402

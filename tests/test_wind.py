@@ -1,4 +1,4 @@
-"""sitl.wind against its definitions: 1 - cos gust shape and timing, Dryden spectra, spanwise correlation.
+"""sitl.models.wind against its definitions: 1 - cos gust shape and timing, Dryden spectra, spanwise correlation.
 
 Statistical tolerances: a sample correlation coefficient over a record of length P of processes with
 longitudinal correlation rho(xi) has a standard error of about (1 - rho^2) sqrt(int rho^2 dxi / P), at most
@@ -14,8 +14,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.signal import welch
 
-from sitl import wind as wd
-from sitl.airframe import load_airframe
+from sitl.models import wind as wd
+from autopilot.interface.airframe import load_airframe
 
 AF = load_airframe("hale10")
 V = AF.design_point.airspeed_m_s

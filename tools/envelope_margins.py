@@ -25,15 +25,15 @@ import time
 import control as ct
 import numpy as np
 
-from sitl.airframe import load_airframe, with_aero, with_overrides
+from autopilot.interface.airframe import load_airframe, with_aero, with_overrides
 from sitl.design import discretise as dz
-from sitl.design import export as ex
+from autopilot.interface import controller_file as ex
 from sitl.design import margins as mg
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
 from sitl.flightmodel import FlightModel
-from sitl.linearize import linearize
+from sitl.analysis.linearize import linearize
 
 
 def cases(af) -> list[tuple[str, dict, float]]:

@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from sitl.airframe import load_airframe
+from autopilot.interface.airframe import load_airframe
 from sitl.flightmodel import FlightModel
-from sitl.trim import trim
+from sitl.analysis.trim import trim
 
 
 def cases(af, model, t, angles_deg=(5.0, 10.0)):

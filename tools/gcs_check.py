@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sitl.fly import FlightProcesses, free_udp_ports  # noqa: E402
+from sitl.jobs.fly import FlightProcesses, free_udp_ports  # noqa: E402
 
 MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
 """The mission both checks upload (QGC WPL 110, home line first)."""

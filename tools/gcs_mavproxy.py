@@ -1,6 +1,6 @@
 """Check the vehicle against a real MAVProxy: fly hale10 (SITL and autopilot paced at real time, as
 ``mba fly --speedup 1``), connect MAVProxy to an extra ground-station port and type its commands into
-its console, then check what the vehicle did through the scripted ground station (sitl.autotest).
+its console, then check what the vehicle did through the scripted ground station (sitl.jobs.autotest).
 
 Usage: pip install MAVProxy && python tools/gcs_mavproxy.py [--mavproxy mavproxy.py] [--out DIR]
 
@@ -32,7 +32,7 @@ from gcs_check import MISSION, Checks, flight_with_gcs_port
 
 from autopilot.mission import Mission
 from autopilot.params import DEFINITIONS
-from sitl.fly import stop_process
+from sitl.jobs.fly import stop_process
 
 
 def main() -> int:

@@ -1,7 +1,7 @@
 """Check the vehicle against MAVSDK (the native ``mavsdk`` >= 4 binding, MAVSDK's C++ core): fly hale10
 (SITL and autopilot paced at real time), connect MAVSDK as a ground station to an extra port, use its
 plugins as an application would, and check what the vehicle did through the scripted ground station
-(sitl.autotest).
+(sitl.jobs.autotest).
 
 Usage: pip install "mavsdk>=4" && python tools/gcs_mavsdk.py [--out DIR]
 

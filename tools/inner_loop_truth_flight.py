@@ -6,7 +6,7 @@ Usage: python tools/inner_loop_truth_flight.py [--airframe hale10] [--flight-cod
                                                [--turbulence-at 5] [--seed 1] [--ideal-actuators]
                                                [--controller PATH] [--every 5] [--bank-k 0]
 
-No estimator, no MAVLink, no outer loops: the SITL executive (sitl.simulator) is stepped in-process and
+No estimator, no MAVLink, no outer loops: the SITL executive (sitl.executive.simulator) is stepped in-process and
 the law (params/controllers/NAME.npz, autopilot.inner_loop) sees the true outputs. A left/right pitch
 step of ``--step-deg`` is commanded at ``--step-at`` s; ``--turbulence RMS`` switches on Dryden
 turbulence of that rms (m/s) at ``--turbulence-at`` s. Every ``--every`` s a line shows altitude change,
@@ -37,11 +37,11 @@ import numpy as np
 
 from autopilot.flight import law_limits, mix
 from autopilot.inner_loop import InnerLoop
-from sitl import multibody as mb
-from sitl.airframe import load_airframe
-from sitl.design import export as ex
-from sitl.scenario import Event, Scenario
-from sitl.simulator import Simulator
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import load_airframe
+from autopilot.interface import controller_file as ex
+from sitl.executive.scenario import Event, Scenario
+from sitl.executive.simulator import Simulator
 
 
 def turbulence_scenario(rms_m_s: float, t_on_s: float = 0.0) -> Scenario:
@@ -89,8 +89,8 @@ def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0,
         af_sim = dataclasses.replace(af, actuators=dataclasses.replace(af.actuators, limit_deg=89.0,
                                                                        rate_limit_deg_s=1e5))
     if scenario:
-        from sitl.actuators import channel_names
-        from sitl.scenario import load_scenario
+        from sitl.models.actuators import channel_names
+        from sitl.executive.scenario import load_scenario
 
         scen = load_scenario(scenario, n, channel_names(n))
         t_event = min(ev.t_s for ev in scen.events)
@@ -201,8 +201,8 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
     from autopilot.hal import decode
     from autopilot.messages import Demand
     from autopilot.params import ParamStore
-    from sitl.mavlink import dialect
-    from sitl.process import sensor_messages
+    from autopilot.interface.mavlink import dialect
+    from sitl.executive.process import sensor_messages
 
     af = load_airframe(airframe)
     m = af.root_index

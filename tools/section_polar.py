@@ -9,7 +9,7 @@ arguments). NeuralFoil (Sharpe & Hansman, physics-informed neural network traine
 chord at incompressible conditions; Mach 0.1 at 20 km is well inside that. The table runs over a uniform
 angle-of-attack grid (deg) from ``--alpha-min`` to ``--alpha-max``; below the first row the model's
 confidence falls (separated lower surface), so the lattice extrapolates linearly there
-(:mod:`sitl.polar`).
+(:mod:`autopilot.interface.polar`).
 """
 
 from __future__ import annotations

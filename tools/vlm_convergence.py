@@ -7,7 +7,7 @@ evaluation at the default count.
 
     /tmp/venv/bin/python tools/vlm_convergence.py [--quick] [--tail-z Z]
 
-Geometry: the hale10 airframe built by the project's own geometry (sitl.aerodynamics), zero-lift drag
+Geometry: the hale10 airframe built by the project's own geometry (sitl.models.aerodynamics), zero-lift drag
 off; ``--tail-z`` overrides the (assumed) tail height.
 
 Spacing: wing halves uniform (their panels meet those of the neighbour at the joints), sine towards the
@@ -34,9 +34,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sitl import vlm  # noqa: E402
-from sitl.aerodynamics import FormationAero, PanelCounts  # noqa: E402
-from sitl.airframe import load_airframe, with_overrides  # noqa: E402
-from sitl.bench import formation_variant  # noqa: E402
+from sitl.models.aerodynamics import FormationAero, PanelCounts  # noqa: E402
+from autopilot.interface.airframe import load_airframe, with_overrides  # noqa: E402
+from sitl.jobs.bench import formation_variant  # noqa: E402
 from sitl.plant import formation_from_airframe  # noqa: E402
 
 Counts = PanelCounts
@@ -52,7 +52,7 @@ def label(c: PanelCounts) -> str:
 def formation(n: int = 10, counts: PanelCounts = DEFAULT, tail_z: float | None = None, precompute: bool = True,
               cd0: float = 0.0):
     """Lattice of the hale10 formation with n aircraft, built by the project's geometry
-    (:func:`sitl.aerodynamics.aircraft_surfaces`); ``tail_z`` (body z of the tail root, m) overrides the
+    (:func:`sitl.models.aerodynamics.aircraft_surfaces`); ``tail_z`` (body z of the tail root, m) overrides the
     airframe's tail height. Returns (lattice, reference dict)."""
     over = {"wing.cd0": cd0} if tail_z is None else {"wing.cd0": cd0, "horizontal_tail.height_m": -tail_z}
     af = with_overrides(formation_variant(load_airframe("hale10"), n), over)

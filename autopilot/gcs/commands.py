@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import time
 
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 from .telemetry import BUILDERS
 

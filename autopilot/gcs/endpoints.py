@@ -14,7 +14,7 @@ Only 127.0.0.1 is accepted in a spec (``ValueError`` otherwise). Defaults: :data
 
 Every endpoint has its own pymavlink packer (``srcSystem``/``srcComponent`` from SYSID_THISMAV /
 COMPID_THISMAV, its own sequence number, signing ``link_id`` = endpoint index) and speaks MAVLink 2 only.
-A *valid* packet is a MAVLink 2 packet of the project dialect (:mod:`sitl.mavlink`) with a good CRC,
+A *valid* packet is a MAVLink 2 packet of the project dialect (:mod:`autopilot.interface.mavlink`) with a good CRC,
 known incompatibility flags and a payload no longer than its message; with signing on
 (:class:`~autopilot.gcs.signing.Signing` with a key) it must also carry a good signature and a fresh
 timestamp. Nothing ever raises on received data: everything is counted in :attr:`GcsLinks.stats`, one
@@ -52,7 +52,7 @@ import socket
 import time
 from dataclasses import dataclass
 
-from sitl.mavlink import dialect
+from autopilot.interface.mavlink import dialect
 
 from .signing import BAD_SIGNATURE, OK, REPLAY, UNSIGNED, Signing
 from .tlog import TlogWriter

@@ -63,7 +63,7 @@ from pathlib import Path
 from typing import Callable
 
 from autopilot.mission import Mission, MissionError, MissionItem, validate_item
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 from .param_protocol import addressed_to, statustext
 

@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Callable
 
 from autopilot.params import DEFINITIONS, ParamError, ParamStore
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 PARAMS_FILE = "params.parm"
 """Name of the parameter state file in the state folder."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 from .commands import CommandHandler
 from .endpoints import GcsLinks

@@ -41,8 +41,8 @@ import stat
 import time
 from pathlib import Path
 
-from sitl.atomic import atomic_write
-from sitl.mavlink import dialect
+from autopilot.interface.atomic import atomic_write
+from autopilot.interface.mavlink import dialect
 
 KEY_BYTES = 32
 """Length of a MAVLink 2 signing key (bytes)."""

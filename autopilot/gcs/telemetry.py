@@ -10,7 +10,7 @@ real time sends 40x as many messages per wall second, as ArduPilot's SITL does.
 Units at this edge are MAVLink's (degE7, mm, cm/s, cdeg); the vehicle's state is SI.
 
 Servo outputs (SERVO_OUTPUT_RAW, ports 0..3 of 16 channels, channel i = the i-th name of
-:func:`sitl.aerodynamics.control_names`): surfaces 1500 us + 500 us x deflection / ACT limit (trailing edge
+:func:`sitl.models.aerodynamics.control_names`): surfaces 1500 us + 500 us x deflection / ACT limit (trailing edge
 down positive), engines 1000 us (thrust_min) .. 2000 us (thrust_max).
 """
 
@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from sitl.mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 US_NEUTRAL, US_HALF_RANGE = 1500.0, 500.0
 

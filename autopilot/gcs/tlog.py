@@ -3,7 +3,7 @@
 Every record is an 8-byte big-endian count of microseconds since the Unix epoch (wall clock) followed by
 one raw MAVLink packet exactly as it went on (or came off) the wire, signature block included. pymavlink
 reads it (``mavutil.mavlink_connection("flight.tlog")``, ``mavlogdump.py flight.tlog``); the project's
-MBA messages need the project dialect (:mod:`sitl.mavlink`), common messages decode with pymavlink's
+MBA messages need the project dialect (:mod:`autopilot.interface.mavlink`), common messages decode with pymavlink's
 default dialect.
 
 The file is opened for appending (a restart continues the same log), buffered, flushed at least every

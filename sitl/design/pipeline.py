@@ -114,11 +114,11 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from ..airframe import Airframe
+from autopilot.interface.airframe import Airframe
 from ..flightmodel import FlightModel
-from ..linearize import jacobians, linearize, paper_state_names
+from sitl.analysis.linearize import jacobians, linearize, paper_state_names
 from . import discretise as dz
-from . import export as ex
+from autopilot.interface import controller_file as ex
 from . import lqr as lq
 from . import margins as mg
 from . import normalise as nm

@@ -10,19 +10,19 @@ import numpy as np
 
 
 def _airframe(args):
-    from .airframe import load_airframe, with_aero
+    from autopilot.interface.airframe import load_airframe, with_aero
 
     return with_aero(load_airframe(args.airframe), getattr(args, "aero", None))
 
 
 def _bench(args) -> int:
-    from . import bench
+    from sitl.jobs import bench
 
     return bench.run(args.what, args.json, args.airframe)
 
 
 def _aero(args) -> int:
-    from .aero_report import format_coefficients, rigid_coefficients
+    from sitl.analysis.coefficients import format_coefficients, rigid_coefficients
 
     r = rigid_coefficients(_airframe(args), np.radians(args.alpha), np.radians(args.beta))
     print(json.dumps(r) if args.json else format_coefficients(r))
@@ -30,7 +30,7 @@ def _aero(args) -> int:
 
 
 def _trim(args) -> int:
-    from .trim import format_trim_table, trim
+    from sitl.analysis.trim import format_trim_table, trim
 
     t = trim(_airframe(args))
     print(json.dumps(t.as_dict()) if args.json else format_trim_table(t))
@@ -38,7 +38,7 @@ def _trim(args) -> int:
 
 
 def _linearize(args) -> int:
-    from .linearize import eigen_summary, linearize, save_npz
+    from sitl.analysis.linearize import eigen_summary, linearize, save_npz
 
     lm = linearize(_airframe(args))
     if args.out:
@@ -60,8 +60,8 @@ def _linearize(args) -> int:
 
 
 def _modes(args) -> int:
-    from .linearize import eigen_summary, linearize
-    from .modes import analyse, format_mode_table, plot_modes
+    from sitl.analysis.linearize import eigen_summary, linearize
+    from sitl.analysis.modal import analyse, format_mode_table, plot_modes
 
     af = _airframe(args)
     lm = linearize(af)
@@ -78,13 +78,13 @@ def _modes(args) -> int:
 
 
 def _fly(args) -> int:
-    from .fly import main_from_args
+    from sitl.jobs.fly import main_from_args
 
     return main_from_args(args)
 
 
 def _sitl(args) -> int:
-    from .process import main_from_args
+    from sitl.executive.process import main_from_args
 
     return main_from_args(args)
 
@@ -98,7 +98,7 @@ def _autopilot(args) -> int:
 def _design(args) -> int:
     from pathlib import Path
 
-    from .design.pipeline import run_design
+    from sitl.design.pipeline import run_design
 
     af = _airframe(args)
     out = Path(args.out or f"design_{af.name}")
@@ -142,13 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     cmd("trim", _trim, "trim in straight level flight at the design point")
     lz = cmd("linearize", _linearize, "linear model about trim")
     lz.add_argument("--out", help="write the model to this .npz file")
-    from .process import add_arguments
+    from sitl.executive.process import add_arguments
 
     add_arguments(cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"))
     from autopilot.process import add_arguments as add_autopilot_arguments
 
     add_autopilot_arguments(cmd("autopilot", _autopilot, "run the flight code on the SITL link"))
-    from .fly import add_arguments as add_fly_arguments
+    from sitl.jobs.fly import add_arguments as add_fly_arguments
 
     add_fly_arguments(cmd("fly", _fly, "fly a scenario or mission headless (SITL + autopilot + scripted GCS) "
                                        "and write a report"))
@@ -156,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
     ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
-    from .design.pipeline import DEFAULT_A_READING
+    from sitl.design.pipeline import DEFAULT_A_READING
 
     ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["margin", "shaped", "robust", "mixed", "inverse", "as_printed"],
                     help=f"how Eq. 27's A is read (sitl.design.weights; default {DEFAULT_A_READING})")
@@ -170,8 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .airframe import AirframeError
-    from .scenario import ScenarioError
+    from autopilot.interface.airframe import AirframeError
+    from sitl.executive.scenario import ScenarioError
 
     args = build_parser().parse_args(argv)
     try:

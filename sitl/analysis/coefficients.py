@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import multibody as mb
-from .airframe import Airframe
-from .atmosphere import density_kg_m3
-from .flightmodel import FlightModel
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.atmosphere import density_kg_m3
+from sitl.flightmodel import FlightModel
 
 
 def rigid_coefficients(af: Airframe, alpha_rad: float, beta_rad: float = 0.0, model: FlightModel | None = None) -> dict:
@@ -43,7 +43,7 @@ def rigid_coefficients(af: Airframe, alpha_rad: float, beta_rad: float = 0.0, mo
     total = coeffs(res.force_body.sum(axis=0), M_tot, S * af.n, b * af.n)
     total["L_over_D"] = total["CL"] / total["CD"]
     per = [dict(aircraft=k + 1, **coeffs(res.force_body[k], res.moment_body[k], S, b)) for k in range(af.n)]
-    from .trim import stall_margin
+    from sitl.analysis.trim import stall_margin
 
     margin = stall_margin(model, res.strip_cl)
     return {"airframe": af.name, "aero_model": af.aero_model, "alpha_deg": float(np.degrees(alpha_rad)),

@@ -1,7 +1,7 @@
 """The project's MAVLink 2 dialect: ``common.xml`` plus the MBA messages of ``mba.xml``.
 
 ``dialect`` is the module mavgen generated from ``mba.xml`` (``mba_dialect.py``, committed; regenerate
-with ``python -m sitl.mavlink.generate``). Project messages (ids 42200-42206):
+with ``python -m autopilot.interface.mavlink.generate``). Project messages (ids 42200-42206):
 
 - ``MBA_FRAME`` (SITL -> autopilot): closes a frame of sensor messages (frame_no, time_usec, msg_count,
   attempt);
@@ -21,7 +21,7 @@ Identities on the link: both ends are system ``SYSTEM_ID`` (one vehicle); the SI
 autopilot as ``AUTOPILOT_COMPONENT_ID`` (MAV_COMP_ID_AUTOPILOT1).
 """
 
-from . import mba_dialect as dialect
+from autopilot.interface.mavlink import mba_dialect as dialect
 
 SYSTEM_ID = 1
 """MAVLink system id of the vehicle (SITL and autopilot alike)."""

@@ -34,15 +34,15 @@ import time
 import numpy as np
 from numba import njit
 
-from . import stall
-from .actuators import channel_names
-from .airframe import GAUSS_T, Airframe
-from .link import HOST, LinkTimeout, SitlLink
-from .mavlink import dialect
-from .scenario import Event, Scenario
-from .sensors import SENSORS, fields_updated
-from .simulator import Simulator
-from .truthlog import TruthLog
+from sitl.models import stall
+from sitl.models.actuators import channel_names
+from autopilot.interface.airframe import GAUSS_T, Airframe
+from autopilot.interface.link import HOST, LinkTimeout, SitlLink
+from autopilot.interface.mavlink import dialect
+from sitl.executive.scenario import Event, Scenario
+from sitl.models.sensors import SENSORS, fields_updated
+from sitl.executive.simulator import Simulator
+from sitl.executive.truthlog import TruthLog
 
 CONTROL_PORT = 9004
 TRUTH_RATE_HZ = 10.0
@@ -141,13 +141,13 @@ def _int(x: float, bits: int, signed: bool = True) -> int:
 
 def _indicated(tas_m_s: float, alt_m: float) -> float:
     """Equivalent (indicated, no compressibility) airspeed: TAS sqrt(rho / rho0) (m/s)."""
-    from .atmosphere import density_kg_m3
+    from autopilot.interface.atmosphere import density_kg_m3
 
     return tas_m_s * math.sqrt(density_kg_m3(alt_m) / density_kg_m3(0.0))
 
 
 def _geodetic(sim, p_ned):
-    from .sensors import geodetic_from_ned
+    from sitl.models.sensors import geodetic_from_ned
 
     lat, lon, alt = geodetic_from_ned(sim.home, np.asarray(p_ned)[None, :])
     return float(np.ravel(lat)[0]), float(np.ravel(lon)[0]), float(np.ravel(alt)[0])
@@ -364,9 +364,9 @@ def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
 
 
 def main_from_args(args) -> int:
-    from .airframe import load_airframe, with_aero
-    from .aerodynamics import control_names
-    from .scenario import load_scenario
+    from autopilot.interface.airframe import load_airframe, with_aero
+    from sitl.models.aerodynamics import control_names
+    from sitl.executive.scenario import load_scenario
 
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, control_names(af.n)) if args.scenario else None

@@ -1,7 +1,7 @@
 """Flight report of a SITL run: metrics (``summary.json``), plots in the style of the paper's Figs. 7-9, and
 one page ``report.md`` (and ``report.html``) setting each metric against what the paper reports.
 
-Inputs: the ground-truth log of the run (``mba sitl --log FILE``, format in :mod:`sitl.truthlog`), the
+Inputs: the ground-truth log of the run (``mba sitl --log FILE``, format in :mod:`sitl.executive.truthlog`), the
 ground-station commands flown (``[[command]]`` tables of the scenario file, read by :func:`load_commands`)
 and the airframe.
 
@@ -46,7 +46,7 @@ Definitions of the metrics (every key carries its unit):
   Theta_i (left side), Theta_right - Theta_i (right side); "neighbour" = between adjacent aircraft; "any" =
   the largest minus the smallest; all of deviations from the trim shape (t = 0).
 - local airspeed: every wing strip of the lattice; the drop is relative to its value at t = 0 (trim).
-- stall margin: c_l / c_l,max of every wing strip (truth log ``wing_cl_over_clmax``, :mod:`sitl.stall`;
+- stall margin: c_l / c_l,max of every wing strip (truth log ``wing_cl_over_clmax``, :mod:`sitl.models.stall`;
   1 = local stall, the paper's requirement 0.9); ``max_cl_over_clmax`` is the largest over the flight and
   every wing strip, with its aircraft (1-based), time and spanwise station; per aircraft in
   ``max_cl_over_clmax_per_aircraft``; time above 0.9 = time during which any wing strip is above 0.9.
@@ -57,7 +57,7 @@ Definitions of the metrics (every key carries its unit):
 - energy: integral of the propulsive power sum_k F_k V_k (thrust times CG true airspeed; the shaft power
   would need a propeller efficiency, which the airframe does not give).
 
-``python -m sitl.report RUN_DIR`` rebuilds the report of a run folder (see :func:`main`).
+``python -m sitl.jobs.report RUN_DIR`` rebuilds the report of a run folder (see :func:`main`).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
+from autopilot.interface.atomic import atomic_write
 
 # --------------------------------------------------------------------------- ground-station commands
 COMMAND_TYPES = {"pitch_step": "value_deg", "heading": "value_deg", "altitude": "value_m", "speed": "value_m_s"}
@@ -275,7 +275,7 @@ def _config(log: dict) -> dict:
 
 
 def _airframe(airframe, log):
-    from .airframe import Airframe, load_airframe
+    from autopilot.interface.airframe import Airframe, load_airframe
 
     if isinstance(airframe, Airframe):
         return airframe
@@ -394,7 +394,7 @@ def _strip_mid(af):
     """Strip mid points (S,3) in their owner's body axes (m) from the airframe's lattice (cached), or None."""
     if af.config_hash not in _STRIP_MID:
         try:
-            from .flightmodel import FlightModel
+            from sitl.flightmodel import FlightModel
 
             _STRIP_MID[af.config_hash] = FlightModel(af).aero.lattice.strip_mid.copy()
         except Exception:  # noqa: BLE001 - a plot axis only: the caller falls back to equal spacing
@@ -1148,12 +1148,12 @@ def scenario_id(path) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sitl.report RUN_DIR [--log FILE] [--scenario FILE] [--airframe NAME] [--paper S1..S5|none]``.
+    """``python -m sitl.jobs.report RUN_DIR [--log FILE] [--scenario FILE] [--airframe NAME] [--paper S1..S5|none]``.
 
     Defaults: the log is ``RUN_DIR/truth.npz`` (else the only ``*.npz`` in RUN_DIR); the scenario (for the
     commands) is ``RUN_DIR/scenario.toml`` if present, else the path in the log's ``config_json``; the
     airframe is the log's; the paper reference is the scenario's name if it is S1..S5."""
-    p = argparse.ArgumentParser(prog="python -m sitl.report", description="rebuild the flight report of a run folder")
+    p = argparse.ArgumentParser(prog="python -m sitl.jobs.report", description="rebuild the flight report of a run folder")
     p.add_argument("run_dir")
     p.add_argument("--log", help="truth log .npz (default RUN_DIR/truth.npz)")
     p.add_argument("--scenario", help="scenario TOML with the [[command]] tables flown")
@@ -1178,7 +1178,7 @@ def main(argv: list[str] | None = None) -> int:
         title = f"{Path(str(scen)).stem}" if scen else log_path.stem
         summary = write_report(run, log, commands, a.airframe, paper, title=title)
     except (CommandError, ValueError, OSError) as exc:
-        print(f"python -m sitl.report: error: {exc}", file=sys.stderr)
+        print(f"python -m sitl.jobs.report: error: {exc}", file=sys.stderr)
         return 2
     print(f"report in {run}/: {', '.join(summary['files'])}")
     return 0

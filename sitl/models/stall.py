@@ -1,7 +1,7 @@
 """Local stall margin of the wing strips: c_l / c_l,max (ground truth, from the vortex lattice).
 
 The stall margin of a strip is its section lift coefficient over its maximum, ``c_l / c_l,max``
-(:attr:`sitl.vlm.VLMResult.strip_cl` over :attr:`sitl.vlm.Lattice.strip_cl_max`); 1 is the local stall,
+(:attr:`sitl.models.vlm.VLMResult.strip_cl` over :attr:`sitl.models.vlm.Lattice.strip_cl_max`); 1 is the local stall,
 the paper's requirement (Sect. 3.1) keeps it below 0.9. Only wing strips count (strips of the surfaces
 whose name starts with ``wing_``); the tails' strips are left out. The worst strip of an aircraft is the
 one with the largest c_l / c_l,max over its wing strips.
@@ -25,7 +25,7 @@ class StallMargins:
     """Spanwise order of a lattice's wing strips and the margins of one strip c_l vector.
 
     Attributes: ``wing_strips`` (W,) lattice strip indices, left tip -> right tip; ``owner`` (W,) their
-    aircraft; ``eta`` (W,) their station on their surface (:attr:`sitl.vlm.Lattice.strip_eta`);
+    aircraft; ``eta`` (W,) their station on their surface (:attr:`sitl.models.vlm.Lattice.strip_eta`);
     ``y_m`` (W,) spanwise coordinate of their mid point in the reference geometry (m, common frame);
     ``span_index`` (S,) position of every lattice strip in that order (-1: not a wing strip).
     """
@@ -74,7 +74,7 @@ class StallMargins:
 
 
 def for_simulator(sim) -> StallMargins:
-    """The :class:`StallMargins` of a :class:`sitl.simulator.Simulator`'s lattice (built once, kept on it)."""
+    """The :class:`StallMargins` of a :class:`sitl.executive.simulator.Simulator`'s lattice (built once, kept on it)."""
     sm = getattr(sim, "_stall_margins", None)
     if sm is None or sm.lattice is not sim.lattice:
         sm = StallMargins(sim.lattice)

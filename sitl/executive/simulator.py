@@ -1,9 +1,9 @@
 """The SITL executive: one fixed-step driver of the plant's models (JSBSim style).
 
-Models, each with one job: actuators (:mod:`sitl.actuators`), wind (:mod:`sitl.wind`), aerodynamics
-(:mod:`sitl.vlm` through :mod:`sitl.aerodynamics`), gravity and thrust, the multibody equations
-(:mod:`sitl.multibody`), the atmosphere (:mod:`sitl.atmosphere`) and the sensors (:mod:`sitl.sensors`).
-Scenario events (:mod:`sitl.scenario`) are applied at the first step at or after their time.
+Models, each with one job: actuators (:mod:`sitl.models.actuators`), wind (:mod:`sitl.models.wind`), aerodynamics
+(:mod:`sitl.models.vlm` through :mod:`sitl.models.aerodynamics`), gravity and thrust, the multibody equations
+(:mod:`sitl.models.multibody`), the atmosphere (:mod:`autopilot.interface.atmosphere`) and the sensors (:mod:`sitl.models.sensors`).
+Scenario events (:mod:`sitl.executive.scenario`) are applied at the first step at or after their time.
 
 One step of ``dt_s`` (default 0.01 s):
 
@@ -20,7 +20,7 @@ previous step, and gives the truth at that time (accelerations for the accelerom
 local airspeeds). The kinematics computed with the truth (poses, velocities, accelerations:
 :meth:`Simulator.body_state`) serve the sensors, the truth messages and the mid-step wind points, so no
 step computes them twice. The wind field is compiled into arrays at construction and sampled at the
-panels by one kernel (``_wind``: the kernels of :mod:`sitl.wind` in :class:`~sitl.wind.WindField`'s
+panels by one kernel (``_wind``: the kernels of :mod:`sitl.models.wind` in :class:`~sitl.models.wind.WindField`'s
 order, bit-identical to it); a steady wind needs no sampling.
 """
 
@@ -32,16 +32,16 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import multibody as mb
-from . import vlm
-from .actuators import ActuatorBank, index_of
-from .airframe import Airframe
-from .atmosphere import density_kg_m3
-from .flightmodel import FlightModel
-from .scenario import Scenario
-from .sensors import GeodeticReference, SensorSuite, Truth
-from .trim import trim
-from .wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
+from sitl.models import multibody as mb
+from sitl.models import vlm
+from sitl.models.actuators import ActuatorBank, index_of
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.atmosphere import density_kg_m3
+from sitl.flightmodel import FlightModel
+from sitl.executive.scenario import Scenario
+from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
+from sitl.analysis.trim import trim
+from sitl.models.wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
 
 
 # --------------------------------------------------------------------------- compiled plant step
@@ -50,7 +50,7 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
            owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
            clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
     """qdot, udot, applied force and torque (body axes), strip c_l, the air speed of every panel and the
-    polar strips' rotations (started from ``theta0``, :func:`sitl.vlm._decamber`)."""
+    polar strips' rotations (started from ``theta0``, :func:`sitl.models.vlm._decamber`)."""
     R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
     n_p = owner.shape[0]
     wb = np.empty((n_p, 3))
@@ -156,7 +156,7 @@ def _panel_points(pos, C, owner, coll):
 @njit(cache=True)
 def _wind(wind_args, pts, t_s, owner, turb_on, gain, gain_rate):
     """WindField.wind_ned(t_s, pts, owner) for steady wind, travelling gusts and Dryden turbulence
-    (the same kernels of sitl.wind, called in the same order)."""
+    (the same kernels of sitl.models.wind, called in the same order)."""
     vecs, gusts, gust_sc, g_table, g_sel, field, sc = wind_args
     steady, origin = vecs[0], vecs[1]
     g_front, g_normal, g_dir = gusts[0], gusts[1], gusts[2]
@@ -179,7 +179,7 @@ def _wind(wind_args, pts, t_s, owner, turb_on, gain, gain_rate):
 
 def _check_events(scenario: Scenario, af: Airframe) -> None:
     """Refuse, before the run, events that the sensors or actuators cannot take (file, line, reason)."""
-    from .scenario import ScenarioError
+    from sitl.executive.scenario import ScenarioError
 
     vector = {"gyro", "accel", "mag"}
     for ev in scenario.events:

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import multibody as mb
-from . import vlm
-from .airframe import Airframe, formation_mass_geometry
+from sitl.models import multibody as mb
+from sitl.models import vlm
+from autopilot.interface.airframe import Airframe, formation_mass_geometry
 
 CHANNELS_PER_AIRCRAFT = ("flap_left", "flap_right", "elevator", "rudder", "thrust")
 """Physical control channels of one aircraft, in control-vector order."""

@@ -11,7 +11,7 @@ aircraft m (AC5 for hale10):
 joints lock the relative yaw, so they are functions of the joint angles). The navigation states
 ``x_N, y_E, H, Psi_m`` (m, m, m, rad) complete the full set. Rates in rad/s, angles in rad, V in m/s.
 
-Inputs: the 5 N physical controls (:func:`sitl.aerodynamics.control_names`: surface angles in rad,
+Inputs: the 5 N physical controls (:func:`sitl.models.aerodynamics.control_names`: surface angles in rad,
 thrust in N) and the vertical wind on every aircraft ``wind_d_k`` (m/s, NED down). Outputs: the
 inner-loop set of design basis Sect. 4 (41 for hale10): pitch and roll rate of every aircraft and the
 main aircraft's yaw rate, the bank differences dPhi_i = Phi_m - Phi_i, the pitch differences
@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from . import multibody as mb
-from .airframe import Airframe
-from .flightmodel import FlightModel
-from .trim import TrimResult, trim
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import Airframe
+from sitl.flightmodel import FlightModel
+from sitl.analysis.trim import TrimResult, trim
 
 
 def paper_state_names(n: int, main: int) -> list[str]:
@@ -185,7 +185,7 @@ def eigen_summary(eigs: np.ndarray, tol: float = 1e-9) -> dict:
 
 def save_npz(lm: LinearModel, path) -> None:
     """Write the linear model to ``path`` (npz; written to a temporary file, then renamed)."""
-    from .atomic import atomic_write
+    from autopilot.interface.atomic import atomic_write
 
     with atomic_write(path) as fh:
         np.savez(fh, A=lm.full.A, B=lm.full.B, C=lm.full.C, D=lm.full.D,

@@ -332,15 +332,15 @@ class Airfoil:
     source: str
 
     def polar(self):
-        """The section polar (:class:`sitl.polar.SectionPolar`), read once per file."""
-        from .polar import load_polar_cached
+        """The section polar (:class:`autopilot.interface.polar.SectionPolar`), read once per file."""
+        from autopilot.interface.polar import load_polar_cached
 
         return load_polar_cached(self.polar_file)
 
 
 AERO_MODELS = ("linear", "polar")
 """Aerodynamic models: 'linear' = the paper's lattice (no stall, one C_D0); 'polar' = strips follow the
-section polar of [airfoil] (stall, profile drag per strip; sitl.vlm, *Section polars*)."""
+section polar of [airfoil] (stall, profile drag per strip; sitl.models.vlm, *Section polars*)."""
 
 
 @dataclass(frozen=True)
@@ -413,7 +413,7 @@ class Airframe:
 def airframes_dir() -> Path:
     """Folder of the shipped airframe files: ``$MBA_PARAMS_DIR/airframes`` or the repository's ``params/airframes``."""
     params = os.environ.get("MBA_PARAMS_DIR")
-    base = Path(params) if params else Path(__file__).resolve().parent.parent / "params"
+    base = Path(params) if params else Path(__file__).resolve().parents[2] / "params"
     return base / "airframes"
 
 
@@ -545,7 +545,7 @@ def _build(content: Mapping[str, Any], source: Path, origin: str) -> Airframe:
         sections[section] = None if values is None else cls(
             **{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     if sections["airfoil"] is not None:
-        from .polar import PolarError
+        from autopilot.interface.polar import PolarError
 
         try:
             sections["airfoil"].polar()

@@ -5,7 +5,7 @@ lines (``# key: value``) name the airfoil, the Reynolds number, the source and t
 ``alpha_deg, cl, cd, cm_c4, confidence`` on a uniform angle grid (deg at this edge, rad inside).
 
 Between the rows the curves are monotone cubic (PCHIP, C1); outside the table the lattice's strip model
-(:mod:`sitl.vlm`) extrapolates: below the first row linearly with the first node's slope (c_d held), above
+(:mod:`sitl.models.vlm`) extrapolates: below the first row linearly with the first node's slope (c_d held), above
 the last row c_l and c_d held. :meth:`SectionPolar.lift_coefficient` is that same curve.
 """
 
@@ -103,7 +103,7 @@ class SectionPolar:
 def polars_dir() -> Path:
     """Folder of the polar tables: ``$MBA_PARAMS_DIR/polars`` or the repository's ``params/polars``."""
     params = os.environ.get("MBA_PARAMS_DIR")
-    base = Path(params) if params else Path(__file__).resolve().parent.parent / "params"
+    base = Path(params) if params else Path(__file__).resolve().parents[2] / "params"
     return base / "polars"
 
 

@@ -21,7 +21,7 @@ raises ``ValueError``. Defaults: the SITL binds 127.0.0.1:9002 and sends to the 
 127.0.0.1:9003, which sends back to 9002. Port 0 binds an ephemeral port (``address`` tells which); a
 peer of ``None`` must be set (``link.peer = ...``) before sending.
 
-Identities (:mod:`sitl.mavlink`): system 1 on both ends, component 158 (MAV_COMP_ID_PERIPHERAL) for the
+Identities (:mod:`autopilot.interface.mavlink`): system 1 on both ends, component 158 (MAV_COMP_ID_PERIPHERAL) for the
 SITL, 1 (MAV_COMP_ID_AUTOPILOT1) for the autopilot; each end drops (counts as ``ignored``) well-formed
 messages from any other sender or of a type it does not expect. Datagrams holding anything that is not
 a MAVLink 2 packet of the dialect with a valid CRC count as ``bad`` (once per datagram); the valid
@@ -39,7 +39,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from .mavlink import AUTOPILOT_COMPONENT_ID, MAX_CHANNELS, SITL_COMPONENT_ID, SYSTEM_ID, dialect
+from autopilot.interface.mavlink import AUTOPILOT_COMPONENT_ID, MAX_CHANNELS, SITL_COMPONENT_ID, SYSTEM_ID, dialect
 
 HOST = "127.0.0.1"
 """The only host the link binds or sends to."""
@@ -349,7 +349,7 @@ class AutopilotLink(_Endpoint):
 
     def send_commands(self, frame_no: int, t_us: int, commands) -> None:
         """Send MBA_ACTUATOR_COMMANDS answering ``frame_no``: ``commands`` (<= 50 values, rad and N, in
-        ``sitl.aerodynamics.control_names`` order) at autopilot time ``t_us`` (us)."""
+        ``sitl.models.aerodynamics.control_names`` order) at autopilot time ``t_us`` (us)."""
         values = [float(c) for c in commands]
         if len(values) > MAX_CHANNELS:
             raise ValueError(f"{len(values)} commands: at most {MAX_CHANNELS}")

@@ -7,7 +7,7 @@ Content (all plain arrays, loadable without pickle):
     D_u, D_e      normalisation matrices: u = D_u u_n over the outputs, e_n = D_e^-1 e over the inputs
     dt            sample time (s), 0 for a continuous law
     summary       JSON text: the design record (weights, gamma, orders, margins, ...)
-    config_hash   sha256 of the airframe the law was designed for (sitl.airframe.Airframe.config_hash)
+    config_hash   sha256 of the airframe the law was designed for (autopilot.interface.airframe.Airframe.config_hash)
     airframe      that airframe's name
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ..atomic import atomic_write
+from autopilot.interface.atomic import atomic_write
 
 FORMAT = "mba-controller-1"
 

@@ -52,7 +52,7 @@ def _coherent(shape: np.ndarray) -> bool:
 
 
 def analyse(A: np.ndarray, state_names: list[str], n: int, main: int, v_trim_m_s: float) -> list[Mode]:
-    """Modes of the 4 N + 4 paper-state matrix A (names from :func:`sitl.linearize.paper_state_names`)."""
+    """Modes of the 4 N + 4 paper-state matrix A (names from :func:`sitl.analysis.linearize.paper_state_names`)."""
     idx = {s: i for i, s in enumerate(state_names)}
     m = main + 1
     scale = np.ones(len(state_names))

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aerodynamics import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
-from .airframe import Airframe
-from .atmosphere import density_kg_m3
-from .flightmodel import FlightModel
+from sitl.models.aerodynamics import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.atmosphere import density_kg_m3
+from sitl.flightmodel import FlightModel
 
 
 @dataclass
@@ -187,7 +187,7 @@ def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | Non
 
 def stall_margin(model: FlightModel, strip_cl: np.ndarray) -> dict:
     """Largest wing-strip c_l / c_l,max, its 1-based aircraft and span station (m right of the centre)."""
-    from .stall import StallMargins
+    from sitl.models.stall import StallMargins
 
     sm = StallMargins(model.aero.lattice)
     ratio = sm.ratio(strip_cl)

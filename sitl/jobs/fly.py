@@ -5,14 +5,14 @@
    paces the SITL at X times real time (the autopilot answers every frame on the frame's clock);
    ``--realtime`` runs both on the wall clock at 1x and also opens the standard ground-station ports
    (the autopilot sends to 14550 and listens on 14540) so MAVProxy or QGroundControl can join.
-2. A scripted ground station (:mod:`sitl.autotest`) waits for the vehicle to be ready, then flies the
+2. A scripted ground station (:mod:`sitl.jobs.autotest`) waits for the vehicle to be ready, then flies the
    scenario's ground-station commands at their simulated times (a heading change, an altitude change,
    a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
 3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
    bounded in time and killed if they do not stop.
 4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
    ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
-   their simulated times), the processes' logs, ``summary.json`` and the report (sitl.report).
+   their simulated times), the processes' logs, ``summary.json`` and the report (sitl.jobs.report).
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .aerodynamics import control_names
-from .airframe import airframes_dir, load_airframe
-from .atomic import atomic_write
+from sitl.models.aerodynamics import control_names
+from autopilot.interface.airframe import airframes_dir, load_airframe
+from autopilot.interface.atomic import atomic_write
 
 DEMO_SCENARIO = "demo"
 """The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
@@ -95,7 +95,7 @@ class FlightProcesses:
     """SITL and autopilot as child processes with a scripted ground station: a context manager.
 
     ``with FlightProcesses(...) as fp:`` starts both (free 127.0.0.1 ports), ``fp.gcs`` is the
-    :class:`sitl.autotest.GroundStation` on the autopilot's ground-station port; leaving the block waits
+    :class:`sitl.jobs.autotest.GroundStation` on the autopilot's ground-station port; leaving the block waits
     for the SITL to finish its duration (``wait=True``) or not, then stops both by PID (bounded, killed
     if they do not stop) and closes the ground station. ``fp.sitl_exit``, ``fp.autopilot_exit`` and
     ``fp.autopilot_stats`` (its final JSON) are set on exit. ``extra_autopilot_args`` and ``params`` (a
@@ -105,7 +105,7 @@ class FlightProcesses:
     def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
                  realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
                  extra_autopilot_args=(), wait: bool = True, aero: str | None = None):
-        from .autotest import GroundStation
+        from sitl.jobs.autotest import GroundStation
 
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -166,8 +166,8 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
     ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
     the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's)."""
-    from . import report as rep
-    from .scenario import load_scenario
+    from sitl.jobs import report as rep
+    from sitl.executive.scenario import load_scenario
 
     af = load_airframe(airframe)
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
@@ -238,7 +238,7 @@ def _last_json(text: str) -> dict:
 
 
 def _fly_commands(gcs, commands) -> list[FlownCommand]:
-    """Each scenario command (sitl.report.Command, SI) at its simulated time; relative heading and altitude
+    """Each scenario command (sitl.jobs.report.Command, SI) at its simulated time; relative heading and altitude
     changes add to the target in force (at first: the heading and altitude the vehicle holds when ready)."""
     out = []
     hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()

@@ -13,9 +13,9 @@ import time
 import numpy as np
 from numba import njit
 
-from . import multibody as mb
-from .airframe import load_airframe, with_overrides
-from .plant import Plant, PlantState
+from sitl.models import multibody as mb
+from autopilot.interface.airframe import load_airframe, with_overrides
+from sitl.plant import Plant, PlantState
 
 
 @njit(cache=True)
@@ -85,11 +85,11 @@ def bench_aero(airframe: str = "hale10") -> list[dict]:
     each aerodynamic model of the airframe. The models are timed in alternation, best of many short
     batches, so that load on the machine does not fall on one of them: the section-polar correction's
     cost is the difference (``vs_linear``: step time relative to the linear model's)."""
-    from .aerodynamics import FormationAero
-    from .airframe import AERO_MODELS, with_aero
-    from .atmosphere import density_kg_m3
-    from .plant import formation_from_airframe
-    from .simulator import Simulator
+    from sitl.models.aerodynamics import FormationAero
+    from autopilot.interface.airframe import AERO_MODELS, with_aero
+    from autopilot.interface.atmosphere import density_kg_m3
+    from sitl.plant import formation_from_airframe
+    from sitl.executive.simulator import Simulator
 
     base = load_airframe(airframe)
     models = AERO_MODELS if base.airfoil is not None else ("linear",)
@@ -134,9 +134,9 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
     without the link, and with the MAVLink link to a stand-in autopilot thread answering every frame."""
     import threading
 
-    from .link import AutopilotLink, SitlLink
-    from .process import sensor_messages, truth_messages
-    from .simulator import Simulator
+    from autopilot.interface.link import AutopilotLink, SitlLink
+    from sitl.executive.process import sensor_messages, truth_messages
+    from sitl.executive.simulator import Simulator
 
     af = load_airframe(airframe)
     rows = []
@@ -186,9 +186,9 @@ def bench_autopilot(airframe: str = "hale10", compute_s: float = 20.0, jitter_s:
     from autopilot.flight import FlightCode
     from autopilot.hal import decode
 
-    from .mavlink import dialect
-    from .process import sensor_messages
-    from .simulator import Simulator
+    from autopilot.interface.mavlink import dialect
+    from sitl.executive.process import sensor_messages
+    from sitl.executive.simulator import Simulator
 
     af = load_airframe(airframe)
     sim = Simulator(af, seed=2)
@@ -229,8 +229,8 @@ def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: i
     (COMMAND_LONG GET_MESSAGE_INTERVAL to its COMMAND_ACK, wall time)."""
     import tempfile
 
-    from .fly import FlightProcesses
-    from .mavlink import dialect as d
+    from sitl.jobs.fly import FlightProcesses
+    from autopilot.interface.mavlink import dialect as d
 
     with tempfile.TemporaryDirectory(prefix="mba-bench-") as tmp:
         with FlightProcesses(airframe, Path(tmp), duration_s=sim_s + 60.0, truth_log=False, wait=False) as fp:
@@ -259,7 +259,7 @@ def bench_design(airframe: str = "hale10") -> list[dict]:
     H-infinity synthesis calls alone (sb10ad for gamma_opt, then sb10fd at 1.2 gamma_opt)."""
     import tempfile
 
-    from .design.pipeline import run_design
+    from sitl.design.pipeline import run_design
 
     with tempfile.TemporaryDirectory(prefix="mba-bench-design-") as tmp:
         s = run_design(load_airframe(airframe), Path(tmp), progress=False, export=False, log=lambda _: None)

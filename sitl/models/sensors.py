@@ -61,8 +61,8 @@ from fractions import Fraction
 import numpy as np
 from numba import njit
 
-from .airframe import Airframe, Sensors
-from .atmosphere import G0, R0_EARTH_M, altitude_from_pressure_m, density_kg_m3, pressure_pa, temperature_k
+from autopilot.interface.airframe import Airframe, Sensors
+from autopilot.interface.atmosphere import G0, R0_EARTH_M, altitude_from_pressure_m, density_kg_m3, pressure_pa, temperature_k
 
 SENSORS = ("gyro", "accel", "mag", "baro", "temperature", "airspeed", "gps", "encoder")
 """Sensor names, in the (append-only) order of their random streams."""

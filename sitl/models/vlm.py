@@ -152,7 +152,7 @@ class LiftingSurface:
     cd0_share: bool = True
     """carries a share (by area) of its owner's zero-lift drag (ignored with a polar)"""
     polar: object = None
-    """section polar (:class:`sitl.polar.SectionPolar`): strip lift follows it past the linear range and
+    """section polar (:class:`autopilot.interface.polar.SectionPolar`): strip lift follows it past the linear range and
     the profile drag comes from it (module docstring, *Section polars*); None: the linear lattice"""
     name: str = ""
 

@@ -3,7 +3,7 @@
 ``mba.xml`` includes ``common.xml``; mavgen resolves includes next to the including file, so the dialect
 is copied into a temporary directory together with the message definitions that ship with pymavlink
 (``pymavlink/dialects/v20`` of a wheel, ``message_definitions/v1.0`` of a source checkout) and generated
-there. Run ``python -m sitl.mavlink.generate`` after editing ``mba.xml`` and commit both files.
+there. Run ``python -m autopilot.interface.mavlink.generate`` after editing ``mba.xml`` and commit both files.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ import time
 
 from pymavlink import mavutil
 
-from .mavlink import dialect as d
+from autopilot.interface.mavlink import dialect as d
 
 MODES = {"MANUAL": 0, "FBWA": 5, "CRUISE": 7, "AUTO": 10, "RTL": 11, "LOITER": 12, "GUIDED": 15}
 """Mode names and their custom_mode numbers (ArduPlane's, see autopilot.modes)."""

@@ -30,7 +30,7 @@ ends, with these arrays (K samples, N aircraft, S lattice strips, W wing strips,
 | ``control_names`` | (5N,) | channel names |
 | ``config_json`` | () | JSON: airframe name, config hash, seed, dt, scenario source and events |
 
-Stall margin (:mod:`sitl.stall`): c_l / c_l,max of the wing strips (surfaces named ``wing_*``) at every
+Stall margin (:mod:`sitl.models.stall`): c_l / c_l,max of the wing strips (surfaces named ``wing_*``) at every
 sample, from ``strip_cl`` and ``strip_cl_max``; 1 = local stall, the paper's limit is 0.9.
 
 Determinism: in lockstep the same seed, scenario and command sequence give a bit-identical file's arrays.
@@ -43,13 +43,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import multibody as mb
-from . import stall
-from .atomic import atomic_write
+from sitl.models import multibody as mb
+from sitl.models import stall
+from autopilot.interface.atomic import atomic_write
 
 
 class TruthLog:
-    """Collects :class:`sitl.simulator.StepTruth` records and writes them as documented above."""
+    """Collects :class:`sitl.executive.simulator.StepTruth` records and writes them as documented above."""
 
     def __init__(self, sim):
         self.sim = sim

@@ -36,13 +36,13 @@ A scenario is TOML::
     [[event]]
     t_s = 50.0
     type = "actuator_stuck"         # also actuator_free
-    channel = "elevator_3"          # a name of sitl.aerodynamics.control_names
+    channel = "elevator_3"          # a name of sitl.models.aerodynamics.control_names
     value_deg = 2.0                 # optional: stuck at this angle (default: where it is);
                                     # an engine (thrust_k) takes value_n (N) instead
 
 ``[[command]]`` tables are ground-station commands (a pitch step, a heading, altitude or speed change)
 that ``mba fly`` flies through the autopilot's MAVLink interface; the SITL ignores them and
-:func:`sitl.report.load_commands` checks them.
+:func:`sitl.jobs.report.load_commands` checks them.
 
 A malformed file is refused before anything runs with :class:`ScenarioError`, whose message names the
 file, the line of the offending event (or key) and the reason.
@@ -57,7 +57,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .sensors import SENSORS
+from sitl.models.sensors import SENSORS
 DIRECTIONS = {"up": (0.0, 0.0, -1.0), "down": (0.0, 0.0, 1.0), "north": (1.0, 0.0, 0.0),
               "south": (-1.0, 0.0, 0.0), "east": (0.0, 1.0, 0.0), "west": (0.0, -1.0, 0.0)}
 LEVELS = ("light", "moderate", "severe")
