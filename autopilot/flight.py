@@ -1,7 +1,7 @@
 """One loop of the flight code, free of I/O: estimate -> guidance -> inner loop -> mixing.
 
 Inputs are typed sensor samples (:mod:`autopilot.messages`), outputs the 5 N physical actuator commands
-(rad; thrust N) in the order of :func:`sitl.models.aerodynamics.control_names`. The inner-loop law comes from
+(rad; thrust N) in the order of :func:`autopilot.interface.channels.channel_names`. The inner-loop law comes from
 the committed controller of the airframe; it is refused when its configuration hash does not match.
 
 Mixing (paper Eq. 19 and Sect. 3.2): elevator_k = trim + delta_e,k; flap_left,k = trim - xi_k / 2,
@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import (CHANNELS_PER_AIRCRAFT, ELEVATOR, FLAP_L, FLAP_R, RUDDER, THRUST, channel_names,
+                                          control_index)
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.controller_file import controllers_dir, load_controller
 
@@ -31,21 +32,22 @@ from .stall import StallMarginEstimator
 def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
     """Bounds (lo, hi) of the law's inputs (deviations from trim) from the actuator and engine limits."""
     lim = af.actuators.limit_rad
+    thrust = trim[THRUST::CHANNELS_PER_AIRCRAFT]
     lo, hi = [], []
     for name in names:
         if name == "thrust":
-            lo.append(af.engine.thrust_min_n - float(trim[4::5].max()))
-            hi.append(af.engine.thrust_max_n - float(trim[4::5].min()))
+            lo.append(af.engine.thrust_min_n - float(thrust.max()))
+            hi.append(af.engine.thrust_max_n - float(thrust.min()))
         elif name == "rudder":
             lo.append(-lim)
             hi.append(lim)
         else:
             k = int(name.split("_")[1]) - 1
             if name.startswith("elevator"):
-                lo.append(-lim - trim[5 * k + 2])
-                hi.append(lim - trim[5 * k + 2])
+                lo.append(-lim - trim[control_index(k, ELEVATOR)])
+                hi.append(lim - trim[control_index(k, ELEVATOR)])
             else:
-                t = max(abs(trim[5 * k]), abs(trim[5 * k + 1]))
+                t = max(abs(trim[control_index(k, FLAP_L)]), abs(trim[control_index(k, FLAP_R)]))
                 lo.append(-2.0 * (lim - t))
                 hi.append(2.0 * (lim - t))
     return lo, hi
@@ -55,12 +57,12 @@ def mix(trim: np.ndarray, names: list[str], law_u) -> np.ndarray:
     """Physical commands (5 N,) from the law's inputs (deviations, named by ``names``) around ``trim``."""
     d = dict(zip(names, law_u))
     c = np.array(trim, dtype=float)
-    for k in range(c.size // 5):
-        c[5 * k + 2] += d[f"elevator_{k + 1}"]
-        c[5 * k] -= 0.5 * d[f"aileron_{k + 1}"]
-        c[5 * k + 1] += 0.5 * d[f"aileron_{k + 1}"]
-        c[5 * k + 3] += d["rudder"]
-        c[5 * k + 4] += d["thrust"]
+    for k in range(c.size // CHANNELS_PER_AIRCRAFT):
+        c[control_index(k, ELEVATOR)] += d[f"elevator_{k + 1}"]
+        c[control_index(k, FLAP_L)] -= 0.5 * d[f"aileron_{k + 1}"]
+        c[control_index(k, FLAP_R)] += 0.5 * d[f"aileron_{k + 1}"]
+        c[control_index(k, RUDDER)] += d["rudder"]
+        c[control_index(k, THRUST)] += d["thrust"]
     return c
 
 
@@ -83,7 +85,7 @@ class FlightCode:
         self.controller = load_controller(path, af.config_hash, af.name)  # refuses another configuration
         s = self.controller.summary
         self.trim = np.asarray(s["trim_controls"], float)
-        if self.trim.size != 5 * af.n or list(s.get("control_names", control_names(af.n))) != control_names(af.n):
+        if self.trim.size != CHANNELS_PER_AIRCRAFT * af.n or list(s.get("control_names", channel_names(af.n))) != channel_names(af.n):
             raise ValueError(f"{path}: its trim does not fit the {af.n} aircraft of {af.name}")
         self.names = [str(x) for x in self.controller.K.output_labels]
         self.law = InnerLoop.from_file(self.controller, *law_limits(af, self.names, self.trim))

@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-G = 9.80665
+from .interface.frames import G0_M_S2 as G
 
 
 def wrap_pi(a: float) -> float:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.interface.airframe import Airframe
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, THRUST
 from autopilot.interface.mavlink import dialect as d
 
 from .flight import FlightCode, law_limits
@@ -103,7 +104,7 @@ class Vehicle:
         if not self.armed:
             c = self.fc.step(t_s, Demand("trim")).copy()
             if self._disarmed_by_gcs:
-                c[4::5] = self.fc.af.engine.thrust_min_n
+                c[THRUST::CHANNELS_PER_AIRCRAFT] = self.fc.af.engine.thrust_min_n
             return c
         return self.fc.step(t_s, demand)
 

@@ -16,6 +16,7 @@ from autopilot.gcs.server import GroundStationServer
 from autopilot.hal import decode
 from autopilot.params import ParamStore
 from autopilot.vehicle import Vehicle
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
@@ -85,7 +86,7 @@ class InProcessFlight:
     def truth(self) -> dict:
         """Altitude above MSL (m), heading (deg, 0..360) of the main aircraft, largest bank difference (deg)."""
         q = self.sim.q.copy()
-        e = mb.euler_321(mb.body_attitudes(self.sim.formation, q))
+        e = fr.euler_321(mb.body_attitudes(self.sim.formation, q))
         m = self.af.root_index
         return {"t_s": self.sim.t_s, "alt_m": self.sim.home.alt_m - float(q[2]),
                 "heading_deg": float(np.degrees(e[m, 2]) % 360.0),

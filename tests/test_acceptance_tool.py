@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from sitl.jobs.report import load_commands
 from sitl.executive.scenario import load_scenario
@@ -34,7 +34,7 @@ def test_every_scenario_file_the_tool_names_parses(airframe, case):
     af = load_airframe(airframe)
     path = acc.scenario_file(airframe, case)
     assert path.is_file(), path
-    s = load_scenario(path, af.n, control_names(af.n))
+    s = load_scenario(path, af.n, channel_names(af.n))
     cmds = load_commands(path)
     assert s.duration_s and s.seed is not None
     assert all(20.0 <= e.t_s <= s.duration_s for e in s.events) and all(20.0 <= c.t_s < s.duration_s for c in cmds)
@@ -46,7 +46,7 @@ def test_every_scenario_file_the_tool_names_parses(airframe, case):
     ("demo3", "S2", (1,)), ("demo3", "S2_AC1", (0,)), ("demo3", "S2_AC3", (2,))])
 def test_gusts_hit_the_right_aircraft_with_the_scaled_size(airframe, case, aircraft):
     af = load_airframe(airframe)
-    s = load_scenario(acc.scenario_file(airframe, case), af.n, control_names(af.n))
+    s = load_scenario(acc.scenario_file(airframe, case), af.n, channel_names(af.n))
     (e,) = s.events
     assert e.type == "gust" and e.params["aircraft"] == aircraft  # 0-based
     assert e.params["direction_ned"] == (0.0, 0.0, -1.0)
@@ -61,7 +61,7 @@ def test_demo3_has_its_own_gusts_and_turbulence_and_shares_the_rest():
     for case in ("S1", "S3", "S3_reversal"):
         assert acc.scenario_file("demo3", case) == acc.scenario_file("hale10", case)
     af = load_airframe("demo3")
-    on = load_scenario(acc.scenario_file("demo3", "S5_1p5"), af.n, control_names(af.n)).events[0]
+    on = load_scenario(acc.scenario_file("demo3", "S5_1p5"), af.n, channel_names(af.n)).events[0]
     assert on.params["level"] == pytest.approx(1.5 * 14.0 / 33.15, abs=1e-3)
 
 
@@ -71,7 +71,7 @@ def test_reversal_goes_to_60_deg_on_the_other_side_of_the_original_heading():
     assert math.degrees(c1.value) == pytest.approx(60.0)
     assert math.degrees(c1.value + c2.value) == pytest.approx(-60.0)  # relative commands add up (sitl/fly.py)
     af = load_airframe("hale10")
-    s5 = load_scenario(acc.scenario_file("hale10", "S5_1p5"), af.n, control_names(af.n))
+    s5 = load_scenario(acc.scenario_file("hale10", "S5_1p5"), af.n, channel_names(af.n))
     assert s5.events[0].params["level"] == 1.5 and s5.events[1].t_s - s5.events[0].t_s == 600.0
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from autopilot.interface import channels as ch
 from sitl.models import actuators as act
 from autopilot.interface.airframe import load_airframe
 
@@ -19,7 +20,7 @@ LIMIT = AF.actuators.limit_rad
 TAU = AF.engine.time_constant_s
 SIG = ZETA * W
 WD = W * math.sqrt(1.0 - ZETA**2)
-ELEV = act.channel_index("elevator", 2)  # elevator of AC3
+ELEV = ch.channel_index("elevator", 2)  # elevator of AC3
 
 
 def bank() -> act.ActuatorBank:
@@ -30,7 +31,7 @@ def command(**values) -> np.ndarray:
     """A zero command with some channels set by name."""
     c = np.zeros(5 * AF.n)
     for name, value in values.items():
-        c[act.index_of(name)] = value
+        c[ch.index_of(name)] = value
     return c
 
 
@@ -45,17 +46,17 @@ def step_response(t: np.ndarray, amplitude: float) -> np.ndarray:
 
 
 def test_channel_layout():
-    names = act.channel_names(AF.n)
+    names = ch.channel_names(AF.n)
     assert len(names) == 50
     assert names[:5] == ["flap_left_1", "flap_right_1", "elevator_1", "rudder_1", "thrust_1"]
     assert names[-1] == "thrust_10"
-    assert [act.index_of(nm) for nm in names] == list(range(50))
-    assert act.channel_index("rudder", 9) == 48
-    assert act.thrust_indices(AF.n).tolist() == list(range(4, 50, 5))
-    assert sorted(act.surface_indices(AF.n).tolist() + act.thrust_indices(AF.n).tolist()) == list(range(50))
-    assert act.kind_indices(AF.n, "elevator").tolist() == list(range(2, 50, 5))
+    assert [ch.index_of(nm) for nm in names] == list(range(50))
+    assert ch.channel_index("rudder", 9) == 48
+    assert ch.thrust_indices(AF.n).tolist() == list(range(4, 50, 5))
+    assert sorted(ch.surface_indices(AF.n).tolist() + ch.thrust_indices(AF.n).tolist()) == list(range(50))
+    assert ch.kind_indices(AF.n, "elevator").tolist() == list(range(2, 50, 5))
     with pytest.raises(ValueError):
-        act.index_of("aileron_2")
+        ch.index_of("aileron_2")
 
 
 def test_small_step_equals_analytic_second_order():
@@ -88,7 +89,7 @@ def test_step_is_exact_for_any_split():
     for k in range(600):
         if k % 60 == 0:
             cmd = rng.uniform(-0.6, 0.6, 50)
-            cmd[act.thrust_indices(AF.n)] = rng.uniform(-20.0, 120.0, AF.n)
+            cmd[ch.thrust_indices(AF.n)] = rng.uniform(-20.0, 120.0, AF.n)
         coarse.step(0.01, cmd)
         for _ in range(10):
             fine.step(0.001, cmd)
@@ -121,7 +122,7 @@ def test_position_never_exceeds_limit():
     for k in range(3000):
         if k % int(rng.integers(1, 40)) == 0:
             cmd = rng.choice([-1.0, 1.0], 50) * rng.uniform(0.0, 0.8, 50)
-        peak = max(peak, np.abs(b.step(0.01, cmd)[act.surface_indices(AF.n)]).max())
+        peak = max(peak, np.abs(b.step(0.01, cmd)[ch.surface_indices(AF.n)]).max())
     assert peak == pytest.approx(LIMIT, rel=1e-12)
     assert peak <= LIMIT
 
@@ -138,7 +139,7 @@ def test_position_never_exceeds_limit():
 def test_engine_lag_and_thrust_limits():
     b = bank()
     t = 0.01 * np.arange(1, 301)
-    i = act.channel_index("thrust", 4)
+    i = ch.channel_index("thrust", 4)
     f = run(b, 0.01, 300, command(thrust_5=60.0), i)
     np.testing.assert_allclose(f, 60.0 * (1.0 - np.exp(-t / TAU)), rtol=0.0, atol=1e-11)
     high = run(b, 0.01, 1000, command(thrust_5=250.0), i)
@@ -175,12 +176,12 @@ def test_stuck_channel_ignores_commands():
     b = bank()
     held = math.radians(5.0)
     b.stick("elevator_3", held)
-    b.stick(act.channel_index("thrust", 0), 0.0)  # dead engine
+    b.stick(ch.channel_index("thrust", 0), 0.0)  # dead engine
     rng = np.random.default_rng(3)
     for _ in range(200):
         out = b.step(0.01, rng.uniform(-0.5, 0.5, 50) + 50.0 * (np.arange(50) % 5 == 4))
         assert out[ELEV] == held and out[4] == 0.0
-    assert np.abs(out[act.channel_index("elevator", 3)]) > 0.0  # the others move
+    assert np.abs(out[ch.channel_index("elevator", 3)]) > 0.0  # the others move
     b.unstick("elevator_3")
     x = run(b, 0.01, 300, command(elevator_3=held + math.radians(1.0)), ELEV)
     assert x[-1] == pytest.approx(held + math.radians(1.0), abs=1e-9)

@@ -9,8 +9,9 @@ import pytest
 
 from autopilot.hal import decode
 from autopilot.vehicle import Vehicle
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
 from sitl.executive.process import sensor_messages
@@ -52,7 +53,7 @@ aircraft = 3
     "frozen gyro (the plant leaves the atmosphere's range)"))
 def test_gps_dropout_and_frozen_gyro_are_detected_and_flown_through():
     af = load_airframe("hale10")
-    scen = parse_scenario(SCENARIO, "faults.toml", af.n, control_names(af.n))
+    scen = parse_scenario(SCENARIO, "faults.toml", af.n, channel_names(af.n))
     sim = Simulator(af, seed=5, scenario=scen)
     v = Vehicle(af)
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
@@ -76,7 +77,7 @@ def test_gps_dropout_and_frozen_gyro_are_detected_and_flown_through():
             seen["gps_back"] = sim.t_s
         if v.fc.engaged:
             alt0 = alt0 if alt0 is not None else v.fc.targets.altitude_m
-            e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+            e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
             worst_alt = max(worst_alt, abs(sim.home.alt_m - sim.q[2] - alt0))
             worst_shape = max(worst_shape, float(np.abs(e[:, 0] - e[m, 0]).max()))
             worst_att = max(worst_att, float(np.abs(est.euler_rad[:, :2] - e[:, :2]).max()))

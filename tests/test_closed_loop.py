@@ -13,6 +13,7 @@ import pytest
 
 from autopilot.flight import FlightCode
 from autopilot.hal import decode
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
@@ -34,7 +35,7 @@ def test_hale10_holds_altitude_and_heading_in_calm_air():
         fc.push([s for msg in rx.parse_buffer(wire) or [] for s in decode(msg, af.n)])
         sim.step(fc.step(sim.t_s))
         if fc.engaged:
-            e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+            e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
             alt = sim.home.alt_m - sim.q[2]
             worst = np.maximum(worst, [abs(alt - fc.targets.altitude_m), np.abs(e[:, 0] - e[m, 0]).max(),
                                        abs(sim.truth.airspeed_m_s[m] - fc.targets.airspeed_m_s),
@@ -88,7 +89,7 @@ def test_hale10_flies_through_dryden_turbulence():
     worst = np.zeros(4)
 
     def record(sim, fc):
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         alt = sim.home.alt_m - sim.q[2]
         worst[:] = np.maximum(worst, [abs(alt - fc.targets.altitude_m), np.abs(e[:, 0] - e[m, 0]).max(),
                                       abs(sim.truth.airspeed_m_s[m] - fc.targets.airspeed_m_s),
@@ -129,7 +130,7 @@ def test_hale10_follows_a_five_degree_pitch_step():
                       airspeed_m_s=fc.targets.airspeed_m_s)
 
     def record(sim, fc):
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         rec.append((sim.t_s, e[m, 1] - fc.theta_trim, np.abs(e[:, 0] - e[m, 0]).max()))
 
     _fly(sim, fc, 75.0, demand, record)

@@ -21,7 +21,7 @@ from sitl.design import reduction as rd
 from sitl.design import robustness as rb
 from sitl.design import synthesis as sy
 from sitl.design import weights as wt
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.linearize import linearize
 
 

@@ -9,7 +9,7 @@ import struct
 import numpy as np
 import pytest
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.mavlink import MAX_CHANNELS, MAX_JOINT_ANGLES, PROJECT_MESSAGES, array_length, dialect, generate
 from sitl.models.sensors import SENSORS
 
@@ -53,7 +53,7 @@ def test_project_message_ids_and_sizes():
     sizes = {name: classes[name].unpacker.size for name in PROJECT_MESSAGES}
     assert max(sizes.values()) <= 255, sizes
     assert sizes["MBA_ACTUATOR_COMMANDS"] == 4 + 8 + 4 * 50 + 1
-    assert MAX_CHANNELS == len(control_names(10)) == 50
+    assert MAX_CHANNELS == len(channel_names(10)) == 50
     assert MAX_JOINT_ANGLES == 2 * (10 - 1)
     for name in ("HIL_SENSOR", "HIL_GPS", "HIL_STATE_QUATERNION"):
         assert name in classes

@@ -36,6 +36,7 @@ import pytest
 
 from autopilot.estimation import Estimator
 from autopilot.messages import AirspeedSample, BaroSample, EncoderSample, GpsSample, ImuSample
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import GAUSS_T, load_airframe
 from autopilot.interface.atmosphere import G0, R0_EARTH_M
@@ -94,7 +95,7 @@ class Motion:
         phi = math.atan(self.airspeed(t) * TURN_RATE_RAD_S * b / g)
         theta = math.atan(math.cos(phi) * math.tan(ALPHA_RAD))
         psi = HEADING0_RAD + TURN_RATE_RAD_S * B
-        return mb.quat_to_dcm(mb.euler_to_quat(phi, theta, psi))
+        return fr.quat_to_dcm(fr.euler_to_quat(phi, theta, psi))
 
     def sideslip(self, t):
         """Sideslip (rad): 0, or with ``skid_deg`` a slow skid +-skid_deg (period SKID_PERIOD_S)."""
@@ -256,7 +257,7 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float 
             flags[k].append(getattr(e, k))
         for k in HEALTH:
             flags[k].append(getattr(e.health[k[0]], k[1]))
-        err = e.euler_rad - mb.euler_321(tr.dcm_body_to_ned)
+        err = e.euler_rad - fr.euler_321(tr.dcm_body_to_ned)
         rec["e"].append((err + np.pi) % (2 * np.pi) - np.pi)
         rec["p"].append(e.position_ned_m - tr.position_ned_m[r])
         rec["v"].append(e.velocity_ned_m_s - tr.velocity_ned_m_s[r])

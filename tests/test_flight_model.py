@@ -6,7 +6,7 @@ import scipy.linalg
 
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.linearize import linearize, output_names, paper_states
 from sitl.analysis.trim import trim
 

@@ -72,10 +72,12 @@ def _estimate_follows_the_truth_mean_cl(out):
     outer aircraft move on their joints)."""
     import numpy as np
 
+    from autopilot.interface import frames as fr
+
     from sitl.models import multibody as mb
     from autopilot.interface.airframe import load_airframe
     from autopilot.interface.atmosphere import density_kg_m3
-    from sitl.flightmodel import FlightModel
+    from sitl.plant import FlightModel
 
     af = load_airframe("hale10")
     shapes = [m for m in _tlog_messages(out / "autopilot.tlog", "MBA_FORMATION_SHAPE") if 10.0 <= m.time_usec / 1e6 <= 25.0]
@@ -88,7 +90,7 @@ def _estimate_follows_the_truth_mean_cl(out):
     for msg in shapes:
         i = int(np.argmin(np.abs(t - msg.time_usec / 1e6)))
         C = mb.body_attitudes(formation, q[i])
-        aero_z = force[i, :, 2] - af.mass.mass_kg * mb.G0_M_S2 * C[:, 2, 2]
+        aero_z = force[i, :, 2] - af.mass.mass_kg * fr.G0_M_S2 * C[:, 2, 2]
         cl = -aero_z / (0.5 * density_kg_m3(af.design_point.altitude_m - q[i, 2]) * v[i] ** 2 * S)
         rel.append(np.asarray(msg.stall_margin[:af.n]) / (cl / af.airfoil.polar().cl_max) - 1.0)
     rel = np.abs(rel)

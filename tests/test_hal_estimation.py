@@ -6,6 +6,7 @@ import numpy as np
 
 from autopilot.estimation import Estimator
 from autopilot.hal import decode
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
@@ -34,7 +35,7 @@ def test_estimate_through_mavlink_matches_the_sitl_truth():
         e = est.step(sim.t_s)
         if sim.t_s >= 10.0:
             C = mb.body_attitudes(sim.formation, sim.q)
-            truth = mb.euler_321(C)
+            truth = fr.euler_321(C)
             d_att = np.abs(np.angle(np.exp(1j * (e.euler_rad - truth)))).max()
             d_alt = abs(e.altitude_m - (sim.home.alt_m - sim.q[2]))
             d_v = abs(e.airspeed_m_s - sim.truth.airspeed_m_s[af.root_index])

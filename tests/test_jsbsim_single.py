@@ -22,6 +22,8 @@ import sys
 import numpy as np
 import pytest
 
+from autopilot.interface import frames as fr
+
 from sitl.models import multibody as mb
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -85,11 +87,11 @@ def _multibody_trajectory(body: jrb.RigidBody, n_steps: int):
     qs, us = [q], [u]
     for k in range(n_steps):
         force, moment = loads((k + 0.5) * DT_S)
-        q, u = mb.rk4_step(formation, q, u, force[None], moment[None], DT_S, mb.G0_M_S2)
+        q, u = mb.rk4_step(formation, q, u, force[None], moment[None], DT_S, fr.G0_M_S2)
         qs.append(q)
         us.append(u)
     qs, us = np.array(qs), np.array(us)
-    euler = np.array([mb.euler_321(mb.body_attitudes(formation, qk)[0]) for qk in qs])
+    euler = np.array([fr.euler_321(mb.body_attitudes(formation, qk)[0]) for qk in qs])
     return qs[:, 0:3], euler, us[:, 0:3], us[:, 3:6]
 
 

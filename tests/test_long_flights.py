@@ -14,8 +14,9 @@ import pytest
 
 from autopilot.hal import decode
 from autopilot.vehicle import Vehicle
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
 from sitl.executive.process import sensor_messages
@@ -34,7 +35,7 @@ level = {rms}
 def fly(airframe: str, duration_s: float, scenario_text: str | None = None, seed: int = 4, on_step=None):
     """Fly ``duration_s`` in lockstep; returns worst deviations once the laws are engaged (SI, rad)."""
     af = load_airframe(airframe)
-    scen = parse_scenario(scenario_text, "test.toml", af.n, control_names(af.n)) if scenario_text else None
+    scen = parse_scenario(scenario_text, "test.toml", af.n, channel_names(af.n)) if scenario_text else None
     sim = Simulator(af, seed=seed, scenario=scen)
     v = Vehicle(af)
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
@@ -54,7 +55,7 @@ def fly(airframe: str, duration_s: float, scenario_text: str | None = None, seed
             continue
         est = v.fc.last_estimate
         target = target or (v.modes.altitude_target_m, est.heading_rad)
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         alt = sim.home.alt_m - sim.q[2]
         V = sim.truth.airspeed_m_s[m]
         dev = {"alt_m": abs(alt - v.modes.altitude_target_m),
@@ -124,7 +125,7 @@ def test_a_5_deg_pitch_command_is_followed():
 
     def record(sim, v):
         hook(sim, v)
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         log.append((sim.t_s, math.degrees(e[4, 1]), math.degrees(e[5, 1]), math.degrees(np.ptp(e[:, 1])),
                     math.degrees(np.abs(e[:, 0] - e[4, 0]).max())))
     hook = _at(20.0, command)
@@ -155,7 +156,7 @@ def test_a_heading_change_is_followed():
 
     def record(sim, v):
         hook(sim, v)
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         log.append((sim.t_s, math.degrees(e[4, 2])))
     hook = _at(20.0, command)
     fly("hale10", 160.0, on_step=record)

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from autopilot.interface import frames as fr
+
 from sitl.models import multibody as mb
 
 
@@ -78,7 +80,7 @@ def test_internal_energy_conserved_with_gravity(n):
     that it is truncation error: halving the step must cut it by more than 10 (RK4: 16). A modelling
     error (a missing gyroscopic or lever-arm term) gives a drift of order one that does not shrink.
     """
-    g = mb.G0_M_S2
+    g = fr.G0_M_S2
     rng = np.random.default_rng(10 + n)
     f = random_formation(rng, n)
     q, u = random_state(rng, f, v_scale=5.0, rate_scale=0.1, joint_scale=0.3)
@@ -134,7 +136,7 @@ def test_joint_rotation_convention():
     rng = np.random.default_rng(3)
     f = random_formation(rng, 3)
     q, _ = random_state(rng, f)
-    q[3:7] = mb.euler_to_quat(0.0, 0.0, 0.7)
+    q[3:7] = fr.euler_to_quat(0.0, 0.0, 0.7)
     q[7:] = 0.0
     phi, theta = 0.3, -0.2
     q[7 + f.slot[0]] = phi
@@ -143,7 +145,7 @@ def test_joint_rotation_convention():
     Rx = np.array([[1, 0, 0], [0, np.cos(phi), -np.sin(phi)], [0, np.sin(phi), np.cos(phi)]])
     Ry = np.array([[np.cos(theta), 0, np.sin(theta)], [0, 1, 0], [-np.sin(theta), 0, np.cos(theta)]])
     np.testing.assert_allclose(C[0], C[1] @ Rx @ Ry, atol=1e-14)
-    eul = mb.euler_321(C[0])
+    eul = fr.euler_321(C[0])
     # a roll-then-pitch joint leaves the child's yaw close to the parent's for small angles
     assert abs(eul[2] - 0.7) < abs(phi * theta) + 1e-12
 
@@ -152,8 +154,8 @@ def test_euler_quaternion_round_trip():
     rng = np.random.default_rng(4)
     for _ in range(100):
         e = np.array([rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)])
-        C = mb.quat_to_dcm(mb.euler_to_quat(*e))
-        np.testing.assert_allclose(mb.euler_321(C), e, atol=1e-12)
+        C = fr.quat_to_dcm(fr.euler_to_quat(*e))
+        np.testing.assert_allclose(fr.euler_321(C), e, atol=1e-12)
         np.testing.assert_allclose(C @ C.T, np.eye(3), atol=1e-14)
 
 
@@ -164,7 +166,7 @@ def test_static_case_joint_loads_balance_applied_loads():
     component about the two free joint axes; the root gets what closes the balance of the whole. Then
     udot = 0 and each joint load equals minus the outer aircraft's load reduced to the joint point.
     """
-    g = mb.G0_M_S2
+    g = fr.G0_M_S2
     rng = np.random.default_rng(7)
     f = random_formation(rng, 3)
     q, _ = random_state(rng, f, joint_scale=0.4)

@@ -13,7 +13,7 @@ import scipy.optimize as so
 
 import sitl.models.vlm as vlm
 from autopilot.interface.airframe import AirframeError, load_airframe, with_aero
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from autopilot.interface.polar import PolarError, SectionPolar, load_polar
 from sitl.analysis.trim import trim
 

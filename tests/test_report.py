@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from sitl.jobs.report import (Command, CommandError, load_commands, main, metrics, parse_commands, step_response,
                          write_report)
@@ -51,7 +51,7 @@ def synthetic(t, *, pitch=None, bank=None, yaw=None, controls=None, thrust_cmd=N
             "position_ned_m": pos, "airspeed_m_s": v, "controls": ctrl, "commands": cmd, "force_body_n": z3,
             "torque_body_n_m": z3, "joint_force_n": z3, "joint_moment_n_m": z3, "strip_cl": np.zeros((k, n_s)),
             "strip_airspeed_m_s": ss, "wind_ned_m_s": z3, "strip_owner": np.repeat(np.arange(N), STRIPS_PER_AC),
-            "strip_is_wing": np.ones(n_s, bool), "control_names": np.array(control_names(N)),
+            "strip_is_wing": np.ones(n_s, bool), "control_names": np.array(channel_names(N)),
             "config_json": np.array(json.dumps({"airframe": "hale10", "events": []}))}
 
 
@@ -278,7 +278,7 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
     from sitl.executive.truthlog import TruthLog
 
     text = '[[event]]\nt_s = 0.5\ntype = "gust"\naircraft = [2]\namplitude_m_s = 6.36\nlength_m = 80.6125\n'
-    scn = parse_scenario(text, "gust.toml", N, control_names(N))
+    scn = parse_scenario(text, "gust.toml", N, channel_names(N))
     sim = Simulator(AF, seed=0, scenario=scn)
     log = TruthLog(sim)
     trim = sim.trim.controls

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from sitl.executive.scenario import ScenarioError, parse_scenario
 
 GOOD = """name = "test"
@@ -35,7 +35,7 @@ value = [0.01, 0.0, 0.0]
 
 
 def parse(text):
-    return parse_scenario(text, "scn.toml", 10, control_names(10))
+    return parse_scenario(text, "scn.toml", 10, channel_names(10))
 
 
 def test_valid_scenario_converts_to_si_and_sorts_events():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sitl.executive import scenario as sc
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from sitl.jobs.report import load_commands
 
@@ -20,7 +20,7 @@ AF = load_airframe("hale10")
 def sitl_scenario(name):
     path = FOLDER / f"{name}.toml"
     try:
-        return sc.load_scenario(path, AF.n, control_names(AF.n))
+        return sc.load_scenario(path, AF.n, channel_names(AF.n))
     except sc.ScenarioError as exc:
         if "unknown key 'command'" in str(exc):
             pytest.fail("sitl/scenario.py must accept the [[command]] tables of the ground station: "

@@ -12,7 +12,7 @@ from autopilot.gcs import telemetry
 from autopilot.hal import decode
 from autopilot.stall import StallMarginEstimator
 from sitl.models import multibody as mb
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe, with_aero
 from autopilot.interface.atmosphere import density_kg_m3
 from autopilot.interface.mavlink import dialect
@@ -30,7 +30,7 @@ N = AF.n
 def gust_log():
     """1 s of demo3 at trim controls with a 2 m/s upward 1 - cos gust (6.25 m) on AC1 only at 0.2 s."""
     text = '[[event]]\nt_s = 0.2\ntype = "gust"\naircraft = [1]\namplitude_m_s = 2.0\nlength_m = 6.25\n'
-    sim = Simulator(AF, seed=0, scenario=parse_scenario(text, "gust.toml", N, control_names(N)))
+    sim = Simulator(AF, seed=0, scenario=parse_scenario(text, "gust.toml", N, channel_names(N)))
     log = TruthLog(sim)
     trim = sim.trim.controls
     mav = dialect.MAVLink(None)

@@ -16,7 +16,7 @@ from sitl.models import vlm
 from sitl.models.aerodynamics import FormationAero, PanelCounts, aircraft_surfaces
 from autopilot.interface.airframe import load_airframe, with_aero, with_overrides
 from sitl.jobs.bench import formation_variant
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.trim import trim
 
 V, ALPHA = 30.0, math.radians(5.0)

@@ -427,7 +427,7 @@ def _prepare(met: dict) -> dict:
 # --------------------------------------------------------------------------- flying
 def fly_case(airframe: str, name: str, out_dir: Path, *, quick: bool, controller=None, aero=None, log=print) -> dict:
     from sitl.jobs import fly as flymod
-    from sitl.models.aerodynamics import control_names
+    from autopilot.interface.channels import channel_names as control_names
     from autopilot.interface.airframe import load_airframe
     from sitl.jobs.report import load_commands, load_truth
     from sitl.executive.scenario import load_scenario

@@ -32,7 +32,7 @@ from sitl.design import margins as mg
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.linearize import linearize
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from autopilot.interface.airframe import load_airframe
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.trim import trim
 
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from autopilot.flight import law_limits, mix
 from autopilot.inner_loop import InnerLoop
+from autopilot.interface import frames as fr
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface import controller_file as ex
@@ -53,7 +54,7 @@ def turbulence_scenario(rms_m_s: float, t_on_s: float = 0.0) -> Scenario:
 def truth_outputs(sim: Simulator, n: int, m: int, rr: int) -> tuple[dict, np.ndarray, np.ndarray]:
     """The inner loop's named outputs from the simulator's truth (yaw rate unwashed), Euler angles, rates."""
     C = mb.body_attitudes(sim.formation, sim.q)
-    e = mb.euler_321(C)
+    e = fr.euler_321(C)
     _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
     y = {f"q_{k + 1}": w[k, 1] for k in range(n)} | {f"p_{k + 1}": w[k, 0] for k in range(n)}
     y["r"] = w[m, 2]
@@ -89,7 +90,7 @@ def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0,
         af_sim = dataclasses.replace(af, actuators=dataclasses.replace(af.actuators, limit_deg=89.0,
                                                                        rate_limit_deg_s=1e5))
     if scenario:
-        from sitl.models.actuators import channel_names
+        from autopilot.interface.channels import channel_names
         from sitl.executive.scenario import load_scenario
 
         scen = load_scenario(scenario, n, channel_names(n))
@@ -215,7 +216,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
 
         def truth_step(t):
             est = real(t)
-            e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+            e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
             _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
             return dc.replace(est, euler_rad=e, rates_body_rad_s=w, airspeed_m_s=float(sim.truth.airspeed_m_s[m]),
                               altitude_m=float(sim.home.alt_m - sim.q[2]), heading_rad=float(e[m, 2]))
@@ -242,7 +243,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
         if not fc.engaged:
             continue
         t_eng = sim.t_s if t_eng is None else t_eng
-        e = mb.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         dphi = float(np.abs(e[:, 0] - e[m, 0]).max())
         psi_ref = fc.targets.heading_rad + (math.radians(heading_step_deg or 0.0) if sim.t_s >= t_eng + 5.0 else 0.0)
         dev = {"dH_m": abs(sim.home.alt_m - sim.q[2] - fc.targets.altitude_m) if pitch_step_deg is None else 0.0,

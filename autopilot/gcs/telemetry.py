@@ -10,7 +10,7 @@ real time sends 40x as many messages per wall second, as ArduPilot's SITL does.
 Units at this edge are MAVLink's (degE7, mm, cm/s, cdeg); the vehicle's state is SI.
 
 Servo outputs (SERVO_OUTPUT_RAW, ports 0..3 of 16 channels, channel i = the i-th name of
-:func:`sitl.models.aerodynamics.control_names`): surfaces 1500 us + 500 us x deflection / ACT limit (trailing edge
+:func:`autopilot.interface.channels.channel_names`): surfaces 1500 us + 500 us x deflection / ACT limit (trailing edge
 down positive), engines 1000 us (thrust_min) .. 2000 us (thrust_max).
 """
 
@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, THRUST
 from autopilot.interface.mavlink import dialect as d
 
 US_NEUTRAL, US_HALF_RANGE = 1500.0, 500.0
@@ -134,7 +135,7 @@ def vfr_hud(v):
     if est is None:
         return None
     af = v.fc.af
-    t = np.asarray(v.fc.commands[4::5], float)
+    t = np.asarray(v.fc.commands[THRUST::CHANNELS_PER_AIRCRAFT], float)
     throttle = (t.mean() - af.engine.thrust_min_n) / (af.engine.thrust_max_n - af.engine.thrust_min_n) * 100
     return d.MAVLink_vfr_hud_message(_f(est.airspeed_m_s), _f(est.ground_speed_m_s),
                                      _i(_deg(est.heading_rad) % 360.0, 0, 359), _i(throttle, 0, 100),
@@ -157,7 +158,7 @@ def servo_output_raw(v) -> list:
     c = np.asarray(v.fc.commands, float)
     us = np.empty(c.size)
     surf = np.ones(c.size, bool)
-    surf[4::5] = False
+    surf[THRUST::CHANNELS_PER_AIRCRAFT] = False
     us[surf] = US_NEUTRAL + US_HALF_RANGE * c[surf] / af.actuators.limit_rad
     span = af.engine.thrust_max_n - af.engine.thrust_min_n
     us[~surf] = 1000.0 + 1000.0 * (c[~surf] - af.engine.thrust_min_n) / span

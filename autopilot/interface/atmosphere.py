@@ -31,11 +31,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from autopilot.interface.frames import G0_M_S2
+
 R_STAR = 8.31432
 """Universal gas constant of the 1976 standard (J / (mol K))."""
 M0 = 0.0289644
 """Mean molar mass of sea-level air (kg / mol)."""
-G0 = 9.80665
+G0 = G0_M_S2
 """Standard gravity (m / s^2); also the unit that turns geopotential into geopotential metres."""
 R_AIR = R_STAR / M0
 """Specific gas constant of air (J / (kg K)), 287.0531."""

@@ -349,7 +349,7 @@ class AutopilotLink(_Endpoint):
 
     def send_commands(self, frame_no: int, t_us: int, commands) -> None:
         """Send MBA_ACTUATOR_COMMANDS answering ``frame_no``: ``commands`` (<= 50 values, rad and N, in
-        ``sitl.models.aerodynamics.control_names`` order) at autopilot time ``t_us`` (us)."""
+        ``autopilot.interface.channels.channel_names`` order) at autopilot time ``t_us`` (us)."""
         values = [float(c) for c in commands]
         if len(values) > MAX_CHANNELS:
             raise ValueError(f"{len(values)} commands: at most {MAX_CHANNELS}")

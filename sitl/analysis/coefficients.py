@@ -14,7 +14,7 @@ import numpy as np
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 
 
 def rigid_coefficients(af: Airframe, alpha_rad: float, beta_rad: float = 0.0, model: FlightModel | None = None) -> dict:

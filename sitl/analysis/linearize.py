@@ -1,6 +1,6 @@
 """Numerical linearisation of the nonlinear formation model about trim, in the paper's states.
 
-The model is differentiated by central differences in the Euler state of :mod:`sitl.flightmodel`
+The model is differentiated by central differences in the Euler state of :mod:`sitl.plant`
 (x = [pN, pE, pD, phi, theta, psi, joint angles, u]) and then transformed, with the Jacobian T of the
 map to the paper's states, A_p = T A T^-1, B_p = T B, C_p = C T^-1. Paper states (Eq. 16), main
 aircraft m (AC5 for hale10):
@@ -11,7 +11,7 @@ aircraft m (AC5 for hale10):
 joints lock the relative yaw, so they are functions of the joint angles). The navigation states
 ``x_N, y_E, H, Psi_m`` (m, m, m, rad) complete the full set. Rates in rad/s, angles in rad, V in m/s.
 
-Inputs: the 5 N physical controls (:func:`sitl.models.aerodynamics.control_names`: surface angles in rad,
+Inputs: the 5 N physical controls (:func:`autopilot.interface.channels.channel_names`: surface angles in rad,
 thrust in N) and the vertical wind on every aircraft ``wind_d_k`` (m/s, NED down). Outputs: the
 inner-loop set of design basis Sect. 4 (41 for hale10): pitch and roll rate of every aircraft and the
 main aircraft's yaw rate, the bank differences dPhi_i = Phi_m - Phi_i, the pitch differences
@@ -26,9 +26,11 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from autopilot.interface import frames as fr
+
 from sitl.models import multibody as mb
 from autopilot.interface.airframe import Airframe
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.trim import TrimResult, trim
 
 
@@ -64,7 +66,7 @@ def _aircraft_kinematics(model: FlightModel, x):
     """Euler angles (N,3) [phi, theta, psi], body rates (N,3) and root quantities from the Euler state."""
     q, u = model.q_u_from_euler_state(x)
     C = mb.body_attitudes(model.formation, q)
-    eul = mb.euler_321(C)
+    eul = fr.euler_321(C)
     v, w = mb.body_velocities(model.formation, q, u)
     return q, u, C, eul, v, w
 

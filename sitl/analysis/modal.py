@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.interface.frames import G0_M_S2
+
 
 @dataclass
 class Mode:
@@ -89,7 +91,7 @@ def analyse(A: np.ndarray, state_names: list[str], n: int, main: int, v_trim_m_s
     return modes
 
 
-def _name_classical(modes: list[Mode], v_trim_m_s: float, g: float = 9.80665) -> None:
+def _name_classical(modes: list[Mode], v_trim_m_s: float, g: float = G0_M_S2) -> None:
     """Give the classical names to the modes that fit them best (rules in the module docstring)."""
     cplx = [md for md in modes if abs(md.eigenvalue.imag) > 1e-9]
     real = [md for md in modes if abs(md.eigenvalue.imag) <= 1e-9]

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.models.aerodynamics import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
+from autopilot.interface.channels import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel
 
 
 @dataclass

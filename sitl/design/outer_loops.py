@@ -26,8 +26,8 @@ import numpy as np
 
 from .discretise import discretise
 from .reduction import BalancedController
+from autopilot.interface.frames import G0_M_S2 as G
 
-G = 9.80665
 DEG = math.pi / 180.0
 T_WASHOUT = 0.2
 K_BANK = 2.0

@@ -115,7 +115,7 @@ import control as ct
 import numpy as np
 
 from autopilot.interface.airframe import Airframe
-from ..flightmodel import FlightModel
+from sitl.plant import FlightModel
 from sitl.analysis.linearize import jacobians, linearize, paper_state_names
 from . import discretise as dz
 from autopilot.interface import controller_file as ex

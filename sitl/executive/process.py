@@ -35,8 +35,9 @@ import numpy as np
 from numba import njit
 
 from sitl.models import stall
-from sitl.models.actuators import channel_names
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, control_index
 from autopilot.interface.airframe import GAUSS_T, Airframe
+from autopilot.interface.frames import G0_M_S2
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
 from sitl.executive.scenario import Event, Scenario
@@ -127,7 +128,7 @@ def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) ->
         t_us, quat[m].tolist(), *map(float, w[m]), _int(math.degrees(lat) * 1e7, 31), _int(math.degrees(lon) * 1e7, 31),
         _int(alt * 1000.0, 31), *[_int(x * 100.0, 15) for x in vn[m]],
         _int(_indicated(tr.airspeed_m_s[m], alt) * 100.0, 16, False), _int(tr.airspeed_m_s[m] * 100.0, 16, False),
-        *[_int(x / 9.80665 * 1000.0, 15) for x in (acc[m] - 9.80665 * C[m, 2, :])]))
+        *[_int(x / G0_M_S2 * 1000.0, 15) for x in (acc[m] - G0_M_S2 * C[m, 2, :])]))
     return out
 
 
@@ -256,7 +257,7 @@ class ControlChannel:
         else:
             if not 0 <= m.channel < 5:
                 return None
-            p = {"channel": channel_names(self.n)[5 * m.aircraft + m.channel]}
+            p = {"channel": channel_names(self.n)[control_index(m.aircraft, m.channel)]}
             if kind == "actuator_stuck" and math.isfinite(m.params[0]) and m.params[1] > 0.5:
                 p["value_rad"] = float(m.params[0])
         return Event(t, kind, p, 0)
@@ -357,19 +358,19 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
 
 
 def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
-    c = np.asarray(msg.commands[:5 * n], dtype=float)
-    if c.size != 5 * n or not np.all(np.isfinite(c)):
+    c = np.asarray(msg.commands[:CHANNELS_PER_AIRCRAFT * n], dtype=float)
+    if c.size != CHANNELS_PER_AIRCRAFT * n or not np.all(np.isfinite(c)):
         return previous  # malformed: keep the last good commands
     return c
 
 
 def main_from_args(args) -> int:
     from autopilot.interface.airframe import load_airframe, with_aero
-    from sitl.models.aerodynamics import control_names
+    from autopilot.interface.channels import channel_names
     from sitl.executive.scenario import load_scenario
 
     af = load_airframe(args.airframe)
-    scen = load_scenario(args.scenario, af.n, control_names(af.n)) if args.scenario else None
+    scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
     af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,

@@ -36,7 +36,7 @@ A scenario is TOML::
     [[event]]
     t_s = 50.0
     type = "actuator_stuck"         # also actuator_free
-    channel = "elevator_3"          # a name of sitl.models.aerodynamics.control_names
+    channel = "elevator_3"          # a name of autopilot.interface.channels.channel_names
     value_deg = 2.0                 # optional: stuck at this angle (default: where it is);
                                     # an engine (thrust_k) takes value_n (N) instead
 

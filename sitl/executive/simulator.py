@@ -34,71 +34,18 @@ from numba import njit
 
 from sitl.models import multibody as mb
 from sitl.models import vlm
-from sitl.models.actuators import ActuatorBank, index_of
+from autopilot.interface.channels import index_of
+from sitl.models.actuators import ActuatorBank
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
-from sitl.flightmodel import FlightModel
+from sitl.plant import FlightModel, _rk4_plant, _stage
 from sitl.executive.scenario import Scenario
 from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
 from sitl.analysis.trim import trim
 from sitl.models.wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
 
 
-# --------------------------------------------------------------------------- compiled plant step
-@njit(cache=True)
-def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
-           owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
-           clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
-    """qdot, udot, applied force and torque (body axes), strip c_l, the air speed of every panel and the
-    polar strips' rotations (started from ``theta0``, :func:`sitl.models.vlm._decamber`)."""
-    R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
-    n_p = owner.shape[0]
-    wb = np.empty((n_p, 3))
-    for i in range(n_p):
-        k = owner[i]
-        for j in range(3):
-            wb[i, j] = C[k, 0, j] * wind_ned[i, 0] + C[k, 1, j] * wind_ned[i, 1] + C[k, 2, j] * wind_ned[i, 2]
-    force, moment, f_ind, gamma, cl, flag, theta = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
-                                                      e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
-                                                      polar, v, w, wb, delta, rho, theta0)
-    n_b = mass.shape[0]
-    F = force.copy()
-    for k in range(n_b):
-        for j in range(3):
-            F[k, j] += mass[k] * g * C[k, 2, j]  # weight in body axes, m C^T [0, 0, g]
-        F[k, 0] += delta[5 * k + 4]  # thrust along body x through the CG
-    udot = mb._udot(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, moment)
-    return mb._qdot(q, u), udot, F, moment, cl, flag, wb, theta
-
-
-@njit(cache=True)
-def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta1):
-    """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end. The strip
-    iteration of every stage starts from the previous stage's rotations (``theta1``: stage 1's)."""
-    (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
-    (owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
-     clmin, n_owner, polar) = vlm_args
-    q2 = q + 0.5 * dt * q1d
-    u2 = u + 0.5 * dt * u1d
-    q2d, u2d, _, _, _, _, _, th2 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q2, u2, d1, w1, rho, g, theta1)
-    q3 = q + 0.5 * dt * q2d
-    u3 = u + 0.5 * dt * u2d
-    q3d, u3d, _, _, _, _, _, th3 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q3, u3, d1, w1, rho, g, th2)
-    q4 = q + dt * q3d
-    u4 = u + dt * u3d
-    q4d, u4d, _, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
-                                     strip_chord, clmax, clmin, n_owner, polar, q4, u4, d2, w1, rho, g, th3)
-    qn = q + dt / 6.0 * (q1d + 2.0 * q2d + 2.0 * q3d + q4d)
-    un = u + dt / 6.0 * (u1d + 2.0 * u2d + 2.0 * u3d + u4d)
-    qn[3:7] /= math.sqrt(qn[3] ** 2 + qn[4] ** 2 + qn[5] ** 2 + qn[6] ** 2)
-    return qn, un
-
-
+# --------------------------------------------------------------------------- truth air data
 @njit(cache=True)
 def _air_data(owner, mid, strip_ptr, n_b, C, v, w, wind_body, wind_ned):
     """Local airspeed of every strip (mean over its panels' bound vortices), mean wind over every

@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.interface import frames as fr
+
 from sitl.models import multibody as mb
 from sitl.models import stall
 from autopilot.interface.atomic import atomic_write
@@ -68,7 +70,7 @@ class TruthLog:
         r["q"].append(truth.q)
         r["u"].append(truth.u)
         r["udot"].append(truth.udot)
-        r["euler_rad"].append(mb.euler_321(C))
+        r["euler_rad"].append(fr.euler_321(C))
         r["position_ned_m"].append(pos)
         r["airspeed_m_s"].append(truth.airspeed_m_s)
         r["controls"].append(truth.controls)

@@ -30,7 +30,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from sitl.models.aerodynamics import control_names
+from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import airframes_dir, load_airframe
 from autopilot.interface.atomic import atomic_write
 
@@ -173,7 +173,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
     commands = rep.load_commands(scen_file) if scen_file else []
     scen_name = scen_file.stem if scen_file else Path(mission).stem
-    scen = load_scenario(scen_file, af.n, control_names(af.n)) if scen_file else None
+    scen = load_scenario(scen_file, af.n, channel_names(af.n)) if scen_file else None
     duration = duration_s or (scen.duration_s if scen is not None and scen.duration_s else 300.0)
     commands = [c for c in commands if c.t_s < duration]
     run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"

@@ -394,7 +394,7 @@ def _strip_mid(af):
     """Strip mid points (S,3) in their owner's body axes (m) from the airframe's lattice (cached), or None."""
     if af.config_hash not in _STRIP_MID:
         try:
-            from sitl.flightmodel import FlightModel
+            from sitl.plant import FlightModel
 
             _STRIP_MID[af.config_hash] = FlightModel(af).aero.lattice.strip_mid.copy()
         except Exception:  # noqa: BLE001 - a plot axis only: the caller falls back to equal spacing

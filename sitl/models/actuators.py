@@ -1,8 +1,6 @@
 """Control channels of the formation: 4 N surface actuators and N engines, advanced exactly.
 
-Channels (the only definition of their order): per aircraft k = 0..N-1, in this order, left flap,
-right flap, elevator, rudder, engine; channel index ``5 k + slot``; names ``flap_left_1``, ...,
-``thrust_N`` (1-based aircraft numbers, as in the paper). Surface channels are in rad, engines in N.
+Channels in the order of :mod:`autopilot.interface.channels` (surfaces in rad, engines in N).
 
 Surface actuator (every flap, elevator and rudder): a second-order servo with a rate limit R and a
 position limit P, for the command c held constant over a step (zero-order hold):
@@ -43,50 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
-SURFACES = ("flap_left", "flap_right", "elevator", "rudder")
-"""Surface channel kinds, in their per-aircraft slot order."""
-KINDS = SURFACES + ("thrust",)
-"""All channel kinds per aircraft, in slot order (slot = position in this tuple)."""
-CHANNELS_PER_AIRCRAFT = len(KINDS)
-THRUST_SLOT = KINDS.index("thrust")
-
-
-def channel_names(n: int) -> list[str]:
-    """Names of the 5 n channels in order: ``flap_left_1, flap_right_1, elevator_1, rudder_1, thrust_1, ...``."""
-    return [f"{kind}_{k + 1}" for k in range(n) for kind in KINDS]
-
-
-def channel_index(kind: str, k: int) -> int:
-    """Channel index of ``kind`` (one of :data:`KINDS`) on aircraft index k (0-based)."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown channel kind {kind!r}; expected one of {KINDS}")
-    if k < 0:
-        raise ValueError(f"aircraft index must be >= 0, got {k}")
-    return CHANNELS_PER_AIRCRAFT * k + KINDS.index(kind)
-
-
-def index_of(name: str) -> int:
-    """Channel index of a channel name such as ``"elevator_3"`` (1-based aircraft number)."""
-    kind, sep, number = name.rpartition("_")
-    if not sep or not number.isdigit() or int(number) < 1:
-        raise ValueError(f"not a channel name: {name!r} (expected e.g. 'elevator_3')")
-    return channel_index(kind, int(number) - 1)
-
-
-def kind_indices(n: int, kind: str) -> np.ndarray:
-    """Channel indices (n,) of ``kind`` on aircraft 0..n-1."""
-    return CHANNELS_PER_AIRCRAFT * np.arange(n) + KINDS.index(kind)
-
-
-def surface_indices(n: int) -> np.ndarray:
-    """Channel indices (4 n,) of every surface, in channel order."""
-    return np.array([i for i in range(CHANNELS_PER_AIRCRAFT * n) if i % CHANNELS_PER_AIRCRAFT != THRUST_SLOT])
-
-
-def thrust_indices(n: int) -> np.ndarray:
-    """Channel indices (n,) of the engines."""
-    return kind_indices(n, "thrust")
-
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, SURFACES, THRUST, index_of
 
 _BISECTIONS = 60  # halvings of a segment (<= pi / wd) when locating a crossing: below round-off
 
@@ -194,7 +149,7 @@ def _surface_step(x, v, r, h, w, zeta, rate, limit):
 def _bank_step(pos, vel, cmd, stuck, h, w, zeta, rate, limit, f_min, f_max, decay):
     """Advance every channel in place: pos (n,5) rad|N, vel (n,4) rad/s, cmd (n,5), stuck (n,5) bool.
 
-    Columns 0..3 are the surfaces, column 4 the engine (the slot order of KINDS).
+    Columns 0..3 are the surfaces, column 4 the engine (the slot order of :data:`autopilot.interface.channels.KINDS`).
     """
     n = pos.shape[0]
     for k in range(n):
@@ -213,7 +168,7 @@ class ActuatorBank:
 
     State: ``position`` (N, 5): surface deflections (rad) in columns 0..3 and thrust (N) in column 4;
     ``rate_rad_s`` (N, 4) surface rates; ``stuck`` (N, 5) bool. The flat channel order of
-    :func:`channel_names` is ``position.ravel()``.
+    :func:`autopilot.interface.channels.channel_names` is ``position.ravel()``.
     """
 
     def __init__(self, n: int, *, limit_rad: float, rate_limit_rad_s: float, bandwidth_rad_s: float,
@@ -231,7 +186,7 @@ class ActuatorBank:
         self.thrust_max_n = float(thrust_max_n)
         self.time_constant_s = float(time_constant_s)
         self.position = np.zeros((n, CHANNELS_PER_AIRCRAFT))
-        self.position[:, THRUST_SLOT] = self.thrust_min_n
+        self.position[:, THRUST] = self.thrust_min_n
         self.rate_rad_s = np.zeros((n, len(SURFACES)))
         self.stuck = np.zeros((n, CHANNELS_PER_AIRCRAFT), dtype=np.bool_)
 
@@ -249,14 +204,14 @@ class ActuatorBank:
     def _clip(self, values: np.ndarray) -> np.ndarray:
         """(N, 5) values clipped to the position and thrust limits."""
         out = np.clip(values, -self.limit_rad, self.limit_rad)
-        out[:, THRUST_SLOT] = np.clip(values[:, THRUST_SLOT], self.thrust_min_n, self.thrust_max_n)
+        out[:, THRUST] = np.clip(values[:, THRUST], self.thrust_min_n, self.thrust_max_n)
         return out
 
     def reset(self, values=None) -> None:
         """Rest (rates zero) at ``values`` (5 N,) rad | N, clipped to the limits; default zero / minimum thrust."""
         if values is None:
             self.position[:] = 0.0
-            self.position[:, THRUST_SLOT] = self.thrust_min_n
+            self.position[:, THRUST] = self.thrust_min_n
         else:
             self.position[:] = self._clip(self._as_channels(values))
         self.rate_rad_s[:] = 0.0
@@ -280,10 +235,10 @@ class ActuatorBank:
         """
         k, slot = divmod(self._index(channel), CHANNELS_PER_AIRCRAFT)
         if value is not None:
-            lo, hi = ((self.thrust_min_n, self.thrust_max_n) if slot == THRUST_SLOT
+            lo, hi = ((self.thrust_min_n, self.thrust_max_n) if slot == THRUST
                       else (-self.limit_rad, self.limit_rad))
             self.position[k, slot] = min(max(float(value), lo), hi)
-        if slot != THRUST_SLOT:
+        if slot != THRUST:
             self.rate_rad_s[k, slot] = 0.0
         self.stuck[k, slot] = True
 

@@ -11,7 +11,7 @@ Geometry of aircraft k in its body axes (origin at its CG; x fwd, y right, z dow
 - vertical tail: rectangle of ``area/height`` chord rising ``height_m`` from the tail plane, same arm,
   rudder of ``rudder_chord_fraction`` chord.
 
-Control channels follow :func:`control_names`: per aircraft ``flap_left, flap_right, elevator, rudder,
+Control channels follow :func:`autopilot.interface.channels.channel_names`: per aircraft ``flap_left, flap_right, elevator, rudder,
 thrust`` (rad, rad, rad, rad, N). Signs: flaps and elevator trailing edge down positive, rudder trailing
 edge left positive (side force to the right, nose-left yaw moment), as in the usual flight-mechanics
 convention. The zero-lift drag C_D0 q S_wing of every aircraft is spread over its wing panels along the
@@ -29,24 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.interface.channels import ELEVATOR, FLAP_L, FLAP_R, RUDDER, control_index
 from sitl.models import multibody as mb
 from sitl.models import vlm
 from autopilot.interface.airframe import Airframe, formation_mass_geometry
-
-CHANNELS_PER_AIRCRAFT = ("flap_left", "flap_right", "elevator", "rudder", "thrust")
-"""Physical control channels of one aircraft, in control-vector order."""
-FLAP_L, FLAP_R, ELEVATOR, RUDDER, THRUST = range(5)
-
-
-def control_names(n: int) -> list[str]:
-    """Names of the 5 N physical controls, e.g. ``elevator_3`` (aircraft 3), aircraft-major order."""
-    return [f"{c}_{k + 1}" for k in range(n) for c in CHANNELS_PER_AIRCRAFT]
-
-
-def control_index(k: int, channel: int) -> int:
-    """Index in the control vector of ``channel`` (FLAP_L ... THRUST) of aircraft index k (0-based)."""
-    return 5 * k + channel
-
 
 @dataclass(frozen=True)
 class PanelCounts:
@@ -134,7 +120,7 @@ class FormationAero:
     def evaluate(self, q, u, controls, rho_kg_m3: float, wind_body_panels=None) -> vlm.VLMResult:
         """Aerodynamic loads on every aircraft (body axes, about each CG) for the multibody state.
 
-        ``controls`` (5 N,) in the order of :func:`control_names` (surface angles in rad; thrust ignored
+        ``controls`` (5 N,) in the order of :func:`autopilot.interface.channels.channel_names` (surface angles in rad; thrust ignored
         here); ``wind_body_panels`` (n,3) m/s wind at each collocation point in its owner's body axes, a
         (3,) uniform body-axis wind, or None.
         """

@@ -47,8 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-G0_M_S2 = 9.80665
-"""Standard gravity (m/s^2), along +z of NED."""
+from autopilot.interface.frames import G0_M_S2, euler_to_quat, joint_dcm, quat_to_dcm
 
 
 # --------------------------------------------------------------------------- small vector kernels
@@ -115,40 +114,6 @@ def _put_col(X, k, c, a):
     X[k, 2, c] = a[2]
 
 
-@njit(cache=True)
-def quat_to_dcm(qt):
-    """DCM body -> NED of the unit quaternion qt = [q0, q1, q2, q3] (scalar first)."""
-    a, b, c, d = qt[0], qt[1], qt[2], qt[3]
-    C = np.empty((3, 3))
-    C[0, 0] = a * a + b * b - c * c - d * d
-    C[0, 1] = 2.0 * (b * c - a * d)
-    C[0, 2] = 2.0 * (b * d + a * c)
-    C[1, 0] = 2.0 * (b * c + a * d)
-    C[1, 1] = a * a - b * b + c * c - d * d
-    C[1, 2] = 2.0 * (c * d - a * b)
-    C[2, 0] = 2.0 * (b * d - a * c)
-    C[2, 1] = 2.0 * (c * d + a * b)
-    C[2, 2] = a * a - b * b - c * c + d * d
-    return C
-
-
-@njit(cache=True)
-def _joint_dcm(phi, theta):
-    """Child -> parent DCM Rx(phi) @ Ry(theta)."""
-    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    R = np.empty((3, 3))
-    R[0, 0] = ct
-    R[0, 1] = 0.0
-    R[0, 2] = st
-    R[1, 0] = sp * st
-    R[1, 1] = cp
-    R[1, 2] = -sp * ct
-    R[2, 0] = -cp * st
-    R[2, 1] = sp
-    R[2, 2] = cp * ct
-    return R
-
-
 # --------------------------------------------------------------------------- core kernels
 @njit(cache=True)
 def _kinematics(parent, order, slot, r_pj, r_cj, q, u):
@@ -168,7 +133,7 @@ def _kinematics(parent, order, slot, r_pj, r_cj, q, u):
         p = parent[k]
         j = slot[k]
         th = q[8 + j]
-        Rk = _joint_dcm(q[7 + j], th)
+        Rk = joint_dcm(q[7 + j], th)
         R[k] = Rk
         C[k] = C[p] @ Rk
         wp = _vec(w, p)
@@ -318,7 +283,7 @@ def _gravity(mass, parent, order, slot, q, g):
     for idx in range(1, n_b):
         k = order[idx]
         j = slot[k]
-        C[k] = C[parent[k]] @ _joint_dcm(q[7 + j], q[8 + j])
+        C[k] = C[parent[k]] @ joint_dcm(q[7 + j], q[8 + j])
     for k in range(n_b):
         # F_body = m C^T [0, 0, g]   (paper Eq. 13 rotated into body axes)
         Fg[k, 0] = mass[k] * g * C[k, 2, 0]
@@ -622,24 +587,6 @@ def point_velocity(formation: Formation, q, u, k: int, r_body_m) -> np.ndarray:
     v, w = body_velocities(formation, q, u)
     r = np.asarray(r_body_m, float)
     return v[k] + np.cross(w[k], r)
-
-
-def euler_321(C) -> np.ndarray:
-    """3-2-1 Euler angles [roll phi, pitch theta, yaw psi] (rad) of DCM(s) body -> NED, shape (...,3)."""
-    C = np.asarray(C, float)
-    phi = np.arctan2(C[..., 2, 1], C[..., 2, 2])
-    theta = -np.arcsin(np.clip(C[..., 2, 0], -1.0, 1.0))
-    psi = np.arctan2(C[..., 1, 0], C[..., 0, 0])
-    return np.stack([phi, theta, psi], axis=-1)
-
-
-def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Quaternion (scalar first, body -> NED) of 3-2-1 Euler angles roll phi, pitch theta, yaw psi (rad)."""
-    cr, sr = np.cos(phi / 2), np.sin(phi / 2)
-    cp, sp = np.cos(theta / 2), np.sin(theta / 2)
-    cy, sy = np.cos(psi / 2), np.sin(psi / 2)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
 def joint_loads(formation: Formation, q, u, udot, force_body, torque_body):

@@ -29,10 +29,3 @@ class EngineModel:
         """dF/dt (N/s) of every engine for the commanded thrust (clipped to the limits)."""
         target = np.clip(command_n, self.thrust_min_n, self.thrust_max_n)
         return (target - thrust_n) / self.time_constant_s
-
-    @staticmethod
-    def loads(thrust_n: np.ndarray) -> np.ndarray:
-        """Body-axis force (N,3) N of the engines: [F, 0, 0] at each CG."""
-        force = np.zeros((thrust_n.shape[0], 3))
-        force[:, 0] = thrust_n
-        return force

@@ -79,7 +79,7 @@
       <field type="uint8_t" name="attempt">0 for the first transmission of the frame, incremented by every resend after a timeout.</field>
     </message>
     <message id="42201" name="MBA_ACTUATOR_COMMANDS">
-      <description>Autopilot to SITL: actuator commands answering frame frame_no. Channel 5 k + c is channel c (flap_left, flap_right, elevator, rudder, thrust) of aircraft k, as sitl.aerodynamics.control_names(n).</description>
+      <description>Autopilot to SITL: actuator commands answering frame frame_no. Channel 5 k + c is channel c (flap_left, flap_right, elevator, rudder, thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).</description>
       <field type="uint32_t" name="frame_no">Frame answered (MBA_FRAME.frame_no).</field>
       <field type="uint64_t" name="time_usec" units="us">Autopilot time of the commands.</field>
       <field type="float[50]" name="commands">Commands: surfaces in rad (trailing edge down positive; rudder trailing edge left positive), thrust in N. Entries from count on are 0.</field>

@@ -6630,7 +6630,7 @@ class MAVLink_mba_actuator_commands_message(MAVLink_message):
     Autopilot to SITL: actuator commands answering frame frame_no.
     Channel 5 k + c is channel c (flap_left, flap_right, elevator,
     rudder, thrust) of aircraft k, as
-    sitl.aerodynamics.control_names(n).
+    autopilot.interface.channels.channel_names(n).
     """
 
     id = MAVLINK_MSG_ID_MBA_ACTUATOR_COMMANDS
@@ -17619,7 +17619,7 @@ class MAVLink(object):
         """
         Autopilot to SITL: actuator commands answering frame frame_no. Channel
         5 k + c is channel c (flap_left, flap_right, elevator, rudder,
-        thrust) of aircraft k, as sitl.aerodynamics.control_names(n).
+        thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).
 
         frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
         time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
@@ -17633,7 +17633,7 @@ class MAVLink(object):
         """
         Autopilot to SITL: actuator commands answering frame frame_no. Channel
         5 k + c is channel c (flap_left, flap_right, elevator, rudder,
-        thrust) of aircraft k, as sitl.aerodynamics.control_names(n).
+        thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).
 
         frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
         time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
