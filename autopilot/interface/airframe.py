@@ -340,7 +340,7 @@ class Airfoil:
 
 AERO_MODELS = ("linear", "polar")
 """Aerodynamic models: 'linear' = the paper's lattice (no stall, one C_D0); 'polar' = strips follow the
-section polar of [airfoil] (stall, profile drag per strip; sitl.models.vlm, *Section polars*)."""
+section polar of [airfoil] (stall, profile drag per strip; sitl.models.vlm; README, Aerodynamics)."""
 
 
 @dataclass(frozen=True)
