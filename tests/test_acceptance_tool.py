@@ -69,7 +69,7 @@ def test_reversal_goes_to_60_deg_on_the_other_side_of_the_original_heading():
     c1, c2 = load_commands(acc.scenario_file("hale10", "S3_reversal"))
     assert c1.relative and c2.relative and c1.t_s < c2.t_s
     assert math.degrees(c1.value) == pytest.approx(60.0)
-    assert math.degrees(c1.value + c2.value) == pytest.approx(-60.0)  # relative commands add up (sitl/fly.py)
+    assert math.degrees(c1.value + c2.value) == pytest.approx(-60.0)  # relative commands add up (sitl/jobs/fly.py)
     af = load_airframe("hale10")
     s5 = load_scenario(acc.scenario_file("hale10", "S5_1p5"), af.n, channel_names(af.n))
     assert s5.events[0].params["level"] == 1.5 and s5.events[1].t_s - s5.events[0].t_s == 600.0

@@ -1,4 +1,4 @@
-"""Tests of the airframe files and their validating loader (sitl/airframe.py)."""
+"""Tests of the airframe files and their validating loader (autopilot/interface/airframe.py)."""
 
 import dataclasses
 import math

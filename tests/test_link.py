@@ -1,4 +1,4 @@
-"""Tests of the SITL <-> autopilot MAVLink link (sitl/link.py) over UDP on 127.0.0.1.
+"""Tests of the SITL <-> autopilot MAVLink link (autopilot/interface/link.py) over UDP on 127.0.0.1.
 
 Every blocking call has a timeout, synchronisation is by the request-response protocol itself (or by
 joining threads), every socket is bound to 127.0.0.1 port 0 and closed, every thread is joined.

@@ -23,7 +23,7 @@ def sitl_scenario(name):
         return sc.load_scenario(path, AF.n, channel_names(AF.n))
     except sc.ScenarioError as exc:
         if "unknown key 'command'" in str(exc):
-            pytest.fail("sitl/scenario.py must accept the [[command]] tables of the ground station: "
+            pytest.fail("sitl/executive/scenario.py must accept the [[command]] tables of the ground station: "
                         f"add 'command' to _TOP_KEYS ({exc})")
         raise
 

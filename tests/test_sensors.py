@@ -1,4 +1,4 @@
-"""Tests of the sensor suite (sitl/sensors.py): noise statistics, bias models, quantisation, exact rates,
+"""Tests of the sensor suite (sitl/models/sensors.py): noise statistics, bias models, quantisation, exact rates,
 GPS, faults and determinism.
 
 Statistical tolerances are Z = 5 standard errors of the estimate for the sample size n at hand (a

@@ -1,4 +1,4 @@
-"""Vortex-lattice method (sitl/vlm.py) against independent theory.
+"""Vortex-lattice method (sitl/models/vlm.py) against independent theory.
 
 References used as the independent side:
 - Tuck (1993), "Some accurate solutions of the lifting surface integral equation", J. Austral. Math. Soc.

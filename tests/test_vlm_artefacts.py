@@ -1,4 +1,4 @@
-"""Lattice artefacts of sitl/vlm.py that once moved the flight model: the grown wake core and the mesh.
+"""Lattice artefacts of sitl/models/vlm.py that once moved the flight model: the grown wake core and the mesh.
 
 - The growing core of the trailing legs (``wake_core_growth``) must not cut the sidewash a fin feels in
   roll: one hale10 aircraft with tails against AeroSandbox's VortexLatticeMethod on identical flat-plate

@@ -285,7 +285,7 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
         pre = (t >= t0 - 5.0) & (t <= t0)
         h0 = float(heading[pre].mean()) if pre.any() else float(heading[0])
         steps = [c.value for c in commands]
-        target = h0 + math.degrees(sum(steps))  # relative commands add up (sitl/fly.py)
+        target = h0 + math.degrees(sum(steps))  # relative commands add up (sitl/jobs/fly.py)
         t_last = cmd_t[-1] if cmd_t else nan
         err = heading - target
         settle, reach = _band_settling(t, err, LIMITS["S3_band_deg"], t_last)

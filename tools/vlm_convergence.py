@@ -1,4 +1,4 @@
-"""Panel-convergence study and timing of the VLM (sitl/vlm.py) on the design-basis formation.
+"""Panel-convergence study and timing of the VLM (sitl/models/vlm.py) on the design-basis formation.
 
 Builds N = 10 rigid aircraft of the design basis (/work/shared/design-basis.md Sects. 1-2) tip to tip with
 the generic `LiftingSurface`/`Lattice` API, evaluates C_L, C_Di, C_Y, C_l, C_m, C_n at alpha = 5 deg,

@@ -5,7 +5,7 @@
   lockstep link and of the autopilot's formation telemetry. All quantities are SI (the units attribute
   of every field), angles in rad, times in us since the start of the simulation.
   Aircraft indices k are 0-based (0 = left wing tip, see docs/conventions.md).
-  The include is resolved by sitl/mavlink/generate.py against the common.xml that ships with pymavlink.
+  The include is resolved by autopilot/interface/mavlink/generate.py against the common.xml that ships with pymavlink.
 -->
 <mavlink>
   <include>common.xml</include>
@@ -43,7 +43,7 @@
       </entry>
     </enum>
     <enum name="MBA_SENSOR_ID">
-      <description>Sensor of one aircraft, numbered as sitl.sensors.SENSORS.</description>
+      <description>Sensor of one aircraft, numbered as sitl.models.sensors.SENSORS.</description>
       <entry value="0" name="MBA_SENSOR_ID_GYRO">
         <description>Rate gyro (HIL_SENSOR xgyro..zgyro).</description>
       </entry>
@@ -110,7 +110,7 @@
       <field type="float" name="beta" units="rad">Sideslip angle at the CG.</field>
       <extensions/>
       <field type="float" name="stall_margin">Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips.</field>
-      <field type="uint8_t" name="stall_strip">Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none.</field>
+      <field type="uint8_t" name="stall_strip">Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/executive/truthlog.py); 255 = none.</field>
     </message>
     <message id="42204" name="MBA_FORMATION_SHAPE">
       <description>Autopilot to GCS: estimated shape of the formation.</description>

@@ -17619,7 +17619,8 @@ class MAVLink(object):
         """
         Autopilot to SITL: actuator commands answering frame frame_no. Channel
         5 k + c is channel c (flap_left, flap_right, elevator, rudder,
-        thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).
+        thrust) of aircraft k, as
+        autopilot.interface.channels.channel_names(n).
 
         frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
         time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
@@ -17633,7 +17634,8 @@ class MAVLink(object):
         """
         Autopilot to SITL: actuator commands answering frame frame_no. Channel
         5 k + c is channel c (flap_left, flap_right, elevator, rudder,
-        thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).
+        thrust) of aircraft k, as
+        autopilot.interface.channels.channel_names(n).
 
         frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
         time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
@@ -17687,7 +17689,7 @@ class MAVLink(object):
         alpha                     : Angle of attack at the CG. [rad] (type:float)
         beta                      : Sideslip angle at the CG. [rad] (type:float)
         stall_margin              : Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips. (type:float)
-        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none. (type:uint8_t)
+        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/executive/truthlog.py); 255 = none. (type:uint8_t)
 
         """
         return MAVLink_mba_truth_message(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta, stall_margin, stall_strip)
@@ -17714,7 +17716,7 @@ class MAVLink(object):
         alpha                     : Angle of attack at the CG. [rad] (type:float)
         beta                      : Sideslip angle at the CG. [rad] (type:float)
         stall_margin              : Worst local stall margin of the aircraft: the largest c_l / c_l,max over its wing strips (vortex-lattice section lift coefficient over its maximum; 1 = local stall). NaN without wing strips. (type:float)
-        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/truthlog.py); 255 = none. (type:uint8_t)
+        stall_strip               : Where it occurs: index of that strip among the formation's wing strips in spanwise order, left wing tip of aircraft 0 = 0 (the wing_strips of the truth log, sitl/executive/truthlog.py); 255 = none. (type:uint8_t)
 
         """
         self.send(self.mba_truth_encode(time_usec, aircraft, q, rollspeed, pitchspeed, yawspeed, x, y, z, vx, vy, vz, airspeed, alpha, beta, stall_margin, stall_strip), force_mavlink1=force_mavlink1)

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Rigid body for the N = 1 comparison of sitl.multibody (tests/test_jsbsim_single.py): 409 kg,
+<!-- Rigid body for the N = 1 comparison of sitl.models.multibody (tests/test_jsbsim_single.py): 409 kg,
      Ixx 12000, Iyy 2200, Izz 14000 kg m^2, no products of inertia,
      CG at the structural origin. No aerodynamics, no propulsion, no ground contacts: the only loads
      are gravity and the body-axis force and moment of <external_reactions>, whose components
