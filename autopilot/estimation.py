@@ -1,7 +1,7 @@
 """State estimation of the formation: attitude and rates of every aircraft, navigation of the formation.
 
 Flight code: it consumes the typed samples of :mod:`autopilot.messages` and imports only parameters
-(:mod:`autopilot.interface.airframe`) and the standard atmosphere (:mod:`autopilot.interface.atmosphere`); the small kinematics it
+(:mod:`sitl.airframe`) and the standard atmosphere (:mod:`sitl.atmosphere`); the small kinematics it
 needs (quaternions, the joint rotation Rx(phi) Ry(theta), docs/conventions.md) are written out here.
 
 Design (SI, NED, body axes; r = root = main aircraft, c = child, p = its parent)
@@ -56,7 +56,7 @@ from the root out to k. Three filters:
    p += v dt + a dt^2/2, v += a dt, a = C_r f_r + [0, 0, g]. Measurements, every aircraft's reduced to the
    root by the kinematics dp_k = sum (C_p r_PJ - C_c r_CJ), dv_k = sum (C_p (w_p x r_PJ) - C_c (w_c x r_CJ))
    along the chain: GPS position and velocity (h = p + dp_k, v + dv_k), baro altitude from
-   ``autopilot.interface.atmosphere.altitude_from_pressure_m`` (h = h0 - p_D - dp_kD + b_baro), pitot true airspeed
+   ``sitl.atmosphere.altitude_from_pressure_m`` (h = h0 - p_D - dp_kD + b_baro), pitot true airspeed
    (V = sqrt(2 q_c / rho), rho = p / (R T); h = |v + dv_k - w|) and synthetic sideslip of the root
    (h = (C_r e_y) . (v - w) = 0). Without GPS it dead-reckons on airspeed, heading and the held wind
    estimate; without pitots the airspeed is |v - w|.

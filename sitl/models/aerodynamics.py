@@ -42,10 +42,8 @@ class PanelCounts:
     the joints (``tip_span`` on the two halves at the formation tips, sine spacing towards the tip;
     0: as the others). Tailplane halves ``htail_span_half`` x ``htail_chord``, cosine (clustered at the fin
     junction, where the tailplane is the fin's end plate). Fin ``vtail_span`` x ``vtail_chord``, cosine.
-    Three chordwise tailplane panels (the elevator hinge a panel edge, one panel behind it): with one,
-    the elevator has no flap pitching moment and the trimmed formation's C_m moved by 0.011 (hale10)
-    and 0.022 (demo3) against a fine lattice, the trim elevator by 0.6 and 1.1 deg; with three, by
-    less than 0.001 and 0.1 deg (``tests/test_vlm_artefacts.py``).
+    Three chordwise tailplane panels put the elevator hinge on a panel edge with one panel behind it
+    (why: ``docs/vortex-lattice.md``, *Panel counts*).
     """
 
     wing_span_half: int = 4

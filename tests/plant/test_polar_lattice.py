@@ -61,7 +61,7 @@ def test_committed_table_is_what_neuralfoil_gives():
     from pathlib import Path
 
     p = load_polar(POLAR)
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     coords = np.array([[float(x) for x in line.split()] for line in
                        (root / "params/airfoils/fx63137.dat").read_text().splitlines()[1:] if len(line.split()) == 2])
     alpha = np.degrees(p.alpha_rad[::8])

@@ -8,7 +8,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import sys
 import time
 
 import pytest
@@ -19,8 +18,7 @@ from autopilot.gcs.signing import (EPOCH_UNIX_S, TICKS_PER_S, Signing, SigningEr
                                    unix_to_ticks, write_key_file)
 from autopilot.interface.mavlink import dialect
 
-sys.path.insert(0, os.path.dirname(__file__))
-from gcs_fuzz import GroundStation, poll_stat, poll_until  # noqa: E402
+from gcs_fuzz import GroundStation, poll_stat, poll_until
 
 KEY = bytes(range(32))  # has non-printable bytes: a raw key
 OTHER_KEY = hashlib.sha256(b"not the key").digest()

@@ -14,7 +14,7 @@ from autopilot.interface.airframe import load_airframe
 from sitl.jobs.report import load_commands
 from sitl.executive.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("acceptance_tool", ROOT / "tools" / "acceptance.py")
 acc = importlib.util.module_from_spec(_spec)
 sys.modules["acceptance_tool"] = acc  # its dataclasses look their module up

@@ -12,7 +12,7 @@ from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
 from sitl.jobs.report import load_commands
 
-FOLDER = Path(__file__).resolve().parent.parent / "params" / "scenarios"
+FOLDER = Path(__file__).resolve().parents[2] / "params" / "scenarios"
 NAMES = ["S1", "S2", "S3", "S4", "S5", "demo"]
 AF = load_airframe("hale10")
 

@@ -10,7 +10,7 @@ import pytest
 from autopilot.interface.airframe import load_airframe, with_overrides
 from autopilot.interface.controller_file import controllers_dir
 
-from test_sitl_process import free_ports, stop
+from processes import free_ports, stop
 
 
 def test_two_processes_fly_hale10_level_for_40_s(tmp_path):

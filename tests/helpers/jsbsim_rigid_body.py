@@ -24,7 +24,7 @@ from typing import Callable, NamedTuple
 import jsbsim
 import numpy as np
 
-JSBSIM_ROOT = Path(__file__).resolve().parent / "data" / "jsbsim"
+JSBSIM_ROOT = Path(__file__).resolve().parents[1] / "data" / "jsbsim"
 PLANET_FILE = JSBSIM_ROOT / "planet" / "flat_earth.xml"
 START_ALTITUDE_M = 20000.0
 """Start altitude (m) at which the planet's gravity equals G0_M_S2."""

@@ -9,18 +9,15 @@ the kernel never drops one and the counts are exact.
 
 from __future__ import annotations
 
-import os
 import select
 import socket
-import sys
 import time
 
 from autopilot.gcs.endpoints import GcsLinks
 from autopilot.gcs.signing import Signing
 from autopilot.interface.mavlink import dialect
 
-sys.path.insert(0, os.path.dirname(__file__))
-from gcs_fuzz import KINDS, GroundStation, fuzz_datagrams, poll_until  # noqa: E402
+from gcs_fuzz import KINDS, GroundStation, fuzz_datagrams, poll_until
 
 N_FUZZ = 100_000
 BUDGET_S = 60.0

@@ -19,7 +19,7 @@ from sitl.jobs.autotest import CommandRefused, GroundStation
 from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
-from test_sitl_process import free_ports
+from processes import free_ports
 
 
 

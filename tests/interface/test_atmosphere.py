@@ -13,8 +13,6 @@ differs by that plus another 3.45e-6; temperatures agree to round-off.
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import jsbsim
 import numpy as np
@@ -23,8 +21,7 @@ from numba import njit
 
 from autopilot.interface import atmosphere as atm
 
-sys.path.insert(0, os.path.dirname(__file__))
-from jsbsim_rigid_body import FT_M, JSBSIM_ROOT, LBF_N, SLUG_KG  # noqa: E402
+from jsbsim_rigid_body import FT_M, JSBSIM_ROOT, LBF_N, SLUG_KG
 
 PSF_PA = LBF_N / FT_M**2
 SLUG_FT3_KG_M3 = SLUG_KG / FT_M**3

@@ -18,7 +18,7 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
     out = tmp_path / "run"
     # the committed law under another name, to see that --controller reaches the autopilot
     ctl = tmp_path / "law_under_test.npz"
-    shutil.copyfile(Path(__file__).parents[1] / "params" / "controllers" / "hale10.npz", ctl)
+    shutil.copyfile(Path(__file__).parents[2] / "params" / "controllers" / "hale10.npz", ctl)
     r = subprocess.run([sys.executable, "-m", "sitl", "fly", "--airframe", "hale10", "--scenario", str(scen),
                         "--out", str(out), "--controller", str(ctl), "--json"], capture_output=True, text=True,
                        timeout=600, cwd=tmp_path)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("autopilot", "sitl")
 PROJECT_TOP_LEVEL = {"autopilot", "sitl", "tools", "tests", "params", "docs"}
 

@@ -10,11 +10,12 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.link import AutopilotLink
 from sitl.analysis.trim import trim
+
+from processes import free_ports, stop
 
 AF = load_airframe("demo3")
 TRIM = trim(AF).controls
@@ -43,16 +44,6 @@ aircraft = 2
 """
 
 
-def free_ports(n):
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
 def start_sitl(tmp_path, *extra, ctl_port=None):
     sitl_port, ap_port, free_ctl = free_ports(3)
     ctl_port = ctl_port or free_ctl
@@ -60,13 +51,6 @@ def start_sitl(tmp_path, *extra, ctl_port=None):
            "--autopilot", f"127.0.0.1:{ap_port}", "--control-port", str(ctl_port), *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     return proc, sitl_port, ap_port
-
-
-def stop(proc):
-    """Stop a SITL process by its PID if it is still running (bounded in time)."""
-    if proc.poll() is None:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):

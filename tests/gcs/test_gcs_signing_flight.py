@@ -8,7 +8,7 @@ from autopilot.gcs.signing import write_key_file
 from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
-from test_sitl_process import free_ports
+from processes import free_ports
 from gcs_fuzz import GroundStation
 
 

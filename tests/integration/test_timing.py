@@ -12,7 +12,7 @@ import time
 
 from autopilot.executive import RealTimeScheduler
 
-from test_sitl_process import free_ports, stop
+from processes import free_ports, stop
 
 
 def test_real_time_at_speedup_1_holds_the_loop_rate(tmp_path):

@@ -6,7 +6,6 @@ as synchronisation), every socket is closed.
 
 from __future__ import annotations
 
-import os
 import socket
 import sys
 
@@ -15,8 +14,7 @@ import pytest
 from autopilot.gcs.endpoints import DEFAULT_ENDPOINTS, MAX_PACKETS_PER_DATAGRAM, EndpointSpec, GcsLinks
 from autopilot.interface.mavlink import dialect
 
-sys.path.insert(0, os.path.dirname(__file__))
-from gcs_fuzz import GroundStation, poll_stat, poll_until  # noqa: E402
+from gcs_fuzz import GroundStation, poll_stat, poll_until
 
 TIMEOUT_S = 5.0
 

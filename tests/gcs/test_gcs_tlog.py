@@ -15,8 +15,7 @@ from autopilot.gcs.signing import Signing
 from autopilot.gcs.tlog import TlogWriter
 from autopilot.interface.mavlink import dialect
 
-sys.path.insert(0, os.path.dirname(__file__))
-from gcs_fuzz import GroundStation, poll_until  # noqa: E402
+from gcs_fuzz import GroundStation, poll_until
 
 mavutil = pytest.importorskip("pymavlink.mavutil")
 

@@ -5,14 +5,10 @@ Error measure everywhere: ||x_num - x_ref|| / max(||x_ref||, floor), floor = 1 i
 """
 from __future__ import annotations
 
-import os
-import sys
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from kane_reference import parent_of, reference_model, root_index  # noqa: E402
+from kane_reference import parent_of, reference_model, root_index
 
 G = 9.80665
 N_CASES = 100

@@ -16,9 +16,6 @@ instead of mid-step 0.12 deg / 0.25 m/s, a 1e-5 error in g 0.04 m / 2.4e-3 m/s.
 
 from __future__ import annotations
 
-import os
-import sys
-
 import numpy as np
 import pytest
 
@@ -26,8 +23,7 @@ from autopilot.interface import frames as fr
 
 from sitl.models import multibody as mb
 
-sys.path.insert(0, os.path.dirname(__file__))
-import jsbsim_rigid_body as jrb  # noqa: E402
+import jsbsim_rigid_body as jrb
 
 DT_S = 1.0 / 120.0
 DURATION_S = 30.0

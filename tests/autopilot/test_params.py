@@ -52,5 +52,5 @@ def test_parm_round_trip_and_refusal(tmp_path):
 def test_readme_parameter_reference_is_the_generated_one():
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert reference_markdown() in readme, "regenerate the README table: python -m autopilot.params"

@@ -17,7 +17,7 @@ import pytest
 
 from sitl.models import vlm
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import vlm_convergence as conv  # noqa: E402
 
 V, RHO = 10.0, 1.0

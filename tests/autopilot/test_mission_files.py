@@ -8,7 +8,7 @@ import pytest
 from autopilot.mission import Mission, MissionError, MissionItem, validate_item
 from autopilot.interface.mavlink import dialect as d
 
-MISSIONS = Path(__file__).resolve().parent.parent / "params" / "missions"
+MISSIONS = Path(__file__).resolve().parents[2] / "params" / "missions"
 HEADER = "QGC WPL 110\n"
 HOME = "0\t1\t0\t16\t0\t0\t0\t0\t40.0\t0.0\t20000\t1\n"
 

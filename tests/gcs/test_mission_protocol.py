@@ -12,7 +12,7 @@ from autopilot.interface.mavlink import dialect as d
 VEHICLE = (1, 1)
 GCS = (255, 190)
 OTHER_GCS = (254, 190)
-MISSIONS = Path(__file__).resolve().parent.parent / "params" / "missions"
+MISSIONS = Path(__file__).resolve().parents[2] / "params" / "missions"
 SQUARE = MISSIONS / "square_20km.waypoints"
 
 
