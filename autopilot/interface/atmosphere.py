@@ -107,6 +107,12 @@ def geometric_altitude_m(hgp_m):
 
 
 @njit(cache=True)
+def gravity_m_s2(h_m):
+    """Gravity of the standard (m/s^2) at the geometric altitude h (m): g0 (r0 / (r0 + h))^2."""
+    return G0 * (R0_EARTH_M / (R0_EARTH_M + h_m)) ** 2
+
+
+@njit(cache=True)
 def _layer(hgp_m):
     """Index b of the layer holding geopotential altitude H (m'); a boundary belongs to the upper layer."""
     if not (_HGP_MIN <= hgp_m <= _HGP_MAX):

@@ -7,6 +7,8 @@ a joint's child -> parent rotation Rx(phi) Ry(theta) (relative roll, then relati
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -64,3 +66,32 @@ def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
     cy, sy = np.cos(psi / 2), np.sin(psi / 2)
     return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+@njit(cache=True)
+def dcm_to_quat(C) -> np.ndarray:
+    """Quaternion (scalar first) of a body -> NED DCM (Shepperd's method)."""
+    q = np.zeros(4)
+    tr = C[0, 0] + C[1, 1] + C[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q[0] = 0.25 * s
+        q[1] = (C[2, 1] - C[1, 2]) / s
+        q[2] = (C[0, 2] - C[2, 0]) / s
+        q[3] = (C[1, 0] - C[0, 1]) / s
+    else:
+        i = 0  # the first largest diagonal element
+        if C[1, 1] > C[i, i]:
+            i = 1
+        if C[2, 2] > C[i, i]:
+            i = 2
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + C[i, i] - C[j, j] - C[k, k])
+        q[0] = (C[k, j] - C[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (C[j, i] + C[i, j]) / s
+        q[1 + k] = (C[k, i] + C[i, k]) / s
+    if q[0] < 0:
+        for i in range(4):
+            q[i] = -q[i]
+    return q

@@ -37,7 +37,7 @@ from numba import njit
 from sitl.models import stall
 from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, control_index
 from autopilot.interface.airframe import GAUSS_T, Airframe
-from autopilot.interface.frames import G0_M_S2
+from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
 from sitl.executive.scenario import Event, Scenario
@@ -156,14 +156,14 @@ def _geodetic(sim, p_ned):
 
 @njit(cache=True)
 def _attitude_and_flow_angles(C, v, wind_ned):
-    """Quaternion (N, 4) of every body -> NED DCM (_dcm_to_quat), angle of attack and sideslip (N,) rad of
+    """Quaternion (N, 4) of every body -> NED DCM (frames.dcm_to_quat), angle of attack and sideslip (N,) rad of
     the CG velocity relative to the air (wind_ned (N, 3) in NED)."""
     n = C.shape[0]
     quat = np.empty((n, 4))
     alpha = np.empty(n)
     beta = np.empty(n)
     for k in range(n):
-        quat[k] = _dcm_to_quat(C[k])
+        quat[k] = dcm_to_quat(C[k])
         va = np.empty(3)
         for i in range(3):
             va[i] = v[k, i] - (C[k, 0, i] * wind_ned[k, 0] + C[k, 1, i] * wind_ned[k, 1] + C[k, 2, i] * wind_ned[k, 2])
@@ -171,35 +171,6 @@ def _attitude_and_flow_angles(C, v, wind_ned):
         speed = math.sqrt(va[0] * va[0] + va[1] * va[1] + va[2] * va[2])
         beta[k] = math.asin(max(-1.0, min(1.0, va[1] / max(speed, 1e-9))))
     return quat, alpha, beta
-
-
-@njit(cache=True)
-def _dcm_to_quat(C) -> np.ndarray:
-    """Quaternion (scalar first) of a body -> NED DCM (Shepperd's method)."""
-    q = np.zeros(4)
-    tr = C[0, 0] + C[1, 1] + C[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q[0] = 0.25 * s
-        q[1] = (C[2, 1] - C[1, 2]) / s
-        q[2] = (C[0, 2] - C[2, 0]) / s
-        q[3] = (C[1, 0] - C[0, 1]) / s
-    else:
-        i = 0  # the first largest diagonal element
-        if C[1, 1] > C[i, i]:
-            i = 1
-        if C[2, 2] > C[i, i]:
-            i = 2
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + C[i, i] - C[j, j] - C[k, k])
-        q[0] = (C[k, j] - C[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (C[j, i] + C[i, j]) / s
-        q[1 + k] = (C[k, i] + C[i, k]) / s
-    if q[0] < 0:
-        for i in range(4):
-            q[i] = -q[i]
-    return q
 
 
 class ControlChannel:

@@ -62,7 +62,8 @@ import numpy as np
 from numba import njit
 
 from autopilot.interface.airframe import Airframe, Sensors
-from autopilot.interface.atmosphere import G0, R0_EARTH_M, altitude_from_pressure_m, density_kg_m3, pressure_pa, temperature_k
+from autopilot.interface.atmosphere import (altitude_from_pressure_m, density_kg_m3, gravity_m_s2, pressure_pa,
+                                            temperature_k)
 
 SENSORS = ("gyro", "accel", "mag", "baro", "temperature", "airspeed", "gps", "encoder")
 """Sensor names, in the (append-only) order of their random streams."""
@@ -265,7 +266,7 @@ def _air(alt_m):
         p[k] = pressure_pa(alt_m[k])
         rho[k] = density_kg_m3(alt_m[k])
         t[k] = temperature_k(alt_m[k])
-        g[k] = G0 * (R0_EARTH_M / (R0_EARTH_M + alt_m[k])) ** 2
+        g[k] = gravity_m_s2(alt_m[k])
     return p, rho, t, g
 
 
