@@ -14,11 +14,9 @@ import argparse
 import json
 import math
 
-import numpy as np
-
 from autopilot.interface.airframe import load_airframe
-from sitl.plant import FlightModel
 from sitl.analysis.trim import trim
+from sitl.plant import FlightModel
 
 
 def cases(af, model, t, angles_deg=(5.0, 10.0)):

@@ -37,12 +37,12 @@ import numpy as np
 
 from autopilot.flight import law_limits, mix
 from autopilot.inner_loop import InnerLoop
-from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
-from autopilot.interface.airframe import load_airframe
 from autopilot.interface import controller_file as ex
+from autopilot.interface import frames as fr
+from autopilot.interface.airframe import load_airframe
 from sitl.executive.scenario import Event, Scenario
 from sitl.executive.simulator import Simulator
+from sitl.models import multibody as mb
 
 
 def turbulence_scenario(rms_m_s: float, t_on_s: float = 0.0) -> Scenario:

@@ -62,8 +62,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from autopilot.mission import Mission, MissionError, MissionItem, validate_item
 from autopilot.interface.mavlink import dialect as d
+from autopilot.mission import Mission, MissionError, MissionItem, validate_item
 
 from .param_protocol import addressed_to, statustext
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
 from sitl.plant import FlightModel

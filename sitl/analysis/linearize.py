@@ -28,10 +28,10 @@ import numpy as np
 
 from autopilot.interface import frames as fr
 
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import Airframe
-from sitl.plant import FlightModel
 from sitl.analysis.trim import TrimResult, trim
+from sitl.models import multibody as mb
+from sitl.plant import FlightModel
 
 
 def paper_state_names(n: int, main: int) -> list[str]:

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.interface.channels import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
+from autopilot.interface.channels import ELEVATOR, FLAP_L, FLAP_R, THRUST, control_index
 from sitl.plant import FlightModel
 
 

@@ -34,16 +34,16 @@ import time
 import numpy as np
 from numba import njit
 
-from sitl.models import stall
-from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, control_index
 from autopilot.interface.airframe import GAUSS_T, Airframe
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, control_index
 from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
 from sitl.executive.scenario import Event, Scenario
-from sitl.models.sensors import SENSORS, fields_updated
 from sitl.executive.simulator import Simulator
 from sitl.executive.truthlog import TruthLog
+from sitl.models import stall
+from sitl.models.sensors import SENSORS, fields_updated
 
 CONTROL_PORT = 9004
 TRUTH_RATE_HZ = 10.0

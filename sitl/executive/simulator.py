@@ -32,17 +32,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from sitl.models import multibody as mb
-from sitl.models import vlm
-from autopilot.interface.channels import index_of
-from sitl.models.actuators import ActuatorBank
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.atmosphere import density_kg_m3
-from sitl.plant import FlightModel, _rk4_plant, _stage
-from sitl.executive.scenario import Scenario
-from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
+from autopilot.interface.channels import index_of
 from sitl.analysis.trim import trim
+from sitl.executive.scenario import Scenario
+from sitl.models import multibody as mb
+from sitl.models import vlm
+from sitl.models.actuators import ActuatorBank
+from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
 from sitl.models.wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
+from sitl.plant import FlightModel, _rk4_plant, _stage
 
 
 # --------------------------------------------------------------------------- truth air data

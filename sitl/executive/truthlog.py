@@ -45,9 +45,9 @@ import numpy as np
 
 from autopilot.interface import frames as fr
 
+from autopilot.interface.atomic import atomic_write
 from sitl.models import multibody as mb
 from sitl.models import stall
-from autopilot.interface.atomic import atomic_write
 
 
 class TruthLog:

@@ -13,8 +13,8 @@ import time
 import numpy as np
 from numba import njit
 
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe, with_overrides
+from sitl.models import multibody as mb
 from sitl.plant import Plant, PlantState
 
 

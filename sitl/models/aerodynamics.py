@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.interface.airframe import Airframe, formation_mass_geometry
 from autopilot.interface.channels import ELEVATOR, FLAP_L, FLAP_R, RUDDER, control_index
 from sitl.models import multibody as mb
 from sitl.models import vlm
-from autopilot.interface.airframe import Airframe, formation_mass_geometry
 
 @dataclass(frozen=True)
 class PanelCounts:

@@ -35,13 +35,15 @@ import numpy as np
 import pytest
 
 from autopilot.estimation import Estimator
-from autopilot.messages import AirspeedSample, BaroSample, EncoderSample, GpsSample, ImuSample
 from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import GAUSS_T, load_airframe
 from autopilot.interface.atmosphere import G0, R0_EARTH_M
-from sitl.plant import formation_from_airframe
+from autopilot.messages import AirspeedSample, BaroSample, EncoderSample, GpsSample, ImuSample
+from sitl.models import multibody as mb
 from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
+from sitl.plant import formation_from_airframe
+
+pytestmark = pytest.mark.slow  # estimator runs over simulated flights
 
 DT_S = 0.01
 WIND_NED_M_S = np.array([3.0, -4.0, 0.0])

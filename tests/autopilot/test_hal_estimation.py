@@ -3,15 +3,18 @@
 import math
 
 import numpy as np
+import pytest
 
 from autopilot.estimation import Estimator
 from autopilot.hal import decode
 from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
 from sitl.executive.process import sensor_messages
 from sitl.executive.simulator import Simulator
+from sitl.models import multibody as mb
+
+pytestmark = pytest.mark.slow  # a closed-loop flight through MAVLink
 
 
 def test_estimate_through_mavlink_matches_the_sitl_truth():

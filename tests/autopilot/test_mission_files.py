@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.mission import Mission, MissionError, MissionItem, validate_item
 from autopilot.interface.mavlink import dialect as d
+from autopilot.mission import Mission, MissionError, MissionItem, validate_item
 
 MISSIONS = Path(__file__).resolve().parents[2] / "params" / "missions"
 HEADER = "QGC WPL 110\n"

@@ -14,10 +14,10 @@ import pytest
 from autopilot import modes as M
 from autopilot import navigation as nav
 from autopilot.guidance import yaw_rate_limit
+from autopilot.interface.mavlink import dialect as d
 from autopilot.messages import Demand, Estimate
 from autopilot.mission import Mission, MissionItem
 from autopilot.params import ParamStore
-from autopilot.interface.mavlink import dialect as d
 
 HALF_SPAN = 107.635
 LAT0, LON0, ALT0 = math.radians(35.0), math.radians(-117.0), 20000.0

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.interface.airframe import load_airframe
-from sitl.design import discretise as dz
 from autopilot.interface import controller_file as ex
+from autopilot.interface.airframe import load_airframe
+from sitl.analysis.linearize import linearize
+from sitl.design import discretise as dz
 from sitl.design import margins as mg
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
 from sitl.plant import FlightModel
-from sitl.analysis.linearize import linearize
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 @pytest.mark.parametrize("name", ["demo3", "hale10"])

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from slycot.exceptions import SlycotArithmeticError
 
-from sitl.design import discretise as dz
 from autopilot.interface import controller_file as ex
+from sitl.design import discretise as dz
 from sitl.design import normalise as nm
 from sitl.design import outer_loops as ol
 from sitl.design import reduction as rd

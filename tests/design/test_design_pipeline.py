@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from autopilot.interface.airframe import load_airframe, with_aero
+from sitl.analysis.linearize import linearize
 from sitl.design import discretise as dz
 from sitl.design import normalise as nm
 from sitl.design import pipeline as pl
@@ -22,7 +23,8 @@ from sitl.design import robustness as rb
 from sitl.design import synthesis as sy
 from sitl.design import weights as wt
 from sitl.plant import FlightModel
-from sitl.analysis.linearize import linearize
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None) -> dict:

@@ -13,6 +13,8 @@ import select
 import socket
 import time
 
+import pytest
+
 from autopilot.gcs.endpoints import GcsLinks
 from autopilot.gcs.signing import Signing
 from autopilot.interface.mavlink import dialect
@@ -29,6 +31,7 @@ def _expected(datagrams) -> dict[str, int]:
             "signed": sum(d.signed for d in datagrams), "bad": sum(not d.clean for d in datagrams)}
 
 
+@pytest.mark.slow
 def test_fuzz_over_udp_then_valid_traffic_flows():
     start = time.monotonic()
     datagrams = list(fuzz_datagrams(N_FUZZ, seed=2024))

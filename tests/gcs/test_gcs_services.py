@@ -13,13 +13,15 @@ import time
 
 import pytest
 
+from autopilot.interface.mavlink import dialect as d
 from autopilot.mission import Mission, MissionItem
 from autopilot.params import DEFINITIONS
 from sitl.jobs.autotest import CommandRefused, GroundStation
-from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
 from processes import free_ports
+
+pytestmark = pytest.mark.slow  # in-process flights with a ground station
 
 
 

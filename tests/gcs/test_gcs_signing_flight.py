@@ -4,12 +4,16 @@
 import os
 import time
 
+import pytest
+
 from autopilot.gcs.signing import write_key_file
 from autopilot.interface.mavlink import dialect as d
 
 from flight_harness import InProcessFlight
 from processes import free_ports
 from gcs_fuzz import GroundStation
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 

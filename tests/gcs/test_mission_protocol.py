@@ -6,8 +6,8 @@ import pytest
 from pymavlink.dialects.v20 import common as pymav
 
 from autopilot.gcs.mission_protocol import MISSION_FILE, MissionProtocol
-from autopilot.mission import Mission, MissionError, MissionItem
 from autopilot.interface.mavlink import dialect as d
+from autopilot.mission import Mission, MissionError, MissionItem
 
 VEHICLE = (1, 1)
 GCS = (255, 190)

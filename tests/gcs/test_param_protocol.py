@@ -7,8 +7,8 @@ import pytest
 from pymavlink.dialects.v20 import common as pymav
 
 from autopilot.gcs.param_protocol import PARAMS_FILE, ParamProtocol, from_float32, statustext
-from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore
 from autopilot.interface.mavlink import dialect as d
+from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore
 
 VEHICLE = (1, 1)
 GCS = (255, 190)

@@ -14,14 +14,14 @@ import numpy as np
 
 from autopilot.gcs.server import GroundStationServer
 from autopilot.hal import decode
-from autopilot.params import ParamStore
-from autopilot.vehicle import Vehicle
 from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
+from autopilot.params import ParamStore
+from autopilot.vehicle import Vehicle
 from sitl.executive.process import sensor_messages
 from sitl.executive.simulator import Simulator
+from sitl.models import multibody as mb
 
 
 class InProcessFlight:

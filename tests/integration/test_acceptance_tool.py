@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
-from sitl.jobs.report import load_commands
+from autopilot.interface.channels import channel_names
 from sitl.executive.scenario import load_scenario
+from sitl.jobs.report import load_commands
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("acceptance_tool", ROOT / "tools" / "acceptance.py")

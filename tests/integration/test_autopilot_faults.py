@@ -8,15 +8,17 @@ import numpy as np
 import pytest
 
 from autopilot.hal import decode
-from autopilot.vehicle import Vehicle
 from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
+from autopilot.interface.channels import channel_names
 from autopilot.interface.mavlink import dialect
+from autopilot.vehicle import Vehicle
 from sitl.executive.process import sensor_messages
 from sitl.executive.scenario import parse_scenario
 from sitl.executive.simulator import Simulator
+from sitl.models import multibody as mb
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 SCENARIO = """
 name = "faults"

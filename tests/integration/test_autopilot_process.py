@@ -7,10 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from autopilot.interface.airframe import load_airframe, with_overrides
 from autopilot.interface.controller_file import controllers_dir
 
 from processes import free_ports, stop
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def test_two_processes_fly_hale10_level_for_40_s(tmp_path):

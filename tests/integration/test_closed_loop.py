@@ -14,11 +14,13 @@ import pytest
 from autopilot.flight import FlightCode
 from autopilot.hal import decode
 from autopilot.interface import frames as fr
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.mavlink import dialect
 from sitl.executive.process import sensor_messages
 from sitl.executive.simulator import Simulator
+from sitl.models import multibody as mb
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def test_hale10_holds_altitude_and_heading_in_calm_air():

@@ -8,7 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):

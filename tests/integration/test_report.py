@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
+from autopilot.interface.channels import channel_names
 from sitl.jobs.report import (Command, CommandError, load_commands, main, metrics, parse_commands, step_response,
                          write_report)
 

@@ -10,9 +10,13 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from autopilot.executive import RealTimeScheduler
 
 from processes import free_ports, stop
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def test_real_time_at_speedup_1_holds_the_loop_rate(tmp_path):

@@ -139,3 +139,15 @@ def test_a_process_loads_nothing_of_the_other_side(entry, foreign):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     loaded = [m for m in out.split() if m.startswith(foreign) and not m.startswith("autopilot.interface")]
     assert loaded == [], f"{entry} loads {loaded}"
+
+
+MAX_LINES = 800
+OVERSIZED_PENDING = {"autopilot/estimation.py", "autopilot/modes.py", "sitl/design/pipeline.py"}
+"""Modules being split by their owners (issue 15, items 3, 4 and 7); remove each entry with its split."""
+
+
+def test_no_hand_written_module_is_over_800_lines():
+    """Every module of autopilot/, sitl/ and tools/ but the generated dialect has at most 800 lines."""
+    paths = [p for pkg in PACKAGES + ("tools",) for p in (ROOT / pkg).rglob("*.py") if p.name != "mba_dialect.py"]
+    long = {str(p.relative_to(ROOT)): n for p in paths if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert set(long) <= OVERSIZED_PENDING, f"over {MAX_LINES} lines: {long}"

@@ -130,6 +130,7 @@ def _autopilot_loop(ap: AutopilotLink, stop: threading.Event, errors: list) -> N
         errors.append(e)
 
 
+@pytest.mark.slow
 def test_lockstep_through_lossy_duplicating_relay():
     """Exact accounting: a lost datagram (either way) costs the SITL one timeout and one resend; a resend
     whose frame the autopilot already has (its answer was lost) is a retry it answers from its cache;

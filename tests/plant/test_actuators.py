@@ -9,8 +9,8 @@ import pytest
 from scipy.optimize import brentq
 
 from autopilot.interface import channels as ch
-from sitl.models import actuators as act
 from autopilot.interface.airframe import load_airframe
+from sitl.models import actuators as act
 
 AF = load_airframe("hale10")
 W = AF.actuators.bandwidth_rad_s

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from sitl.models import multibody as mb
 from autopilot.interface.airframe import load_airframe
-from sitl.plant import FlightModel
 from sitl.analysis.linearize import linearize, output_names, paper_states
 from sitl.analysis.trim import trim
+from sitl.models import multibody as mb
+from sitl.plant import FlightModel
 
 
 @pytest.fixture(scope="module", params=["demo3", "hale10"])

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import scipy.optimize as so
 
-import sitl.models.vlm as vlm
 from autopilot.interface.airframe import AirframeError, load_airframe, with_aero
-from sitl.plant import FlightModel
 from autopilot.interface.polar import PolarError, SectionPolar, load_polar
 from sitl.analysis.trim import trim
+import sitl.models.vlm as vlm
+from sitl.plant import FlightModel
 
 POLAR = "fx63137_re669k.csv"
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from sitl.executive import scenario as sc
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
+from autopilot.interface.channels import channel_names
+from sitl.executive import scenario as sc
 from sitl.jobs.report import load_commands
 
 FOLDER = Path(__file__).resolve().parents[2] / "params" / "scenarios"

@@ -4,8 +4,8 @@ import numpy as np
 
 import pytest
 
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe
+from autopilot.interface.channels import channel_names
 from sitl.executive.scenario import parse_scenario
 from sitl.executive.simulator import Simulator
 

@@ -10,12 +10,15 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.link import AutopilotLink
 from sitl.analysis.trim import trim
 
 from processes import free_ports, stop
+
+pytestmark = pytest.mark.slow  # whole flights or processes
 
 AF = load_airframe("demo3")
 TRIM = trim(AF).controls

@@ -10,17 +10,17 @@ import pytest
 
 from autopilot.gcs import telemetry
 from autopilot.hal import decode
-from autopilot.stall import StallMarginEstimator
-from sitl.models import multibody as mb
-from autopilot.interface.channels import channel_names
 from autopilot.interface.airframe import load_airframe, with_aero
 from autopilot.interface.atmosphere import density_kg_m3
+from autopilot.interface.channels import channel_names
 from autopilot.interface.mavlink import dialect
+from autopilot.stall import StallMarginEstimator
 from sitl.executive.process import sensor_messages, truth_messages
 from sitl.executive.scenario import parse_scenario
 from sitl.executive.simulator import Simulator
-from sitl.models.stall import StallMargins
 from sitl.executive.truthlog import TruthLog
+from sitl.models import multibody as mb
+from sitl.models.stall import StallMargins
 
 AF = load_airframe("demo3")
 N = AF.n

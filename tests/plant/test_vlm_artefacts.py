@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.interface.airframe import load_airframe, with_aero, with_overrides
+from sitl.analysis.trim import trim
+from sitl.jobs.bench import formation_variant
 from sitl.models import vlm
 from sitl.models.aerodynamics import FormationAero, PanelCounts, aircraft_surfaces
-from autopilot.interface.airframe import load_airframe, with_aero, with_overrides
-from sitl.jobs.bench import formation_variant
 from sitl.plant import FlightModel
-from sitl.analysis.trim import trim
 
 V, ALPHA = 30.0, math.radians(5.0)
 STEP_BETA, STEP_RATE = math.radians(1.0), 0.01  # beta (rad) and nondimensional rate (p b / 2V) steps

@@ -14,8 +14,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.signal import welch
 
-from sitl.models import wind as wd
 from autopilot.interface.airframe import load_airframe
+from sitl.models import wind as wd
 
 AF = load_airframe("hale10")
 V = AF.design_point.airspeed_m_s
