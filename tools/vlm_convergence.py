@@ -5,7 +5,7 @@ the generic `LiftingSurface`/`Lattice` API, evaluates C_L, C_Di, C_Y, C_l, C_m, 
 beta = 2 deg for increasing panel counts, compares them with a much finer lattice and times one fast
 evaluation at the default count.
 
-    /tmp/venv/bin/python tools/vlm_convergence.py [--quick] [--tail-z Z]
+    python tools/vlm_convergence.py [--quick] [--tail-z Z]
 
 Geometry: the hale10 airframe built by the project's own geometry (sitl.models.aerodynamics), zero-lift drag
 off; ``--tail-z`` overrides the (assumed) tail height.
@@ -14,11 +14,7 @@ Spacing: wing halves uniform (their panels meet those of the neighbour at the jo
 two formation tips; horizontal-tail halves cosine (clustered at the fin junction, where the tailplane acts
 as the fin's end plate: with sine-to-tip spacing the fin side force converges very slowly); fin cosine.
 
-Result (see the printed table): the default, wing 4x2 per half, tailplane 2x1 per half, fin 3x1
-(23 panels per aircraft, 230 in all), is within 0.5 % of the 3440-panel lattice in C_L, C_Di, C_l and
-C_m. C_Y and C_n (a small difference of fin and wing terms) scatter by +-3 % and +-15 % between
-lattices, the finest included, because of the fin-tailplane junction and the tails' position in the
-discrete wing wake.
+The study's findings: ``docs/vortex-lattice.md``, *Panel counts*.
 """
 
 from __future__ import annotations
