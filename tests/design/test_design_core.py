@@ -188,6 +188,7 @@ def test_uncertainty_envelope_matches_analytic_worst_case():
     np.testing.assert_allclose(env_n.envelope, env.envelope / 8.0, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_uncertainty_bound_check_and_fit_on_the_chain():
     G = chain_plant(3)
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
@@ -252,6 +253,7 @@ def test_synthesis_stabilises_and_gamma_is_the_closed_loop_norm(square_design):
     assert ct.norm(sub.closed_loop, "inf") < 1.2 * syn.gamma
 
 
+@pytest.mark.slow
 def test_rate_channels_force_gamma_to_sqrt2_over_a_in_the_inverse_reading():
     """q and p are derivatives of attitudes (G_rate(0) = 0): S_rate(0) = 1 for every K, and r and
     u_Delta both enter e_rate, so ||F_l(P, K)(0)|| >= sqrt(2) |w_S(0)| = 100 sqrt(2)."""

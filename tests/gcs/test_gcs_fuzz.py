@@ -82,6 +82,7 @@ def test_fuzz_over_udp_then_valid_traffic_flows():
     assert time.monotonic() - start < BUDGET_S
 
 
+@pytest.mark.slow
 def test_fuzz_with_signing_drops_everything_unauthentic():
     datagrams = list(fuzz_datagrams(20_000, seed=7))
     expected = _expected(datagrams)

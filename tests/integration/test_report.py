@@ -270,6 +270,7 @@ def test_load_commands_names_an_unreadable_file(tmp_path):
 
 
 # --------------------------------------------------------------------------- a real short run
+@pytest.mark.slow
 def test_write_report_of_a_short_sitl_run(tmp_path):
     """hale10 held at trim commands for 3 s through a gust on AC2: PNGs, report.md referencing them, summary.json;
     the same again through ``python -m sitl.jobs.report RUN_DIR``."""

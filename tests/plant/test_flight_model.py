@@ -65,6 +65,7 @@ def test_signal_names_match_the_paper_layout(setup):
         assert lm.reduced.noutputs == 21 + 9 + 8 + 3
 
 
+@pytest.mark.slow
 def test_linear_model_predicts_the_nonlinear_response():
     """A small initial perturbation: nonlinear RK4 against expm(A t) x0 over 2 s (demo3).
 

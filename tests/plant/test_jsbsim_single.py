@@ -91,6 +91,7 @@ def _multibody_trajectory(body: jrb.RigidBody, n_steps: int):
     return qs[:, 0:3], euler, us[:, 0:3], us[:, 3:6]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("body", [jrb.RIGID, jrb.RIGID_IXZ], ids=lambda b: b.model)
 def test_trajectory_matches_jsbsim(body):
     ref = jrb.simulate(body, EULER0_RAD, VELOCITY0_M_S, RATES0_RAD_S, loads, DURATION_S, DT_S)

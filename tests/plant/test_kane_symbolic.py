@@ -10,6 +10,8 @@ import pytest
 
 from kane_reference import parent_of, reference_model, root_index
 
+pytestmark = pytest.mark.slow  # symbolic Kane references (sympy)
+
 G = 9.80665
 N_CASES = 100
 TOL_UDOT = 1e-9

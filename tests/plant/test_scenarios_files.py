@@ -84,6 +84,7 @@ def test_demo_is_a_heading_change_then_an_altitude_change():
     assert sitl_scenario("demo").events == ()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["S2", "S5"])
 def test_the_simulator_takes_the_wind_scenarios(name):
     from sitl.executive.simulator import Simulator

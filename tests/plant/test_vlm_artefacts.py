@@ -88,6 +88,7 @@ def _asb(asb, airplane, beta=0.0, p=0.0, q=0.0, r=0.0):
                          airplane.b_ref, airplane.c_ref)
 
 
+@pytest.mark.slow
 def test_single_aircraft_lateral_derivatives_against_aerosandbox():
     asb = pytest.importorskip("aerosandbox")
     af, surfaces = _single_aircraft()
@@ -121,6 +122,7 @@ def _formation_cm(aero, t):
         "open: demo3 trims at alpha_e -5.5 deg near the bottom of its polar table, where the strip correction "
         "is large; its C_m moves by 0.0045 between the default and the fine lattice"))),
 ])
+@pytest.mark.slow
 def test_trimmed_pitching_moment_is_mesh_converged(name, aero):
     af = with_aero(load_airframe(name), aero)
     model = FlightModel(af)

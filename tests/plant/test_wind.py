@@ -174,6 +174,7 @@ def _station_correlation(turb, field, separations):
     (50.0, 5.0, 50.0, 2.0**18, (5.0, 20.0, 50.0, 100.0), 0.05),       # scaled: d / L = 0.1 ... 2
     (wd.SCALE_LENGTH_M, 0.5 * 215.27, 0.5 * 215.27, 2.0**19, (107.635, 215.27), 0.08),  # the HALE span
 ])
+@pytest.mark.slow
 def test_spanwise_correlation(scale, dy, half_width, length, separations, tol):
     """u and w across the span correlate as g(d) = (1 - d/2L) e^(-d/L), v as f(d) = e^(-d/L)."""
     turb = wd.DrydenTurbulence(1.0, np.random.default_rng(11), scale_length_m=scale, length_m=length,
@@ -186,6 +187,7 @@ def test_spanwise_correlation(scale, dy, half_width, length, separations, tol):
     assert float(wd.transverse_correlation(215.27)) == pytest.approx(0.533, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_seed_determinism():
     pts, ac = formation_points()
     kw = dict(length_m=4500.0, half_width_m=120.0)
