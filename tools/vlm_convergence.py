@@ -30,8 +30,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from autopilot.interface.airframe import load_airframe, with_overrides  # noqa: E402
-from sitl import vlm  # noqa: E402
 from sitl.jobs.bench import formation_variant  # noqa: E402
+from sitl.models import vlm  # noqa: E402
 from sitl.models.aerodynamics import FormationAero, PanelCounts  # noqa: E402
 from sitl.plant import formation_from_airframe  # noqa: E402
 

@@ -46,8 +46,8 @@ import struct
 from pathlib import Path
 from typing import Callable
 
-from autopilot.params import DEFINITIONS, ParamError, ParamStore
 from autopilot.interface.mavlink import dialect as d
+from autopilot.params import DEFINITIONS, ParamError, ParamStore
 
 PARAMS_FILE = "params.parm"
 """Name of the parameter state file in the state folder."""

@@ -151,3 +151,67 @@ def test_no_hand_written_module_is_over_800_lines():
     paths = [p for pkg in PACKAGES + ("tools",) for p in (ROOT / pkg).rglob("*.py") if p.name != "mba_dialect.py"]
     long = {str(p.relative_to(ROOT)): n for p in paths if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert set(long) <= OVERSIZED_PENDING, f"over {MAX_LINES} lines: {long}"
+
+
+def _package_names(init: Path) -> set[str]:
+    """Names bound at the top level of a package's ``__init__.py``."""
+    names = set()
+    for node in ast.parse(init.read_text()).body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.Assign):
+            names |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+    return names
+
+
+def unresolved(source: str, module: str, is_package: bool = False) -> list[str]:
+    """Project imports of ``module`` that name no module of this tree (or no name of a package's
+    ``__init__``): stale paths that an installed copy of another checkout could still satisfy."""
+    out = []
+    package = module if is_package else module.rpartition(".")[0]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            targets = [(node.lineno, a.name, None) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - (node.level - 1)] if node.level > 1 else base
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            targets = [(node.lineno, mod, a.name) for a in node.names]
+        else:
+            continue
+        for line, mod, name in targets:
+            if mod.split(".")[0] not in PACKAGES:
+                continue
+            if not _is_module(mod):
+                out.append(f"{module}:{line} imports {mod}: no such module")
+                continue
+            init = ROOT.joinpath(*mod.split("."), "__init__.py")
+            if name and name != "*" and init.is_file() and not _is_module(f"{mod}.{name}") \
+                    and name not in _package_names(init):
+                out.append(f"{module}:{line} imports {name} from {mod}: no such submodule or name")
+    return out
+
+
+def test_every_project_import_names_a_module_of_this_tree():
+    """Every import of autopilot or sitl, in the packages, the tools and the tests, names a module of this
+    checkout (an editable install of another checkout would otherwise satisfy a stale path)."""
+    bad = []
+    for path in [*project_modules(), *sorted((ROOT / "tools").glob("*.py")), *sorted((ROOT / "tests").rglob("*.py"))]:
+        bad += unresolved(path.read_text(), module_name(path), path.name == "__init__.py")
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("source, stale", [
+    ("from sitl import vlm\n", True),
+    ("import sitl.simulator\n", True),
+    ("from sitl.models import vlm\n", False),
+    ("from autopilot.interface import frames as fr\n", False),
+    ("from sitl.jobs.report import load_commands\n", False),  # a name the package's __init__ binds
+])
+def test_the_resolver_finds_stale_paths(source, stale):
+    assert bool(unresolved(source, "tools.example")) == stale
