@@ -105,8 +105,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from numba import njit
 from scipy.stats import chi2
 
-from sitl.airframe import Airframe, formation_mass_geometry
-from sitl.atmosphere import G0, R0_EARTH_M, R_AIR, altitude_from_pressure_m, density_kg_m3
+from autopilot.interface.airframe import Airframe, formation_mass_geometry
+from autopilot.interface.atmosphere import G0, R0_EARTH_M, R_AIR, altitude_from_pressure_m, density_kg_m3
 
 from .messages import (AirspeedSample, BaroSample, EncoderSample, Estimate, GpsSample, ImuSample, Sample,
                        SensorHealth)

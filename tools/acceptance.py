@@ -66,7 +66,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from sitl.atomic import atomic_write  # noqa: E402
+from autopilot.interface.atomic import atomic_write  # noqa: E402
 
 SCENARIOS = ROOT / "params" / "scenarios"
 
@@ -426,11 +426,11 @@ def _prepare(met: dict) -> dict:
 
 # --------------------------------------------------------------------------- flying
 def fly_case(airframe: str, name: str, out_dir: Path, *, quick: bool, controller=None, aero=None, log=print) -> dict:
-    from sitl import fly as flymod
-    from sitl.aerodynamics import control_names
-    from sitl.airframe import load_airframe
-    from sitl.report import load_commands, load_truth
-    from sitl.scenario import load_scenario
+    from sitl.jobs import fly as flymod
+    from autopilot.interface.channels import channel_names as control_names
+    from autopilot.interface.airframe import load_airframe
+    from sitl.jobs.report import load_commands, load_truth
+    from sitl.executive.scenario import load_scenario
 
     case = CASES[name]
     af = load_airframe(airframe)

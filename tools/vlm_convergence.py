@@ -1,24 +1,20 @@
-"""Panel-convergence study and timing of the VLM (sitl/vlm.py) on the design-basis formation.
+"""Panel-convergence study and timing of the VLM (sitl/models/vlm.py) on the design-basis formation.
 
 Builds N = 10 rigid aircraft of the design basis (/work/shared/design-basis.md Sects. 1-2) tip to tip with
 the generic `LiftingSurface`/`Lattice` API, evaluates C_L, C_Di, C_Y, C_l, C_m, C_n at alpha = 5 deg,
 beta = 2 deg for increasing panel counts, compares them with a much finer lattice and times one fast
 evaluation at the default count.
 
-    /tmp/venv/bin/python tools/vlm_convergence.py [--quick] [--tail-z Z]
+    python tools/vlm_convergence.py [--quick] [--tail-z Z]
 
-Geometry: the hale10 airframe built by the project's own geometry (sitl.aerodynamics), zero-lift drag
+Geometry: the hale10 airframe built by the project's own geometry (sitl.models.aerodynamics), zero-lift drag
 off; ``--tail-z`` overrides the (assumed) tail height.
 
 Spacing: wing halves uniform (their panels meet those of the neighbour at the joints), sine towards the
 two formation tips; horizontal-tail halves cosine (clustered at the fin junction, where the tailplane acts
 as the fin's end plate: with sine-to-tip spacing the fin side force converges very slowly); fin cosine.
 
-Result (see the printed table): the default, wing 4x2 per half, tailplane 2x1 per half, fin 3x1
-(23 panels per aircraft, 230 in all), is within 0.5 % of the 3440-panel lattice in C_L, C_Di, C_l and
-C_m. C_Y and C_n (a small difference of fin and wing terms) scatter by +-3 % and +-15 % between
-lattices, the finest included, because of the fin-tailplane junction and the tails' position in the
-discrete wing wake.
+The study's findings: ``docs/vortex-lattice.md``, *Panel counts*.
 """
 
 from __future__ import annotations
@@ -33,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from sitl import vlm  # noqa: E402
-from sitl.aerodynamics import FormationAero, PanelCounts  # noqa: E402
-from sitl.airframe import load_airframe, with_overrides  # noqa: E402
-from sitl.bench import formation_variant  # noqa: E402
+from autopilot.interface.airframe import load_airframe, with_overrides  # noqa: E402
+from sitl.jobs.bench import formation_variant  # noqa: E402
+from sitl.models import vlm  # noqa: E402
+from sitl.models.aerodynamics import FormationAero, PanelCounts  # noqa: E402
 from sitl.plant import formation_from_airframe  # noqa: E402
 
 Counts = PanelCounts
@@ -52,7 +48,7 @@ def label(c: PanelCounts) -> str:
 def formation(n: int = 10, counts: PanelCounts = DEFAULT, tail_z: float | None = None, precompute: bool = True,
               cd0: float = 0.0):
     """Lattice of the hale10 formation with n aircraft, built by the project's geometry
-    (:func:`sitl.aerodynamics.aircraft_surfaces`); ``tail_z`` (body z of the tail root, m) overrides the
+    (:func:`sitl.models.aerodynamics.aircraft_surfaces`); ``tail_z`` (body z of the tail root, m) overrides the
     airframe's tail height. Returns (lattice, reference dict)."""
     over = {"wing.cd0": cd0} if tail_z is None else {"wing.cd0": cd0, "horizontal_tail.height_m": -tail_z}
     af = with_overrides(formation_variant(load_airframe("hale10"), n), over)

@@ -1,0 +1,384 @@
+"""``mba sitl``: the plant as its own process, talking MAVLink 2 to the autopilot over UDP (127.0.0.1).
+
+Every physics step (100 Hz) is one frame. The SITL sends the sensor samples due at the frame's time
+(standard HIL_SENSOR per aircraft with ``id`` = aircraft index, HIL_GPS from the GPS aircraft,
+MBA_JOINT_ENCODERS), the ground truth (for logs and tests, not for the estimator) and MBA_FRAME, which
+closes the frame. The autopilot answers with MBA_ACTUATOR_COMMANDS for that frame.
+
+Ground truth on the link: HIL_STATE_QUATERNION of the main aircraft in every frame (100 Hz), and
+MBA_TRUTH of every aircraft as one snapshot at ``--truth-rate`` (default 10 Hz: the frames whose step
+number is a multiple of 10, i.e. t = 0, 0.1, 0.2 ... s; ``--truth-rate 100`` sends it in every frame, as
+before). Building, packing and decoding ten MBA_TRUTH per frame cost more than the physics step, and the
+complete truth at the physics rate is in the ``--log`` file anyway.
+
+- lockstep (default): physics advances only when the commands for the last frame have arrived; lost
+  frames are re-sent and counted, answers for old frames counted and ignored, and an absent or stopped
+  autopilot ends the run with a clear message after ``--timeout`` s instead of a deadlock.
+- real time: paced to the wall clock times ``--speedup``; the latest commands are used, the last ones
+  held when none arrived; steps that fall behind are counted and reported.
+
+Control channel: MBA_SIM_EVENT messages on ``--control`` (default 127.0.0.1:9004) inject sensor and
+actuator faults at a given simulation time (gusts and turbulence come from the scenario file, whose wind
+field is built before the run).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import signal
+import socket
+import sys
+import time
+
+import numpy as np
+from numba import njit
+
+from autopilot.interface.airframe import GAUSS_T, Airframe
+from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, control_index
+from autopilot.interface.frames import G0_M_S2, dcm_to_quat
+from autopilot.interface.link import HOST, LinkTimeout, SitlLink
+from autopilot.interface.mavlink import dialect
+from sitl.executive.scenario import Event, Scenario
+from sitl.executive.simulator import Simulator
+from sitl.executive.truthlog import TruthLog
+from sitl.models import stall
+from sitl.models.sensors import SENSORS, fields_updated
+
+CONTROL_PORT = 9004
+TRUTH_RATE_HZ = 10.0
+"""Default rate of the MBA_TRUTH snapshots (every aircraft at the same step); ``--truth-rate``."""
+_EVENT_NAMES = {1: "gust", 2: "turbulence_on", 3: "turbulence_off", 4: "sensor_freeze", 5: "sensor_bias",
+                6: "sensor_dropout", 7: "sensor_clear", 8: "actuator_stuck", 9: "actuator_free"}
+
+
+def sensor_messages(mav, sim: Simulator, samples) -> list:
+    """MAVLink messages for the sensor samples due now (SI converted to the MAVLink fields' units)."""
+    n = sim.airframe.n
+    t_us = int(round(sim.t_s * 1e6))
+    out = []
+    upd = fields_updated(samples, n)
+    if np.any(upd):
+        z3 = np.zeros((n, 3))
+        gyro = (samples.gyro.value if samples.gyro else z3).tolist()
+        acc = (samples.accel.value if samples.accel else z3).tolist()
+        mag = (samples.mag.value / GAUSS_T if samples.mag else z3).tolist()
+        p_hpa = (samples.baro.pressure_pa / 100.0 if samples.baro else np.zeros(n)).tolist()
+        p_alt = (samples.baro.pressure_alt_m if samples.baro else np.zeros(n)).tolist()
+        dp_hpa = (samples.airspeed.diff_pressure_pa / 100.0 if samples.airspeed else np.zeros(n)).tolist()
+        temp_c = (samples.temperature.temperature_k - 273.15 if samples.temperature else np.zeros(n)).tolist()
+        encode = mav.hil_sensor_encode
+        for k, bits in enumerate(upd.tolist()):
+            if bits:
+                a, g, m = acc[k], gyro[k], mag[k]
+                out.append(encode(t_us, a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2], p_hpa[k], dp_hpa[k],
+                                  p_alt[k], temp_c[k], bits, k))
+    g = samples.gps
+    if g is not None:
+        for k in np.flatnonzero(g.valid):
+            v = g.velocity_ned_m_s[k]
+            speed = float(np.hypot(v[0], v[1]))
+            cog = (math.degrees(math.atan2(v[1], v[0])) % 360.0) * 100.0
+            out.append(mav.hil_gps_encode(
+                t_us, int(g.fix_type[k]), int(round(math.degrees(g.lat_rad[k]) * 1e7)),
+                int(round(math.degrees(g.lon_rad[k]) * 1e7)), int(round(g.alt_m[k] * 1000.0)),
+                int(min(g.eph_m[k] * 100.0, 65535)), int(min(g.epv_m[k] * 100.0, 65535)),
+                int(round(speed * 100.0)), int(round(v[0] * 100.0)), int(round(v[1] * 100.0)),
+                int(round(v[2] * 100.0)), int(round(cog)) % 36000, int(g.satellites[k]), int(k), 0))
+    e = samples.encoder
+    if e is not None and e.valid.any():
+        ang = np.zeros(18, dtype=np.float32)
+        vals = np.asarray(e.angles_rad[:18], dtype=float).copy()
+        vals[~np.asarray(e.valid, dtype=bool)[: vals.size]] = np.nan  # a dropped-out joint is NaN (MBA_JOINT_ENCODERS), the others still go out
+        ang[:vals.size] = vals
+        out.append(mav.mba_joint_encoders_encode(t_us, ang.tolist(), int(min(e.angles_rad.size, 18))))
+    return out
+
+
+def truth_every_steps(sim: Simulator, truth_rate_hz: float) -> int:
+    """Physics steps between two MBA_TRUTH snapshots at ``truth_rate_hz`` (at most the physics rate)."""
+    if not 0.0 < truth_rate_hz <= 1.0 / sim.dt_s + 1e-9:
+        raise ValueError(f"truth rate {truth_rate_hz} Hz: must be > 0 and at most the physics rate "
+                         f"({1.0 / sim.dt_s:g} Hz)")
+    return max(1, int(round(1.0 / (truth_rate_hz * sim.dt_s))))
+
+
+def truth_messages(mav, sim: Simulator, truth_rate_hz: float = TRUTH_RATE_HZ) -> list:
+    """HIL_STATE_QUATERNION of the main aircraft and, at the steps of the ``truth_rate_hz`` grid (step
+    number a multiple of :func:`truth_every_steps`), MBA_TRUTH of every aircraft."""
+    f = sim.formation
+    tr = sim.truth
+    t_us = int(round(sim.t_s * 1e6))
+    pos, C, v, w, vn, acc, _ = sim.body_state()  # computed with the truth
+    quat, alpha, beta = _attitude_and_flow_angles(C, v, tr.wind_ned_cg_m_s)
+    out = []
+    if sim.step_count % truth_every_steps(sim, truth_rate_hz) == 0:
+        encode = mav.mba_truth_encode
+        airspeed = tr.airspeed_m_s.tolist()
+        sm = stall.for_simulator(sim)
+        worst, where = sm.worst(sm.ratio(tr.strip_cl))
+        at = [int(sm.span_index[s]) if s >= 0 and sm.span_index[s] < 255 else 255 for s in where.tolist()]
+        for k, (qk, wk, pk, vk, a, b) in enumerate(zip(quat.tolist(), w.tolist(), pos.tolist(), vn.tolist(),
+                                                        alpha.tolist(), beta.tolist())):
+            out.append(encode(t_us, k, qk, wk[0], wk[1], wk[2], pk[0], pk[1], pk[2], vk[0], vk[1], vk[2],
+                              airspeed[k], a, b, float(worst[k]), at[k]))
+    m = f.root
+    lat, lon, alt = _geodetic(sim, pos[m])
+    out.append(mav.hil_state_quaternion_encode(
+        t_us, quat[m].tolist(), *map(float, w[m]), _int(math.degrees(lat) * 1e7, 31), _int(math.degrees(lon) * 1e7, 31),
+        _int(alt * 1000.0, 31), *[_int(x * 100.0, 15) for x in vn[m]],
+        _int(_indicated(tr.airspeed_m_s[m], alt) * 100.0, 16, False), _int(tr.airspeed_m_s[m] * 100.0, 16, False),
+        *[_int(x / G0_M_S2 * 1000.0, 15) for x in (acc[m] - G0_M_S2 * C[m, 2, :])]))
+    return out
+
+
+def _int(x: float, bits: int, signed: bool = True) -> int:
+    """``x`` rounded and clamped to a MAVLink integer field of ``bits`` value bits (a departed plant's
+    speeds outgrow int16 cm/s: the truth message saturates instead of ending the run)."""
+    hi = (1 << bits) - 1
+    lo = -(1 << bits) if signed else 0
+    return int(max(lo, min(hi, round(x)))) if math.isfinite(x) else 0
+
+
+def _indicated(tas_m_s: float, alt_m: float) -> float:
+    """Equivalent (indicated, no compressibility) airspeed: TAS sqrt(rho / rho0) (m/s)."""
+    from autopilot.interface.atmosphere import density_kg_m3
+
+    return tas_m_s * math.sqrt(density_kg_m3(alt_m) / density_kg_m3(0.0))
+
+
+def _geodetic(sim, p_ned):
+    from sitl.models.sensors import geodetic_from_ned
+
+    lat, lon, alt = geodetic_from_ned(sim.home, np.asarray(p_ned)[None, :])
+    return float(np.ravel(lat)[0]), float(np.ravel(lon)[0]), float(np.ravel(alt)[0])
+
+
+@njit(cache=True)
+def _attitude_and_flow_angles(C, v, wind_ned):
+    """Quaternion (N, 4) of every body -> NED DCM (frames.dcm_to_quat), angle of attack and sideslip (N,) rad of
+    the CG velocity relative to the air (wind_ned (N, 3) in NED)."""
+    n = C.shape[0]
+    quat = np.empty((n, 4))
+    alpha = np.empty(n)
+    beta = np.empty(n)
+    for k in range(n):
+        quat[k] = dcm_to_quat(C[k])
+        va = np.empty(3)
+        for i in range(3):
+            va[i] = v[k, i] - (C[k, 0, i] * wind_ned[k, 0] + C[k, 1, i] * wind_ned[k, 1] + C[k, 2, i] * wind_ned[k, 2])
+        alpha[k] = math.atan2(va[2], va[0])
+        speed = math.sqrt(va[0] * va[0] + va[1] * va[1] + va[2] * va[2])
+        beta[k] = math.asin(max(-1.0, min(1.0, va[1] / max(speed, 1e-9))))
+    return quat, alpha, beta
+
+
+class ControlChannel:
+    """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
+
+    def __init__(self, port: int, n_aircraft: int, root: int):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((HOST, port))
+        self.sock.setblocking(False)
+        self.mav = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
+        self.mav.robust_parsing = True
+        self.n = n_aircraft
+        self.root = root
+        self.rejected = 0
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def poll(self) -> list[Event]:
+        events = []
+        while True:
+            try:
+                data = self.sock.recv(65535)
+            except BlockingIOError:
+                return events
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # malformed datagram: counted, never fatal
+                self.rejected += 1
+                continue
+            for m in msgs:
+                ev = self._event(m)
+                if ev is None:
+                    self.rejected += 1
+                else:
+                    events.append(ev)
+
+    def _event(self, m) -> Event | None:
+        if m.get_type() != "MBA_SIM_EVENT":
+            return None
+        kind = _EVENT_NAMES.get(m.event)
+        if kind is None or not kind.startswith(("sensor_", "actuator_")) or not 0 <= m.aircraft < self.n:
+            return None
+        t = m.start_time_usec / 1e6
+        if kind.startswith("sensor_"):
+            if not 0 <= m.channel < len(SENSORS):
+                return None
+            p = {"sensor": SENSORS[m.channel], "aircraft": int(m.aircraft)}
+            if kind == "sensor_bias":
+                width = {"gyro": 3, "accel": 3, "mag": 3, "encoder": 2, "gps": 3}.get(SENSORS[m.channel], 1)
+                p["value"] = [float(x) for x in m.params[:width]]
+            if kind.startswith("sensor_") and SENSORS[m.channel] == "encoder" and m.aircraft == self.root:
+                return None  # the root aircraft has no joint (and no encoder)
+        else:
+            if not 0 <= m.channel < 5:
+                return None
+            p = {"channel": channel_names(self.n)[control_index(m.aircraft, m.channel)]}
+            if kind == "actuator_stuck" and math.isfinite(m.params[0]) and m.params[1] > 0.5:
+                p["value_rad"] = float(m.params[0])
+        return Event(t, kind, p, 0)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
+        scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
+        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
+        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
+    """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
+    sim = Simulator(af, seed=seed, scenario=scenario)
+    truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
+    duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
+    truth_log = TruthLog(sim)
+    stop = {"flag": False}
+
+    def _stop(*_):
+        stop["flag"] = True
+
+    # compile the per-frame kernels before the clock starts (a cold numba cache takes seconds)
+    sensor_messages(dialect.MAVLink(None), sim, copy.deepcopy(sim.sensors).sample(sim.sensor_truth()))
+    try:
+        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
+            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
+    except OSError as exc:
+        raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
+    try:
+        control = ControlChannel(control_port, af.n, af.root_index)
+    except OSError as exc:
+        link.close()
+        raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    mav = link.mav
+    commands = sim.trim.controls.copy()
+    behind = 0
+    reason = "duration reached"
+    t_wall0 = time.monotonic()
+    log(f"mba sitl: {af.name}, {'lockstep' if lockstep else f'real time x{speedup:g}'}, seed {seed}, "
+        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}")
+    try:
+        frame = 0
+        while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
+            for ev in control.poll():
+                sim._events.append(ev)
+                sim._events.sort(key=lambda e: e.t_s)
+            samples = sim.sample_sensors()
+            msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim, truth_rate_hz)
+            t_us = int(round(sim.t_s * 1e6))
+            link.send_frame(frame, t_us, msgs)
+            if lockstep:
+                try:
+                    cm = link.wait_commands(frame)
+                except LinkTimeout as exc:
+                    reason = str(exc)
+                    break
+                commands = _commands(cm, af.n, commands)
+            else:
+                cm = link.poll_commands()
+                if cm is not None:
+                    commands = _commands(cm, af.n, commands)
+                target = t_wall0 + (sim.t_s + sim.dt_s) / speedup
+                lag = target - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+                elif lag < -sim.dt_s / speedup:
+                    behind += 1
+                    if behind in (1, 10, 100, 1000) or behind % 10000 == 0:
+                        log(f"mba sitl: cannot keep up with x{speedup:g}: {behind} steps late "
+                            f"({-lag * 1000:.1f} ms behind)")
+            truth_log.record(sim.truth, commands)
+            try:
+                sim.step(commands)
+            except (ValueError, FloatingPointError) as exc:  # the plant left the model's range: a result
+                reason = f"the plant left the model's range at {sim.t_s:.2f} s: {exc}"
+                log(f"mba sitl: {reason}")
+                break
+            if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
+                t_wall0 = time.monotonic() - sim.t_s / speedup
+            frame += 1
+        if stop["flag"]:
+            reason = "stopped by signal"
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        link.close()
+        control.close()
+    stats = {"reason": reason, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
+             "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
+             "control_rejected": control.rejected, "events": sim.applied_events}
+    if log_path:
+        truth_log.save(log_path)
+        stats["log"] = str(log_path)
+    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
+    return stats
+
+
+def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
+    c = np.asarray(msg.commands[:CHANNELS_PER_AIRCRAFT * n], dtype=float)
+    if c.size != CHANNELS_PER_AIRCRAFT * n or not np.all(np.isfinite(c)):
+        return previous  # malformed: keep the last good commands
+    return c
+
+
+def main_from_args(args) -> int:
+    from autopilot.interface.airframe import load_airframe, with_aero
+    from autopilot.interface.channels import channel_names
+    from sitl.executive.scenario import load_scenario
+
+    af = load_airframe(args.airframe)
+    scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
+    af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
+    seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
+    stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
+                duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
+                control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
+                truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
+    return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
+
+
+def _addr(text: str):
+    host, _, port = text.rpartition(":")
+    return (host or HOST, int(port))
+
+
+def _rate_hz(text: str) -> float:
+    import argparse
+
+    rate = float(text)
+    if not rate > 0.0:
+        raise argparse.ArgumentTypeError(f"{text}: a rate must be > 0 Hz")
+    return rate
+
+
+def add_arguments(p) -> None:
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="physics waits for the autopilot (default)")
+    mode.add_argument("--realtime", action="store_true", help="paced to the wall clock times --speedup")
+    p.add_argument("--speedup", type=float, default=1.0, help="real-time pacing factor")
+    p.add_argument("--seed", type=int, default=None, help="random seed (sensors, turbulence)")
+    p.add_argument("--scenario", help="scenario TOML file (events, wind)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: scenario's, "
+                   "else until the autopilot stops)")
+    p.add_argument("--bind", default=f"{HOST}:9002", help="SITL link address")
+    p.add_argument("--autopilot", default=f"{HOST}:9003", help="autopilot link address")
+    p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
+    p.add_argument("--log", help="write the ground-truth log (.npz) here")
+    p.add_argument("--truth-rate", type=_rate_hz, default=TRUTH_RATE_HZ,
+                   help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
+

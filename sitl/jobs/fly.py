@@ -1,0 +1,303 @@
+"""``mba fly``: a whole flight, headless: SITL and autopilot as two processes, a scripted ground station.
+
+1. The SITL (``mba sitl``) and the autopilot (``mba autopilot``) start as child processes on free UDP
+   ports of 127.0.0.1, in lockstep by default (deterministic, as fast as they go). ``--speedup X``
+   paces the SITL at X times real time (the autopilot answers every frame on the frame's clock);
+   ``--realtime`` runs both on the wall clock at 1x and also opens the standard ground-station ports
+   (the autopilot sends to 14550 and listens on 14540) so MAVProxy or QGroundControl can join.
+2. A scripted ground station (:mod:`sitl.jobs.autotest`) waits for the vehicle to be ready, then flies the
+   scenario's ground-station commands at their simulated times (a heading change, an altitude change,
+   a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
+3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
+   bounded in time and killed if they do not stop.
+4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
+   ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
+   their simulated times), the processes' logs, ``summary.json`` and the report (sitl.jobs.report).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from autopilot.interface.airframe import airframes_dir, load_airframe
+from autopilot.interface.atomic import atomic_write
+from autopilot.interface.channels import channel_names
+
+DEMO_SCENARIO = "demo"
+"""The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
+
+
+@dataclass
+class FlownCommand:
+    """A ground-station command as it was flown: scheduled and acknowledged simulated times (s)."""
+
+    type: str
+    value: float
+    t_planned_s: float
+    t_sent_s: float
+    t_ack_s: float
+    result: str
+
+
+def scenarios_dir() -> Path:
+    """params/scenarios of the project (next to params/airframes)."""
+    return airframes_dir().parent / "scenarios"
+
+
+def scenario_path(name: str) -> Path:
+    """``S1`` ... ``S5`` or ``demo`` from params/scenarios, or a path to a scenario TOML file."""
+    p = Path(name)
+    if p.suffix == ".toml" and p.is_file():
+        return p
+    cand = scenarios_dir() / f"{name}.toml"
+    if not cand.is_file():
+        have = sorted(x.stem for x in (scenarios_dir()).glob("*.toml"))
+        raise FileNotFoundError(f"scenario {name!r}: no {cand} (have: {', '.join(have)})")
+    return cand
+
+
+def free_udp_ports(k: int) -> list[int]:
+    """``k`` distinct UDP ports of 127.0.0.1 free right now (bound to port 0 together, then released)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(k)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
+    """SIGTERM ``proc`` (by its PID), wait up to ``timeout_s``, then SIGKILL; returns its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+    return proc.returncode
+
+
+class FlightProcesses:
+    """SITL and autopilot as child processes with a scripted ground station: a context manager.
+
+    ``with FlightProcesses(...) as fp:`` starts both (free 127.0.0.1 ports), ``fp.gcs`` is the
+    :class:`sitl.jobs.autotest.GroundStation` on the autopilot's ground-station port; leaving the block waits
+    for the SITL to finish its duration (``wait=True``) or not, then stops both by PID (bounded, killed
+    if they do not stop) and closes the ground station. ``fp.sitl_exit``, ``fp.autopilot_exit`` and
+    ``fp.autopilot_stats`` (its final JSON) are set on exit. ``extra_autopilot_args`` and ``params`` (a
+    ``.parm`` file) pass through to ``mba autopilot``.
+    """
+
+    def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
+                 realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
+                 extra_autopilot_args=(), wait: bool = True, aero: str | None = None):
+        from sitl.jobs.autotest import GroundStation
+
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.duration_s, self.wait_for_sitl = float(duration_s), wait
+        p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
+        self.control_port = p_ctl
+        py = [sys.executable, "-m", "sitl"]
+        self.sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
+                              f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
+                              "--seed", str(seed), "--timeout", "30"]
+        if truth_log:
+            self.sitl_cmd += ["--log", str(self.run_dir / "truth.npz")]
+        self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
+        if scenario_file:
+            self.sitl_cmd += ["--scenario", str(scenario_file)]
+        if aero:
+            self.sitl_cmd += ["--aero", aero]
+        self.ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind",
+                            f"127.0.0.1:{p_ap}", "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog",
+                            str(self.run_dir / "autopilot.tlog"), "--state-dir", str(self.run_dir / "state"),
+                            "--json", "--timeout", "30", *extra_autopilot_args]
+        if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
+            self.ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
+        self.gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration_s))
+        self.sitl = self.autopilot = None
+        self.sitl_exit = self.autopilot_exit = None
+        self.autopilot_stats: dict = {}
+
+    def __enter__(self) -> "FlightProcesses":
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self._logs = {k: open(self.run_dir / f"{k}.log", "w") for k in ("sitl", "autopilot")}
+        self.t_wall0 = time.monotonic()
+        self.autopilot = subprocess.Popen(self.ap_cmd, stdout=subprocess.PIPE, stderr=self._logs["autopilot"],
+                                          env=env, text=True)
+        self.sitl = subprocess.Popen(self.sitl_cmd, stdout=self._logs["sitl"], stderr=subprocess.STDOUT, env=env)
+        self.gcs.alive = lambda: self.sitl.poll() is None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.wait_for_sitl and exc[0] is None:
+                while self.sitl.poll() is None and time.monotonic() - self.t_wall0 < max(600.0, 10 * self.duration_s):
+                    self.gcs.pump(0.2)
+        finally:
+            self.sitl_exit = stop_process(self.sitl)
+            out, self.autopilot_exit = _stop_and_read(self.autopilot)
+            self.autopilot_stats = _last_json(out)
+            self.gcs.close()
+            for f in self._logs.values():
+                f.close()
+            self.wall_s = time.monotonic() - self.t_wall0
+
+
+def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
+        out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
+        duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
+        log=print) -> dict:
+    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
+    ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
+    the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's)."""
+    from sitl.jobs import report as rep
+    from sitl.executive.scenario import load_scenario
+
+    af = load_airframe(airframe)
+    scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
+    commands = rep.load_commands(scen_file) if scen_file else []
+    scen_name = scen_file.stem if scen_file else Path(mission).stem
+    scen = load_scenario(scen_file, af.n, channel_names(af.n)) if scen_file else None
+    duration = duration_s or (scen.duration_s if scen is not None and scen.duration_s else 300.0)
+    commands = [c for c in commands if c.t_s < duration]
+    run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    flown: list[FlownCommand] = []
+    script_error = None
+    aero = aero or (scen.aero if scen is not None else None) or af.aero_model
+    fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
+                         seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
+                         aero=aero)
+    with fp:
+        log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, "
+            f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
+            f"{fp.sitl.pid}, autopilot pid {fp.autopilot.pid}; run folder {run_dir}")
+        try:
+            fp.gcs.wait_heartbeat(timeout_s=120.0)
+            fp.gcs.wait_ready(timeout_s=120.0)
+            if mission:
+                flown += _fly_mission(fp.gcs, mission)
+            flown += _fly_commands(fp.gcs, commands)
+        except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is recorded
+            script_error = str(exc)
+            log(f"mba fly: script: {exc}")
+    with atomic_write(run_dir / "gcs.json", "w") as fh:
+        json.dump([asdict(c) for c in flown], fh, indent=1)
+    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
+               "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
+               "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
+               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:]}
+    if report and (run_dir / "truth.npz").is_file():
+        if scen_file:
+            shutil.copyfile(scen_file, run_dir / "scenario.toml")
+        as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
+        summary["metrics"] = rep.write_report(run_dir, run_dir / "truth.npz", as_flown, af,
+                                              paper_reference=rep.scenario_id(scen_file) if scen_file else None,
+                                              title=f"{af.name} {scen_name}")
+        summary["report"] = str(run_dir / "report.md")
+    with atomic_write(run_dir / "summary.json", "w") as fh:
+        json.dump(summary, fh, indent=1, default=_jsonable)
+    return summary
+
+
+def _jsonable(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _stop_and_read(proc) -> tuple[str, int]:
+    stop_process(proc)
+    out = proc.stdout.read() if proc.stdout else ""
+    return out, proc.returncode
+
+
+def _last_json(text: str) -> dict:
+    for line in reversed((text or "").splitlines()):
+        try:
+            return json.loads(line)
+        except ValueError:
+            continue
+    return {}
+
+
+def _fly_commands(gcs, commands) -> list[FlownCommand]:
+    """Each scenario command (sitl.jobs.report.Command, SI) at its simulated time; relative heading and altitude
+    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready)."""
+    out = []
+    hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()
+    for c in sorted(commands, key=lambda c: c.t_s):
+        gcs.wait(f"simulated time {c.t_s:g} s", lambda g, t=c.t_s: g.sim_time_s >= t, timeout_s=c.t_s + 60.0)
+        t_sent = gcs.sim_time_s
+        if c.type == "heading":
+            hdg = (hdg + c.value if c.relative else c.value) % (2 * math.pi)
+            gcs.change_heading(math.degrees(hdg))
+        elif c.type == "altitude":
+            alt = alt + c.value if c.relative else c.value
+            gcs.change_altitude(alt)
+        elif c.type == "speed":
+            gcs.change_speed(c.value)
+        elif c.type == "pitch_step":
+            gcs.pitch_step(math.degrees(c.value), side=c.side)
+        else:
+            raise ValueError(f"unknown command type {c.type!r}")
+        out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, gcs.sim_time_s, "ACCEPTED"))
+    return out
+
+
+def _fly_mission(gcs, path: str) -> list[FlownCommand]:
+    from autopilot.mission import Mission
+
+    m = Mission.read_wpl(path)
+    gcs.upload_mission(list(m.items))
+    t = gcs.sim_time_s
+    gcs.change_mode("AUTO")
+    return [FlownCommand("mission", float(len(m.items)), t, t, gcs.sim_time_s, "ACCEPTED")]
+
+
+def main_from_args(args) -> int:
+    s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
+            speedup=args.speedup, seed=args.seed, duration_s=args.duration, controller=args.controller,
+            aero=args.aero, log=(lambda s: None) if args.json else print)
+    if args.json:
+        print(json.dumps(s, default=_jsonable))
+    else:
+        m = s.get("metrics", {})
+        keys = ("final_heading_error_deg", "final_altitude_error_m", "max_bank_difference_any_deg",
+                "max_yaw_rate_deg_s", "max_local_airspeed_drop_m_s", "max_cl_over_clmax", "time_thrust_saturated_s")
+        if m:
+            print("mba fly: " + ", ".join(f"{k} {m[k]:.3g}" for k in keys if isinstance(m.get(k), (int, float))))
+        print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
+              + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
+        if "report" in s:
+            print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
+    return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
+
+
+def add_arguments(p) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--mission", help="QGC WPL 110 mission file to fly in AUTO")
+    src.add_argument("--scenario", help="S1 ... S5, demo, or a scenario TOML file")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--speedup", type=float, help="pace the SITL at this multiple of real time")
+    pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
+    p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
+    p.add_argument("--seed", type=int, default=1, help="random seed of sensors and turbulence")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--controller", help="controller file for the autopilot (default params/controllers/AIRFRAME.npz)")
