@@ -88,8 +88,12 @@ class FlightCode:
         self.names = [str(x) for x in self.controller.K.output_labels]
         self.law = InnerLoop.from_file(self.controller, *law_limits(af, self.names, self.trim))
         self.dt_s = self.law.dt_s
+        rate_hz = self.p["SCHED_LOOP_RATE"]
+        if abs(rate_hz * self.dt_s - 1.0) > 1e-9:
+            raise ValueError(f"{path}: its sample time {self.dt_s:g} s is not the loop period of SCHED_LOOP_RATE "
+                             f"{rate_hz:g} Hz")
         self.theta_trim = float(s["trim_alpha_rad"])
-        self.estimator = Estimator(af, rate_hz=1.0 / self.dt_s)
+        self.estimator = Estimator(af, self.p, rate_hz=rate_hz)
         self.stall = StallMarginEstimator(af)  # c_l / c_l,max per aircraft, for the telemetry only
         # the PI bank gains designed with this law (mba design: bank_kp, bank_ki); without them the
         # paper's integral law with BANK_K

@@ -21,7 +21,10 @@ from sitl.atomic import atomic_write
 
 @dataclass(frozen=True)
 class ParamDef:
-    """One parameter: name (<= 16 chars), unit, inclusive range, default, description."""
+    """One parameter: name (<= 16 chars), unit, inclusive range, default, description.
+
+    ``at_start``: the code reads it once, when the flight code starts (a change takes effect at the next
+    start); ``readonly``: fixed (its default), every other value refused. Both are said in :attr:`doc`."""
 
     name: str
     unit: str
@@ -30,14 +33,25 @@ class ParamDef:
     default: float
     description: str
     integer: bool = False
+    at_start: bool = False
+    readonly: bool = False
+
+    @property
+    def doc(self) -> str:
+        """The description with how the code reads it (read at start, read-only)."""
+        tags = [t for t, on in (("read-only", self.readonly), ("read at start", self.at_start)) if on]
+        return self.description + (f" ({', '.join(tags)})" if tags else "")
 
 
 DEG = math.pi / 180.0
+GATE_SIGMA_0999 = 3.2905267314918945
+"""The gate in standard deviations whose two-sided normal probability is 0.999 (norm.isf(0.0005))."""
 
 DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("SYSID_THISMAV", "-", 1, 255, 1, "MAVLink system id of the vehicle", True),
     ParamDef("COMPID_THISMAV", "-", 1, 255, 1, "MAVLink component id of the autopilot", True),
-    ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "fixed rate of the flight-code loop", True),
+    ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "rate of the flight-code loop; the committed discrete "
+             "controller's sample time fixes it (a controller of another rate is refused)", True, readonly=True),
     ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun"),
     ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
     ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.0, "bank loop integral gain dxi_bank/dt = K (Phi_cmd - Phi), used "
@@ -65,8 +79,30 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "LOITER and RTL fall back to CRUISE (short navigation-filter restarts are flown through)"),
     ParamDef("FS_GCS_ACTION", "-", 0, 2, 1, "GCS failsafe: 0 continue, 1 loiter, 2 return to launch", True),
     ParamDef("EKF_SETTLE_S", "s", 0.0, 120.0, 10.0, "estimates valid this long before the laws engage"),
-    ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, 5.0, "innovation gate (standard deviations)"),
-    ParamDef("SENS_STALE_PER", "-", 1.0, 100.0, 5.0, "sensor stale after this many missed periods"),
+    # estimation (autopilot/estimation/): gates, monitors, and the sensors' noise and rates as the
+    # estimator assumes them (datasheet-like figures, 1 sigma per sample at the sensor's rate)
+    ParamDef("EKF_GATE_SIGMA", "-", 1.0, 20.0, GATE_SIGMA_0999, "innovation gate in standard deviations: "
+             "an innovation of k dof is refused when its NIS exceeds the chi-square quantile of the probability "
+             "P(|N(0,1)| < EKF_GATE_SIGMA) (default: probability 0.999)"),
+    ParamDef("SENS_STALE_PER", "-", 1.0, 100.0, 3.0, "sensor stale after this many missed sample periods "
+             "(of the sensor's own rate)"),
+    ParamDef("EKF_GYRO_NSE", "deg/s", 0.0001, 10.0, 0.1, "gyro white noise", at_start=True),
+    ParamDef("EKF_GBIAS_NSE", "deg/s/sqrt(s)", 0.0, 1.0, 0.001, "gyro bias random-walk intensity", at_start=True),
+    ParamDef("EKF_ACC_NSE", "m/s^2", 0.0001, 10.0, 0.05, "accelerometer white noise", at_start=True),
+    ParamDef("EKF_MAG_NSE", "gauss", 0.00001, 1.0, 0.005, "magnetometer white noise", at_start=True),
+    ParamDef("EKF_ALT_NSE", "m", 0.001, 100.0, 0.5, "barometric altitude noise (static pressure as altitude)",
+             at_start=True),
+    ParamDef("EKF_EAS_NSE", "m/s", 0.001, 10.0, 0.1, "pitot airspeed noise", at_start=True),
+    ParamDef("EKF_POS_NSE", "m", 0.01, 100.0, 1.5, "GPS position noise", at_start=True),
+    ParamDef("EKF_VEL_NSE", "m/s", 0.001, 10.0, 0.1, "GPS velocity noise", at_start=True),
+    ParamDef("EKF_ENC_RES", "deg", 0.0001, 5.0, 0.05, "joint encoder resolution (quantisation step)",
+             at_start=True),
+    ParamDef("SENS_IMU_RATE", "Hz", 1, 1000, 100, "IMU (gyro, accelerometer) sample rate", True, at_start=True),
+    ParamDef("SENS_MAG_RATE", "Hz", 1, 1000, 50, "magnetometer sample rate", True, at_start=True),
+    ParamDef("SENS_BARO_RATE", "Hz", 1, 1000, 50, "barometer sample rate", True, at_start=True),
+    ParamDef("SENS_ARSP_RATE", "Hz", 1, 1000, 50, "pitot sample rate", True, at_start=True),
+    ParamDef("SENS_GPS_RATE", "Hz", 1, 100, 5, "GPS fix rate", True, at_start=True),
+    ParamDef("SENS_ENC_RATE", "Hz", 1, 1000, 100, "joint encoder sample rate", True, at_start=True),
     # mission protocol (autopilot/gcs/mission_protocol.py)
     ParamDef("MIS_ITEM_TIMEOUT", "s", 0.2, 30.0, 1.5, "mission upload: wait for an item before requesting it again"),
     ParamDef("MIS_ITEM_RETRIES", "-", 0, 20, 5, "mission upload: repeated requests before the upload is given up",
@@ -84,7 +120,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("NAV_ALT_MAX", "m", -500.0, 50000.0, 30000.0, "highest altitude (MSL) a command or mission may ask"),
     ParamDef("GCS_APM_COMPAT", "-", 0, 1, 1, "1: HEARTBEAT says ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA), so ground "
              "stations use ArduPlane mode names and send a home item at mission seq 0; 0: generic autopilot, no "
-             "home item (read at start)", True),
+             "home item", True, at_start=True),
 )
 
 BY_NAME = {p.name: p for p in DEFINITIONS}
@@ -110,10 +146,10 @@ class ParamStore:
         return self.values[name]
 
     def si(self, name: str) -> float:
-        """The value in SI: degrees -> rad, deg/s -> rad/s."""
+        """The value in SI: degrees -> rad (deg, deg/s, deg/s/sqrt(s): rad, rad/s, rad/s/sqrt(s))."""
         p = BY_NAME[name]
         v = self.values[name]
-        return v * DEG if p.unit in ("deg", "deg/s") else v
+        return v * DEG if p.unit.startswith("deg") else v
 
     def check(self, name: str, value) -> float:
         """The value as stored, or ParamError saying why it is refused."""
@@ -130,9 +166,12 @@ class ParamStore:
             raise ParamError(f"{name}: {v:g} outside {p.min:g}..{p.max:g} {p.unit}")
         if p.integer and v != round(v):
             raise ParamError(f"{name}: must be an integer, got {v:g}")
+        if p.readonly and v != p.default:
+            raise ParamError(f"{name}: read-only ({p.default:g} {p.unit})")
         return v
 
     def set(self, name: str, value) -> float:
+        """Check and store one value (ParamError, changing nothing, if refused); returns it as stored."""
         v = self.check(name, value)
         self.values[name] = v
         return v
@@ -166,17 +205,20 @@ class ParamStore:
         return pending
 
     def save_parm(self, path) -> None:
-        """Write every parameter as a .parm file (temporary file, then rename)."""
+        """Write every parameter as a .parm file (temporary file, then rename); each value in the shortest
+        form that reads back exactly (9 significant digits, more only when needed)."""
         with atomic_write(path, "w") as fh:
             for p in DEFINITIONS:
-                fh.write(f"{p.name},{self.values[p.name]:.9g}\n")
+                v = self.values[p.name]
+                text = f"{v:.9g}"
+                fh.write(f"{p.name},{text if float(text) == v else repr(v)}\n")
 
 
 def reference_markdown() -> str:
     """The parameter reference table for the README, generated from the definitions."""
     rows = ["| name | unit | range | default | description |", "| --- | --- | --- | --- | --- |"]
     for p in DEFINITIONS:
-        rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.description} |")
+        rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.doc} |")
     return "\n".join(rows)
 
 

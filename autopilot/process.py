@@ -52,7 +52,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     if params_file:
         params.load_parm(params_file)
     vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
-    rate_hz = 1.0 / vehicle.fc.dt_s
+    rate_hz = params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
     stats = LoopStats(1.0 / rate_hz, params["SCHED_OVERRUN"])
     vehicle.loop_stats = stats
     server = None

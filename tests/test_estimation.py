@@ -1,4 +1,4 @@
-"""Tests of the state estimator (autopilot/estimation.py) against the known truth of a synthetic flight.
+"""Tests of the state estimator (autopilot/estimation/) against the known truth of a synthetic flight.
 
 Truth: a prescribed smooth formation motion, made consistent with the multibody kinematics
 (``sitl.multibody``): the root flies level through an air mass moving with a constant 5 m/s wind, at

@@ -21,7 +21,8 @@ Behaviour:
   float32, so "0.2" is stored as 0.2) is checked by ``ParamStore.check`` and by the owner's
   ``validate(name, value)`` hook (which may raise ParamError, e.g. "not while armed"). Accepted:
   stored, the state file saved (atomically), ``on_set(name, old, new)`` called, PARAM_VALUE with the
-  new value. Refused (out of range, non-finite, a fraction for an integer parameter, vetoed):
+  new value (stored through ``ParamStore.set``). Refused (out of range, non-finite, a fraction for an
+  integer parameter, a read-only parameter, vetoed):
   nothing changes, PARAM_VALUE with the OLD value (so the ground station sees that the write failed,
   as QGroundControl and MAVProxy check) and a STATUSTEXT (WARNING) with the reason. An unknown name:
   STATUSTEXT only (older ground stations then time out, as they do with ArduPilot). A failed save
@@ -213,12 +214,13 @@ class ParamProtocol:
             new = self.store.check(name, value)
             if self.validate is not None and new != old:
                 self.validate(name, new)
+            if new != old:
+                self.store.set(name, new)
         except ParamError as exc:
             reason = str(exc)
             return [self.value_message(name)] + statustext(d.MAV_SEVERITY_WARNING, f"refused {reason}"), reason
         out = []
         if new != old:
-            self.store.values[name] = new
             out += self._autosave()
             if self.on_set is not None:
                 self.on_set(name, old, new)
@@ -240,7 +242,8 @@ class ParamProtocol:
             for n, v in changed.items():
                 self.validate(n, v)
         old = {n: self.store[n] for n in changed}
-        self.store.values.update(changed)
+        for n, v in changed.items():
+            self.store.set(n, v)
         if self.on_set is not None:
             for n, v in changed.items():
                 self.on_set(n, old[n], v)

@@ -1,0 +1,334 @@
+"""Small kinematics of the estimator (docs/conventions.md): quaternions (scalar first), DCMs (v_to = C v_from),
+the joint rotation Rx(phi) Ry(theta), Euler angles, gravity, covariance helpers, and the compiled kernels of
+the generic EKF arithmetic (numba, cached) that the filters share."""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numba import njit
+
+from sitl.atmosphere import G0, R0_EARTH_M
+
+
+WGS84_A_M = 6378137.0
+WGS84_E2 = 6.69437999014e-3
+
+_E3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+_I3 = np.arange(3)
+_NEXT, _NEXT2 = np.array([1, 2, 0]), np.array([2, 0, 1])
+"""Cyclic successors i + 1, i + 2 of the axes: (a x b)_i = a_i+1 b_i+2 - a_i+2 b_i+1; the vee of the
+antisymmetric part of D is v_i = (D[i+2, i+1] - D[i+1, i+2]) / 2."""
+
+
+# --------------------------------------------------------------------------- small kinematics
+def _skew(v):
+    """[v x] of vectors (..., 3) -> (..., 3, 3)."""
+    S = np.zeros(v.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return S
+
+
+_CROSS_M = np.zeros((3, 3, 3))
+_CROSS_M[_I3, _NEXT, _NEXT2], _CROSS_M[_I3, _NEXT2, _NEXT] = 1.0, -1.0
+_CROSS_M = _CROSS_M.reshape(3, 9).T.copy()
+"""Levi-Civita symbol as a (9, 3) matrix: (a x b) = (a b^T).ravel() @ _CROSS_M."""
+
+
+def _cross(a, b):
+    """Cross products of vectors (J, 3)."""
+    return (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _CROSS_M
+
+
+def _qmul1(a, b):
+    """Hamilton product of two quaternions (4,) with float arithmetic (the root's, every step)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _dcm1(q):
+    """DCM (3, 3) of one unit quaternion (4,) with float arithmetic."""
+    a, b, c, d = q
+    return np.array([[a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+                     [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
+                     [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
+
+
+# The batched versions are one matrix product each: the Hamilton product is bilinear,
+# (a (x) b)_k = sum_ij T_ijk a_i b_j, and the DCM quadratic, C = sum_kl M_kl q_k q_l; T and M are
+# read off the scalar formulas above on the basis quaternions.
+_BASIS = np.eye(4)
+_QMUL_T = np.array([[_qmul1(_BASIS[i], _BASIS[j]) for j in range(4)] for i in range(4)]).reshape(16, 4)
+_DCM_M = np.array([[0.5 * (_dcm1(_BASIS[k] + _BASIS[l]) - _dcm1(_BASIS[k]) - _dcm1(_BASIS[l])) if k != l
+                    else _dcm1(_BASIS[k]) for l in range(4)] for k in range(4)]).reshape(16, 9)
+
+
+def _qmul(a, b):
+    """Hamilton product of quaternions (J, 4), scalar first."""
+    return (a[:, :, None] * b[:, None, :]).reshape(-1, 16) @ _QMUL_T
+
+
+def _qexp(v):
+    """Quaternions (J, 4) of the rotation vectors v (J, 3) rad."""
+    a = np.sqrt(np.einsum("ji,ji->j", v, v))
+    out = np.empty((v.shape[0], 4))
+    out[:, 0] = np.cos(0.5 * a)
+    out[:, 1:] = v * (0.5 * np.sinc(a / (2.0 * np.pi)))[:, None]
+    return out
+
+
+def _dcm(q):
+    """DCMs (J, 3, 3) of quaternions (J, 4), normalised first: v_to = C v_from."""
+    q = q / np.sqrt(np.einsum("ji,ji->j", q, q))[:, None]
+    return ((q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _DCM_M).reshape(-1, 3, 3)
+
+
+def _qexp1(v):
+    """Quaternion (4,) of one rotation vector (3,) rad."""
+    x, y, z = v
+    a = math.sqrt(x * x + y * y + z * z)
+    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    return (math.cos(0.5 * a), s * x, s * y, s * z)
+
+
+# Rx(phi) Ry(theta) = [[ct, 0, st], [sp st, cp, -sp ct], [-cp st, sp, cp ct]] is bilinear in
+# x = (cp, sp, 1) and u = (ct, st, 1): R_ab = sum_ij _JOINT_M[3 i + j, 3 a + b] x_i u_j.
+_JOINT_M = np.zeros((9, 9))
+for _entry, _xi, _uj, _sign in ((0, 2, 0, 1), (2, 2, 1, 1), (3, 1, 1, 1), (4, 0, 2, 1), (5, 1, 0, -1),
+                                (6, 0, 1, -1), (7, 1, 2, 1), (8, 0, 0, 1)):
+    _JOINT_M[3 * _xi + _uj, _entry] = _sign
+
+
+def _joint_dcm(phi, theta):
+    """Child -> parent DCMs Rx(phi) Ry(theta) (docs/conventions.md) of angle arrays (J,), (J, 3, 3)."""
+    x = np.ones((phi.size, 3))
+    u = np.ones((phi.size, 3))
+    x[:, 0], x[:, 1], u[:, 0], u[:, 1] = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    return ((x[:, :, None] * u[:, None, :]).reshape(-1, 9) @ _JOINT_M).reshape(-1, 3, 3)
+
+
+def _quat_from_dcm(C):
+    """Quaternion (4,) of one DCM (Shepperd's method)."""
+    t = np.trace(C)
+    i = int(np.argmax([t, C[0, 0], C[1, 1], C[2, 2]]))
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + t)
+        q = [w, (C[2, 1] - C[1, 2]) / (4 * w), (C[0, 2] - C[2, 0]) / (4 * w), (C[1, 0] - C[0, 1]) / (4 * w)]
+    else:
+        j, k = (i % 3) + 1, ((i + 1) % 3) + 1
+        r = 0.5 * math.sqrt(max(1.0 + 2.0 * C[i - 1, i - 1] - t, 1e-300))
+        q = [0.0] * 4
+        q[i] = r
+        q[0] = (C[k - 1, j - 1] - C[j - 1, k - 1]) / (4 * r)
+        q[j] = (C[j - 1, i - 1] + C[i - 1, j - 1]) / (4 * r)
+        q[k] = (C[k - 1, i - 1] + C[i - 1, k - 1]) / (4 * r)
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def _euler(C):
+    """3-2-1 Euler angles [roll, pitch, yaw] (rad) of DCMs body -> NED (..., 3, 3)."""
+    return np.stack([np.arctan2(C[..., 2, 1], C[..., 2, 2]), -np.arcsin(np.clip(C[..., 2, 0], -1.0, 1.0)),
+                     np.arctan2(C[..., 1, 0], C[..., 0, 0])], -1)
+
+
+def _euler_dcm(phi, theta, psi):
+    """DCM body -> NED of 3-2-1 Euler angles (rad)."""
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cs, ss = math.cos(psi), math.sin(psi)
+    return np.array([[ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss],
+                     [ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs],
+                     [-st, sf * ct, cf * ct]])
+
+
+def _wrap(a):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _gravity_m_s2(alt_m: float) -> float:
+    """Gravity at altitude h (m): g0 (r0 / (r0 + h))^2 (the standard atmosphere's law)."""
+    return G0 * (R0_EARTH_M / (R0_EARTH_M + alt_m)) ** 2
+
+
+def _filterpy_update(kf: ExtendedKalmanFilter, z, H, hx: Callable, R) -> bool:
+    """kf.update(z, H, hx, R) that never raises: a singular innovation covariance (LinAlgError) or a
+    non-finite result leaves the filter as it was and returns False."""
+    x, P = kf.x, kf.P
+    try:
+        kf.update(z, lambda _: H, hx, R)
+    except (np.linalg.LinAlgError, ValueError):
+        kf.x, kf.P = x, P
+        return False
+    if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
+        kf.x, kf.P = x, P
+        return False
+    kf.P = _sym(kf.P)
+    return True
+
+
+def _sym(P: np.ndarray) -> np.ndarray:
+    """Symmetric part (P + P^T) / 2 of a covariance (..., n, n); every filter's P is re-symmetrised after
+    its predict and updates (_k_sym in the compiled kernels; why: docs/estimator-notes.md, F2)."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def _ro(a) -> np.ndarray:
+    """Read-only, NaN-free copy of an array."""
+    out = np.array(a)
+    # (a sum is non-finite when an element is, or on overflow; nan_to_num leaves finite values alone)
+    if out.dtype.kind == "f" and not math.isfinite(out.sum()):
+        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+    out.flags.writeable = False
+    return out
+
+
+# --------------------------------------------------------------------------- compiled kernels (generic)
+# The per-step arithmetic of the filters, written out for the small fixed sizes (numba, cached): the
+# same equations as the numpy / filterpy formulation they replace (round-off aside), without the
+# per-call overhead of many small numpy operations.
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_qexp(vx, vy, vz, out):
+    """out[:] = quaternion of the rotation vector (vx, vy, vz) (as _qexp: sin(a/2)/a via sinc)."""
+    a = math.sqrt(vx * vx + vy * vy + vz * vz)
+    x = a / (2.0 * math.pi)
+    if x == 0.0:
+        s = 0.5
+    else:
+        y = math.pi * x
+        s = 0.5 * (math.sin(y) / y)
+    out[0] = math.cos(0.5 * a)
+    out[1] = vx * s
+    out[2] = vy * s
+    out[3] = vz * s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_qmul(a, b, out):
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_dcm(q, C):
+    """C[:] = DCM of the quaternion q, normalised first."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    a, b, c, d = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    C[0, 0] = a * a + b * b - c * c - d * d
+    C[0, 1] = 2 * (b * c - a * d)
+    C[0, 2] = 2 * (b * d + a * c)
+    C[1, 0] = 2 * (b * c + a * d)
+    C[1, 1] = a * a - b * b + c * c - d * d
+    C[1, 2] = 2 * (c * d - a * b)
+    C[2, 0] = 2 * (b * d - a * c)
+    C[2, 1] = 2 * (c * d + a * b)
+    C[2, 2] = a * a - b * b - c * c + d * d
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_sym(P):
+    """P[:] = (P + P^T) / 2 in place (see _sym)."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+@njit(cache=True, error_model="numpy")
+def _k_inv(S, Si):
+    """Si[:] = S^-1 by Gauss-Jordan elimination with partial pivoting; False (Si untouched) when S is
+    singular or not finite."""
+    m = S.shape[0]
+    M = np.empty((m, 2 * m))
+    for i in range(m):
+        for j in range(m):
+            v = S[i, j]
+            if not math.isfinite(v):
+                return False
+            M[i, j] = v
+            M[i, m + j] = 1.0 if i == j else 0.0
+    for c in range(m):
+        p, best = c, abs(M[c, c])
+        for i in range(c + 1, m):
+            if abs(M[i, c]) > best:
+                p, best = i, abs(M[i, c])
+        if best == 0.0:
+            return False
+        if p != c:
+            for j in range(2 * m):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+        d = M[c, c]
+        for j in range(2 * m):
+            M[c, j] /= d
+        for i in range(m):
+            if i != c:
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(2 * m):
+                        M[i, j] -= f * M[c, j]
+    for i in range(m):
+        for j in range(m):
+            v = M[i, m + j]
+            if not math.isfinite(v):
+                return False
+            Si[i, j] = v
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _k_ekf_update(x, P, H, R, y):
+    """filterpy's ExtendedKalmanFilter.update with the residual y = z - h(x) given, in place:
+    S = H P H^T + R, K = P H^T S^-1, x += K y, P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
+    Returns False and leaves x, P untouched when S is singular or the result is not finite."""
+    n, m = P.shape[0], H.shape[0]
+    PHT = P @ H.T
+    S = H @ PHT + R
+    SI = np.empty((m, m))
+    if not _k_inv(S, SI):
+        return False
+    K = PHT @ SI
+    x_new = x + K @ y
+    I_KH = np.eye(n) - K @ H
+    P_new = (I_KH @ P) @ I_KH.T + (K @ R) @ K.T
+    for i in range(n):
+        if not math.isfinite(x_new[i]):
+            return False
+        for j in range(n):
+            if not math.isfinite(P_new[i, j]):
+                return False
+    x[:] = x_new
+    P[:, :] = P_new
+    _k_sym(P)
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _k_rot_predict(P, w, dt, q_att, q_bias):
+    """P = F P F^T + Q of the 6-state rotation error [delta, db]: F = [[I - [w dt x], -I dt], [0, I]],
+    Q = diag(q_att, q_bias)."""
+    F = np.eye(6)
+    wx, wy, wz = w[0] * dt, w[1] * dt, w[2] * dt
+    F[0, 1], F[0, 2], F[1, 2] = wz, -wy, wx
+    F[1, 0], F[2, 0], F[2, 1] = -wz, wy, -wx
+    F[0, 3] = F[1, 4] = F[2, 5] = -dt
+    Pn = (F @ P) @ F.T
+    for i in range(3):
+        Pn[i, i] += q_att
+        Pn[i + 3, i + 3] += q_bias
+    P[:, :] = Pn
+    _k_sym(P)
+
