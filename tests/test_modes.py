@@ -449,3 +449,23 @@ def test_a_reversed_heading_command_turns_the_new_way_at_once():
     before = r2.mm._psi_cmd
     r2.mm.change_heading(math.radians(90.0))
     assert r2.mm._psi_cmd == before
+
+
+def test_one_class_per_mode_behind_the_manager():
+    """Every supported mode is its own Mode object (enter, exit, update), and the manager's demand is the
+    active mode's update: a mode class swapped in for CRUISE flies instead of the heading hold."""
+    r = Run()
+    modes = r.mm._modes
+    assert sorted(modes) == sorted(M.MODE_NAMES) and len({type(m) for m in modes.values()}) == len(modes)
+    assert all(isinstance(m, M.Mode) and m.number == n for n, m in modes.items())
+    r.run(12.0)
+    assert r.mm.mode == M.CRUISE
+
+    class Probe(M.Mode):
+        number = M.CRUISE
+
+        def update(self, est, dt):
+            return Demand("trim")
+
+    r.mm._modes[M.CRUISE] = r.mm._active = Probe(r.mm)
+    assert r.mm.step(r.t, r.sim.estimate(r.t), True).kind == "trim"

@@ -58,7 +58,6 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._parent = np.where(self._child < r, self._child + 1, self._child - 1)
         self._r_pj = np.array([jl[p] if c < r else jr[p] for c, p in zip(self._child, self._parent)]).reshape(-1, 3)
         self._r_cj = np.array([jr[c] if c < r else jl[c] for c in self._child]).reshape(-1, 3)
-        self._slot = {int(c): j for j, c in enumerate(self._child)}
         self._chain_order = [k for k in range(r - 1, -1, -1)] + [k for k in range(r + 1, n)]
         self._joints = n - 1
         self._H_gps = np.hstack([np.eye(6), np.zeros((6, 3))])

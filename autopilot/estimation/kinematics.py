@@ -1,5 +1,5 @@
 """Small kinematics of the estimator (docs/conventions.md): quaternions (scalar first), DCMs (v_to = C v_from),
-the joint rotation Rx(phi) Ry(theta), Euler angles, gravity, covariance helpers, and the compiled kernels of
+Euler angles, gravity, covariance helpers, and the compiled kernels of
 the generic EKF arithmetic (numba, cached) that the filters share."""
 
 from __future__ import annotations
@@ -20,32 +20,9 @@ WGS84_E2 = 6.69437999014e-3
 _E3 = np.eye(3)
 _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
-_I3 = np.arange(3)
-_NEXT, _NEXT2 = np.array([1, 2, 0]), np.array([2, 0, 1])
-"""Cyclic successors i + 1, i + 2 of the axes: (a x b)_i = a_i+1 b_i+2 - a_i+2 b_i+1; the vee of the
-antisymmetric part of D is v_i = (D[i+2, i+1] - D[i+1, i+2]) / 2."""
 
 
 # --------------------------------------------------------------------------- small kinematics
-def _skew(v):
-    """[v x] of vectors (..., 3) -> (..., 3, 3)."""
-    S = np.zeros(v.shape + (3,))
-    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
-    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
-    return S
-
-
-_CROSS_M = np.zeros((3, 3, 3))
-_CROSS_M[_I3, _NEXT, _NEXT2], _CROSS_M[_I3, _NEXT2, _NEXT] = 1.0, -1.0
-_CROSS_M = _CROSS_M.reshape(3, 9).T.copy()
-"""Levi-Civita symbol as a (9, 3) matrix: (a x b) = (a b^T).ravel() @ _CROSS_M."""
-
-
-def _cross(a, b):
-    """Cross products of vectors (J, 3)."""
-    return (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _CROSS_M
-
-
 def _qmul1(a, b):
     """Hamilton product of two quaternions (4,) with float arithmetic (the root's, every step)."""
     aw, ax, ay, az = a
@@ -62,57 +39,12 @@ def _dcm1(q):
                      [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
 
 
-# The batched versions are one matrix product each: the Hamilton product is bilinear,
-# (a (x) b)_k = sum_ij T_ijk a_i b_j, and the DCM quadratic, C = sum_kl M_kl q_k q_l; T and M are
-# read off the scalar formulas above on the basis quaternions.
-_BASIS = np.eye(4)
-_QMUL_T = np.array([[_qmul1(_BASIS[i], _BASIS[j]) for j in range(4)] for i in range(4)]).reshape(16, 4)
-_DCM_M = np.array([[0.5 * (_dcm1(_BASIS[k] + _BASIS[l]) - _dcm1(_BASIS[k]) - _dcm1(_BASIS[l])) if k != l
-                    else _dcm1(_BASIS[k]) for l in range(4)] for k in range(4)]).reshape(16, 9)
-
-
-def _qmul(a, b):
-    """Hamilton product of quaternions (J, 4), scalar first."""
-    return (a[:, :, None] * b[:, None, :]).reshape(-1, 16) @ _QMUL_T
-
-
-def _qexp(v):
-    """Quaternions (J, 4) of the rotation vectors v (J, 3) rad."""
-    a = np.sqrt(np.einsum("ji,ji->j", v, v))
-    out = np.empty((v.shape[0], 4))
-    out[:, 0] = np.cos(0.5 * a)
-    out[:, 1:] = v * (0.5 * np.sinc(a / (2.0 * np.pi)))[:, None]
-    return out
-
-
-def _dcm(q):
-    """DCMs (J, 3, 3) of quaternions (J, 4), normalised first: v_to = C v_from."""
-    q = q / np.sqrt(np.einsum("ji,ji->j", q, q))[:, None]
-    return ((q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _DCM_M).reshape(-1, 3, 3)
-
-
 def _qexp1(v):
     """Quaternion (4,) of one rotation vector (3,) rad."""
     x, y, z = v
     a = math.sqrt(x * x + y * y + z * z)
     s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
     return (math.cos(0.5 * a), s * x, s * y, s * z)
-
-
-# Rx(phi) Ry(theta) = [[ct, 0, st], [sp st, cp, -sp ct], [-cp st, sp, cp ct]] is bilinear in
-# x = (cp, sp, 1) and u = (ct, st, 1): R_ab = sum_ij _JOINT_M[3 i + j, 3 a + b] x_i u_j.
-_JOINT_M = np.zeros((9, 9))
-for _entry, _xi, _uj, _sign in ((0, 2, 0, 1), (2, 2, 1, 1), (3, 1, 1, 1), (4, 0, 2, 1), (5, 1, 0, -1),
-                                (6, 0, 1, -1), (7, 1, 2, 1), (8, 0, 0, 1)):
-    _JOINT_M[3 * _xi + _uj, _entry] = _sign
-
-
-def _joint_dcm(phi, theta):
-    """Child -> parent DCMs Rx(phi) Ry(theta) (docs/conventions.md) of angle arrays (J,), (J, 3, 3)."""
-    x = np.ones((phi.size, 3))
-    u = np.ones((phi.size, 3))
-    x[:, 0], x[:, 1], u[:, 0], u[:, 1] = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    return ((x[:, :, None] * u[:, None, :]).reshape(-1, 9) @ _JOINT_M).reshape(-1, 3, 3)
 
 
 def _quat_from_dcm(C):
@@ -197,7 +129,7 @@ def _ro(a) -> np.ndarray:
 # per-call overhead of many small numpy operations.
 @njit(cache=True, inline="always", error_model="numpy")
 def _k_qexp(vx, vy, vz, out):
-    """out[:] = quaternion of the rotation vector (vx, vy, vz) (as _qexp: sin(a/2)/a via sinc)."""
+    """out[:] = quaternion of the rotation vector (vx, vy, vz) rad; sin(a/2)/a as numpy's sinc gives it."""
     a = math.sqrt(vx * vx + vy * vy + vz * vz)
     x = a / (2.0 * math.pi)
     if x == 0.0:

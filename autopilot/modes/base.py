@@ -1,0 +1,84 @@
+"""What every flight mode shares: the mode numbers, the command results, the :class:`Mode` interface.
+
+A mode (ArduPlane's ``mode.h``) is entered, updated once per loop and exited; its ``update`` returns the
+:class:`autopilot.messages.Demand` the control laws hold. Modes act on their :class:`ModeManager`
+(``mm``), which holds the targets every mode shares (altitude, heading, airspeed, the slewed heading
+command, home) and the helpers they use. Angles rad, lengths m, altitudes m above MSL, times s.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sitl.mavlink import dialect as d
+
+MANUAL, FBWA, CRUISE, AUTO, RTL, LOITER, GUIDED, INITIALISING = 0, 5, 7, 10, 11, 12, 15, 16
+MODE_NAMES = {MANUAL: "MANUAL", FBWA: "FBWA", CRUISE: "CRUISE", AUTO: "AUTO", RTL: "RTL", LOITER: "LOITER",
+              GUIDED: "GUIDED", INITIALISING: "INITIALISING"}
+"""Supported modes by ArduPlane custom_mode number (pymavlink mode_mapping_apm)."""
+MODE_NUMBERS = {v: k for k, v in MODE_NAMES.items()}
+NAV_MODES = (AUTO, RTL, LOITER, GUIDED)
+"""Modes that need a position estimate."""
+
+ACCEPTED, TEMP_REJECTED, DENIED, FAILED = (d.MAV_RESULT_ACCEPTED, d.MAV_RESULT_TEMPORARILY_REJECTED,
+                                           d.MAV_RESULT_DENIED, d.MAV_RESULT_FAILED)
+INFO, NOTICE, WARNING, CRITICAL = (d.MAV_SEVERITY_INFO, d.MAV_SEVERITY_NOTICE, d.MAV_SEVERITY_WARNING,
+                                   d.MAV_SEVERITY_CRITICAL)
+
+
+def finite(*xs) -> bool:
+    """All of ``xs`` are finite numbers."""
+    try:
+        return all(math.isfinite(float(x)) for x in xs)
+    except (TypeError, ValueError):
+        return False
+
+
+class Mode:
+    """One flight mode of a :class:`autopilot.modes.ModeManager` ``mm``.
+
+    Class attributes: ``number`` (ArduPlane custom_mode), ``guidance`` (it flies the guidance demand: a
+    slewed heading command, an altitude and an airspeed; False for the stick modes), ``needs_position``,
+    and which ground-station changes it takes: ``takes_altitude`` (DO_CHANGE_ALTITUDE), ``takes_heading``
+    (GUIDED_CHANGE_HEADING), ``takes_speed`` (DO_CHANGE_SPEED).
+    """
+
+    number = -1
+    guidance = True
+    needs_position = False
+    takes_altitude = False
+    takes_heading = False
+    takes_speed = True
+
+    def __init__(self, mm):
+        self.mm = mm
+
+    @property
+    def name(self) -> str:
+        return MODE_NAMES[self.number]
+
+    def why_not(self) -> str | None:
+        """Why the mode cannot be entered now (None: it can): a ready estimate, and for the navigation
+        modes a position and home."""
+        mm = self.mm
+        if not mm._ready or mm._est is None:
+            return f"{self.name}: estimate not ready"
+        if self.needs_position:
+            if not mm._est.position_valid:
+                return f"{self.name}: no position estimate"
+            if mm.home is None:
+                return f"{self.name}: no home"
+        return None
+
+    def enter(self, est) -> None:
+        """Set up the mode's targets from the estimate ``est`` (called only with one)."""
+
+    def exit(self) -> None:
+        """Leave the mode (its own targets are dropped)."""
+
+    def update(self, est, dt: float):
+        """The demand of this loop (``dt``: s since the last loop)."""
+        raise NotImplementedError
+
+    def change_heading(self) -> None:
+        """A heading target was set (GUIDED_CHANGE_HEADING, in a mode that takes it)."""

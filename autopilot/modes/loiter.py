@@ -1,0 +1,171 @@
+"""The guidance modes without a mission: CRUISE (altitude and heading hold), LOITER, RTL and GUIDED (a
+circle, or in GUIDED a commanded heading), and the loiter circle they and AUTO's loiter items fly.
+
+Loiter circles are never tighter than the flyable turn rate allows in the present wind
+(:func:`autopilot.navigation.min_turn_radius`); a smaller radius asked for is enlarged, with an event.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .. import navigation as nav
+from ..guidance import wrap_pi
+from ..messages import Demand
+from .base import CRUISE, GUIDED, INFO, LOITER, NOTICE, RTL, Mode
+
+
+class Circle:
+    """A loiter: centre (lat, lon rad), asked radius (m), direction (+1 clockwise), altitude (m MSL), and
+    its progress: established on the circle (at ``t0``, s), angle swept (rad) since then."""
+
+    __slots__ = ("lat", "lon", "radius", "direction", "alt", "established", "t0", "swept", "gamma", "announced")
+
+    def __init__(self, lat, lon, radius, direction, alt):
+        self.lat, self.lon, self.radius, self.direction, self.alt = lat, lon, abs(radius), direction, alt
+        self.established, self.t0, self.swept, self.gamma, self.announced = False, 0.0, 0.0, None, False
+
+
+def new_circle(mm, lat, lon, radius_m, direction, alt) -> Circle:
+    """A circle for ``mm``: ``direction`` None takes LOITER_CCW, radius 0 LOITER_RAD; a radius below the
+    flyable one is announced (it is flown at the flyable one)."""
+    if direction is None:
+        direction = -1 if mm.p["LOITER_CCW"] >= 0.5 else 1
+    r = abs(radius_m) if radius_m else mm.p["LOITER_RAD"]
+    c = Circle(lat, lon, r, direction, alt)
+    rmin = mm.min_radius()
+    if r < rmin:
+        mm.event(NOTICE, f"loiter radius {r:.0f} m below the {rmin:.0f} m the formation can fly "
+                         f"(yaw-rate limit, wind): circling at {rmin:.0f} m")
+    return c
+
+
+def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
+    """Heading (rad) toward/along the circle ``c``; updates the telemetry and the circle's progress, and
+    announces ``arrival`` once the circle is established."""
+    v, wind = mm.airspeed(est), mm.wind(est)
+    radius = max(c.radius, mm.min_radius())
+    look = mm.min_radius()
+    centre = nav.ned_offset_m(est.lat_rad, est.lon_rad, c.lat, c.lon, est.altitude_m)  # from the vehicle
+    course, err, _ = nav.loiter_course((0.0, 0.0), centre, radius, c.direction, look, 0.0)
+    heading, gs = nav.heading_for_course(course, v, wind)
+    _, _, ff = nav.loiter_course((0.0, 0.0), centre, radius, c.direction, look, gs)
+    h2, _ = nav.heading_for_course(course + 1e-3, v, wind)
+    dpsi_dchi = wrap_pi(h2 - heading) / 1e-3
+    lead = ff * dpsi_dchi * nav.heading_time_constant(mm.p, v)
+    mm._alt = c.alt
+    mm.wp_dist_m = math.hypot(*centre)
+    mm.target_bearing_rad = nav.wrap_2pi(math.atan2(centre[1], centre[0]))
+    mm.xtrack_error_m = err
+    gamma = math.atan2(-centre[1], -centre[0])
+    if not c.established and abs(err) <= max(mm.p["WP_RADIUS"], nav.ON_CIRCLE_FRACTION * radius):
+        c.established, c.t0, c.gamma = True, mm._t, gamma
+    elif c.established:
+        c.swept += c.direction * wrap_pi(gamma - c.gamma)
+        c.gamma = gamma
+    if c.established and not c.announced and arrival is not None:
+        c.announced = True
+        mm.event(INFO, arrival)
+    return nav.wrap_2pi(heading + lead)
+
+
+def hold_heading(mm, est, dt: float) -> Demand:
+    """The guidance demand holding ``mm``'s heading target (as ground course: crabbed into the wind)."""
+    hdg = mm._hdg
+    if mm._hdg_course:
+        hdg = nav.heading_for_course(mm._hdg, mm.airspeed(est), mm.wind(est))[0]
+    mm.target_bearing_rad, mm.wp_dist_m, mm.xtrack_error_m = mm._hdg, 0.0, 0.0
+    return mm.guidance(est, dt, hdg)
+
+
+class Cruise(Mode):
+    """Altitude and heading hold: those of entry, changed by the ground station (altitude, heading or
+    course, airspeed)."""
+
+    number = CRUISE
+    takes_altitude = takes_heading = True
+
+    def enter(self, est) -> None:
+        mm = self.mm
+        mm._alt, mm._hdg, mm._hdg_course = est.altitude_m, est.heading_rad, False
+
+    def update(self, est, dt: float) -> Demand:
+        return hold_heading(self.mm, est, dt)
+
+
+class CircleMode(Mode):
+    """A mode flying one circle (``circle``), announcing ``arrival`` when established on it."""
+
+    needs_position = True
+    takes_altitude = True
+    arrival: str | None = None
+
+    def __init__(self, mm):
+        super().__init__(mm)
+        self.circle: Circle | None = None
+
+    def exit(self) -> None:
+        self.circle = None
+
+    def heading(self, est) -> float:
+        """The heading of this loop toward/along the circle."""
+        return fly_circle(self.mm, est, self.circle, self.arrival)
+
+    def update(self, est, dt: float) -> Demand:
+        return self.mm.guidance(est, dt, self.heading(est))
+
+
+class Loiter(CircleMode):
+    """Circles the point of entry at LOITER_RAD (LOITER_CCW), at the altitude of entry."""
+
+    number = LOITER
+
+    def enter(self, est) -> None:
+        mm = self.mm
+        mm._alt = est.altitude_m
+        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm._alt)
+
+
+class Rtl(CircleMode):
+    """Flies to home and circles it at RTL_ALT above home (negative: the altitude of entry)."""
+
+    number = RTL
+    arrival = "RTL: home reached, loitering"
+
+    def enter(self, est) -> None:
+        mm = self.mm
+        self.circle = new_circle(mm, mm.home[0], mm.home[1], mm.p["LOITER_RAD"], None, mm.rtl_altitude())
+
+
+class Guided(CircleMode):
+    """Circles a commanded point (DO_REPOSITION; at entry: where it is), or holds a commanded heading
+    (GUIDED_CHANGE_HEADING, ``heading_hold``) and altitude."""
+
+    number = GUIDED
+    arrival = "GUIDED: target reached, loitering"
+    takes_heading = True
+
+    def __init__(self, mm):
+        super().__init__(mm)
+        self.heading_hold = False
+
+    def enter(self, est) -> None:
+        mm = self.mm
+        mm._alt = est.altitude_m
+        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm._alt)
+
+    def exit(self) -> None:
+        self.circle, self.heading_hold = None, False
+
+    def change_heading(self) -> None:
+        self.heading_hold, self.circle = True, None
+
+    def reposition(self, lat, lon, radius_m, direction, alt) -> None:
+        """Fly to (lat, lon) (rad) and circle it (``radius_m``: 0 LOITER_RAD) at ``alt`` (m MSL)."""
+        self.heading_hold = False
+        self.circle = new_circle(self.mm, lat, lon, radius_m, direction, alt)
+
+    def update(self, est, dt: float) -> Demand:
+        if self.heading_hold:
+            return hold_heading(self.mm, est, dt)
+        return super().update(est, dt)

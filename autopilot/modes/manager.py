@@ -1,0 +1,466 @@
+"""The mode manager: switches flight modes, runs the failsafes, answers the ground station's commands.
+
+:class:`ModeManager` turns the estimate into what the control laws hold (:class:`autopilot.messages.Demand`)
+once per loop by the active mode's ``update`` (one class per mode: :mod:`.sticks`, :mod:`.loiter`,
+:mod:`.auto`), answers the ground station's commands with ``(MAV_RESULT, reason)`` and queues
+``(severity, text)`` events for STATUSTEXT. It holds what the modes share: the altitude, heading and
+airspeed targets, the slewed heading command, home, the sticks, and the telemetry of the guidance.
+
+Every heading the guidance modes command is slewed at the turn rate the heading law can fly (g tan(bank
+limit) / V, within YAW_RATE_MAX): a heading step becomes a turn at the largest rate, never a demand the
+formation cannot follow. The modes, how to enter them and the failsafes are tabled in README.md
+("Flight modes").
+
+Angles rad, lengths m, altitudes m above MSL unless stated (the command layer converts frames), times s.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .. import navigation as nav
+from ..guidance import wrap_pi
+from ..messages import Demand, Estimate
+from ..params import cruise_airspeed_m_s
+from .auto import Auto
+from .base import (ACCEPTED, AUTO, CRITICAL, CRUISE, DENIED, GUIDED, INFO, INITIALISING, LOITER, MANUAL,
+                   MODE_NAMES, NAV_MODES, NOTICE, RTL, TEMP_REJECTED, WARNING, Mode, finite)
+from .loiter import Cruise, Guided, Loiter, Rtl
+from .sticks import Fbwa, Initialising, Manual
+
+
+class ModeManager:
+    """The flight modes of one vehicle (module docstring). Not thread-safe: call from the loop.
+
+    ``params``: :class:`autopilot.params.ParamStore`; ``half_span_m``: the formation's half span (yaw-
+    rate limit); ``mission``: an :class:`autopilot.mission.Mission` (any object with ``items`` and
+    ``current``; ``start_seq`` / ``home_item`` honoured when present); ``theta_trim_rad``: trim pitch
+    (FBWA centre); ``law_names`` / ``law_limits`` (lo, hi lists): the inner loop's inputs and bounds
+    (``FlightCode.names``, ``flight.law_limits``) for MANUAL's stick mapping; ``design_airspeed_m_s``:
+    the airframe's design airspeed, the cruise speed when AIRSPD_CRUISE is 0.
+    """
+
+    def __init__(self, params, half_span_m: float, mission=None, *, theta_trim_rad: float = 0.0,
+                 law_names=(), law_limits=None, design_airspeed_m_s: float = 33.15):
+        self.p = params
+        self.design_airspeed_m_s = float(design_airspeed_m_s)
+        self.half_span_m = float(half_span_m)
+        self.mission = mission
+        self.theta_trim = float(theta_trim_rad)
+        self.law_names = [str(n) for n in law_names]
+        self.law_limits = law_limits
+        self._modes: dict[int, Mode] = {m.number: m for m in (
+            Initialising(self), Manual(self), Fbwa(self), Cruise(self), Auto(self), Rtl(self), Loiter(self),
+            Guided(self))}
+        self._auto: Auto = self._modes[AUTO]
+        self._guided: Guided = self._modes[GUIDED]
+        self._active: Mode = self._modes[INITIALISING]
+        self._events: list[tuple[int, str]] = []
+        self._reached: list[int] = []
+        self.home: tuple[float, float, float] | None = None
+        self.reached_seq = -1
+        self._est: Estimate | None = None
+        self._ready = False
+        self._t = None
+        self._psi_cmd: float | None = None
+        self._alt = float("nan")
+        self._hdg = float("nan")
+        self._hdg_course = False
+        self._speed: float | None = None
+        self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self._pos_bad_since: float | None = None
+        self._gcs_last: float | None = None
+        self.gcs_failsafe = False
+        self.position_failsafe = False
+        self._att_ok: bool | None = None
+        self._pos_ok: bool | None = None
+        # telemetry
+        self.nav_bearing_rad = 0.0
+        self.target_bearing_rad = 0.0
+        self.wp_dist_m = 0.0
+        self.alt_error_m = 0.0
+        self.xtrack_error_m = 0.0
+
+    # ------------------------------------------------------------------ telemetry
+    @property
+    def mode(self) -> int:
+        """The active mode (ArduPlane custom_mode number)."""
+        return self._active.number
+
+    _mode = mode
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES[self._mode]
+
+    @property
+    def failsafe(self) -> bool:
+        """A failsafe is active (GCS heartbeat lost, or navigation lost its position)."""
+        return self.gcs_failsafe or self.position_failsafe
+
+    @property
+    def current_seq(self) -> int:
+        return int(self.mission.current) if self.mission is not None else 0
+
+    @property
+    def cruise_airspeed_m_s(self) -> float:
+        """AIRSPD_CRUISE, or the design airspeed when it is 0 (m/s)."""
+        return cruise_airspeed_m_s(self.p, self.design_airspeed_m_s)
+
+    @property
+    def speed_target_m_s(self) -> float:
+        return self.cruise_airspeed_m_s if self._speed is None else self._speed
+
+    @property
+    def altitude_target_m(self) -> float:
+        return self._alt
+
+    def pop_events(self) -> list[tuple[int, str]]:
+        """Queued (MAV_SEVERITY, text) for STATUSTEXT, oldest first; the queue is emptied."""
+        ev, self._events = self._events, []
+        return ev
+
+    def pop_reached(self) -> list[int]:
+        """Mission items reached (seq) since the last call, for MISSION_ITEM_REACHED."""
+        r, self._reached = self._reached, []
+        return r
+
+    def event(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT."""
+        self._events.append((int(severity), text))
+
+    def _refuse(self, code: int, reason: str) -> tuple[int, str]:
+        self.event(WARNING, reason)
+        return code, reason
+
+    # ------------------------------------------------------------------ mode changes
+    def _possible(self, mode: int) -> str | None:
+        """Why ``mode`` cannot be entered now (None: it can)."""
+        m = self._modes.get(mode)
+        if m is None:
+            return f"mode {mode} not supported"
+        return m.why_not()
+
+    def set_mode(self, mode, t_s: float | None = None) -> tuple[bool, str]:
+        """Ground-station mode change (DO_SET_MODE / SET_MODE): (ok, reason); refused changes nothing."""
+        try:
+            mode = int(mode)
+        except (TypeError, ValueError, OverflowError):
+            return False, self._refuse(DENIED, f"mode {mode!r} not a number")[1]
+        if mode == self._mode:
+            return True, f"already in {MODE_NAMES[mode]}"
+        why = self._possible(mode)
+        if why is not None:
+            return False, self._refuse(DENIED, f"mode change refused: {why}")[1]
+        self._enter(mode, "by the ground station")
+        return True, ""
+
+    def _enter(self, mode: int, why: str) -> None:
+        """Switch to ``mode`` (checked by the caller): leaving a stick mode takes the heading command and
+        the altitude target from the estimate; the new mode sets up its targets from the estimate."""
+        est = self._est
+        old = self._active
+        if not old.guidance or self._psi_cmd is None:
+            self._psi_cmd = est.heading_rad if est is not None else None
+        if est is not None and (not old.guidance or not math.isfinite(self._alt)):
+            self._alt = est.altitude_m
+        old.exit()
+        self._active = new = self._modes[mode]
+        if est is not None:
+            new.enter(est)
+        self.event(NOTICE if why.startswith("by") else WARNING, f"mode {MODE_NAMES[mode]} ({why})")
+
+    def enter_or_cruise(self, mode: int, why: str) -> None:
+        """Failsafe switch: ``mode`` if possible, else CRUISE (heading hold), else stay (announced)."""
+        if mode == self._mode:
+            return
+        if self._possible(mode) is None:
+            self._enter(mode, why)
+        elif self._possible(CRUISE) is None:
+            if self._mode != CRUISE:
+                self._enter(CRUISE, why + f"; {MODE_NAMES[mode]} impossible: {self._possible(mode)}")
+        else:
+            self.event(CRITICAL, f"{why}: no mode possible, staying in {self.mode_name}")
+
+    def rtl_altitude(self) -> float:
+        """RTL_ALT above home, or (negative) the present altitude target (m MSL)."""
+        rel = self.p["RTL_ALT"]
+        if rel >= 0 and self.home is not None:
+            return self.home[2] + rel
+        return self._alt if math.isfinite(self._alt) else self._est.altitude_m
+
+    # ------------------------------------------------------------------ the loop
+    def step(self, t_s: float, est: Estimate | None, ready: bool) -> Demand:
+        """One loop at ``t_s`` (s): the demand for the control laws (``ready``: FlightCode.ready)."""
+        dt = 0.0 if self._t is None else max(0.0, min(1.0, t_s - self._t))
+        self._t = t_s
+        self._est, self._ready = est, bool(ready) and est is not None
+        if est is None:
+            return Demand("trim")
+        if self.home is None and self._ready and est.position_valid:
+            self.home = (est.lat_rad, est.lon_rad, est.altitude_m)
+            self.event(INFO, f"home set: {math.degrees(est.lat_rad):.7f} {math.degrees(est.lon_rad):.7f} "
+                             f"{est.altitude_m:.1f} m")
+        if self._att_ok is None:
+            self._att_ok, self._pos_ok = est.attitude_valid, est.position_valid
+        if self._mode == INITIALISING:
+            if not self._ready:
+                self._att_ok, self._pos_ok = est.attitude_valid, est.position_valid
+                return Demand("trim")
+            self._engage_initial()
+        self._watch_estimate(est)
+        self._watch_gcs(t_s)
+        return self._active.update(est, dt)
+
+    def _engage_initial(self) -> None:
+        want = int(self.p["INITIAL_MODE"])
+        why = self._possible(want) if want in MODE_NAMES else f"mode {want} not supported"
+        if why is None:
+            self._enter(want, "initial mode")
+        else:
+            self.event(WARNING, f"INITIAL_MODE {want}: {why}; CRUISE instead")
+            self._enter(CRUISE, "initial mode")
+
+    def _watch_estimate(self, est: Estimate) -> None:
+        if est.attitude_valid != self._att_ok:
+            self._att_ok = est.attitude_valid
+            self.event(CRITICAL if not est.attitude_valid else NOTICE,
+                       "attitude estimate lost: laws hold the last commands" if not est.attitude_valid
+                       else "attitude estimate back")
+        pos_valid = est.position_valid
+        if not pos_valid:  # a short loss (a navigation-filter restart on the next fixes) is ridden through
+            self._pos_bad_since = self._t if self._pos_bad_since is None else self._pos_bad_since
+            pos_valid = self._t - self._pos_bad_since < self.p["FS_POS_TIMEOUT"]
+        else:
+            self._pos_bad_since = None
+        if pos_valid != self._pos_ok:
+            self._pos_ok = pos_valid
+            if not pos_valid:
+                if self._mode in NAV_MODES:
+                    self.position_failsafe = True
+                    self._alt = self._alt if math.isfinite(self._alt) else est.altitude_m
+                    alt, psi = self._alt, est.heading_rad
+                    self._enter(CRUISE, "failsafe: position estimate lost, heading hold")
+                    self._alt, self._hdg = alt, psi
+                else:
+                    self.event(WARNING, "position estimate lost")
+            else:
+                self.position_failsafe = False
+                self.event(NOTICE, f"position estimate back (staying in {self.mode_name})")
+
+    def gcs_heartbeat(self, t_s: float) -> None:
+        """A ground-station HEARTBEAT arrived at ``t_s`` (s, the loop's clock)."""
+        if not finite(t_s):
+            return
+        self._gcs_last = float(t_s)
+        if self.gcs_failsafe:
+            self.gcs_failsafe = False
+            self.event(NOTICE, f"GCS failsafe cleared: staying in {self.mode_name} until the GCS changes mode")
+
+    def _watch_gcs(self, t_s: float) -> None:
+        if self._gcs_last is None or self.gcs_failsafe:
+            return
+        timeout = self.p["FS_GCS_TIMEOUT"]
+        if t_s - self._gcs_last <= timeout:
+            return
+        self.gcs_failsafe = True
+        action = int(self.p["FS_GCS_ACTION"])
+        why = f"failsafe: GCS heartbeat lost for {timeout:g} s"
+        if action == 0:
+            self.event(CRITICAL, f"{why}: continuing in {self.mode_name}")
+        elif action == 1:
+            if self._mode in (LOITER, RTL):
+                self.event(CRITICAL, f"{why}: staying in {self.mode_name}")
+            else:
+                self.event(CRITICAL, why)
+                self.enter_or_cruise(LOITER, why)
+        else:
+            if self._mode == RTL:
+                self.event(CRITICAL, f"{why}: staying in RTL")
+            else:
+                self.event(CRITICAL, why)
+                self.enter_or_cruise(RTL, why)
+
+    # ------------------------------------------------------------------ what the modes share
+    def airspeed(self, est) -> float:
+        """The estimated airspeed, or the speed target without one (m/s)."""
+        return est.airspeed_m_s if est.airspeed_valid and est.airspeed_m_s > 1.0 else self.speed_target_m_s
+
+    def wind(self, est) -> tuple[float, float]:
+        """The estimated horizontal wind (north, east; m/s), zero without one."""
+        if not est.wind_valid:
+            return 0.0, 0.0
+        return float(est.wind_ned_m_s[0]), float(est.wind_ned_m_s[1])
+
+    def min_radius(self) -> float:
+        """The tightest circle the formation can fly now (m; :func:`autopilot.navigation.min_turn_radius`)."""
+        est = self._est
+        v = self.speed_target_m_s if est is None else self.airspeed(est)
+        w = 0.0 if est is None else math.hypot(*self.wind(est))
+        return nav.min_turn_radius(self.p, v, self.half_span_m, w)
+
+    def _restart_slew(self, heading_des: float) -> None:
+        """A new heading target that lies on the other side of the present heading from the slewed command
+        (a reversal while the command leads the turn) restarts the slew from the present heading, so the
+        formation turns the new way at once instead of first following the old command back."""
+        est = self._est
+        if self._psi_cmd is None or est is None:
+            return
+        lead = wrap_pi(self._psi_cmd - est.heading_rad)
+        if lead * wrap_pi(heading_des - est.heading_rad) < 0.0:
+            self._psi_cmd = est.heading_rad
+
+    def guidance(self, est, dt: float, heading_des: float) -> Demand:
+        """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""
+        if self._psi_cmd is None:
+            self._psi_cmd = est.heading_rad
+        rate = nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m)
+        step = max(-rate * dt, min(rate * dt, wrap_pi(heading_des - self._psi_cmd)))
+        self._psi_cmd = nav.wrap_2pi(self._psi_cmd + step)
+        self.nav_bearing_rad = self._psi_cmd
+        self.alt_error_m = self._alt - est.altitude_m
+        return Demand("guidance", altitude_m=self._alt, heading_rad=self._psi_cmd,
+                      airspeed_m_s=self.speed_target_m_s)
+
+    # ------------------------------------------------------------------ mission commands
+    def set_mission(self, mission) -> None:
+        """A new mission (after an upload or a clear): jump counters reset; AUTO restarts its leg from
+        here at the new mission's current item, or switches to LOITER when it cannot fly it."""
+        self.mission = mission
+        auto = self._auto
+        auto.jumps = {}
+        auto.item_seq = None
+        if self._mode == AUTO:
+            why = auto.mission_problem()
+            if why is None:
+                auto.begin()
+            else:
+                self.enter_or_cruise(LOITER, f"mission changed: {why}")
+
+    def mission_start(self, first: int = 0, last: int = 0) -> tuple[int, str]:
+        """MAV_CMD_MISSION_START: AUTO from ``first`` (0: the current item, or the start after the end).
+
+        ``last`` is accepted only as 0 or the last item (the mission runs to its end)."""
+        if not finite(first, last) or first != int(first) or last != int(last):
+            return self._refuse(DENIED, "mission start: items must be integers")
+        first, last = int(first), int(last)
+        if self.mission is None or not getattr(self.mission, "items", None):
+            return self._refuse(DENIED, "mission start: no mission")
+        n = len(self.mission.items)
+        if not 0 <= first < n:
+            return self._refuse(DENIED, f"mission start: no item {first}")
+        if last not in (0, n - 1) and not (last >= n):
+            return self._refuse(DENIED, "mission start: only the whole mission can run (last item 0)")
+        why = self._possible(AUTO)
+        if why is not None:
+            return self._refuse(TEMP_REJECTED if "not ready" in why or "no position" in why else DENIED,
+                                f"mission start refused: {why}")
+        auto = self._auto
+        auto.jumps = {}
+        auto.set_mission_current(max(first, auto.start_seq()))
+        if self._mode == AUTO:
+            auto.begin()
+            self.event(NOTICE, f"mission restarted at item {self.current_seq}")
+        else:
+            self._enter(AUTO, "by the ground station")
+        return ACCEPTED, ""
+
+    def set_current(self, seq: int) -> tuple[int, str]:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next item; in AUTO the leg restarts from here."""
+        if not finite(seq) or seq != int(seq):
+            return self._refuse(DENIED, "set current: item must be an integer")
+        seq = int(seq)
+        if self.mission is None or not 0 <= seq < len(getattr(self.mission, "items", ())):
+            return self._refuse(DENIED, f"set current: no item {seq}")
+        auto = self._auto
+        if seq < auto.start_seq():
+            seq = auto.start_seq()  # item 0 is home: restart
+            auto.jumps = {}
+        auto.set_mission_current(seq)
+        if self._mode == AUTO and self._est is not None:
+            auto.begin()
+        self.event(INFO, f"mission: current item {seq}")
+        return ACCEPTED, ""
+
+    # ------------------------------------------------------------------ commands
+    def change_altitude(self, alt_m: float) -> tuple[int, str]:
+        """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: the held altitude (m MSL) in CRUISE, LOITER,
+        GUIDED and RTL."""
+        if not finite(alt_m):
+            return self._refuse(DENIED, "change altitude: not finite")
+        lo, hi = self.p["NAV_ALT_MIN"], self.p["NAV_ALT_MAX"]
+        if not lo <= alt_m <= hi:
+            return self._refuse(DENIED, f"change altitude: {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
+        if not self._active.takes_altitude:
+            return self._refuse(DENIED, f"change altitude: not in {self.mode_name} (CRUISE, LOITER, GUIDED, RTL)")
+        self._alt = float(alt_m)
+        circle = getattr(self._active, "circle", None)
+        if circle is not None:
+            circle.alt = float(alt_m)
+        self.event(INFO, f"altitude target {alt_m:.1f} m")
+        return ACCEPTED, ""
+
+    def change_heading(self, heading_rad: float, course: bool = False) -> tuple[int, str]:
+        """GUIDED_CHANGE_HEADING: hold ``heading_rad`` (``course``: as ground course, crab from the wind
+        estimate) in CRUISE, or in GUIDED (which then holds heading instead of its point)."""
+        if not finite(heading_rad) or abs(heading_rad) > 4 * math.pi:
+            return self._refuse(DENIED, "change heading: not a finite angle")
+        if not self._active.takes_heading:
+            return self._refuse(DENIED, f"change heading: not in {self.mode_name} (CRUISE or GUIDED)")
+        self._hdg, self._hdg_course = nav.wrap_2pi(float(heading_rad)), bool(course)
+        self._restart_slew(self._hdg)
+        self._active.change_heading()
+        self.event(INFO, f"{'course' if course else 'heading'} target {math.degrees(self._hdg):.1f} deg")
+        return ACCEPTED, ""
+
+    def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
+        """DO_CHANGE_SPEED (airspeed): within AIRSPD_CRUISE +- AIRSPD_DEV_MAX; kept across modes."""
+        if not finite(airspeed_m_s):
+            return self._refuse(DENIED, "change speed: not finite")
+        v0, dv = self.cruise_airspeed_m_s, self.p["AIRSPD_DEV_MAX"]
+        if not v0 - dv <= airspeed_m_s <= v0 + dv:
+            return self._refuse(DENIED, f"change speed: {airspeed_m_s:.2f} m/s outside {v0 - dv:.2f}..{v0 + dv:.2f}")
+        if not self._active.takes_speed:
+            return self._refuse(DENIED, f"change speed: not in {self.mode_name}")
+        self._speed = float(airspeed_m_s)
+        return ACCEPTED, ""
+
+    def reposition(self, lat_rad: float, lon_rad: float, alt_m: float | None = None,
+                   radius_m: float | None = None) -> tuple[int, str]:
+        """DO_REPOSITION: GUIDED, fly to (lat, lon) and loiter there at ``alt_m`` (m MSL; None or NaN: the
+        present altitude target) with ``radius_m`` (None or 0: LOITER_RAD; negative: counter-clockwise)."""
+        keep_alt = alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m))
+        if not finite(lat_rad, lon_rad) or not (keep_alt or finite(alt_m)):
+            return self._refuse(DENIED, "reposition: not finite")
+        if radius_m is not None and (not finite(radius_m) or abs(radius_m) > 100000.0):
+            return self._refuse(DENIED, "reposition: radius not finite or beyond 100 km")
+        if abs(lat_rad) > math.pi / 2 or abs(lon_rad) > math.pi:
+            return self._refuse(DENIED, "reposition: position out of range")
+        lo, hi = self.p["NAV_ALT_MIN"], self.p["NAV_ALT_MAX"]
+        if not keep_alt and not lo <= alt_m <= hi:
+            return self._refuse(DENIED, f"reposition: altitude {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
+        if self._mode != GUIDED:
+            why = self._possible(GUIDED)
+            if why is not None:
+                return self._refuse(TEMP_REJECTED, f"reposition refused: {why}")
+            self._enter(GUIDED, "reposition")
+        elif not self._est.position_valid:
+            return self._refuse(TEMP_REJECTED, "reposition refused: no position estimate")
+        alt = self._alt if keep_alt else float(alt_m)
+        direction = None if not radius_m else (-1 if radius_m < 0 else 1)
+        self._alt = alt
+        self._guided.reposition(float(lat_rad), float(lon_rad), abs(radius_m or 0.0), direction, alt)
+        self.event(INFO, f"GUIDED: to {math.degrees(lat_rad):.6f} {math.degrees(lon_rad):.6f} {alt:.0f} m")
+        return ACCEPTED, ""
+
+    def manual_input(self, x: float, y: float, z: float, r: float, t_s: float | None = None) -> tuple[int, str]:
+        """MANUAL_CONTROL / RC override sticks, normalised -1..1: x pitch (forward = nose down), y roll
+        (right), z throttle (0 = trim thrust in MANUAL, the speed target in FBWA; +-1 the limits: a 0..1000
+        MANUAL_CONTROL throttle maps as (z - 500) / 500, an RC channel as (pwm - 1500) / 500), r yaw
+        (right). Held until the next input (``t_s`` is accepted for the caller's convenience)."""
+        if not finite(x, y, z, r):
+            return self._refuse(DENIED, "manual input: not finite")
+        if max(abs(x), abs(y), abs(z), abs(r)) > 1.0:
+            return self._refuse(DENIED, "manual input: outside -1..1")
+        self._sticks = (float(x), float(y), float(z), float(r))
+        return ACCEPTED, ""
