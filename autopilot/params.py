@@ -48,11 +48,12 @@ GATE_SIGMA_0999 = 3.2905267314918945
 """The gate in standard deviations whose two-sided normal probability is 0.999 (norm.isf(0.0005))."""
 
 DEFINITIONS: tuple[ParamDef, ...] = (
-    ParamDef("SYSID_THISMAV", "-", 1, 255, 1, "MAVLink system id of the vehicle", True),
-    ParamDef("COMPID_THISMAV", "-", 1, 255, 1, "MAVLink component id of the autopilot", True),
+    ParamDef("SYSID_THISMAV", "-", 1, 255, 1, "MAVLink system id of the vehicle", True, at_start=True),
+    ParamDef("COMPID_THISMAV", "-", 1, 255, 1, "MAVLink component id of the autopilot", True, at_start=True),
     ParamDef("SCHED_LOOP_RATE", "Hz", 10, 400, 100, "rate of the flight-code loop; the committed discrete "
              "controller's sample time fixes it (a controller of another rate is refused)", True, readonly=True),
-    ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun"),
+    ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun",
+             at_start=True),
     ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
     ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.0, "bank loop integral gain dxi_bank/dt = K (Phi_cmd - Phi), used "
              "only with a controller file without PI bank gains (mba design: bank_kp, bank_ki); the paper's 2 "

@@ -31,7 +31,7 @@ from pathlib import Path
 from sitl.airframe import load_airframe
 from sitl.link import HOST, AutopilotLink
 
-from .executive import LockstepClock, LoopStats, RealTimeScheduler
+from .executive import LockstepClock, RealTimeScheduler
 from .hal import decode_frame
 from .params import ParamStore
 from .vehicle import Vehicle
@@ -53,8 +53,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
         params.load_parm(params_file)
     vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
     rate_hz = params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
-    stats = LoopStats(1.0 / rate_hz, params["SCHED_OVERRUN"])
-    vehicle.loop_stats = stats
+    stats = vehicle.loop_stats
     server = None
     if gcs:
         from .gcs.server import GroundStationServer

@@ -22,6 +22,7 @@ import numpy as np
 from sitl.airframe import Airframe
 from sitl.mavlink import dialect as d
 
+from .executive import LoopStats
 from .flight import FlightCode, law_limits
 from .messages import Demand, GpsSample
 from .mission import Mission
@@ -68,7 +69,7 @@ class Vehicle:
         self._bad: dict[str, np.ndarray] = {}
         self.t_s = 0.0
         self.last_gps: GpsSample | None = None
-        self.loop_stats = None  # the executive's LoopStats, set by the process
+        self.loop_stats = LoopStats(self.fc.dt_s, self.params["SCHED_OVERRUN"])  # the executive records
         self.events: deque[tuple[int, str]] = deque(maxlen=200)
         self._boot = time.monotonic()
 
@@ -163,9 +164,7 @@ class Vehicle:
         return int(self.t_s * 1000.0) & 0xFFFFFFFF
 
     def loop_summary(self):
-        from .executive import LoopStats
-
-        return (self.loop_stats or LoopStats(self.fc.dt_s)).summary()
+        return self.loop_stats.summary()
 
     def system_status(self) -> int:
         est = self.fc.last_estimate

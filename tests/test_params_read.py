@@ -10,6 +10,7 @@ import pytest
 
 from autopilot.estimation import Estimator
 from autopilot.flight import FlightCode
+from autopilot.gcs.server import GroundStationServer
 from autopilot.hal import decode
 from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore
 from autopilot.vehicle import Vehicle
@@ -62,23 +63,27 @@ def test_every_parameter_is_read_by_the_flight_code():
 
 def test_read_at_start_parameters_are_marked_and_read_at_start():
     """Every parameter marked read-at-start (or read-only) says so in its description and is read while
-    the vehicle is built; one read there but not marked must also be read in the loop (so a change takes
-    effect), which the list below names."""
+    the vehicle and its ground-station server are built; one read there but not marked must be read
+    again in the loop, or be applied when the parameter protocol changes it, so a change takes effect."""
     p = RecordingStore()
-    af = load_airframe("demo3")
-    v = Vehicle(af, p)
+    v = Vehicle(load_airframe("demo3"), p)
+    server = GroundStationServer(v, ["udpin:127.0.0.1:0"])
+    server.close()
     at_start = set(p.read)
     for d in DEFINITIONS:
         if d.at_start or d.readonly:
             assert d.name in at_start, f"{d.name} is marked read at start but not read when the vehicle starts"
-            assert ("read at start" in d.doc) == d.at_start and ("read-only" in d.doc) == d.readonly
-    # the loop reads these again every period (the rest read at start is marked)
+        assert ("read at start" in d.doc) == d.at_start and ("read-only" in d.doc) == d.readonly
     p.read.clear()
     for k in range(3):
         v.loop(0.01 * k)
-    live_at_start = {n for n in at_start if not BY_NAME[n].at_start and not BY_NAME[n].readonly}
-    assert live_at_start <= p.read, \
-        f"read at start only, not marked: {sorted(live_at_start - p.read)}"
+    applied = {"MIS_ITEM_TIMEOUT": (4.0, lambda: server.missions.retry_s),
+               "MIS_ITEM_RETRIES": (7.0, lambda: server.missions.max_retries)}
+    for name, (value, seen) in applied.items():
+        server.params.set(name, value)
+        assert seen() == value, name
+    unmarked = {n for n in at_start if not BY_NAME[n].at_start and not BY_NAME[n].readonly}
+    assert unmarked <= p.read | set(applied), f"read at start only, not marked: {sorted(unmarked - p.read)}"
 
 
 def test_loop_rate_is_read_only_and_fixed_by_the_controller():
