@@ -137,13 +137,17 @@ ESTIMATOR_CHANGES = {"EKF_GATE_SIGMA": 2.0, "SENS_STALE_PER": 80.0} | {
     for d in DEFINITIONS if d.name.startswith(("EKF_", "SENS_")) and d.at_start}
 
 
+@pytest.fixture(scope="module")
+def base(feed):
+    return _fingerprint(*feed, ParamStore())
+
+
 @pytest.mark.parametrize("name", sorted(ESTIMATOR_CHANGES))
-def test_each_estimator_parameter_changes_the_estimate(feed, name):
+def test_each_estimator_parameter_changes_the_estimate(feed, base, name):
     """Each of the estimator's parameters, set away from its default, changes the published estimate
     (noise figures x4: the gains; rates at 1 Hz and SENS_STALE_PER 80: staleness in the final silence;
     EKF_GATE_SIGMA 2: the test ratios); the live ones also when set in flight (at 2 s)."""
     af, steps = feed
-    base = _fingerprint(af, steps, ParamStore())
     p = ParamStore()
     p.set(name, ESTIMATOR_CHANGES[name])
     assert not np.array_equal(_fingerprint(af, steps, p), base), name

@@ -209,7 +209,8 @@ class Auto(Mode):
             return
         est = mm._est
         if int(it.param1) == 1 and est is not None and est.wind_valid:  # ground speed: less the tail wind
-            speed -= float(est.wind_ned_m_s[0] * math.cos(est.heading_rad) + est.wind_ned_m_s[1] * math.sin(est.heading_rad))
+            w = est.wind_ned_m_s
+            speed -= float(w[0] * math.cos(est.heading_rad) + w[1] * math.sin(est.heading_rad))
         code, reason = mm.change_speed(speed)
         if code == ACCEPTED:
             mm.event(INFO, f"mission: airspeed {speed:.2f} m/s")
