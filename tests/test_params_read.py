@@ -1,5 +1,6 @@
-"""Every parameter is read by the code it describes: live (a change takes effect), read at start (marked,
-and read when the flight code starts), or read-only; the estimator's figures change its estimate."""
+"""Every parameter is read by the code it describes: live (a change changes behaviour, each one probed
+below), read at start (marked, and read when the flight code and its ground-station server start), or
+read-only (SCHED_LOOP_RATE, checked against the controller)."""
 
 import ast
 import math
@@ -8,16 +9,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot import modes as M
 from autopilot.estimation import Estimator
 from autopilot.flight import FlightCode
 from autopilot.gcs.server import GroundStationServer
+from autopilot.guidance import OuterLoops
 from autopilot.hal import decode
+from autopilot.mission import Mission
 from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore
 from autopilot.vehicle import Vehicle
 from sitl.airframe import load_airframe
 from sitl.mavlink import dialect
 from sitl.process import sensor_messages
 from sitl.simulator import Simulator
+from test_modes import ALT0, HALF_SPAN, PointMass, home_item, item
 
 ROOT = Path(__file__).resolve().parents[1] / "autopilot"
 
@@ -171,3 +176,90 @@ def test_default_noise_figures_are_the_design_basis_sensors():
                 p["SENS_ENC_RATE"]) == (s.imu_rate_hz, s.mag_rate_hz, s.baro_rate_hz, s.airspeed_rate_hz,
                                         s.gps_rate_hz, s.encoder_rate_hz)
     assert math.erf(p["EKF_GATE_SIGMA"] / math.sqrt(2.0)) == 0.999  # the gate probability of before
+
+
+# ---------------------------------------------------------------------------------------------- the rest
+# Every other live parameter, set away from its default, changes what the code it describes puts out: the
+# outer loops (a large and a small heading error, an altitude error), the flight modes on the point mass of
+# test_modes (initial mode, commands, a mission, the GCS and position failsafes, loiter, RTL), the flight
+# code's readiness. MIS_ITEM_* are applied by the parameter protocol (test above).
+
+def _outer_probe(p):
+    out = []
+    for err in (0.3, 0.01):
+        ol = OuterLoops(p, 0.05, HALF_SPAN, yaw_feedback="washout", bank_kp=1.0)
+        for k in range(30):
+            theta = ol.pitch_command(20002.0, 20000.0)
+            bank = ol.bank_command(err + 0.0001 * k, 0.0, 33.15, 0.01)
+            c = ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=33.15, theta_cmd=theta, bank_cmd=bank,
+                        airspeed_cmd=33.15)
+            out.append(list(vars(c).values()))
+    return np.array(out)
+
+
+def _mode_probe(p):
+    sim = PointMass(ParamStore())
+    mission = Mission([home_item(), item(1, dialect.MAV_CMD_NAV_WAYPOINT, north=3000.0),
+                       item(2, dialect.MAV_CMD_NAV_WAYPOINT, north=3000.0, east=3000.0),
+                       item(3, dialect.MAV_CMD_NAV_RETURN_TO_LAUNCH)])
+    mm = M.ModeManager(p, HALF_SPAN, mission=mission, theta_trim_rad=0.05)
+    rows, texts = [], []
+    for k in range(330):
+        t = float(k)
+        sim.position_valid = not 300 <= k < 306
+        if 11 <= k < 150:
+            mm.gcs_heartbeat(t)
+        dem = mm.step(t, sim.estimate(t), t >= 10.0)
+        if k == 12:
+            texts += [str(mm.change_speed(mm.cruise_airspeed_m_s + 1.0)), str(mm.change_altitude(ALT0 + 100.0))]
+        if k == 15:
+            texts.append(str(mm.mission_start(0, 0)))
+        if k == 260:
+            texts.append(str(mm.set_mode(M.RTL)))
+        texts += [f"{t:g} {text}" for _, text in mm.pop_events()]
+        rows.append([mm.mode, dem.heading_rad or 0.0, dem.altitude_m or 0.0, dem.airspeed_m_s or 0.0])
+        sim.advance(1.0, dem)
+    return np.array(rows), texts
+
+
+def _ready_probe(p, feed):
+    af, steps = feed
+    fc = FlightCode(af, p)
+    ready = []
+    for t, samples in steps:
+        fc.push(samples)
+        fc.estimate(t)
+        ready.append(fc.ready)
+    return np.array(ready)
+
+
+LIVE_CHANGES = {
+    "WASHOUT_TD": 1.0, "BANK_K": 1.0, "BANK_LIM": 1.0, "XI_BANK_LIM": 0.5, "PITCH_LIM": 1.0, "ALT_ERR_FULL": 20.0,
+    "HDG_K": 0.05, "HDG_FF": 1.0, "TURN_V_FF": 0.0, "YAW_RATE_MAX": 0.1, "AIRSPD_MARGIN": 0.2,
+    "AIRSPD_CRUISE": 30.0, "LOITER_RAD": 8000.0, "WP_RADIUS": 2000.0, "FS_GCS_TIMEOUT": 20.0,
+    "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
+    "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0}
+_OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
+          "TURN_V_FF", "YAW_RATE_MAX", "AIRSPD_MARGIN"}
+
+
+def test_every_live_parameter_has_a_behaviour_probe():
+    """A new live parameter needs a probe here (or in ESTIMATOR_CHANGES), or a read-at-start mark."""
+    live = {d.name for d in DEFINITIONS if not (d.at_start or d.readonly)}
+    assert live - set(ESTIMATOR_CHANGES) - {"MIS_ITEM_TIMEOUT", "MIS_ITEM_RETRIES"} == set(LIVE_CHANGES)
+
+
+@pytest.mark.parametrize("name", sorted(LIVE_CHANGES))
+def test_each_live_parameter_changes_behaviour(feed, name):
+    def probe(p):
+        if name in _OUTER:
+            return _outer_probe(p), []
+        if name == "EKF_SETTLE_S":
+            return _ready_probe(p, feed), []
+        return _mode_probe(p)
+
+    a, ta = probe(ParamStore())
+    p = ParamStore()
+    p.set(name, LIVE_CHANGES[name])
+    b, tb = probe(p)
+    assert not (np.array_equal(a, b) and ta == tb), f"{name} = {LIVE_CHANGES[name]} changed nothing"
