@@ -88,12 +88,12 @@ Sample = ImuSample | BaroSample | AirspeedSample | GpsSample | EncoderSample
 class SensorHealth:
     """Health of one kind of sensor, one entry per row (aircraft; joints for the encoders).
 
-    ``fresh``: a sample arrived within the last ``stale_periods`` sample periods; ``frozen``: the output
+    ``fresh``: a sample arrived within the last SENS_STALE_PER sample periods; ``frozen``: the output
     has repeated (to well below its noise) for ``frozen_samples`` samples; ``fault``: the innovation has
-    failed its chi-square gate ``reject_samples`` times in a row; for a gyro: its estimated bias is
-    beyond ``gyro_bias_limit_rad_s`` (with 2 sigma margin) or a recent joint inconsistency (or, for the
-    main aircraft, a common shift of all relative biases) was attributed to it; for an encoder: its
-    joint had to be reset to it and no gyro took the blame. ``used``: fused by the filters this step.
+    failed its chi-square gate (EKF_GATE_SIGMA) ``reject_samples`` times in a row; for a gyro: its
+    estimated bias is beyond ``gyro_bias_limit_rad_s`` (with 2 sigma margin) or a recent joint
+    inconsistency (or, for the main aircraft, a common shift of all relative biases) was attributed to it;
+    for an encoder: its joint had to be reset to it and no gyro took the blame. ``used``: fused by the filters this step.
     ``test_ratio``: last normalised innovation squared / gate (< 1 passes); ``nis``: its low-passed mean
     (about the measurement's degrees of freedom when the filter is consistent).
     """
