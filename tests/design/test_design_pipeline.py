@@ -27,12 +27,14 @@ from sitl.plant import FlightModel
 pytestmark = pytest.mark.slow  # whole flights or processes
 
 
-def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None) -> dict:
-    """The pipeline's pieces for ``airframe`` (``aero``: its aerodynamic model, default the airframe's):
+def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None,
+                 bank_output: bool = pl.BANK_OUTPUT) -> dict:
+    """The pipeline's pieces for ``airframe`` (``aero``: its aerodynamic model, default the airframe's;
+    ``bank_output``: the plant with the main aircraft's bank as an output, as the pipeline designs):
     normalised plant, Eq. 30 weight, the sb10fd controller at DEFAULT_GAMMA_FACTOR x gamma_opt for
     ``a_reading``, and the small-gain test."""
     af = with_aero(load_airframe(airframe), aero)
-    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af)
+    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af, bank_output=bank_output)
     n = af.n
     controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
@@ -71,7 +73,9 @@ def test_slow_pole_is_the_weight_spectral_factor_zero(demo3):
     G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
     poles = rb.closed_loop_poles(G_loop, pl._order_controller(demo3["K"], demo3["controls"], demo3["outputs"]))
     assert pl._weight_slow_zero() == pytest.approx(-0.0049751, rel=1e-4)
-    assert poles.real.max() == pytest.approx(pl._weight_slow_zero(), rel=1e-3)
+    # within 1 %: with the main aircraft's bank as an output (pipeline.BANK_OUTPUT) a second slow pole sits
+    # 0.5 % from the zero (-0.004998 against -0.004975 on demo3)
+    assert poles.real.max() == pytest.approx(pl._weight_slow_zero(), rel=1e-2)
 
 
 def test_controller_stabilises_the_linear_plant(demo3):
@@ -171,11 +175,12 @@ def test_hale10_shaped_reading_fails_the_small_gain_test_on_the_rudder_and_robus
     """The claims of weights.ROBUST_SENSITIVITY on the full airframe, on the paper's (linear) aerodynamics:
     with the yaw-rate hold ('shaped') the Eq. 30 peak is far above 1 and lies on the rudder's response to
     r; without it ('robust') the peak falls to about 1 (0.92 on the lattice before the 3-panel tailplane,
-    1.04 now, 1.10 on the polar plant): within a quarter of the shaped one."""
-    d = _design_loop("hale10", "robust", aero="linear")
+    1.04 now, 1.10 on the polar plant): within a quarter of the shaped one. These are claims about the
+    paper's 41 outputs: with the bank held as well (pipeline.BANK_OUTPUT) the 'robust' peak is 3.68."""
+    d = _design_loop("hale10", "robust", aero="linear", bank_output=False)
     rs_robust = d["test"].check(d["K"])
     assert rs_robust.nominal_stable and rs_robust.peak < 1.2
-    d = _design_loop("hale10", "shaped", aero="linear")
+    d = _design_loop("hale10", "shaped", aero="linear", bank_output=False)
     Gn, K, test, surfaces = d["Gn"], d["K"], d["test"], d["surfaces"]
     rs = test.check(K)
     assert rs.nominal_stable and rs.peak > 1.0 and rs_robust.peak < 0.25 * rs.peak
