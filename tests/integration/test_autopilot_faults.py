@@ -51,8 +51,9 @@ aircraft = 3
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "open (control-law issue): demo3 with the committed 'margin' law on the polar plant departs after the "
-    "frozen gyro (the plant leaves the atmosphere's range)"))
+    "open (control-law issue): still failing with the bank-holding law (not re-measured); with the 'margin' "
+    "law before it demo3 departed after the frozen gyro on the polar plant (the plant left the atmosphere's "
+    "range)"))
 def test_gps_dropout_and_frozen_gyro_are_detected_and_flown_through():
     af = load_airframe("hale10")
     scen = parse_scenario(SCENARIO, "faults.toml", af.n, channel_names(af.n))

@@ -106,8 +106,9 @@ def test_hale10_flies_through_dryden_turbulence():
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "open (control-law issue): the committed 'margin' law overshoots a 5 deg pitch step by 108 % "
-    "(bound 30 %): its left/right pitch weights trade the step response for the input disk margin"))
+    "open (control-law issue): still failing with the bank-holding law (not re-measured); the 'margin' law "
+    "before it overshot a 5 deg pitch step by 108 % (bound 30 %): its left/right pitch weights trade the "
+    "step response for the input disk margin"))
 def test_hale10_follows_a_five_degree_pitch_step():
     """Paper scenario S1: left and right pitch commanded +5 deg (attitude demand) 5 s after engagement.
     Bounds: the main aircraft's pitch is steady within 0.5 deg of its final value from 35 s after the step

@@ -91,8 +91,8 @@ OPEN_TURBULENCE = {
 
 
 @pytest.mark.parametrize("airframe", [
-    pytest.param(a, marks=pytest.mark.xfail(strict=False, reason="open (control-law issue): the committed "
-                                            "'margin' law: " + OPEN_TURBULENCE[a])) for a in sorted(CASES)])
+    pytest.param(a, marks=pytest.mark.xfail(strict=False, reason="open (control-law issue): still over the "
+                                            "bound with the bank-holding law (not re-measured); the law before it: " + OPEN_TURBULENCE[a])) for a in sorted(CASES)])
 def test_ten_minutes_of_turbulence_holding_altitude_and_heading(airframe):
     rms, bound = CASES[airframe]
     w = fly(airframe, 620.0, TURBULENCE.format(rms=rms))
@@ -114,8 +114,8 @@ def _at(t_cmd_s: float, action):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "open (control-law issue): with the committed 'margin' law the FBWA pitch reaches 3.04 deg of the "
-    "5 deg (bound 3.5) on the polar plant, thrust saturated"))
+    "open (control-law issue): still short with the bank-holding law (not re-measured); the law before it "
+    "reached 3.04 deg of the 5 deg (bound 3.5) on the polar plant, thrust saturated"))
 def test_a_5_deg_pitch_command_is_followed():
     """Paper S1 through the flight modes: FBWA, PITCH_LIM 5 deg, full nose-up stick at 20 s."""
     log = []
@@ -145,10 +145,6 @@ def test_a_5_deg_pitch_command_is_followed():
     assert bank[t > 20.0].max() < 2.0  # a symmetric command leaves the formation's roll shape alone
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "open (control-law issue): with the committed 'margin' law (bank PI 0 / 0.002 1/s, heading gain 0.02) "
-    "hale10 has turned only 8.8 of 30 deg at 130 s; with the bank feed-forward HDG_FF = 1 it passes, but "
-    "winds a 95 deg turn into a spiral, so HDG_FF is off"))
 def test_a_heading_change_is_followed():
     """CRUISE, heading +30 deg at 20 s: turned at the yaw-rate limit at most, captured (overshoot < 10 deg)."""
     log = []
