@@ -119,6 +119,30 @@ def _design(args) -> int:
     return 0
 
 
+def _campaign(args) -> int:
+    from sitl.jobs.campaign import run_campaign
+
+    s = run_campaign(args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                     progress=not args.json, log=(lambda s: None) if args.json else print)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print(f"mba campaign: {s['cases']} cases ({s['flown']} flown, {s['skipped']} resumed): {s['passed']} passed, "
+              f"{s['failed']} failed ({s['departed']} departed, {s['errors']} errors) in {s['wall_s']:.0f} s")
+        print(f"results: {s['results']}\nreport: {s['report']}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
@@ -164,6 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
     ds.add_argument("--export-dir", help="write NAME.npz into this folder instead of params/controllers")
+    cp = sub.add_parser("campaign", help="many nonlinear flights on a Dask cluster (spec TOML), with a report")
+    cp.add_argument("spec", help="campaign spec TOML (sitl/jobs/campaign/spec.py)")
+    where = cp.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, help="local Dask workers (default: the number of cores)")
+    where.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
+    cp.add_argument("--out", help="campaign folder (default runs/campaign-SPEC-TIME)")
+    cp.add_argument("--resume", action="store_true", help="skip the cases already in DIR/results.parquet")
+    cp.add_argument("--json", action="store_true", help="print one JSON object")
+    cp.set_defaults(func=_campaign)
     md = cmd("modes", _modes, "modal analysis of the linear model")
     md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
     return p
@@ -172,11 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from autopilot.interface.airframe import AirframeError
     from sitl.executive.scenario import ScenarioError
+    from sitl.jobs.campaign.spec import SpecError
 
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AirframeError, ScenarioError, FileNotFoundError, OSError) as exc:  # bad input: a clear message, no traceback
+    except (AirframeError, ScenarioError, SpecError, FileNotFoundError, OSError) as exc:  # bad input: a clear message, no traceback
         print(f"mba {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -104,7 +104,8 @@ class FlightProcesses:
 
     def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
                  realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
-                 extra_autopilot_args=(), wait: bool = True, aero: str | None = None):
+                 extra_autopilot_args=(), wait: bool = True, aero: str | None = None,
+                 plant_airframe: str | None = None):
         from sitl.jobs.autotest import GroundStation
 
         self.run_dir = Path(run_dir)
@@ -113,7 +114,7 @@ class FlightProcesses:
         p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
         self.control_port = p_ctl
         py = [sys.executable, "-m", "sitl"]
-        self.sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
+        self.sitl_cmd = py + ["sitl", "--airframe", str(plant_airframe or airframe), "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
                               f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
                               "--seed", str(seed), "--timeout", "30"]
         if truth_log:
@@ -162,10 +163,11 @@ class FlightProcesses:
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
         duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
-        log=print) -> dict:
+        plant_airframe: str | None = None, log=print) -> dict:
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
     ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
-    the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's)."""
+    the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's);
+    ``plant_airframe``: an airframe file for the SITL only (a perturbed plant; the autopilot keeps ``airframe``)."""
     from sitl.jobs import report as rep
     from sitl.executive.scenario import load_scenario
 
@@ -182,7 +184,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     aero = aero or (scen.aero if scen is not None else None) or af.aero_model
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
                          seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
-                         aero=aero)
+                         aero=aero, plant_airframe=plant_airframe)
     with fp:
         log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, "
             f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
@@ -271,10 +273,29 @@ def _fly_mission(gcs, path: str) -> list[FlownCommand]:
     return [FlownCommand("mission", float(len(m.items)), t, t, gcs.sim_time_s, "ACCEPTED")]
 
 
+def case_arguments(case_dir) -> dict:
+    """The ``fly`` keywords of a campaign case folder (``DIR/cases/CASE_ID``, see sitl.jobs.campaign.case)."""
+    case_dir = Path(case_dir)
+    try:
+        c = json.loads((case_dir / "case.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise FileNotFoundError(f"{case_dir}: not a campaign case folder (case.json: {exc})") from None
+    f = c["flight"]
+    plant = case_dir / "plant_airframe.toml"
+    return {"airframe": c["airframe"], "scenario": str(case_dir / "scenario.toml"), "seed": int(f["seed"]),
+            "controller": f.get("controller"), "aero": f.get("aero"),
+            "plant_airframe": str(plant) if plant.is_file() else None}
+
+
 def main_from_args(args) -> int:
-    s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
-            speedup=args.speedup, seed=args.seed, duration_s=args.duration, controller=args.controller,
-            aero=args.aero, log=(lambda s: None) if args.json else print)
+    kw = {"airframe": args.airframe, "scenario": args.scenario, "seed": args.seed, "controller": args.controller,
+          "aero": args.aero}
+    if getattr(args, "case", None):
+        kw = case_arguments(args.case)
+        kw["aero"] = args.aero or kw["aero"]
+        args.out = args.out or str(Path(args.case) / f"refly-{time.strftime('%Y%m%d-%H%M%S')}")
+    s = fly(kw.pop("airframe"), mission=args.mission, out=args.out, realtime=args.realtime, speedup=args.speedup,
+            duration_s=args.duration, log=(lambda s: None) if args.json else print, **kw)
     if args.json:
         print(json.dumps(s, default=_jsonable))
     else:
@@ -294,6 +315,7 @@ def add_arguments(p) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--mission", help="QGC WPL 110 mission file to fly in AUTO")
     src.add_argument("--scenario", help="S1 ... S5, demo, or a scenario TOML file")
+    src.add_argument("--case", help="re-fly a campaign case folder (DIR/cases/CASE_ID) with its report")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--speedup", type=float, help="pace the SITL at this multiple of real time")
     pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
