@@ -317,7 +317,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                export_dir: Path | None = None, sensitivity: wt.ParamTable | None = None,
                actuators: bool = True, input_weight: wt.ParamTable | None = None,
                control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
-               gamma_start: float = 100.0, gtol: float = 0.02, log=print) -> dict:
+               gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False, mapper=map, log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
@@ -333,7 +333,10 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     else to the next order up (steps of 10) that does (the lowest such order flew the S2 gust worse:
     hale10 order 52, margin 0.52, 6.8 deg of bank difference against 5.5 at full order); ``gamma_start``, ``gtol``: the
     first upper gamma and the tolerance of the gamma bisection (relative in the 'margin' reading, sb10ad's
-    GTOL otherwise)."""
+    GTOL otherwise); ``envelope``: also stage 8c, the law's stability, disk margins and nu-gap at re-trimmed
+    operating points and perturbed airframes (sitl.design.envelope; summary ``envelope``); ``mapper``: runs
+    the independent tasks of stages 3 and 8c (builtin ``map`` semantics; ``mba design --scheduler`` passes
+    a Dask cluster's)."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
@@ -366,7 +369,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         i_rates = [outputs.index(y) for y in rates]
         i_surf = [controls.index(u) for u in surfaces]
         env = un.difference_envelope(entries, values, G.C, i_rates, i_surf, output_scale=np.diag(D_e)[i_rates],
-                                     input_scale=np.diag(D_u)[i_surf], progress=progress)
+                                     input_scale=np.diag(D_u)[i_surf], progress=progress, mapper=mapper)
         unc = {"n_a": entries.n_a, "n_b": entries.n_b, "omega": env.omega, "envelope": env.envelope,
                "sigma50": env.sigma[:50], "n_models": int(values.shape[0])}
         cache.put(key, unc)
@@ -533,6 +536,18 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                    "omega": lm_lqr.input.omega, "sigma_s": lm_lqr.input.sigma_s, "mu": lm_lqr.input.mu_upper}
         cache.put(key_lqr, lqr_rec)
     times["8b disk margins"] = time.perf_counter() - t
+    env_rows = None
+    if envelope:  # 8c. the law over the envelope: re-trimmed operating points, perturbed airframes
+        from . import envelope as en
+
+        t = time.perf_counter()
+        env_rows = en.envelope_margins(af, K_d, controls, outputs, mapper=mapper)
+        times["8c envelope"] = time.perf_counter() - t
+        worst = min(env_rows, key=lambda r: r["disk_margin_input"])
+        log(f"envelope ({en.MARGIN_CASES_DOC}): {sum(r['stable'] for r in env_rows)} of {len(env_rows)} stable, "
+            f"input disk margin >= {worst['disk_margin_input']:.3f} ({worst['case']}), output >= "
+            f"{min(r['disk_margin_output'] for r in env_rows):.3f}, nu-gap <= "
+            f"{max(r['nu_gap_pointwise'] for r in env_rows):.3f} (b {env_rows[0]['b_PK_nominal']:.3f})")
     dmi, dmo = lm_law.input, lm_law.output
     log(f"disk margins (sampled loop, actuators): input {dmi.alpha:.3f} at {dmi.frequency:.3g} rad/s "
         f"{dmi.worst_channels()}, unstructured {dmi.unstructured_alpha:.3f}, input sensitivity peak "
@@ -587,6 +602,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                          "control_boost": [list(r) for r in (control_boost if control_boost is not None
                                                              else wt.CONTROL_BOOST)] if a_reading == "margin" else []},
         "stage_times_s": None,
+        "envelope": env_rows,
     }
     _plots(out_dir, G_loop, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
     _margin_plot(out_dir, lm_law, lqr_rec, af)

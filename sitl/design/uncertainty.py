@@ -96,37 +96,49 @@ class Envelope:
         return self.sigma.max(axis=0)
 
 
+def _response(a, b, w, c_sel, inputs, in_scale, eye):
+    return c_sel @ np.linalg.solve(1j * w * eye - a, b[..., inputs] * in_scale)
+
+
+def _chunk_sigma(entries: UncertainEntries, values: np.ndarray, c_sel, inputs, in_scale, omega, g0) -> np.ndarray:
+    """sigma_max(G_k(jw) - G_0(jw)) (models x frequencies) of one chunk of sampled models (a task)."""
+    eye = np.eye(entries.a0.shape[0])
+    a, b = perturbed(entries, values)
+    out = np.empty((len(values), len(omega)))
+    for j, w in enumerate(omega):
+        diff = _response(a, b, w, c_sel, inputs, in_scale, eye) - g0[j]
+        out[:, j] = np.linalg.svd(diff, compute_uv=False)[:, 0]
+    return out
+
+
 def difference_envelope(entries: UncertainEntries, values: np.ndarray, c: np.ndarray,
                         outputs: list[int], inputs: list[int], omega: np.ndarray | None = None,
                         output_scale: np.ndarray | None = None, input_scale: np.ndarray | None = None,
-                        chunk: int = 512, progress: bool = True) -> Envelope:
+                        chunk: int = 512, progress: bool = True, mapper=map) -> Envelope:
     """sigma_max of G_k - G_0 restricted to ``outputs`` x ``inputs`` (indices), for all sampled models.
 
     The normalised plant is compared when scales are given: G = diag(1/output_scale) G diag(input_scale)
     (the D_e, D_u diagonals of the selected signals). Per frequency and chunk of models the batched
-    solve (jwI - A_k) X = B_k gives G_k = C X. Default grid: 60 points, 1e-3 .. 1e2 rad/s.
+    solve (jwI - A_k) X = B_k gives G_k = C X. Default grid: 60 points, 1e-3 .. 1e2 rad/s. The chunks
+    are independent tasks of ``mapper`` (builtin ``map`` semantics; e.g. a Dask cluster's, see
+    ``mba design --scheduler``).
     """
     omega = np.logspace(-3, 2, 60) if omega is None else np.asarray(omega, float)
     c_sel = np.asarray(c, float)[outputs]
     if output_scale is not None:
         c_sel = c_sel / np.asarray(output_scale, float)[:, None]
     in_scale = np.ones(len(inputs)) if input_scale is None else np.asarray(input_scale, float)
-    nx = entries.a0.shape[0]
-    eye = np.eye(nx)
-
-    def response(a, b, w):
-        return c_sel @ np.linalg.solve(1j * w * eye - a, b[..., inputs] * in_scale)
-
-    g0 = [response(entries.a0, entries.b0, w) for w in omega]
+    eye = np.eye(entries.a0.shape[0])
+    g0 = [_response(entries.a0, entries.b0, w, c_sel, inputs, in_scale, eye) for w in omega]
+    starts = list(range(0, len(values), chunk))
+    n = len(starts)
+    parts = mapper(_chunk_sigma, [entries] * n, [values[s:s + chunk] for s in starts], [c_sel] * n, [inputs] * n,
+                   [in_scale] * n, [omega] * n, [g0] * n)
     sigma = np.empty((len(values), len(omega)))
-    starts = range(0, len(values), chunk)
-    with tqdm(total=len(starts) * len(omega), desc="uncertainty envelope", disable=not progress) as bar:
-        for s in starts:
-            a, b = perturbed(entries, values[s:s + chunk])
-            for j, w in enumerate(omega):
-                diff = response(a, b, w) - g0[j]
-                sigma[s:s + chunk, j] = np.linalg.svd(diff, compute_uv=False)[:, 0]
-                bar.update()
+    with tqdm(total=n, desc="uncertainty envelope", unit="chunk", disable=not progress) as bar:
+        for s, part in zip(starts, parts):
+            sigma[s:s + chunk] = part
+            bar.update()
     return Envelope(omega, sigma)
 
 

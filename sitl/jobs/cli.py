@@ -103,10 +103,14 @@ def _design(args) -> int:
     af = _airframe(args)
     out = Path(args.out or f"design_{af.name}")
     args.gamma_factor = args.gamma_factor or None
-    summary = run_design(af, out, n_points=args.points, n_models=args.models, a_reading=args.a_reading,
-                         gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
-                         export_dir=Path(args.export_dir) if args.export_dir else None,
-                         log=(lambda s: None) if args.json else print)
+    from sitl.jobs.campaign.engine import dask_mapper
+
+    with dask_mapper(args.workers, args.scheduler) as mapper:
+        summary = run_design(af, out, n_points=args.points, n_models=args.models, a_reading=args.a_reading,
+                             gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
+                             export_dir=Path(args.export_dir) if args.export_dir else None,
+                             envelope=args.envelope or bool(args.workers or args.scheduler), mapper=mapper,
+                             log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -188,6 +192,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
     ds.add_argument("--export-dir", help="write NAME.npz into this folder instead of params/controllers")
+    ds.add_argument("--envelope", action="store_true", help="also check the law over re-trimmed operating points "
+                                                             "and perturbed airframes (stage 8c)")
+    dwhere = ds.add_mutually_exclusive_group()
+    dwhere.add_argument("--workers", type=_positive_int, help="spread the uncertainty sampling and the envelope "
+                                                              "checks over a local Dask cluster of N workers")
+    dwhere.add_argument("--scheduler", help="spread them over this Dask scheduler (tcp://HOST:PORT)")
     cp = sub.add_parser("campaign", help="many nonlinear flights on a Dask cluster (spec TOML), with a report")
     cp.add_argument("spec", help="campaign spec TOML (sitl/jobs/campaign/spec.py)")
     where = cp.add_mutually_exclusive_group()

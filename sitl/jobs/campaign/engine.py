@@ -16,6 +16,7 @@ cluster; the workers write the run folders, the client writes the results and th
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -85,6 +86,22 @@ def _client(workers: int | None, scheduler: str | None):
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                            dashboard_address=None, host="127.0.0.1")
     return Client(cluster), cluster
+
+
+@contextlib.contextmanager
+def dask_mapper(workers: int | None = None, scheduler: str | None = None):
+    """A ``map``-like function (ordered results) on a Dask cluster: the scheduler at ``scheduler``, a
+    LocalCluster of ``workers`` processes, or, with neither, the builtin ``map`` (no cluster)."""
+    if not workers and not scheduler:
+        yield map
+        return
+    client, cluster = _client(workers, scheduler)
+    try:
+        yield lambda fn, *its: client.gather(client.map(fn, *its, pure=False))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def plan(spec: CampaignSpec, out_dir: Path) -> list[dict]:
