@@ -48,7 +48,10 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     if state is not None:
         state.mkdir(parents=True, exist_ok=True)
         if (state / "params.parm").is_file():
+            check_state_file(state / "params.parm")
             params.load_parm(state / "params.parm")
+        if (state / "mission.waypoints").is_file():
+            check_state_file(state / "mission.waypoints")
     if params_file:
         params.load_parm(params_file)
     vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
@@ -84,6 +87,22 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
             server.close()
     log(f"mba autopilot: {reason}; {json.dumps(result['loop'])}")
     return result
+
+
+def check_state_file(path: Path) -> None:
+    """Refuse a state file the vehicle could not have written (ParamError naming the file and line): it
+    writes them whole, ending in a newline, through a temporary file and a rename, so an empty file or
+    one whose last line is cut short is damage. The vehicle then refuses to start rather than fly on
+    defaults; delete the file to start from the defaults."""
+    from .params import ParamError
+
+    text = path.read_bytes()
+    if not text.strip():
+        raise ParamError(f"{path}:1: empty state file (delete it to start from the defaults)")
+    if not text.endswith(b"\n"):
+        line = text.count(b"\n") + 1
+        raise ParamError(f"{path}:{line}: truncated state file: its last line is cut short "
+                         "(delete it to start from the defaults)")
 
 
 def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
@@ -162,7 +181,7 @@ def main_from_args(args) -> int:
     af = load_airframe(args.airframe)
     gcs = [] if args.no_gcs else (args.gcs or list(DEFAULT_GCS))
     try:
-        stats = run(af, bind=_addr(args.bind), sitl=_addr(args.sitl), duration_s=args.duration,
+        stats = run(af, bind=args.bind, sitl=args.sitl, duration_s=args.duration,
                     timeout_s=args.timeout, controller_path=args.controller, realtime=args.realtime, gcs=gcs,
                     state_dir=args.state_dir, tlog=args.tlog, signing_key=args.signing_key,
                     params_file=args.params, log=lambda s: print(s, file=sys.stderr, flush=True))
@@ -174,17 +193,15 @@ def main_from_args(args) -> int:
     return 0 if stats["reason"] in ("SITL stopped sending", "duration reached", "stopped by signal") else 3
 
 
-def _addr(text: str):
-    host, _, port = text.rpartition(":")
-    return (host or HOST, int(port))
-
-
 def add_arguments(p) -> None:
-    p.add_argument("--sitl", default=f"{HOST}:9002", help="address of the SITL link")
-    p.add_argument("--bind", default=f"{HOST}:9003", help="address this autopilot listens on")
+    from autopilot.interface import argtypes as at
+
+    p.add_argument("--sitl", type=at.address, default=f"{HOST}:9002", help="address of the SITL link (127.0.0.1:PORT)")
+    p.add_argument("--bind", type=at.address, default=f"{HOST}:9003",
+                   help="address this autopilot listens on (127.0.0.1:PORT)")
     p.add_argument("--controller", help="controller file (default params/controllers/NAME.npz)")
     p.add_argument("--realtime", action="store_true", help="loop on the wall clock (default: lockstep)")
-    p.add_argument("--gcs", action="append", metavar="ENDPOINT",
+    p.add_argument("--gcs", action="append", metavar="ENDPOINT", type=at.endpoint,
                    help="ground-station endpoint udpout:127.0.0.1:PORT or udpin:127.0.0.1:PORT (repeatable; "
                         f"default {' and '.join(DEFAULT_GCS)})")
     p.add_argument("--no-gcs", action="store_true", help="no ground-station endpoints")
@@ -192,5 +209,5 @@ def add_arguments(p) -> None:
     p.add_argument("--params", help="a .parm file applied at start (after the state folder's)")
     p.add_argument("--tlog", help="write every ground-station message to this .tlog")
     p.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or a passphrase; mode 0600)")
-    p.add_argument("--duration", type=float, default=None, help="stop after this much frame time (s)")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds without frames before stopping")
+    p.add_argument("--duration", type=at.positive, default=None, help="stop after this much frame time (s)")
+    p.add_argument("--timeout", type=at.positive, default=10.0, help="seconds without frames before stopping")

@@ -51,10 +51,9 @@ class GroundStationServer:
                                         on_mission_changed=vehicle.set_mission,
                                         on_current_changed=vehicle.modes.set_current)
         if self.missions.state_file is not None and self.missions.state_file.is_file():
-            try:
-                vehicle.set_mission(self.missions.load())
-            except ValueError as exc:  # MissionError: a bad saved mission is reported, not flown
-                vehicle.event(d.MAV_SEVERITY_ERROR, f"saved mission not loaded: {exc}")
+            # a damaged saved mission is refused with its file and line (MissionError): the vehicle does
+            # not start, rather than fly without the mission it was given
+            vehicle.set_mission(self.missions.load())
         self.commands = CommandHandler(vehicle, params=self.params, missions=self.missions)
         self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0}
 

@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -426,12 +427,22 @@ def list_airframes() -> list[str]:
 def load_airframe(name_or_path: str | os.PathLike[str]) -> Airframe:
     """Load and validate an airframe: a bare name ("hale10") from :func:`airframes_dir`, or a path."""
     path = _resolve(name_or_path)
-    with path.open("rb") as fp:
-        try:
-            content = tomllib.load(fp)
-        except tomllib.TOMLDecodeError as exc:
-            raise AirframeError(f"{path}: TOML syntax error: {exc}") from exc
-    return _build(content, path, str(path))
+    if path.is_dir():
+        raise AirframeError(f"{path}: is a folder, not an airframe file (give a name of {airframes_dir()} "
+                            "or a .toml file)")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise AirframeError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise AirframeError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        content = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        at = re.search(r"at line (\d+), column (\d+)", str(exc))
+        where = f"{path}:{at.group(1)}:{at.group(2)}" if at else str(path)
+        raise AirframeError(f"{where}: TOML syntax error: {exc}") from None
+    return _build(content, path, str(path), text)
 
 
 def with_overrides(airframe: Airframe, overrides: Mapping[str, Any]) -> Airframe:
@@ -532,11 +543,31 @@ class _Invalid(Exception):
         self.dotted, self.reason = dotted, reason
 
 
-def _build(content: Mapping[str, Any], source: Path, origin: str) -> Airframe:
+def key_line(text: str, dotted: str) -> int:
+    """1-based line of ``dotted`` ("section.key", "key" at the top level, or "section") in an airframe
+    file's TOML ``text``: the key's own line, else its section's header; 0 when neither is there."""
+    section, _, key = dotted.split("/")[0].rpartition(".")
+    if not section and key in SCHEMA and key:
+        section, key = key, ""
+    current, header = "", 0
+    for i, line in enumerate(text.splitlines(), 1):
+        m = re.match(r"\s*\[\s*([A-Za-z0-9_.-]+)\s*\]", line)
+        if m:
+            current = m.group(1)
+            if current == section:
+                header = i
+            continue
+        if key and current == section and re.match(rf"\s*{re.escape(key)}\s*=", line):
+            return i
+    return header
+
+
+def _build(content: Mapping[str, Any], source: Path, origin: str, text: str | None = None) -> Airframe:
     try:
         clean = _validate(content)
     except _Invalid as exc:
-        raise AirframeError(f"{origin}: {exc.dotted}: {exc.reason}") from None
+        line = key_line(text, exc.dotted) if text is not None else 0
+        raise AirframeError(f"{origin}{f':{line}' if line else ''}: {exc.dotted}: {exc.reason}") from None
     digest = hashlib.sha256(
         json.dumps(clean, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
     sections = {}

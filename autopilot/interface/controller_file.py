@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -88,7 +90,7 @@ def load_controller(path: str | os.PathLike[str], expected_hash: str, expected_a
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:  # truncated, not a zip
         raise fault(f"cannot be read as a controller .npz ({exc})") from None
     required = ("format", "A", "B", "C", "D", "inputs", "outputs", "states", "D_u", "D_e", "dt", "summary",
                 "config_hash", "airframe")

@@ -39,7 +39,7 @@ from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, c
 from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
-from sitl.executive.scenario import Event, Scenario
+from sitl.executive.scenario import MAX_STUCK_DEG, Event, Scenario, bias_fault
 from sitl.executive.simulator import Simulator
 from sitl.executive.truthlog import TruthLog
 from sitl.models import stall
@@ -223,13 +223,17 @@ class ControlChannel:
             if kind == "sensor_bias":
                 width = {"gyro": 3, "accel": 3, "mag": 3, "encoder": 2, "gps": 3}.get(SENSORS[m.channel], 1)
                 p["value"] = [float(x) for x in m.params[:width]]
+                if bias_fault(SENSORS[m.channel], p["value"], check_width=False) is not None:  # NaN or beyond the physical bound
+                    return None
             if kind.startswith("sensor_") and SENSORS[m.channel] == "encoder" and m.aircraft == self.root:
                 return None  # the root aircraft has no joint (and no encoder)
         else:
             if not 0 <= m.channel < 5:
                 return None
             p = {"channel": channel_names(self.n)[control_index(m.aircraft, m.channel)]}
-            if kind == "actuator_stuck" and math.isfinite(m.params[0]) and m.params[1] > 0.5:
+            if kind == "actuator_stuck" and m.params[1] > 0.5:
+                if not abs(m.params[0]) <= math.radians(MAX_STUCK_DEG):  # NaN or beyond a surface's travel
+                    return None
                 p["value_rad"] = float(m.params[0])
         return Event(t, kind, p, 0)
 
@@ -337,48 +341,41 @@ def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
 
 def main_from_args(args) -> int:
     from autopilot.interface.airframe import load_airframe, with_aero
+    from autopilot.interface.argtypes import UsageError
     from autopilot.interface.channels import channel_names
     from sitl.executive.scenario import load_scenario
 
+    if args.speedup is not None and not args.realtime:
+        raise UsageError("--speedup paces real time only: it is ignored in lockstep (add --realtime, or drop it)")
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
     af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
-    stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
-                duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
+    stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
+                duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
                 truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
-def _addr(text: str):
-    host, _, port = text.rpartition(":")
-    return (host or HOST, int(port))
-
-
-def _rate_hz(text: str) -> float:
-    import argparse
-
-    rate = float(text)
-    if not rate > 0.0:
-        raise argparse.ArgumentTypeError(f"{text}: a rate must be > 0 Hz")
-    return rate
-
-
 def add_arguments(p) -> None:
+    from autopilot.interface import argtypes as at
+
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="physics waits for the autopilot (default)")
     mode.add_argument("--realtime", action="store_true", help="paced to the wall clock times --speedup")
-    p.add_argument("--speedup", type=float, default=1.0, help="real-time pacing factor")
-    p.add_argument("--seed", type=int, default=None, help="random seed (sensors, turbulence)")
+    p.add_argument("--speedup", type=at.speedup, default=None,
+                   help=f"real-time pacing factor, > 0 and <= {at.MAX_SPEEDUP:g} (--realtime only; default 1)")
+    p.add_argument("--seed", type=at.int_at_least(0), default=None, help="random seed (sensors, turbulence)")
     p.add_argument("--scenario", help="scenario TOML file (events, wind)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: scenario's, "
-                   "else until the autopilot stops)")
-    p.add_argument("--bind", default=f"{HOST}:9002", help="SITL link address")
-    p.add_argument("--autopilot", default=f"{HOST}:9003", help="autopilot link address")
-    p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
+    p.add_argument("--duration", type=at.positive, default=None, help="simulated seconds to run (default: "
+                   "scenario's, else until the autopilot stops)")
+    p.add_argument("--bind", type=at.address, default=f"{HOST}:9002", help="SITL link address (127.0.0.1:PORT)")
+    p.add_argument("--autopilot", type=at.address, default=f"{HOST}:9003",
+                   help="autopilot link address (127.0.0.1:PORT)")
+    p.add_argument("--control-port", type=at.port, default=CONTROL_PORT, help="UDP port of the event channel")
+    p.add_argument("--timeout", type=at.positive, default=10.0,
+                   help="seconds without autopilot answers before giving up")
     p.add_argument("--log", help="write the ground-truth log (.npz) here")
-    p.add_argument("--truth-rate", type=_rate_hz, default=TRUTH_RATE_HZ,
+    p.add_argument("--truth-rate", type=at.positive, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
-

@@ -76,6 +76,28 @@ _EVENT_KEYS = {
 }
 _TOP_KEYS = {"name", "description", "duration_s", "wind", "event", "seed", "command", "aero"}
 
+MAX_GUST_M_S = 50.0
+"""Largest gust amplitude (m/s, true airspeed): about 3x FAR 25.341's largest reference gust (17.1 m/s EAS at
+sea level) and above the aircraft's own airspeed (hale10 33 m/s): beyond it the plant model means nothing."""
+GUST_LENGTH_M = (1.0, 100e3)
+"""Range of a gust's length H (m)."""
+MAX_TURBULENCE_RMS_M_S = 10.0
+"""Largest turbulence rms (m/s): above MIL-F-8785C Fig. 7's highest curve (1e-6 exceedance, 9.4 m/s)."""
+MAX_WIND_M_S = 60.0
+"""Largest steady wind speed (m/s): stratospheric winds at 20 km rarely exceed 40-50 m/s."""
+MAX_SENSOR_BIAS = {"gyro": (35.0, "rad/s: a 2000 deg/s gyro's range"), "accel": (160.0, "m/s^2: 16 g"),
+                   "mag": (1e-3, "T: 10 gauss"), "baro": (2e4, "Pa"), "temperature": (100.0, "K"),
+                   "airspeed": (100.0, "m/s"), "gps": (1e4, "m (position) and m/s (velocity)"),
+                   "encoder": (math.pi, "rad")}
+"""Largest magnitude of a ``sensor_bias`` value per component, with its unit (SI, as the sensors use)."""
+BIAS_WIDTH = {"gyro": 3, "accel": 3, "mag": 3, "baro": 1, "temperature": 1, "airspeed": 1, "gps": 6,
+              "encoder": 2}
+"""Components of a bias value per sensor (a single value is applied to every component)."""
+MAX_STUCK_DEG = 90.0
+"""Largest angle (deg) a surface may be stuck at."""
+MAX_STUCK_THRUST_N = 1e4
+"""Largest thrust (N) an engine may be stuck at."""
+
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used: the message says file, line and reason."""
@@ -114,14 +136,34 @@ def _key_line(text: str, key: str) -> int:
     return 0
 
 
-def _number(where, key, value, positive=False, nonneg=False) -> float:
+def _number(where, key, value, positive=False, nonneg=False, at_most=None, at_least=None, why="") -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ScenarioError(f"{where}: '{key}' must be a finite number, got {value!r}")
     if positive and value <= 0:
         raise ScenarioError(f"{where}: '{key}' must be > 0, got {value!r}")
     if nonneg and value < 0:
         raise ScenarioError(f"{where}: '{key}' must be >= 0, got {value!r}")
+    if at_most is not None and abs(value) > at_most:
+        raise ScenarioError(f"{where}: '{key}' = {value!r} is beyond the physical bound |{key}| <= {at_most:g}"
+                            + (f" ({why})" if why else ""))
+    if at_least is not None and value < at_least:
+        raise ScenarioError(f"{where}: '{key}' = {value!r} is below the bound {at_least:g}" + (f" ({why})" if why else ""))
     return float(value)
+
+
+def bias_fault(sensor: str, values, check_width: bool = True) -> str | None:
+    """Why a bias of ``values`` (SI) on ``sensor`` is refused (None: accepted): the width and the bounds of
+    :data:`MAX_SENSOR_BIAS`. Shared by scenario files and the SITL's control channel."""
+    width = BIAS_WIDTH[sensor]
+    if check_width and len(values) not in (1, width):
+        return f"a {sensor} bias has 1 or {width} components, got {len(values)}"
+    bound, unit = MAX_SENSOR_BIAS[sensor]
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return f"bias {v!r} is not a finite number"
+        if abs(v) > bound:
+            return f"bias {v!r} is beyond the physical bound |value| <= {bound:g} {unit}"
+    return None
 
 
 def _aircraft(where, value, n: int, allow_list: bool) -> tuple[int, ...]:
@@ -148,7 +190,8 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
             raise ScenarioError(f"{source}:{_key_line(text, key)}: unknown key '{key}'{hint}")
     duration = data.get("duration_s")
     if duration is not None:
-        duration = _number(f"{source}:{_key_line(text, 'duration_s')}", "duration_s", duration, positive=True)
+        duration = _number(f"{source}:{_key_line(text, 'duration_s')}", "duration_s", duration, positive=True,
+                           at_most=1e7, why="s")
     seed = data.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ScenarioError(f"{source}:{_key_line(text, 'seed')}: 'seed' must be a non-negative integer")
@@ -163,6 +206,9 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
         if key not in ("north_m_s", "east_m_s", "down_m_s"):
             raise ScenarioError(f"{where}: unknown wind key '{key}' (north_m_s, east_m_s, down_m_s)")
     steady = tuple(_number(where, k, wind.get(k, 0.0)) for k in ("north_m_s", "east_m_s", "down_m_s"))
+    if math.hypot(*steady) > MAX_WIND_M_S:
+        raise ScenarioError(f"{where}: steady wind of {math.hypot(*steady):g} m/s is beyond the physical bound "
+                            f"{MAX_WIND_M_S:g} m/s (stratospheric winds at 20 km rarely exceed 40-50 m/s)")
     raw = data.get("event", [])
     if not isinstance(raw, list):
         raise ScenarioError(f"{source}:{_key_line(text, 'event')}: 'event' must be an array of tables [[event]]")
@@ -193,8 +239,10 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
                 raise ScenarioError(f"{where}: missing '{key}'")
         p: dict = {}
         if kind == "gust":
-            p["amplitude_m_s"] = _number(where, "amplitude_m_s", ev["amplitude_m_s"], positive=True)
-            p["length_m"] = _number(where, "length_m", ev["length_m"], positive=True)
+            p["amplitude_m_s"] = _number(where, "amplitude_m_s", ev["amplitude_m_s"], positive=True,
+                                         at_most=MAX_GUST_M_S, why="m/s; 3x FAR 25.341's largest reference gust")
+            p["length_m"] = _number(where, "length_m", ev["length_m"], positive=True, at_least=GUST_LENGTH_M[0],
+                                    at_most=GUST_LENGTH_M[1], why="m")
             d = ev.get("direction", "up")
             if d not in DIRECTIONS:
                 raise ScenarioError(f"{where}: 'direction' must be one of {', '.join(DIRECTIONS)}, got {d!r}")
@@ -207,7 +255,8 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
                 if lv not in LEVELS:
                     raise ScenarioError(f"{where}: 'level' must be one of {', '.join(LEVELS)} or an rms speed")
             else:
-                lv = _number(where, "level", lv, positive=True)
+                lv = _number(where, "level", lv, positive=True, at_most=MAX_TURBULENCE_RMS_M_S,
+                             why="m/s rms; MIL-F-8785C's highest curve is 9.4 m/s")
             p["level"] = lv
         elif kind.startswith("sensor_"):
             if ev["sensor"] not in SENSORS:
@@ -218,6 +267,9 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
                 val = ev["value"]
                 vals = val if isinstance(val, list) else [val]
                 p["value"] = [_number(where, "value", v) for v in vals]
+                why = bias_fault(p["sensor"], p["value"])
+                if why:
+                    raise ScenarioError(f"{where}: {why}")
         elif kind.startswith("actuator_"):
             if ev["channel"] not in channel_names:
                 near = difflib.get_close_matches(str(ev["channel"]), channel_names, n=1)
@@ -225,11 +277,13 @@ def parse_scenario(text: str, source: str, n_aircraft: int, channel_names: list[
                 raise ScenarioError(f"{where}: unknown channel {ev['channel']!r}{hint}")
             p["channel"] = ev["channel"]
             if "value_deg" in ev:
-                p["value_rad"] = math.radians(_number(where, "value_deg", ev["value_deg"]))
+                p["value_rad"] = math.radians(_number(where, "value_deg", ev["value_deg"], at_most=MAX_STUCK_DEG,
+                                                      why="deg"))
             if "value_n" in ev:
                 if not str(ev["channel"]).startswith("thrust"):
                     raise ScenarioError(f"{where}: value_n is for thrust channels; surfaces take value_deg")
-                p["value_n"] = _number(where, "value_n", ev["value_n"], nonneg=True)
+                p["value_n"] = _number(where, "value_n", ev["value_n"], nonneg=True, at_most=MAX_STUCK_THRUST_N,
+                                       why="N")
         events.append(Event(t_s, kind, p, line))
     events.sort(key=lambda e: e.t_s)
     return Scenario(str(data.get("name", Path(source).stem)), source, duration, steady, tuple(events), seed, aero)

@@ -119,8 +119,26 @@ def _design(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``mba CMD: error: ...``) and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _gamma_factor(text: str) -> float:
+    from autopilot.interface.argtypes import finite
+
+    value = finite(text)
+    if value != 0.0 and value < 1.0:
+        raise argparse.ArgumentTypeError(f"{text}: must be 0 (the optimal gamma) or >= 1")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
+    from autopilot.interface import argtypes as at
+
+    p = _Parser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
 
     def cmd(name, func, help_):
@@ -137,8 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
     b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "design", "all"])
     a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
-    a.add_argument("--alpha", type=float, required=True, help="angle of attack (deg)")
-    a.add_argument("--beta", type=float, default=0.0, help="sideslip (deg)")
+    a.add_argument("--alpha", type=at.angle_deg, required=True, help="angle of attack (deg, -90..90)")
+    a.add_argument("--beta", type=at.angle_deg, default=0.0, help="sideslip (deg, -90..90)")
     cmd("trim", _trim, "trim in straight level flight at the design point")
     lz = cmd("linearize", _linearize, "linear model about trim")
     lz.add_argument("--out", help="write the model to this .npz file")
@@ -154,13 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
                                        "and write a report"))
     ds = cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)")
     ds.add_argument("--out", help="report folder (default design_NAME)")
-    ds.add_argument("--points", type=int, default=24, help="operating points for the extreme slopes")
-    ds.add_argument("--models", type=int, default=7210, help="random perturbed models")
+    ds.add_argument("--points", type=at.int_at_least(2), default=24, help="operating points for the extreme slopes")
+    ds.add_argument("--models", type=at.int_at_least(1), default=7210, help="random perturbed models")
     from sitl.design.pipeline import DEFAULT_A_READING
 
     ds.add_argument("--a-reading", default=DEFAULT_A_READING, choices=["margin", "shaped", "robust", "mixed", "inverse", "as_printed"],
                     help=f"how Eq. 27's A is read (sitl.design.weights; default {DEFAULT_A_READING})")
-    ds.add_argument("--gamma-factor", type=float, default=1.2,
+    ds.add_argument("--gamma-factor", type=_gamma_factor, default=1.2,
                     help="synthesize the central controller at this multiple of the optimal gamma (0: optimal)")
     ds.add_argument("--no-export", action="store_true", help="do not write params/controllers/NAME.npz")
     ds.add_argument("--export-dir", help="write NAME.npz into this folder instead of params/controllers")
@@ -169,14 +187,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean a user mistake (a bad file, value or combination): one line, exit 2."""
     from autopilot.interface.airframe import AirframeError
+    from autopilot.interface.argtypes import UsageError
+    from autopilot.interface.controller_file import ControllerFileError, ControllerMismatch
+    from autopilot.mission import MissionError
+    from autopilot.params import ParamError
     from sitl.executive.scenario import ScenarioError
 
+    return (AirframeError, ScenarioError, MissionError, ParamError, ControllerFileError, ControllerMismatch,
+            UsageError, OSError)
+
+
+def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (AirframeError, ScenarioError, FileNotFoundError, OSError) as exc:  # bad input: a clear message, no traceback
+    except user_errors() as exc:  # bad input: a clear message, no traceback
         print(f"mba {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

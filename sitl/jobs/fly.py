@@ -170,6 +170,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     from sitl.executive.scenario import load_scenario
 
     af = load_airframe(airframe)
+    check_inputs(af, mission=mission, controller=controller)
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
     commands = rep.load_commands(scen_file) if scen_file else []
     scen_name = scen_file.stem if scen_file else Path(mission).stem
@@ -213,6 +214,18 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
+
+
+def check_inputs(af, *, mission: str | None = None, controller: str | None = None) -> None:
+    """Parse the mission and the controller file before any process starts: MissionError (file:line:
+    reason) or ControllerFileError / ControllerMismatch (file and fault), the messages the autopilot would
+    give much later."""
+    from autopilot.interface.controller_file import controllers_dir, load_controller
+    from autopilot.mission import Mission
+
+    if mission is not None:
+        Mission.read_wpl(mission)
+    load_controller(controller or controllers_dir() / f"{af.name}.npz", af.config_hash, af.name)
 
 
 def _jsonable(x):
@@ -291,13 +304,16 @@ def main_from_args(args) -> int:
 
 
 def add_arguments(p) -> None:
+    from autopilot.interface import argtypes as at
+
     src = p.add_mutually_exclusive_group()
     src.add_argument("--mission", help="QGC WPL 110 mission file to fly in AUTO")
     src.add_argument("--scenario", help="S1 ... S5, demo, or a scenario TOML file")
     pace = p.add_mutually_exclusive_group()
-    pace.add_argument("--speedup", type=float, help="pace the SITL at this multiple of real time")
+    pace.add_argument("--speedup", type=at.speedup,
+                      help=f"pace the SITL at this multiple of real time (> 0, <= {at.MAX_SPEEDUP:g})")
     pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
     p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
-    p.add_argument("--seed", type=int, default=1, help="random seed of sensors and turbulence")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=at.int_at_least(0), default=1, help="random seed of sensors and turbulence")
+    p.add_argument("--duration", type=at.positive, help="simulated seconds (default: the scenario's)")
     p.add_argument("--controller", help="controller file for the autopilot (default params/controllers/AIRFRAME.npz)")
