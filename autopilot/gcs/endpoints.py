@@ -25,7 +25,8 @@ dict per endpoint:
   message ids, oversized payloads, unknown flags), counted once per datagram; its valid packets are
   still used (up to :data:`MAX_PACKETS_PER_DATAGRAM` packets and :data:`MAX_CRC_FAILURES_PER_DATAGRAM`
   CRC failures per datagram: beyond, the rest of the datagram is dropped and it counts as ``bad``);
-- ``unsigned_dropped``, ``bad_signature_dropped``, ``replay_dropped``: CRC-valid packets refused by the
+- ``unsigned_dropped``, ``bad_signature_dropped``, ``replay_dropped``, ``future_dropped`` (a timestamp
+  more than a minute ahead of the vehicle's clock): CRC-valid packets refused by the
   signing policy, per packet;
 - ``packets_out``: datagrams sent (one packet each, per peer); ``send_errors``: sends the OS refused;
 - ``peers``: addresses currently sent to; ``peers_forgotten``: peers dropped to respect ``max_peers``.
@@ -54,7 +55,7 @@ from dataclasses import dataclass
 
 from autopilot.interface.mavlink import dialect
 
-from .signing import BAD_SIGNATURE, OK, REPLAY, UNSIGNED, Signing
+from .signing import BAD_SIGNATURE, FUTURE, OK, REPLAY, UNSIGNED, Signing
 from .tlog import TlogWriter
 
 HOST = "127.0.0.1"
@@ -86,8 +87,9 @@ _HEARTBEAT = dialect.MAVLINK_MSG_ID_HEARTBEAT
 _GCS = dialect.MAV_TYPE_GCS
 _KINDS = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout"}
 _STAT_KEYS = ("datagrams_in", "packets_in", "bad", "unsigned_dropped", "bad_signature_dropped",
-              "replay_dropped", "packets_out", "send_errors", "peers", "peers_forgotten")
-_DROPS = {UNSIGNED: "unsigned_dropped", BAD_SIGNATURE: "bad_signature_dropped", REPLAY: "replay_dropped"}
+              "replay_dropped", "future_dropped", "packets_out", "send_errors", "peers", "peers_forgotten")
+_DROPS = {UNSIGNED: "unsigned_dropped", BAD_SIGNATURE: "bad_signature_dropped", REPLAY: "replay_dropped",
+          FUTURE: "future_dropped"}
 
 
 @dataclass(frozen=True)

@@ -11,9 +11,12 @@ is empty, is not owned by the user running the autopilot, or is readable or writ
 
 Policy (:class:`Signing`). With a key, every outgoing packet is signed and every incoming packet must be
 signed with the key: unsigned packets (RADIO_STATUS and SETUP_SIGNING included: no exception), packets
-whose signature does not match, and replays (a timestamp not newer than the last accepted one of the same
-stream, or a new stream more than 60 s behind our own timestamp) are dropped and counted by the caller
-(:meth:`Signing.check` says which). Without a key everything is accepted and nothing is signed.
+whose signature does not match, replays (a timestamp not newer than the last accepted one of the same
+stream, or a new stream more than 60 s behind our own timestamp) and packets from the future (a timestamp
+more than ``FUTURE_TOLERANCE_S`` = 60 s ahead of the vehicle's clock: the larger of our timestamp and the
+wall clock) are dropped and counted by the caller (:meth:`Signing.check` says which). A future timestamp
+is never adopted, so it never reaches the state file: a correctly signed packet stamped years ahead cannot
+push the vehicle's timestamp, and after a restart lock out a ground station on the true time. Without a key everything is accepted and nothing is signed.
 
 Unlike pymavlink's own check (which records a stream's timestamp before comparing the signature, so one
 forged packet carrying a far-future timestamp would lock the real ground station out), the signature is
@@ -54,6 +57,9 @@ MAX_TIMESTAMP = (1 << 48) - 1
 """Largest signing timestamp (48 bits)."""
 NEW_STREAM_TOLERANCE_S = 60.0
 """A new stream may start at most this far (s) behind our timestamp (MAVLink guide, ArduPilot, pymavlink)."""
+FUTURE_TOLERANCE_S = 60.0
+"""A packet's timestamp may be at most this far (s) ahead of the vehicle's clock (the larger of our
+timestamp and the wall clock); beyond it the packet is refused and its timestamp never adopted or saved."""
 LEASE_S = 30.0
 """Margin (s of timestamp) the state file holds above the current timestamp."""
 SAVE_INTERVAL_S = 10.0
@@ -62,7 +68,7 @@ SAVE_INTERVAL_S = 10.0
 _SIG = dialect.MAVLINK_SIGNATURE_BLOCK_LEN
 _PRINTABLE = frozenset(range(0x20, 0x7F)) | {0x09, 0x0A, 0x0D}
 
-OK, UNSIGNED, BAD_SIGNATURE, REPLAY = "ok", "unsigned", "bad_signature", "replay"
+OK, UNSIGNED, BAD_SIGNATURE, REPLAY, FUTURE = "ok", "unsigned", "bad_signature", "replay", "future"
 """Results of :meth:`Signing.check`."""
 
 
@@ -250,8 +256,8 @@ class Signing:
 
     def check(self, frame: bytes | bytearray, signed: bool, src_system: int, src_component: int) -> str:
         """Verdict on one CRC-valid MAVLink 2 packet ``frame`` (whole packet, signature block included
-        when ``signed``): ``OK``, ``UNSIGNED``, ``BAD_SIGNATURE`` or ``REPLAY``. Always ``OK`` without a key.
-        An accepted packet advances its stream's timestamp and ours."""
+        when ``signed``): ``OK``, ``UNSIGNED``, ``BAD_SIGNATURE``, ``REPLAY`` or ``FUTURE``. Always ``OK``
+        without a key. Only an accepted packet advances its stream's timestamp and ours."""
         if self.key is None:
             return OK
         if not signed:
@@ -261,6 +267,9 @@ class Signing:
         digest = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
         if not hmac.compare_digest(digest, bytes(frame[-6:])):
             return BAD_SIGNATURE
+        now = max(self._next, unix_to_ticks(self._clock()))
+        if ts > now + FUTURE_TOLERANCE_S * TICKS_PER_S:
+            return FUTURE
         stream = (link_id, src_system, src_component)
         last = self._streams.get(stream)
         if last is not None:

@@ -148,6 +148,36 @@ def test_forged_future_timestamp_does_not_lock_out(signed_links):
         assert len(poll_until(links, 1)) == 1
 
 
+def test_correctly_signed_future_timestamp_is_refused_and_never_saved(tmp_path):
+    """A packet signed with the right key but stamped 10 years ahead is dropped (future_dropped), the
+    vehicle's timestamp and signing.json do not move, and a ground station on the true time still gets in,
+    also after a restart. One 59 s ahead (within the minute) is accepted."""
+    state = tmp_path / "signing.json"
+    signing = Signing(KEY, state)
+    now = unix_to_ticks(time.time())
+    ten_years = 10 * 365 * 86400 * TICKS_PER_S
+    with GcsLinks(["udpin:127.0.0.1:0"], src_system=1, src_component=1, signing=signing) as links, \
+            GroundStation(sysid=206, key=KEY, timestamp=now + ten_years) as future, \
+            GroundStation(sysid=207, key=KEY) as real:
+        future.send(future.heartbeat(), links.address(0))
+        poll_stat(links, 0, "datagrams_in", 1)
+        assert (links.stats[0]["future_dropped"], links.stats[0]["packets_in"]) == (1, 0)
+        assert signing.timestamp < now + 120 * TICKS_PER_S
+        signing.save()
+        assert json.loads(state.read_text())["timestamp_10us"] < now + ten_years // 2
+        real.send(real.heartbeat(), links.address(0))
+        assert len(poll_until(links, 1)) == 1
+    signing.close()
+    restarted = Signing(KEY, state)
+    assert restarted.timestamp < now + 120 * TICKS_PER_S
+    with GcsLinks(["udpin:127.0.0.1:0"], signing=restarted) as links, \
+            GroundStation(sysid=208, key=KEY) as after, \
+            GroundStation(sysid=209, key=KEY, timestamp=unix_to_ticks(time.time() + 59.0)) as near:
+        after.send(after.heartbeat(), links.address(0))
+        near.send(near.heartbeat(), links.address(0))
+        assert len(poll_until(links, 2)) == 2 and links.stats[0]["future_dropped"] == 0
+
+
 def test_no_key_accepts_everything(tmp_path):
     with GcsLinks(["udpin:127.0.0.1:0"], signing=Signing(None, tmp_path / "s.json")) as links, \
             GroundStation(sysid=1) as plain, GroundStation(sysid=2, key=KEY) as signed:
