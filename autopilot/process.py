@@ -89,6 +89,13 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     return result
 
 
+def relay_sitl_text(vehicle, frame) -> None:
+    """STATUSTEXT of the SITL in a frame (a departure of the plant) to the ground stations, prefixed "SITL:"."""
+    for m in frame.messages.get("STATUSTEXT", []):
+        text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else str(m.text)
+        vehicle.event(int(m.severity), f"SITL: {text.rstrip(chr(0))}"[:50])
+
+
 def check_state_file(path: Path) -> None:
     """Refuse a state file the vehicle could not have written (ParamError naming the file and line): it
     writes them whole, ending in a newline, through a temporary file and a rename, so an empty file or
@@ -121,6 +128,7 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
         last = time.monotonic()
         first = False
         t_s = frame.t_us / 1e6
+        relay_sitl_text(vehicle, frame)
         vehicle.push(decode_frame(frame, af.n))
         box = {}
         clock.run_once(t_s, lambda: box.update(c=vehicle.loop(t_s)))
@@ -146,6 +154,7 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
                 break
             if newest is not None:
                 state["skipped"] += 1
+            relay_sitl_text(vehicle, frame)
             vehicle.push(decode_frame(frame, af.n))
             newest = frame
         now = time.monotonic()

@@ -148,6 +148,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "reynolds": Key("float", "-", "chord Reynolds number of the polar (design point)", **_POSITIVE),
         "source": Key("str", "-", "where the coordinates and the polar come from"),
     },
+    "joint_stops": {
+        "roll_deg": Key("float", "deg", "mechanical stop of every joint's relative roll phi, +-", gt=0.0, le=180.0),
+        "pitch_deg": Key("float", "deg", "mechanical stop of every joint's relative pitch theta, +-", gt=0.0, le=90.0),
+        "source": Key("str", "-", "where the stops come from (paper, design basis, or the assumption)"),
+    },
     "reference": {
         "total_span_m": Key("float", "m", "whole-formation span (paper Table 1)", **_POSITIVE),
         "aspect_ratio": Key("float", "-", "whole-formation aspect ratio", **_POSITIVE),
@@ -159,8 +164,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 """Every key of an airframe file, by section ("" = top level)."""
 
-OPTIONAL_SECTIONS = frozenset({"reference", "airfoil"})
+OPTIONAL_SECTIONS = frozenset({"reference", "airfoil", "joint_stops"})
 """Sections that may be absent; when present, their required keys are required."""
+UNHASHED_SECTIONS = frozenset({"joint_stops"})
+"""Sections of the plant alone (where the SITL declares a departure), left out of the configuration hash:
+the laws do not depend on them, so a committed controller stays valid when they change."""
 
 
 def _deg(value: float) -> float:
@@ -356,6 +364,23 @@ class Reference:
     payload_power_w: float
 
 
+@dataclass(frozen=True)
+class JointStops:
+    """[joint_stops]: the relative roll and pitch at which a joint hits its mechanical stop (a departure)."""
+
+    roll_deg: float
+    pitch_deg: float
+    source: str
+
+    @property
+    def roll_rad(self) -> float:
+        return _deg(self.roll_deg)
+
+    @property
+    def pitch_rad(self) -> float:
+        return _deg(self.pitch_deg)
+
+
 SECTION_CLASSES: dict[str, type] = {
     "formation": Formation,
     "design_point": DesignPoint,
@@ -369,6 +394,7 @@ SECTION_CLASSES: dict[str, type] = {
     "sensors": Sensors,
     "airfoil": Airfoil,
     "reference": Reference,
+    "joint_stops": JointStops,
 }
 
 
@@ -399,6 +425,8 @@ class Airframe:
     aero_model: str = "linear"
     """'linear' or 'polar' (AERO_MODELS): a choice of plant model, not of the vehicle, so not hashed;
     'polar' by default when the file has an [airfoil]; :func:`with_aero` picks the other"""
+    joint_stops: JointStops | None = None
+    """[joint_stops] (None: the joints have no stops; a departure is then only the plant leaving its range)"""
 
     @property
     def n(self) -> int:
@@ -568,8 +596,9 @@ def _build(content: Mapping[str, Any], source: Path, origin: str, text: str | No
     except _Invalid as exc:
         line = key_line(text, exc.dotted) if text is not None else 0
         raise AirframeError(f"{origin}{f':{line}' if line else ''}: {exc.dotted}: {exc.reason}") from None
+    hashed = {k: v for k, v in clean.items() if k not in UNHASHED_SECTIONS}
     digest = hashlib.sha256(
-        json.dumps(clean, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
+        json.dumps(hashed, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
     sections = {}
     for section, cls in SECTION_CLASSES.items():
         values = clean.get(section)

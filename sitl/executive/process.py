@@ -39,6 +39,7 @@ from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, c
 from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
+from sitl.executive import departure
 from sitl.executive.scenario import MAX_STUCK_DEG, Event, Scenario, bias_fault
 from sitl.executive.simulator import Simulator
 from sitl.executive.truthlog import TruthLog
@@ -308,9 +309,15 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
             truth_log.record(sim.truth, commands)
             try:
                 sim.step(commands)
+                dep = departure.check(sim)
             except (ValueError, FloatingPointError) as exc:  # the plant left the model's range: a result
-                reason = f"the plant left the model's range at {sim.t_s:.2f} s: {exc}"
+                dep = departure.from_error(sim.t_s, exc)
+            if dep is not None:
+                frame += 1
+                reason = dep.text
                 log(f"mba sitl: {reason}")
+                _announce(link, sim, frame, dep, lockstep)
+                truth_log.departure = dep.as_dict()
                 break
             if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
                 t_wall0 = time.monotonic() - sim.t_s / speedup
@@ -322,7 +329,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
             signal.signal(s, h)
         link.close()
         control.close()
-    stats = {"reason": reason, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
+    stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
              "control_rejected": control.rejected, "events": sim.applied_events}
     if log_path:
@@ -330,6 +337,18 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         stats["log"] = str(log_path)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
     return stats
+
+
+def _announce(link, sim, frame: int, dep, lockstep: bool) -> None:
+    """Send the departure as a STATUSTEXT (severity CRITICAL) in one last frame, so the autopilot relays it
+    to its ground stations; in lockstep wait (bounded by the link's timeout) for that frame's answer."""
+    text = dep.statustext().encode()
+    link.send_frame(frame, int(round(sim.t_s * 1e6)), [link.mav.statustext_encode(dialect.MAV_SEVERITY_CRITICAL, text)])
+    if lockstep:
+        try:
+            link.wait_commands(frame)
+        except LinkTimeout:
+            pass
 
 
 def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
@@ -355,6 +374,8 @@ def main_from_args(args) -> int:
                 duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
                 truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
+    if stats["departure"] is not None:
+        return 0  # a departure is a result of the flight, recorded in the log: the run ended cleanly
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 

@@ -29,6 +29,7 @@ ends, with these arrays (K samples, N aircraft, S lattice strips, W wing strips,
 | ``wing_strip_y_m`` | (W,) | spanwise coordinate of their mid points in the reference geometry (common frame y, m) |
 | ``control_names`` | (5N,) | channel names |
 | ``config_json`` | () | JSON: airframe name, config hash, seed, dt, scenario source and events |
+| ``departure_json`` | () | JSON: null, or the departure that ended the run (``t_s``, ``reason``, ``joint``, ``text``; :mod:`sitl.executive.departure`) |
 
 Stall margin (:mod:`sitl.models.stall`): c_l / c_l,max of the wing strips (surfaces named ``wing_*``) at every
 sample, from ``strip_cl`` and ``strip_cl_max``; 1 = local stall, the paper's limit is 0.9.
@@ -61,6 +62,8 @@ class TruthLog:
             "strip_airspeed_m_s", "wind_ned_m_s", "wing_cl_over_clmax", "max_cl_over_clmax",
             "max_cl_over_clmax_strip")}
         self.stall = stall.for_simulator(sim)
+        self.departure: dict | None = None
+        """:meth:`sitl.executive.departure.Departure.as_dict` when the run ended in a departure"""
 
     def record(self, truth, commands) -> None:
         f = self.sim.formation
@@ -107,6 +110,7 @@ class TruthLog:
                   "events": [] if sc is None else [[e.t_s, e.type, {k: (list(v) if isinstance(v, tuple) else v)
                                                                   for k, v in e.params.items()}] for e in sc.events]}
         out["config_json"] = np.array(json.dumps(config))
+        out["departure_json"] = np.array(json.dumps(self.departure))
         return out
 
     def save(self, path) -> Path:
@@ -115,3 +119,11 @@ class TruthLog:
         with atomic_write(path) as fh:
             np.savez(fh, **self.arrays())
         return path
+
+
+def read_departure(path) -> dict | None:
+    """The departure record of a truth log (None: the run did not depart, or a log of before the record)."""
+    with np.load(path, allow_pickle=False) as z:
+        if "departure_json" not in z.files:
+            return None
+        return json.loads(str(z["departure_json"]))

@@ -202,7 +202,8 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
                "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
                "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
-               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:]}
+               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:],
+               **departure_summary(run_dir / "truth.npz", fp.gcs.statustexts)}
     if report and (run_dir / "truth.npz").is_file():
         if scen_file:
             shutil.copyfile(scen_file, run_dir / "scenario.toml")
@@ -214,6 +215,24 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
+
+
+def departure_summary(truth_path: Path, statustexts) -> dict:
+    """``departed``, ``departure_time_s``, ``departure_reason`` (the SITL's one-line text) and
+    ``departure_joint`` of a run, from the truth log's departure record (sitl.executive.departure), else
+    from the SITL's STATUSTEXT the autopilot relayed ("SITL: DEPARTURE T s REASON [JOINT]")."""
+    from sitl.executive.truthlog import read_departure
+
+    dep = read_departure(truth_path) if truth_path.is_file() else None
+    if dep is None:
+        said = [t for t in statustexts if t.startswith("SITL: DEPARTURE")]
+        if said:
+            words = said[0].split()
+            dep = {"t_s": float(words[2].rstrip("s")), "text": said[0], "joint": " ".join(words[4:]) or None}
+    if dep is None:
+        return {"departed": False, "departure_time_s": None, "departure_reason": None, "departure_joint": None}
+    return {"departed": True, "departure_time_s": dep["t_s"], "departure_reason": dep["text"],
+            "departure_joint": dep.get("joint")}
 
 
 def check_inputs(af, *, mission: str | None = None, controller: str | None = None) -> None:
@@ -296,11 +315,14 @@ def main_from_args(args) -> int:
                 "max_yaw_rate_deg_s", "max_local_airspeed_drop_m_s", "max_cl_over_clmax", "time_thrust_saturated_s")
         if m:
             print("mba fly: " + ", ".join(f"{k} {m[k]:.3g}" for k in keys if isinstance(m.get(k), (int, float))))
+        if s["departed"]:
+            print(f"mba fly: DEPARTED at {s['departure_time_s']:g} s of {s['duration_s']:g}: {s['departure_reason']}")
         print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
               + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
         if "report" in s:
             print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
-    return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
+    # a departure ends the run early (the script's later commands are not flown): a result, not a failure
+    return 0 if (s["script_error"] is None or s["departed"]) and s["sitl_exit"] == 0 else 1
 
 
 def add_arguments(p) -> None:
