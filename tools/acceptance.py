@@ -5,7 +5,7 @@ Usage: python tools/acceptance.py [--airframe hale10|demo3] [--cases S1,S2,...] 
 
 Each case is one ``sitl.fly.fly(...)`` flight (SITL and autopilot as two processes in lockstep, estimator
 and MAVLink in the loop, the scripted ground station flying the scenario's commands). The tool reads the
-run's ``summary.json`` metrics (sitl.report) and computes what they lack from its ``truth.npz``
+run's ``summary.json`` metrics (sitl.report) and computes what they lack from its ``truth.h5``
 (sitl.truthlog), prints a PASS/FAIL table and writes ``acceptance.json`` into the output folder
 (atomically: a temporary file, then a rename). Exit code 0 when every case passes, 1 otherwise.
 
@@ -462,9 +462,10 @@ def fly_case(airframe: str, name: str, out_dir: Path, *, quick: bool, controller
     if "harness_error" in summary:
         res["harness_error"] = summary["harness_error"]
     log_arrays = {}
-    if (run_dir / "truth.npz").is_file():
+    truth = next((run_dir / n for n in ("truth.h5", "truth.npz") if (run_dir / n).is_file()), None)
+    if truth is not None:
         try:
-            log_arrays = load_truth(run_dir / "truth.npz")
+            log_arrays = load_truth(truth)
         except Exception as exc:  # noqa: BLE001
             res["truth_error"] = str(exc)
     try:

@@ -250,7 +250,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
-    truth_log = TruthLog(sim)
+    truth_log = TruthLog(sim, log_path)  # streamed to the file as the run goes (None: not recorded)
     stop = {"flag": False}
 
     def _stop(*_):
@@ -306,7 +306,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                     if behind in (1, 10, 100, 1000) or behind % 10000 == 0:
                         log(f"mba sitl: cannot keep up with x{speedup:g}: {behind} steps late "
                             f"({-lag * 1000:.1f} ms behind)")
-            truth_log.record(sim.truth, commands)
+            if log_path:
+                truth_log.record(sim.truth, commands)
             try:
                 sim.step(commands)
                 dep = departure.check(sim)
@@ -332,8 +333,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
              "control_rejected": control.rejected, "events": sim.applied_events}
-    if log_path:
-        truth_log.save(log_path)
+    if log_path and truth_log.samples:
+        truth_log.close()
         stats["log"] = str(log_path)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
     return stats
@@ -379,6 +380,14 @@ def main_from_args(args) -> int:
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
+def _log_path(text: str) -> str:
+    import argparse
+
+    if not text.endswith((".h5", ".hdf5", ".npz")):
+        raise argparse.ArgumentTypeError(f"{text}: a truth log is .h5 (streamed HDF5) or .npz")
+    return text
+
+
 def add_arguments(p) -> None:
     from autopilot.interface import argtypes as at
 
@@ -397,6 +406,7 @@ def add_arguments(p) -> None:
     p.add_argument("--control-port", type=at.port, default=CONTROL_PORT, help="UDP port of the event channel")
     p.add_argument("--timeout", type=at.positive, default=10.0,
                    help="seconds without autopilot answers before giving up")
-    p.add_argument("--log", help="write the ground-truth log (.npz) here")
+    p.add_argument("--log", type=_log_path, help="write the ground-truth log here: .h5 (streamed HDF5, readable while written) "
+                   "or .npz (converted at the end); sitl.executive.truthlog")
     p.add_argument("--truth-rate", type=at.positive, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")

@@ -10,7 +10,7 @@
    a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
 3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
    bounded in time and killed if they do not stop.
-4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
+4. The run folder gets ``truth.h5`` (ground truth at the physics rate, streamed: sitl.executive.truthlog), ``autopilot.tlog`` (every
    ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
    their simulated times), the processes' logs, ``summary.json`` and the report (sitl.jobs.report).
 """
@@ -34,6 +34,8 @@ from autopilot.interface.airframe import airframes_dir, load_airframe
 from autopilot.interface.atomic import atomic_write
 from autopilot.interface.channels import channel_names
 
+TRUTH_FILE = "truth.h5"
+"""The truth log of a run folder (streamed HDF5, :mod:`sitl.executive.truthlog`; readable while flying)."""
 DEMO_SCENARIO = "demo"
 """The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
 
@@ -117,7 +119,7 @@ class FlightProcesses:
                               f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
                               "--seed", str(seed), "--timeout", "30"]
         if truth_log:
-            self.sitl_cmd += ["--log", str(self.run_dir / "truth.npz")]
+            self.sitl_cmd += ["--log", str(self.run_dir / TRUTH_FILE)]
         self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
         if scenario_file:
             self.sitl_cmd += ["--scenario", str(scenario_file)]
@@ -203,12 +205,12 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
                "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
                "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
                "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:],
-               **departure_summary(run_dir / "truth.npz", fp.gcs.statustexts)}
-    if report and (run_dir / "truth.npz").is_file():
+               **departure_summary(run_dir / TRUTH_FILE, fp.gcs.statustexts)}
+    if report and (run_dir / TRUTH_FILE).is_file():
         if scen_file:
             shutil.copyfile(scen_file, run_dir / "scenario.toml")
         as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
-        summary["metrics"] = rep.write_report(run_dir, run_dir / "truth.npz", as_flown, af,
+        summary["metrics"] = rep.write_report(run_dir, run_dir / TRUTH_FILE, as_flown, af,
                                               paper_reference=rep.scenario_id(scen_file) if scen_file else None,
                                               title=f"{af.name} {scen_name}")
         summary["report"] = str(run_dir / "report.md")

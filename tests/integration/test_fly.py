@@ -31,7 +31,7 @@ def test_mba_fly_writes_a_run_folder_with_a_report(tmp_path):
     assert json.loads((out / "summary.json").read_text())["scenario"] == "short"
     flown = json.loads((out / "gcs.json").read_text())
     assert [c["type"] for c in flown] == ["altitude"] and 25.0 <= flown[0]["t_sent_s"] < 30.0
-    for name in ("truth.npz", "autopilot.tlog", "report.md", "report.html", "altitude.png", "pitch.png",
+    for name in ("truth.h5", "autopilot.tlog", "report.md", "report.html", "altitude.png", "pitch.png",
                  "bank.png", "sitl.log", "autopilot.log"):
         assert (out / name).is_file(), name
     assert "altitude.png" in (out / "report.md").read_text()
@@ -85,8 +85,10 @@ def _estimate_follows_the_truth_mean_cl(out):
     af = load_airframe("hale10")
     shapes = [m for m in _tlog_messages(out / "autopilot.tlog", "MBA_FORMATION_SHAPE") if 10.0 <= m.time_usec / 1e6 <= 25.0]
     assert len(shapes) > 20
-    with np.load(out / "truth.npz") as z:
-        t, q, force, v = z["t_s"], z["q"], z["force_body_n"], z["airspeed_m_s"]
+    from sitl.executive.truthlog import read_truth
+
+    z = read_truth(out / "truth.h5")
+    t, q, force, v = z["t_s"], z["q"], z["force_body_n"], z["airspeed_m_s"]
     formation = FlightModel(af).formation
     S = af.wing.span_m * af.wing.chord_m
     rel = []

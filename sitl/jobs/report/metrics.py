@@ -50,11 +50,12 @@ YAW_RATE_LIMIT_DEG_S = 0.64  # paper Sect. 3.1
 
 # --------------------------------------------------------------------------- truth log
 def load_truth(truth_log) -> dict:
-    """The arrays of a truth log (a path to the .npz, or a dict of arrays as TruthLog.arrays() gives)."""
+    """The arrays of a truth log (a path to the .h5 or .npz, or a dict of arrays as TruthLog.arrays() gives)."""
     if isinstance(truth_log, dict):
         return truth_log
-    with np.load(truth_log, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    from sitl.executive.truthlog import read_truth
+
+    return read_truth(truth_log)
 
 
 def _config(log: dict) -> dict:

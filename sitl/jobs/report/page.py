@@ -228,23 +228,25 @@ def scenario_id(path) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.jobs.report RUN_DIR [--log FILE] [--scenario FILE] [--airframe NAME] [--paper S1..S5|none]``.
 
-    Defaults: the log is ``RUN_DIR/truth.npz`` (else the only ``*.npz`` in RUN_DIR); the scenario (for the
+    Defaults: the log is ``RUN_DIR/truth.h5`` or ``RUN_DIR/truth.npz`` (else the only ``*.h5`` or ``*.npz``
+    in RUN_DIR); the scenario (for the
     commands) is ``RUN_DIR/scenario.toml`` if present, else the path in the log's ``config_json``; the
     airframe is the log's; the paper reference is the scenario's name if it is S1..S5."""
     p = argparse.ArgumentParser(prog="python -m sitl.jobs.report", description="rebuild the flight report of a run folder")
     p.add_argument("run_dir")
-    p.add_argument("--log", help="truth log .npz (default RUN_DIR/truth.npz)")
+    p.add_argument("--log", help="truth log .h5 or .npz (default RUN_DIR/truth.h5, else RUN_DIR/truth.npz)")
     p.add_argument("--scenario", help="scenario TOML with the [[command]] tables flown")
     p.add_argument("--airframe", help="airframe name or TOML path (default: the log's)")
     p.add_argument("--paper", help="paper reference S1..S5, or none (default: from the scenario's name)")
     a = p.parse_args(argv)
     run = Path(a.run_dir)
     try:
-        log_path = Path(a.log) if a.log else run / "truth.npz"
-        if not a.log and not log_path.exists():
-            found = sorted(run.glob("*.npz"))
+        log_path = Path(a.log) if a.log else next(
+            (run / n for n in ("truth.h5", "truth.npz") if (run / n).exists()), None)
+        if log_path is None:
+            found = sorted(run.glob("*.h5")) + sorted(run.glob("*.npz"))
             if len(found) != 1:
-                raise FileNotFoundError(f"{run}: no truth.npz and {len(found)} .npz files (give --log)")
+                raise FileNotFoundError(f"{run}: no truth.h5 or truth.npz and {len(found)} .h5/.npz files (give --log)")
             log_path = found[0]
         log = load_truth(log_path)
         scen = a.scenario
