@@ -25,8 +25,9 @@ instead. Its gust: 6.36 x 14 / 33.15 = 2.686 m/s over 25 chords of 0.25 m; its t
 = 0.633 m/s rms. Its limits are hale10's (the angles, times and the autopilot's 0.64 deg/s and 1.198 m/s
 parameters are the same on both airframes).
 
-Every case also checks "no departure": the plant leaving its range (the SITL's exit code 3) or bank
-differences beyond 90 deg is a FAIL with its time. Definitions (ours, where the limits leave a choice):
+Every case also checks "no departure": the SITL's departure (a joint at its stop or the plant leaving its
+range: summary.json's ``departed``, sitl.executive.departure) or bank differences beyond 90 deg is a FAIL
+with its time. Definitions (ours, where the limits leave a choice):
 
 * bank differences: the paper's dPhi_i = Phi_main - Phi_i (Eq. 18), deviations from the first sample (trim),
   the largest over the aircraft at each time, wrapped to +-180 deg (as sitl.report's
@@ -253,7 +254,10 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
     # departure
     lim = LIMITS["departure_bank_difference_deg"]
     reasons, times = [], []
-    if summary.get("sitl_exit") == 3:
+    if summary.get("departed"):  # the SITL's departure record (a joint at its stop, the plant out of range)
+        times.append(float(summary["departure_time_s"]))
+        reasons.append(str(summary["departure_reason"]))
+    elif summary.get("sitl_exit") == 3:
         td = _departure_time_from_log(run_dir)
         times.append(td if td is not None else float(t[-1]))
         reasons.append(f"plant left its range at {times[-1]:.2f} s (SITL exit 3)")

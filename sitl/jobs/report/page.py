@@ -150,6 +150,8 @@ def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight,
              f"{summary['samples']} samples.", ""]
     if note:
         lines += [note, ""]
+    if summary.get("departure_reason"):
+        lines += [f"**Departed**: {summary['departure_reason']} (the SITL ended the run there).", ""]
     if f.cmds:
         lines += ["Ground-station commands:", ""] + [f"- {c.describe()}" for c in f.cmds] + [""]
     if f.events:
@@ -203,6 +205,9 @@ def write_report(run_dir, truth_log_path, commands, airframe, paper_reference=No
     log = load_truth(truth_log_path)
     f = _flight(log, commands, airframe)
     summary = _metrics(f)
+    dep = json.loads(str(log.get("departure_json", "null")))  # sitl.executive.departure, None: no departure
+    summary.update(departed=dep is not None, departure_time_s=dep and dep["t_s"],
+                   departure_reason=dep and dep["text"], departure_joint=dep and dep.get("joint"))
     ref, note = paper_reference_for(paper_reference)
     files = plot_flight(f, out)
     title = title or (paper_reference if isinstance(paper_reference, str) else Path(str(truth_log_path)).stem
