@@ -177,12 +177,14 @@ class Signing:
     def set_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
         """Change the key at run time (in memory only: the key file is not rewritten), e.g. from an
         accepted SETUP_SIGNING: None or 32 zero bytes turn signing off. The stream table is cleared; our
-        timestamp becomes at least ``initial_timestamp`` (10 us units since 2015-01-01)."""
+        timestamp becomes at least ``initial_timestamp`` (10 us units since 2015-01-01), unless that is more
+        than ``FUTURE_TOLERANCE_S`` ahead of the vehicle's clock (then it is ignored)."""
         if key is not None and len(key) != KEY_BYTES:
             raise SigningError(f"a signing key is {KEY_BYTES} bytes, got {len(key)}")
         self.key = None if key is None or not any(key) else bytes(key)
         self._streams.clear()
-        if 0 <= initial_timestamp <= MAX_TIMESTAMP:
+        ahead = max(self._next, unix_to_ticks(self._clock())) + int(FUTURE_TOLERANCE_S * TICKS_PER_S)
+        if 0 <= initial_timestamp <= min(MAX_TIMESTAMP, ahead):  # a far-future start is not adopted either
             self._next = max(self._next, int(initial_timestamp))
 
     @property

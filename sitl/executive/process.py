@@ -247,6 +247,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
         log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
+    if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
+        raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)

@@ -167,6 +167,8 @@ def test_correctly_signed_future_timestamp_is_refused_and_never_saved(tmp_path):
         assert json.loads(state.read_text())["timestamp_10us"] < now + ten_years // 2
         real.send(real.heartbeat(), links.address(0))
         assert len(poll_until(links, 1)) == 1
+    signing.set_key(KEY, initial_timestamp=now + ten_years)  # SETUP_SIGNING's start: not adopted either
+    assert signing.timestamp < now + 120 * TICKS_PER_S
     signing.close()
     restarted = Signing(KEY, state)
     assert restarted.timestamp < now + 120 * TICKS_PER_S
