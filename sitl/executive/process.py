@@ -264,11 +264,13 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
             0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
     except OSError as exc:
+        truth_log.close()
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
         control = ControlChannel(control_port, af.n, af.root_index)
     except OSError as exc:
         link.close()
+        truth_log.close()
         raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     mav = link.mav
@@ -335,7 +337,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
              "control_rejected": control.rejected, "events": sim.applied_events}
-    if log_path and truth_log.samples:
+    if log_path:
         truth_log.close()
         stats["log"] = str(log_path)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
@@ -385,8 +387,12 @@ def main_from_args(args) -> int:
 def _log_path(text: str) -> str:
     import argparse
 
+    from pathlib import Path
+
     if not text.endswith((".h5", ".hdf5", ".npz")):
         raise argparse.ArgumentTypeError(f"{text}: a truth log is .h5 (streamed HDF5) or .npz")
+    if not Path(text).resolve().parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no folder {Path(text).resolve().parent}")
     return text
 
 

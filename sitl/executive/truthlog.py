@@ -100,6 +100,10 @@ class TruthLog:
                 raise ValueError(f"{self.path}: a truth log is .h5 (streamed HDF5) or .npz")
             self._h5_path = self.path.with_name(self.path.name + ".partial.h5") if self.path.suffix == ".npz" \
                 else self.path
+            try:  # the file is made now, from the shapes of the first truth: a bad path fails before the run
+                self._open(self._row(sim.truth, np.zeros(5 * sim.airframe.n)))
+            except OSError as exc:
+                raise OSError(f"{self.path}: cannot write the truth log: {exc}") from None
 
     # ------------------------------------------------------------------ rows
     def _row(self, truth, commands) -> dict:
@@ -120,8 +124,6 @@ class TruthLog:
             for k in ROW_KEYS:
                 self.rows[k].append(row[k])
             return
-        if self._buffer is None:
-            self._open(row)
         i = self._filled
         for k in ROW_KEYS:
             self._buffer[k][i] = row[k]
@@ -215,8 +217,8 @@ class TruthLog:
         at a time) and its partial HDF5 file removed. Returns the log's path (None without one)."""
         if self.path is None:
             return None
-        if self._h5 is None:  # no row was recorded: an empty log still says what the run was
-            raise ValueError(f"{self.path}: no sample recorded")
+        if self._h5 is None:
+            return self.path
         self.flush()
         self._h5["departure_json"][0] = json.dumps(self.departure).encode()[:_JSON_BYTES]
         self._h5.flush()

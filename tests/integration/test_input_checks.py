@@ -38,6 +38,8 @@ BAD_ARGS = [
     ["sitl", "--autopilot", "127.0.0.1:99999"],
     ["sitl", "--truth-rate", "nan"],
     ["sitl", "--seed", "-1"],
+    ["sitl", "--log", "truth.txt"],
+    ["sitl", "--log", "/nonexistent-folder/truth.h5"],
     ["fly", "--speedup", "0"],
     ["fly", "--speedup", "nan"],
     ["fly", "--duration", "-5"],
