@@ -319,7 +319,8 @@ def main_from_args(args) -> int:
             print("mba fly: " + ", ".join(f"{k} {m[k]:.3g}" for k in keys if isinstance(m.get(k), (int, float))))
         if s["departed"]:
             print(f"mba fly: DEPARTED at {s['departure_time_s']:g} s of {s['duration_s']:g}: {s['departure_reason']}")
-        print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
+        flown = f"{s['departure_time_s']:g} of {s['duration_s']:g}" if s["departed"] else f"{s['duration_s']:g}"
+        print(f"mba fly: flew {flown} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
               + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
         if "report" in s:
             print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
