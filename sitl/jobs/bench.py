@@ -151,6 +151,7 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
         sim.step(cmd)
     wall = time.perf_counter() - t0
     rows.append({"case": "plant+sensors", "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
+    rows.append(_bench_truth_log(sim, cmd, steps))
     sim = Simulator(af)
     with SitlLink(("127.0.0.1", 0), None, lockstep=True, timeout_s=2.0) as sl, \
             AutopilotLink(("127.0.0.1", 0), sl.address) as ap:
@@ -177,6 +178,25 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
         th.join(timeout=5.0)
     rows.append({"case": "with MAVLink link", "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
     return rows
+
+
+def _bench_truth_log(sim, cmd, steps: int) -> dict:
+    """Cost per step of the streamed truth log (sitl.executive.truthlog: a row into the chunk buffer, a
+    chunk written and flushed every CHUNK_ROWS steps), the same truth recorded ``steps`` times."""
+    import tempfile
+    from pathlib import Path
+
+    from sitl.executive.truthlog import TruthLog
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = TruthLog(sim, Path(tmp) / "bench.h5")
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            log.record(sim.truth, cmd)
+        wall = time.perf_counter() - t0
+        log.close()
+    return {"case": f"truth log (HDF5, {log.buffered_bytes / 1e6:.2f} MB buffer)",
+            "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim.dt_s * steps / wall, 1)}
 
 
 def bench_autopilot(airframe: str = "hale10", compute_s: float = 20.0, jitter_s: float = 60.0) -> list[dict]:
