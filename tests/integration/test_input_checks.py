@@ -79,9 +79,25 @@ def test_speedup_in_lockstep_is_refused(capsys):
     assert len(err.splitlines()) == 1 and "ignored in lockstep" in err
 
 
-def test_fly_with_a_bad_mission_fails_at_once(tmp_path):
+BAD_MISSION = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t20000\t1\n1\t0\t3\t16\t0\t0\t0\tbad\n"
+
+
+def test_fly_with_a_bad_mission_is_refused_before_any_process(tmp_path, capsys):
     bad = tmp_path / "bad.waypoints"
-    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t20000\t1\n1\t0\t3\t16\t0\t0\t0\tbad\n")
+    bad.write_text(BAD_MISSION)
+    t0 = time.monotonic()
+    assert main(["fly", "--airframe", "demo3", "--mission", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert time.monotonic() - t0 < 5.0
+    err = capsys.readouterr().err.strip()
+    assert err == f"mba fly: error: {bad}:3: expected 12 fields (INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 X Y Z " \
+                  "AUTOCONTINUE), got 8"
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_fly_with_a_bad_mission_exits_2_at_once(tmp_path):
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text(BAD_MISSION)
     out = tmp_path / "run"
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "sitl", "fly", "--airframe", "demo3", "--mission", str(bad),
@@ -95,7 +111,7 @@ def test_fly_with_a_bad_mission_fails_at_once(tmp_path):
     assert proc.returncode == 2, err
     assert f"{bad}:3: expected 12 fields" in err and "Traceback" not in err
     assert not out.exists(), "no process was started, no run folder made"
-    assert wall < 30.0  # the import of the project, nothing else (measured about 3 s)
+    assert wall < 60.0  # the import of the project, nothing else (about 3 s on an idle machine; the old failure took 195 s)
 
 
 def test_truncated_controller_names_the_file(tmp_path, capsys):
