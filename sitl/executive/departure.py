@@ -64,14 +64,15 @@ def check(sim) -> Departure | None:
     af = sim.airframe
     stops = af.joint_stops
     if stops is not None and q.size > 7:
-        angles = q[7:].reshape(-1, 2)
-        for (child, parent), (phi, theta) in zip(joint_labels(af.n, af.root_index), angles):
-            for name, value, stop in (("roll", phi, stops.roll_rad), ("pitch", theta, stops.pitch_rad)):
-                if abs(value) >= stop:
-                    joint = f"AC{child + 1}-AC{parent + 1} {name}"
-                    return Departure(t, "joint_stop", joint,
-                                     f"departure at {t:.2f} s: joint {joint} {math.degrees(value):+.1f} deg at its "
-                                     f"stop (+-{math.degrees(stop):g} deg, [joint_stops])")
+        limit = (stops.roll_rad, stops.pitch_rad)
+        at_stop = np.abs(q[7:]) >= np.tile(limit, (q.size - 7) // 2)
+        if at_stop.any():
+            i = int(np.argmax(at_stop))
+            child, parent = joint_labels(af.n, af.root_index)[i // 2]
+            joint = f"AC{child + 1}-AC{parent + 1} {('roll', 'pitch')[i % 2]}"
+            return Departure(t, "joint_stop", joint,
+                             f"departure at {t:.2f} s: joint {joint} {math.degrees(q[7 + i]):+.1f} deg at its "
+                             f"stop (+-{math.degrees(limit[i % 2]):g} deg, [joint_stops])")
     _, C, v = sim.body_state()[:3]
     wind = sim.truth.wind_ned_cg_m_s
     v_air = v - np.einsum("kji,kj->ki", C, wind)  # body axes: C^T wind
