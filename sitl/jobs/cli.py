@@ -194,10 +194,12 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from autopilot.interface.controller_file import ControllerFileError, ControllerMismatch
     from autopilot.mission import MissionError
     from autopilot.params import ParamError
+    from autopilot.gcs.signing import SigningError
     from sitl.executive.scenario import ScenarioError
+    from sitl.jobs.report.commands import CommandError
 
-    return (AirframeError, ScenarioError, MissionError, ParamError, ControllerFileError, ControllerMismatch,
-            UsageError, OSError)
+    return (AirframeError, ScenarioError, CommandError, MissionError, ParamError, ControllerFileError,
+            ControllerMismatch, SigningError, UsageError, OSError)
 
 
 def main(argv: list[str] | None = None) -> int:

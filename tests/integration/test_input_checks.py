@@ -173,6 +173,15 @@ def test_control_channel_refuses_non_finite_and_huge_fault_values():
         ch.close()
 
 
+def test_a_bad_scenario_command_is_one_line(tmp_path, capsys):
+    scen = tmp_path / "cmd.toml"
+    scen.write_text('name = "x"\nduration_s = 5\n[[command]]\nt_s = 1.0\ntype = "heading"\n')
+    assert main(["fly", "--airframe", "demo3", "--scenario", str(scen), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"mba fly: error: {scen}:3: command 1 (heading): missing") and len(err.splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
 def test_damaged_state_files_are_refused_with_file_and_line(tmp_path, capsys):
     state = tmp_path / "state"
     state.mkdir()
