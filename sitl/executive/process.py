@@ -384,6 +384,17 @@ def main_from_args(args) -> int:
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
+def _truth_rate(text: str) -> float:
+    import argparse
+
+    from autopilot.interface.argtypes import positive
+
+    rate = positive(text)
+    if rate > 100.0 + 1e-9:
+        raise argparse.ArgumentTypeError(f"{text}: at most the physics rate, 100 Hz")
+    return rate
+
+
 def _log_path(text: str) -> str:
     import argparse
 
@@ -416,5 +427,5 @@ def add_arguments(p) -> None:
                    help="seconds without autopilot answers before giving up")
     p.add_argument("--log", type=_log_path, help="write the ground-truth log here: .h5 (streamed HDF5, readable while written) "
                    "or .npz (converted at the end); sitl.executive.truthlog")
-    p.add_argument("--truth-rate", type=at.positive, default=TRUTH_RATE_HZ,
+    p.add_argument("--truth-rate", type=_truth_rate, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")

@@ -37,6 +37,7 @@ BAD_ARGS = [
     ["sitl", "--bind", "10.9.9.9:1"],
     ["sitl", "--autopilot", "127.0.0.1:99999"],
     ["sitl", "--truth-rate", "nan"],
+    ["sitl", "--truth-rate", "1000"],
     ["sitl", "--seed", "-1"],
     ["sitl", "--log", "truth.txt"],
     ["sitl", "--log", "/nonexistent-folder/truth.h5"],
