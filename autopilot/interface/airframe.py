@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -147,6 +148,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "reynolds": Key("float", "-", "chord Reynolds number of the polar (design point)", **_POSITIVE),
         "source": Key("str", "-", "where the coordinates and the polar come from"),
     },
+    "joint_stops": {
+        "roll_deg": Key("float", "deg", "mechanical stop of every joint's relative roll phi, +-", gt=0.0, le=180.0),
+        "pitch_deg": Key("float", "deg", "mechanical stop of every joint's relative pitch theta, +-", gt=0.0, le=90.0),
+        "source": Key("str", "-", "where the stops come from (paper, design basis, or the assumption)"),
+    },
     "reference": {
         "total_span_m": Key("float", "m", "whole-formation span (paper Table 1)", **_POSITIVE),
         "aspect_ratio": Key("float", "-", "whole-formation aspect ratio", **_POSITIVE),
@@ -158,8 +164,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 """Every key of an airframe file, by section ("" = top level)."""
 
-OPTIONAL_SECTIONS = frozenset({"reference", "airfoil"})
+OPTIONAL_SECTIONS = frozenset({"reference", "airfoil", "joint_stops"})
 """Sections that may be absent; when present, their required keys are required."""
+UNHASHED_SECTIONS = frozenset({"joint_stops"})
+"""Sections of the plant alone (where the SITL declares a departure), left out of the configuration hash:
+the laws do not depend on them, so a committed controller stays valid when they change."""
 
 
 def _deg(value: float) -> float:
@@ -355,6 +364,23 @@ class Reference:
     payload_power_w: float
 
 
+@dataclass(frozen=True)
+class JointStops:
+    """[joint_stops]: the relative roll and pitch at which a joint hits its mechanical stop (a departure)."""
+
+    roll_deg: float
+    pitch_deg: float
+    source: str
+
+    @property
+    def roll_rad(self) -> float:
+        return _deg(self.roll_deg)
+
+    @property
+    def pitch_rad(self) -> float:
+        return _deg(self.pitch_deg)
+
+
 SECTION_CLASSES: dict[str, type] = {
     "formation": Formation,
     "design_point": DesignPoint,
@@ -368,6 +394,7 @@ SECTION_CLASSES: dict[str, type] = {
     "sensors": Sensors,
     "airfoil": Airfoil,
     "reference": Reference,
+    "joint_stops": JointStops,
 }
 
 
@@ -398,6 +425,8 @@ class Airframe:
     aero_model: str = "linear"
     """'linear' or 'polar' (AERO_MODELS): a choice of plant model, not of the vehicle, so not hashed;
     'polar' by default when the file has an [airfoil]; :func:`with_aero` picks the other"""
+    joint_stops: JointStops | None = None
+    """[joint_stops] (None: the joints have no stops; a departure is then only the plant leaving its range)"""
 
     @property
     def n(self) -> int:
@@ -426,12 +455,22 @@ def list_airframes() -> list[str]:
 def load_airframe(name_or_path: str | os.PathLike[str]) -> Airframe:
     """Load and validate an airframe: a bare name ("hale10") from :func:`airframes_dir`, or a path."""
     path = _resolve(name_or_path)
-    with path.open("rb") as fp:
-        try:
-            content = tomllib.load(fp)
-        except tomllib.TOMLDecodeError as exc:
-            raise AirframeError(f"{path}: TOML syntax error: {exc}") from exc
-    return _build(content, path, str(path))
+    if path.is_dir():
+        raise AirframeError(f"{path}: is a folder, not an airframe file (give a name of {airframes_dir()} "
+                            "or a .toml file)")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise AirframeError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise AirframeError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        content = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        at = re.search(r"at line (\d+), column (\d+)", str(exc))
+        where = f"{path}:{at.group(1)}:{at.group(2)}" if at else str(path)
+        raise AirframeError(f"{where}: TOML syntax error: {exc}") from None
+    return _build(content, path, str(path), text)
 
 
 def with_overrides(airframe: Airframe, overrides: Mapping[str, Any]) -> Airframe:
@@ -532,13 +571,34 @@ class _Invalid(Exception):
         self.dotted, self.reason = dotted, reason
 
 
-def _build(content: Mapping[str, Any], source: Path, origin: str) -> Airframe:
+def key_line(text: str, dotted: str) -> int:
+    """1-based line of ``dotted`` ("section.key", "key" at the top level, or "section") in an airframe
+    file's TOML ``text``: the key's own line, else its section's header; 0 when neither is there."""
+    section, _, key = dotted.split("/")[0].rpartition(".")
+    if not section and key in SCHEMA and key:
+        section, key = key, ""
+    current, header = "", 0
+    for i, line in enumerate(text.splitlines(), 1):
+        m = re.match(r"\s*\[\s*([A-Za-z0-9_.-]+)\s*\]", line)
+        if m:
+            current = m.group(1)
+            if current == section:
+                header = i
+            continue
+        if key and current == section and re.match(rf"\s*{re.escape(key)}\s*=", line):
+            return i
+    return header
+
+
+def _build(content: Mapping[str, Any], source: Path, origin: str, text: str | None = None) -> Airframe:
     try:
         clean = _validate(content)
     except _Invalid as exc:
-        raise AirframeError(f"{origin}: {exc.dotted}: {exc.reason}") from None
+        line = key_line(text, exc.dotted) if text is not None else 0
+        raise AirframeError(f"{origin}{f':{line}' if line else ''}: {exc.dotted}: {exc.reason}") from None
+    hashed = {k: v for k, v in clean.items() if k not in UNHASHED_SECTIONS}
     digest = hashlib.sha256(
-        json.dumps(clean, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
+        json.dumps(hashed, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
     sections = {}
     for section, cls in SECTION_CLASSES.items():
         values = clean.get(section)

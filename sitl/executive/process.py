@@ -39,7 +39,8 @@ from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, c
 from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
-from sitl.executive.scenario import Event, Scenario
+from sitl.executive import departure
+from sitl.executive.scenario import MAX_STUCK_DEG, Event, Scenario, bias_fault
 from sitl.executive.simulator import Simulator
 from sitl.executive.truthlog import TruthLog
 from sitl.models import stall
@@ -223,13 +224,17 @@ class ControlChannel:
             if kind == "sensor_bias":
                 width = {"gyro": 3, "accel": 3, "mag": 3, "encoder": 2, "gps": 3}.get(SENSORS[m.channel], 1)
                 p["value"] = [float(x) for x in m.params[:width]]
+                if bias_fault(SENSORS[m.channel], p["value"], check_width=False) is not None:  # NaN or beyond the physical bound
+                    return None
             if kind.startswith("sensor_") and SENSORS[m.channel] == "encoder" and m.aircraft == self.root:
                 return None  # the root aircraft has no joint (and no encoder)
         else:
             if not 0 <= m.channel < 5:
                 return None
             p = {"channel": channel_names(self.n)[control_index(m.aircraft, m.channel)]}
-            if kind == "actuator_stuck" and math.isfinite(m.params[0]) and m.params[1] > 0.5:
+            if kind == "actuator_stuck" and m.params[1] > 0.5:
+                if not abs(m.params[0]) <= math.radians(MAX_STUCK_DEG):  # NaN or beyond a surface's travel
+                    return None
                 p["value_rad"] = float(m.params[0])
         return Event(t, kind, p, 0)
 
@@ -242,10 +247,12 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
         log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
+    if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
+        raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
-    truth_log = TruthLog(sim)
+    truth_log = TruthLog(sim, log_path)  # streamed to the file as the run goes (None: not recorded)
     stop = {"flag": False}
 
     def _stop(*_):
@@ -257,11 +264,13 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
             0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
     except OSError as exc:
+        truth_log.close()
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
         control = ControlChannel(control_port, af.n, af.root_index)
     except OSError as exc:
         link.close()
+        truth_log.close()
         raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     mav = link.mav
@@ -301,12 +310,19 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                     if behind in (1, 10, 100, 1000) or behind % 10000 == 0:
                         log(f"mba sitl: cannot keep up with x{speedup:g}: {behind} steps late "
                             f"({-lag * 1000:.1f} ms behind)")
-            truth_log.record(sim.truth, commands)
+            if log_path:
+                truth_log.record(sim.truth, commands)
             try:
                 sim.step(commands)
+                dep = departure.check(sim)
             except (ValueError, FloatingPointError) as exc:  # the plant left the model's range: a result
-                reason = f"the plant left the model's range at {sim.t_s:.2f} s: {exc}"
+                dep = departure.from_error(sim.t_s, exc)
+            if dep is not None:
+                frame += 1
+                reason = dep.text
                 log(f"mba sitl: {reason}")
+                _announce(link, sim, frame, dep, lockstep)
+                truth_log.departure = dep.as_dict()
                 break
             if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
                 t_wall0 = time.monotonic() - sim.t_s / speedup
@@ -318,14 +334,26 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
             signal.signal(s, h)
         link.close()
         control.close()
-    stats = {"reason": reason, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
+    stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
              "control_rejected": control.rejected, "events": sim.applied_events}
     if log_path:
-        truth_log.save(log_path)
+        truth_log.close()
         stats["log"] = str(log_path)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
     return stats
+
+
+def _announce(link, sim, frame: int, dep, lockstep: bool) -> None:
+    """Send the departure as a STATUSTEXT (severity CRITICAL) in one last frame, so the autopilot relays it
+    to its ground stations; in lockstep wait (bounded by the link's timeout) for that frame's answer."""
+    text = dep.statustext().encode()
+    link.send_frame(frame, int(round(sim.t_s * 1e6)), [link.mav.statustext_encode(dialect.MAV_SEVERITY_CRITICAL, text)])
+    if lockstep:
+        try:
+            link.wait_commands(frame)
+        except LinkTimeout:
+            pass
 
 
 def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
@@ -337,48 +365,67 @@ def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
 
 def main_from_args(args) -> int:
     from autopilot.interface.airframe import load_airframe, with_aero
+    from autopilot.interface.argtypes import UsageError
     from autopilot.interface.channels import channel_names
     from sitl.executive.scenario import load_scenario
 
+    if args.speedup is not None and not args.realtime:
+        raise UsageError("--speedup paces real time only: it is ignored in lockstep (add --realtime, or drop it)")
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
     af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
-    stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
-                duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
+    stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
+                duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
                 truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
+    if stats["departure"] is not None:
+        return 0  # a departure is a result of the flight, recorded in the log: the run ended cleanly
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
-def _addr(text: str):
-    host, _, port = text.rpartition(":")
-    return (host or HOST, int(port))
-
-
-def _rate_hz(text: str) -> float:
+def _truth_rate(text: str) -> float:
     import argparse
 
-    rate = float(text)
-    if not rate > 0.0:
-        raise argparse.ArgumentTypeError(f"{text}: a rate must be > 0 Hz")
+    from autopilot.interface.argtypes import positive
+
+    rate = positive(text)
+    if rate > 100.0 + 1e-9:
+        raise argparse.ArgumentTypeError(f"{text}: at most the physics rate, 100 Hz")
     return rate
 
 
+def _log_path(text: str) -> str:
+    import argparse
+
+    from pathlib import Path
+
+    if not text.endswith((".h5", ".hdf5", ".npz")):
+        raise argparse.ArgumentTypeError(f"{text}: a truth log is .h5 (streamed HDF5) or .npz")
+    if not Path(text).resolve().parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no folder {Path(text).resolve().parent}")
+    return text
+
+
 def add_arguments(p) -> None:
+    from autopilot.interface import argtypes as at
+
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="physics waits for the autopilot (default)")
     mode.add_argument("--realtime", action="store_true", help="paced to the wall clock times --speedup")
-    p.add_argument("--speedup", type=float, default=1.0, help="real-time pacing factor")
-    p.add_argument("--seed", type=int, default=None, help="random seed (sensors, turbulence)")
+    p.add_argument("--speedup", type=at.speedup, default=None,
+                   help=f"real-time pacing factor, > 0 and <= {at.MAX_SPEEDUP:g} (--realtime only; default 1)")
+    p.add_argument("--seed", type=at.int_at_least(0), default=None, help="random seed (sensors, turbulence)")
     p.add_argument("--scenario", help="scenario TOML file (events, wind)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: scenario's, "
-                   "else until the autopilot stops)")
-    p.add_argument("--bind", default=f"{HOST}:9002", help="SITL link address")
-    p.add_argument("--autopilot", default=f"{HOST}:9003", help="autopilot link address")
-    p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
-    p.add_argument("--log", help="write the ground-truth log (.npz) here")
-    p.add_argument("--truth-rate", type=_rate_hz, default=TRUTH_RATE_HZ,
+    p.add_argument("--duration", type=at.positive, default=None, help="simulated seconds to run (default: "
+                   "scenario's, else until the autopilot stops)")
+    p.add_argument("--bind", type=at.address, default=f"{HOST}:9002", help="SITL link address (127.0.0.1:PORT)")
+    p.add_argument("--autopilot", type=at.address, default=f"{HOST}:9003",
+                   help="autopilot link address (127.0.0.1:PORT)")
+    p.add_argument("--control-port", type=at.port, default=CONTROL_PORT, help="UDP port of the event channel")
+    p.add_argument("--timeout", type=at.positive, default=10.0,
+                   help="seconds without autopilot answers before giving up")
+    p.add_argument("--log", type=_log_path, help="write the ground-truth log here: .h5 (streamed HDF5, readable while written) "
+                   "or .npz (converted at the end); sitl.executive.truthlog")
+    p.add_argument("--truth-rate", type=_truth_rate, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
-

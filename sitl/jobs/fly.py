@@ -10,7 +10,7 @@
    a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
 3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
    bounded in time and killed if they do not stop.
-4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
+4. The run folder gets ``truth.h5`` (ground truth at the physics rate, streamed: sitl.executive.truthlog), ``autopilot.tlog`` (every
    ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
    their simulated times), the processes' logs, ``summary.json`` and the report (sitl.jobs.report).
 """
@@ -34,6 +34,8 @@ from autopilot.interface.airframe import airframes_dir, load_airframe
 from autopilot.interface.atomic import atomic_write
 from autopilot.interface.channels import channel_names
 
+TRUTH_FILE = "truth.h5"
+"""The truth log of a run folder (streamed HDF5, :mod:`sitl.executive.truthlog`; readable while flying)."""
 DEMO_SCENARIO = "demo"
 """The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
 
@@ -118,7 +120,7 @@ class FlightProcesses:
                               f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
                               "--seed", str(seed), "--timeout", "30"]
         if truth_log:
-            self.sitl_cmd += ["--log", str(self.run_dir / "truth.npz")]
+            self.sitl_cmd += ["--log", str(self.run_dir / TRUTH_FILE)]
         self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
         if scenario_file:
             self.sitl_cmd += ["--scenario", str(scenario_file)]
@@ -172,6 +174,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     from sitl.executive.scenario import load_scenario
 
     af = load_airframe(airframe)
+    check_inputs(af, mission=mission, controller=controller)
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
     commands = rep.load_commands(scen_file) if scen_file else []
     scen_name = scen_file.stem if scen_file else Path(mission).stem
@@ -203,18 +206,49 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
                "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
                "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
-               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:]}
-    if report and (run_dir / "truth.npz").is_file():
+               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:],
+               **departure_summary(run_dir / TRUTH_FILE, fp.gcs.statustexts)}
+    if report and (run_dir / TRUTH_FILE).is_file():
         if scen_file:
             shutil.copyfile(scen_file, run_dir / "scenario.toml")
         as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
-        summary["metrics"] = rep.write_report(run_dir, run_dir / "truth.npz", as_flown, af,
+        summary["metrics"] = rep.write_report(run_dir, run_dir / TRUTH_FILE, as_flown, af,
                                               paper_reference=rep.scenario_id(scen_file) if scen_file else None,
                                               title=f"{af.name} {scen_name}")
         summary["report"] = str(run_dir / "report.md")
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
+
+
+def departure_summary(truth_path: Path, statustexts) -> dict:
+    """``departed``, ``departure_time_s``, ``departure_reason`` (the SITL's one-line text) and
+    ``departure_joint`` of a run, from the truth log's departure record (sitl.executive.departure), else
+    from the SITL's STATUSTEXT the autopilot relayed ("SITL: DEPARTURE T s REASON [JOINT]")."""
+    from sitl.executive.truthlog import read_departure
+
+    dep = read_departure(truth_path) if truth_path.is_file() else None
+    if dep is None:
+        said = [t for t in statustexts if t.startswith("SITL: DEPARTURE")]
+        if said:
+            words = said[0].split()
+            dep = {"t_s": float(words[2].rstrip("s")), "text": said[0], "joint": " ".join(words[4:]) or None}
+    if dep is None:
+        return {"departed": False, "departure_time_s": None, "departure_reason": None, "departure_joint": None}
+    return {"departed": True, "departure_time_s": dep["t_s"], "departure_reason": dep["text"],
+            "departure_joint": dep.get("joint")}
+
+
+def check_inputs(af, *, mission: str | None = None, controller: str | None = None) -> None:
+    """Parse the mission and the controller file before any process starts: MissionError (file:line:
+    reason) or ControllerFileError / ControllerMismatch (file and fault), the messages the autopilot would
+    give much later."""
+    from autopilot.interface.controller_file import controllers_dir, load_controller
+    from autopilot.mission import Mission
+
+    if mission is not None:
+        Mission.read_wpl(mission)
+    load_controller(controller or controllers_dir() / f"{af.name}.npz", af.config_hash, af.name)
 
 
 def _jsonable(x):
@@ -304,22 +338,29 @@ def main_from_args(args) -> int:
                 "max_yaw_rate_deg_s", "max_local_airspeed_drop_m_s", "max_cl_over_clmax", "time_thrust_saturated_s")
         if m:
             print("mba fly: " + ", ".join(f"{k} {m[k]:.3g}" for k in keys if isinstance(m.get(k), (int, float))))
-        print(f"mba fly: flew {s['duration_s']:g} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
+        if s["departed"]:
+            print(f"mba fly: DEPARTED at {s['departure_time_s']:g} s of {s['duration_s']:g}: {s['departure_reason']}")
+        flown = f"{s['departure_time_s']:g} of {s['duration_s']:g}" if s["departed"] else f"{s['duration_s']:g}"
+        print(f"mba fly: flew {flown} s in {s['wall_s']:.1f} s ({s['speed_x_realtime']:.1f}x real time)"
               + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
         if "report" in s:
             print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
-    return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
+    # a departure ends the run early (the script's later commands are not flown): a result, not a failure
+    return 0 if (s["script_error"] is None or s["departed"]) and s["sitl_exit"] == 0 else 1
 
 
 def add_arguments(p) -> None:
+    from autopilot.interface import argtypes as at
+
     src = p.add_mutually_exclusive_group()
     src.add_argument("--mission", help="QGC WPL 110 mission file to fly in AUTO")
     src.add_argument("--scenario", help="S1 ... S5, demo, or a scenario TOML file")
     src.add_argument("--case", help="re-fly a campaign case folder (DIR/cases/CASE_ID) with its report")
     pace = p.add_mutually_exclusive_group()
-    pace.add_argument("--speedup", type=float, help="pace the SITL at this multiple of real time")
+    pace.add_argument("--speedup", type=at.speedup,
+                      help=f"pace the SITL at this multiple of real time (> 0, <= {at.MAX_SPEEDUP:g})")
     pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
     p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
-    p.add_argument("--seed", type=int, default=1, help="random seed of sensors and turbulence")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=at.int_at_least(0), default=1, help="random seed of sensors and turbulence")
+    p.add_argument("--duration", type=at.positive, help="simulated seconds (default: the scenario's)")
     p.add_argument("--controller", help="controller file for the autopilot (default params/controllers/AIRFRAME.npz)")

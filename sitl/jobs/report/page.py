@@ -150,6 +150,8 @@ def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight,
              f"{summary['samples']} samples.", ""]
     if note:
         lines += [note, ""]
+    if summary.get("departure_reason"):
+        lines += [f"**Departed**: {summary['departure_reason']} (the SITL ended the run there).", ""]
     if f.cmds:
         lines += ["Ground-station commands:", ""] + [f"- {c.describe()}" for c in f.cmds] + [""]
     if f.events:
@@ -203,6 +205,9 @@ def write_report(run_dir, truth_log_path, commands, airframe, paper_reference=No
     log = load_truth(truth_log_path)
     f = _flight(log, commands, airframe)
     summary = _metrics(f)
+    dep = json.loads(str(log.get("departure_json", "null")))  # sitl.executive.departure, None: no departure
+    summary.update(departed=dep is not None, departure_time_s=dep and dep["t_s"],
+                   departure_reason=dep and dep["text"], departure_joint=dep and dep.get("joint"))
     ref, note = paper_reference_for(paper_reference)
     files = plot_flight(f, out)
     title = title or (paper_reference if isinstance(paper_reference, str) else Path(str(truth_log_path)).stem
@@ -228,23 +233,25 @@ def scenario_id(path) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.jobs.report RUN_DIR [--log FILE] [--scenario FILE] [--airframe NAME] [--paper S1..S5|none]``.
 
-    Defaults: the log is ``RUN_DIR/truth.npz`` (else the only ``*.npz`` in RUN_DIR); the scenario (for the
+    Defaults: the log is ``RUN_DIR/truth.h5`` or ``RUN_DIR/truth.npz`` (else the only ``*.h5`` or ``*.npz``
+    in RUN_DIR); the scenario (for the
     commands) is ``RUN_DIR/scenario.toml`` if present, else the path in the log's ``config_json``; the
     airframe is the log's; the paper reference is the scenario's name if it is S1..S5."""
     p = argparse.ArgumentParser(prog="python -m sitl.jobs.report", description="rebuild the flight report of a run folder")
     p.add_argument("run_dir")
-    p.add_argument("--log", help="truth log .npz (default RUN_DIR/truth.npz)")
+    p.add_argument("--log", help="truth log .h5 or .npz (default RUN_DIR/truth.h5, else RUN_DIR/truth.npz)")
     p.add_argument("--scenario", help="scenario TOML with the [[command]] tables flown")
     p.add_argument("--airframe", help="airframe name or TOML path (default: the log's)")
     p.add_argument("--paper", help="paper reference S1..S5, or none (default: from the scenario's name)")
     a = p.parse_args(argv)
     run = Path(a.run_dir)
     try:
-        log_path = Path(a.log) if a.log else run / "truth.npz"
-        if not a.log and not log_path.exists():
-            found = sorted(run.glob("*.npz"))
+        log_path = Path(a.log) if a.log else next(
+            (run / n for n in ("truth.h5", "truth.npz") if (run / n).exists()), None)
+        if log_path is None:
+            found = sorted(run.glob("*.h5")) + sorted(run.glob("*.npz"))
             if len(found) != 1:
-                raise FileNotFoundError(f"{run}: no truth.npz and {len(found)} .npz files (give --log)")
+                raise FileNotFoundError(f"{run}: no truth.h5 or truth.npz and {len(found)} .h5/.npz files (give --log)")
             log_path = found[0]
         log = load_truth(log_path)
         scen = a.scenario
