@@ -1,8 +1,9 @@
 """Autopilot parameters: every one defined once, with name, unit, range, default and description.
 
-Names follow the MAVLink limit of 16 characters. Values are stored as floats (the parameter protocol's
-MAV_PARAM_TYPE_REAL32 for all); angles are in degrees at this edge (as ground stations show them) and
-converted to SI by the modules that read them (``ParamStore.si``).
+Names follow the MAVLink limit of 16 characters. Values are stored as floats; an ``integer`` parameter
+holds integral values only and is announced as MAV_PARAM_TYPE_INT32 (:attr:`ParamDef.mav_type`, the
+value float-cast as ArduPilot sends it), every other one as REAL32. Angles are in degrees at this edge
+(as ground stations show them) and converted to SI by the modules that read them (``ParamStore.si``).
 
 Files: MAVProxy/Mission Planner ``.parm`` text, one ``NAME VALUE`` (or ``NAME,VALUE``) per line, ``#``
 comments. A bad file is refused with the file, the line and the reason, and changes nothing; saving
@@ -37,6 +38,13 @@ class ParamDef:
     readonly: bool = False
 
     @property
+    def mav_type(self) -> int:
+        """The MAV_PARAM_TYPE announced: INT32 for an integer parameter, REAL32 otherwise (ArduPilot
+        announces its storage width, INT8/INT16/INT32; one width here, as every value fits INT32 and
+        MAVSDK's ``get_param_int`` reads INT32)."""
+        return MAV_PARAM_TYPE_INT32 if self.integer else MAV_PARAM_TYPE_REAL32
+
+    @property
     def doc(self) -> str:
         """The description with how the code reads it (read at start, read-only)."""
         tags = [t for t, on in (("read-only", self.readonly), ("read at start", self.at_start)) if on]
@@ -44,6 +52,8 @@ class ParamDef:
 
 
 DEG = math.pi / 180.0
+MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = 6, 9
+"""common.xml MAV_PARAM_TYPE values (kept here: the parameter table imports no MAVLink)."""
 GATE_SIGMA_0999 = 3.2905267314918945
 """The gate in standard deviations whose two-sided normal probability is 0.999 (norm.isf(0.0005))."""
 
@@ -219,9 +229,10 @@ class ParamStore:
 
 def reference_markdown() -> str:
     """The parameter reference table for the README, generated from the definitions."""
-    rows = ["| name | unit | range | default | description |", "| --- | --- | --- | --- | --- |"]
+    rows = ["| name | type | unit | range | default | description |", "| --- | --- | --- | --- | --- | --- |"]
     for p in DEFINITIONS:
-        rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.doc} |")
+        kind = "INT32" if p.integer else "REAL32"
+        rows.append(f"| `{p.name}` | {kind} | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.doc} |")
     return "\n".join(rows)
 
 

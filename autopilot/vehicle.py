@@ -33,10 +33,12 @@ from .params import ParamStore
 VERSION = (0, 2, 0)
 """Flight software version (major, minor, patch), reported in AUTOPILOT_VERSION."""
 
-CAPABILITIES = (d.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | d.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | d.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | d.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
-"""What AUTOPILOT_VERSION claims: float parameters, mission and command INT, MAVLink 2. Message signing
-is supported too (autopilot.gcs.signing) but common.xml has no capability bit for it."""
+CAPABILITIES = (d.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | d.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                | d.MAV_PROTOCOL_CAPABILITY_MISSION_INT | d.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | d.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+"""What AUTOPILOT_VERSION claims: float parameters with integer values float-cast (PARAM_ENCODE_C_CAST, as
+ArduPilot), mission and command INT, MAVLink 2. Message signing is supported too (autopilot.gcs.signing)
+but common.xml has no capability bit for it."""
 
 _SENSOR_BITS = {"gyro": d.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": d.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
                 "mag": d.MAV_SYS_STATUS_SENSOR_3D_MAG, "baro": d.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,

@@ -10,9 +10,11 @@ has no target; PARAM_ERROR is addressed to the requester).
 Behaviour:
 
 - PARAM_REQUEST_LIST: every parameter as PARAM_VALUE, in ``DEFINITIONS`` order (``param_index`` =
-  position there, ``param_count`` = their number), all MAV_PARAM_TYPE_REAL32 (the values are stored
-  as floats; integer parameters hold integral values). Names of 16 characters fill the field without
-  a NUL, as the protocol says. A new request restarts the list. ``burst`` > 0 paces the list: that
+  position there, ``param_count`` = their number), with its type as ArduPilot announces it: an integer
+  parameter MAV_PARAM_TYPE_INT32, the others REAL32 (``ParamDef.mav_type``). The value field is the
+  value float-cast (3 is sent as 3.0, not as the bytes of the int32), as ArduPilot sends it and as
+  MAVSDK reads an ArduPilot vehicle; pymavlink and MAVProxy read the float. Names of 16 characters
+  fill the field without a NUL, as the protocol says. A new request restarts the list. ``burst`` > 0 paces the list: that
   many per ``handle``/``tick`` call (0: all at once).
 - PARAM_REQUEST_READ: ``param_index`` >= 0 reads by index, -1 (any negative) by name. Either way the
   answer carries the real index. An unknown name or index gets no PARAM_VALUE (there is no value to
@@ -27,8 +29,8 @@ Behaviour:
   as QGroundControl and MAVProxy check) and a STATUSTEXT (WARNING) with the reason. An unknown name:
   STATUSTEXT only (older ground stations then time out, as they do with ArduPilot). A failed save
   keeps the new value in memory and reports a STATUSTEXT (ERROR). The ``param_type`` a ground
-  station sends is not used: the value field is read as a float, as ArduPilot does (every
-  parameter is announced REAL32, so ground stations send REAL32).
+  station sends is not used: the value field is read as a float, as ArduPilot does, so a set with
+  the announced INT32 type and one with REAL32 (older ground stations) give the same value.
 
 PARAM_ERROR (new in common.xml) is off by default (``param_error=False``): ground stations whose
 dialect lacks it count it as a bad packet.
@@ -48,7 +50,7 @@ from pathlib import Path
 from typing import Callable
 
 from autopilot.interface.mavlink import dialect as d
-from autopilot.params import DEFINITIONS, ParamError, ParamStore
+from autopilot.params import BY_NAME, DEFINITIONS, ParamError, ParamStore
 
 PARAMS_FILE = "params.parm"
 """Name of the parameter state file in the state folder."""
@@ -143,9 +145,9 @@ class ParamProtocol:
         return self.state_dir / PARAMS_FILE if self.state_dir is not None else None
 
     def value_message(self, name: str):
-        """PARAM_VALUE of parameter ``name`` (REAL32, its index, the count)."""
+        """PARAM_VALUE of parameter ``name`` (its type, the value float-cast, its index, the count)."""
         return d.MAVLink_param_value_message(name.encode("ascii"), float(self.store[name]),
-                                             d.MAV_PARAM_TYPE_REAL32, self.count, self.index[name])
+                                             BY_NAME[name].mav_type, self.count, self.index[name])
 
     def _error(self, msg, name: str, index: int, code: int) -> list:
         if not self.param_error:

@@ -37,13 +37,15 @@ def proto(tmp_path):
     return ParamProtocol(ParamStore(), *VEHICLE, state_dir=tmp_path)
 
 
-def test_full_list_every_parameter_once_with_count_index_and_real32(proto):
+def test_full_list_every_parameter_once_with_count_index_and_its_type(proto):
     out = proto.handle(from_gcs(d.MAVLink_param_request_list_message(*VEHICLE)), 0.0)
     n = len(DEFINITIONS)
     assert kinds(out) == ["PARAM_VALUE"] * n
     assert [m.param_index for m in out] == list(range(n))
     assert {m.param_count for m in out} == {n}
-    assert {m.param_type for m in out} == {d.MAV_PARAM_TYPE_REAL32}
+    want = {p.name: d.MAV_PARAM_TYPE_INT32 if p.integer else d.MAV_PARAM_TYPE_REAL32 for p in DEFINITIONS}
+    assert {m.param_id: m.param_type for m in out} == want
+    assert {d.MAV_PARAM_TYPE_INT32, d.MAV_PARAM_TYPE_REAL32} == set(want.values())
     assert [m.param_id for m in out] == [p.name for p in DEFINITIONS]
     for m, p in zip(out, DEFINITIONS):
         assert m.param_value == float(p.default)
@@ -226,3 +228,20 @@ def test_wire_list_and_set_through_pymavlink_common_and_the_project_dialect(tmp_
     assert [m.get_type() for m in out] == ["PARAM_VALUE", "STATUSTEXT"] and out[0].param_value == 2.5
     out = exchange(pymav.MAVLink_param_request_read_message(*VEHICLE, b"MIS_ITEM_TIMEOUT", -1))
     assert out[0].param_id == "MIS_ITEM_TIMEOUT" and out[0].param_value == 2.5
+
+
+@pytest.mark.parametrize("sent_type", [d.MAV_PARAM_TYPE_INT32, d.MAV_PARAM_TYPE_REAL32, d.MAV_PARAM_TYPE_INT8])
+def test_an_integer_parameter_is_announced_int32_float_cast_and_set_with_either_type(proto, sent_type):
+    """ArduPilot's encoding (MAVSDK reads an ArduPilot vehicle so): the value field is the integer as a float
+    (2 -> 2.0, not the bytes of int32 2), and a PARAM_SET's value is read as a float whatever its type."""
+    out = proto.handle(from_gcs(d.MAVLink_param_request_read_message(*VEHICLE, b"FS_GCS_ACTION", -1)), 0.0)
+    assert (out[0].param_type, out[0].param_value) == (d.MAV_PARAM_TYPE_INT32, 1.0)
+    raw = struct.unpack("<i", struct.pack("<f", out[0].param_value))[0]
+    assert raw != 1  # float-cast, not bytewise
+    out = proto.handle(from_gcs(d.MAVLink_param_set_message(*VEHICLE, b"FS_GCS_ACTION", 2.0, sent_type)), 0.0)
+    assert kinds(out) == ["PARAM_VALUE"] and out[0].param_type == d.MAV_PARAM_TYPE_INT32
+    assert out[0].param_value == 2.0 and proto.store["FS_GCS_ACTION"] == 2.0
+    out = proto.handle(from_gcs(d.MAVLink_param_set_message(*VEHICLE, b"FS_GCS_ACTION", 2.5, sent_type)), 0.0)
+    assert kinds(out) == ["PARAM_VALUE", "STATUSTEXT"] and out[0].param_value == 2.0  # refused, old value
+    out = proto.handle(from_gcs(d.MAVLink_param_request_read_message(*VEHICLE, b"WP_RADIUS", -1)), 0.0)
+    assert out[0].param_type == d.MAV_PARAM_TYPE_REAL32
