@@ -131,6 +131,15 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "AIRSPD_CRUISE (the design's range of interest)"),
     ParamDef("NAV_ALT_MIN", "m", -500.0, 50000.0, 0.0, "lowest altitude (MSL) a command or mission may ask"),
     ParamDef("NAV_ALT_MAX", "m", -500.0, 50000.0, 30000.0, "highest altitude (MSL) a command or mission may ask"),
+    # stick input by RC_CHANNELS_OVERRIDE (autopilot/modes/manager.py): ArduPilot's channel map and timeout
+    ParamDef("RCMAP_ROLL", "-", 1, 18, 1, "RC_CHANNELS_OVERRIDE channel of the roll stick", True),
+    ParamDef("RCMAP_PITCH", "-", 1, 18, 2, "RC_CHANNELS_OVERRIDE channel of the pitch stick (high PWM: "
+             "stick back, nose up)", True),
+    ParamDef("RCMAP_THROTTLE", "-", 1, 18, 3, "RC_CHANNELS_OVERRIDE channel of the throttle (1500 us: trim "
+             "thrust in MANUAL, the speed target in FBWA)", True),
+    ParamDef("RCMAP_YAW", "-", 1, 18, 4, "RC_CHANNELS_OVERRIDE channel of the rudder", True),
+    ParamDef("RC_OVERRIDE_TIME", "s", -1.0, 120.0, 3.0, "RC override given up this long after the last "
+             "RC_CHANNELS_OVERRIDE (the sticks centred, announced); -1: never; 0: overrides ignored"),
     ParamDef("GCS_APM_COMPAT", "-", 0, 1, 1, "1: HEARTBEAT says ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA), so ground "
              "stations use ArduPlane mode names and send a home item at mission seq 0; 0: generic autopilot, no "
              "home item", True, at_start=True),

@@ -35,7 +35,22 @@ REQUEST_MESSAGE (512)          param1 message id: sent once
 REQUEST_AUTOPILOT_CAPABILITIES param1 1: AUTOPILOT_VERSION
 (520)
 PREFLIGHT_STORAGE (245)        param1 0 load parameters from the state folder, 1 save, 2 defaults
+DO_ORBIT (34)                  param1 radius (m; negative counter-clockwise, 0 or NaN LOITER_RAD),
+                               x/y centre (NaN or 0/0 as COMMAND_INT: the present position), z
+                               altitude (NaN: keep): GUIDED, circle the centre
 =============================  ===============================================================
+
+Position targets (no COMMAND_ACK exists for them: each one refused gets a STATUSTEXT saying why, and
+changes nothing), taken in GUIDED as ArduPlane takes them:
+
+- SET_POSITION_TARGET_GLOBAL_INT, frame GLOBAL(_INT) or GLOBAL_RELATIVE_ALT(_INT): with x and y (the
+  type mask's X/Y_IGNORE bits clear) fly to lat_int/lon_int and circle it, at alt when Z is not
+  ignored (else the present target), as DO_REPOSITION; with only z, change the altitude target.
+- SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_OFFSET_NED (7) or BODY_OFFSET_NED (9; x forward, y right):
+  z is an offset (NED: -15 climbs 15 m) from the present altitude target, as QGroundControl's "Change
+  altitude" sends it (type mask 0xFFF8, x = y = 0); a non-zero x/y offset from the present position
+  is a reposition there. LOCAL_NED (1): x/y/z from the estimator's origin.
+- Velocity, acceleration and yaw fields are not used; a message with none of x, y, z set is refused.
 """
 
 from __future__ import annotations
@@ -44,9 +59,11 @@ import math
 import time
 
 from autopilot.interface.mavlink import dialect as d
+from autopilot.navigation import offset_latlon as nav_offset
 
 from .telemetry import BUILDERS
 
+_INT32_MAX = 2**31 - 1
 RETRY_WINDOW_S = 3.0
 """Wall-clock window (s) within which a repeated command is a retransmission."""
 FORCE_DISARM_MAGIC = 21196
@@ -54,11 +71,12 @@ ALT_RANGE_M = (-500.0, 50000.0)
 """Altitudes a command may ask for (m above MSL); the mode manager may narrow it."""
 
 class Refusal(Exception):
-    """A command refused: ``result`` (MAV_RESULT) and the reason for the STATUSTEXT."""
+    """A command refused: ``result`` (MAV_RESULT) and the reason for the STATUSTEXT; ``announced``: the
+    mode manager has already queued its STATUSTEXT (one per refusal, not two)."""
 
-    def __init__(self, result: int, reason: str):
+    def __init__(self, result: int, reason: str, announced: bool = False):
         super().__init__(reason)
-        self.result, self.reason = result, reason
+        self.result, self.reason, self.announced = result, reason, announced
 
 
 def _finite(name: str, value: float) -> float:
@@ -96,6 +114,10 @@ class CommandHandler:
             cmd = CommandArgs(d.MAV_CMD_DO_SET_MODE, [float(msg.base_mode), float(msg.custom_mode), 0, 0, 0, 0, 0],
                               d.MAV_FRAME_GLOBAL, False)
             return self._run(msg, cmd, key=None)
+        if kind in ("SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"):
+            if msg.target_system not in (0, self.v.sysid) or msg.target_component not in (0, self.v.compid):
+                return []
+            return self.position_target(msg)
         if kind not in ("COMMAND_LONG", "COMMAND_INT"):
             return []
         if msg.target_system not in (0, self.v.sysid) or msg.target_component not in (0, self.v.compid):
@@ -123,11 +145,77 @@ class CommandHandler:
             result = d.MAV_RESULT_ACCEPTED
         except Refusal as exc:
             result = exc.result
-            extra = [self.v.statustext(d.MAV_SEVERITY_WARNING, f"cmd {cmd.command} refused: {exc.reason}")]
+            extra = [] if exc.announced else [self.v.statustext(d.MAV_SEVERITY_WARNING,
+                                                                f"cmd {cmd.command} refused: {exc.reason}")]
         if key is not None:
             self._recent[key] = (now, result)
         self.executed += 1
         return [self._ack(msg, cmd.command, result)] + extra
+
+    def position_target(self, msg) -> list:
+        """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED in GUIDED (module docstring): the STATUSTEXT of a
+        refusal, or nothing (the mode manager announces what it accepts)."""
+        try:
+            self._position_target(msg)
+        except Refusal as exc:
+            self.executed += 1
+            return [] if exc.announced else [self.v.statustext(d.MAV_SEVERITY_WARNING,
+                                                               f"position target refused: {exc.reason}")]
+        self.executed += 1
+        return []
+
+    def _position_target(self, msg) -> None:
+        v, mask = self.v, int(msg.type_mask)
+        use_xy = not mask & (d.POSITION_TARGET_TYPEMASK_X_IGNORE | d.POSITION_TARGET_TYPEMASK_Y_IGNORE)
+        use_z = not mask & d.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        if not (use_xy or use_z):
+            raise Refusal(d.MAV_RESULT_DENIED, "only position or altitude targets (type mask ignores x, y, z)")
+        if v.modes.mode != 15:
+            raise Refusal(d.MAV_RESULT_DENIED, f"only in GUIDED (now {v.modes.mode_name})")
+        frame = int(msg.coordinate_frame)
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            if frame not in (d.MAV_FRAME_GLOBAL, d.MAV_FRAME_GLOBAL_INT, d.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (GLOBAL or GLOBAL_RELATIVE_ALT)")
+            alt = self._altitude(float(msg.alt), frame, v) if use_z else float("nan")
+            if use_xy:
+                lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
+                if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                    raise Refusal(d.MAV_RESULT_DENIED, f"position {lat}, {lon} deg out of range")
+                self._apply(v.modes.reposition(math.radians(lat), math.radians(lon), alt, None))
+            else:
+                self._apply(v.modes.change_altitude(alt))
+            return
+        x, y, z = (_finite(n, float(getattr(msg, n))) for n in ("x", "y", "z"))
+        est = v.fc.last_estimate
+        if est is None or not est.position_valid:
+            raise Refusal(d.MAV_RESULT_TEMPORARILY_REJECTED, "no position estimate")
+        if frame in (d.MAV_FRAME_LOCAL_OFFSET_NED, d.MAV_FRAME_BODY_OFFSET_NED):
+            base = v.modes.altitude_target_m
+            alt = (base if math.isfinite(base) else est.altitude_m) - z
+            if frame == d.MAV_FRAME_BODY_OFFSET_NED:
+                c, s_ = math.cos(est.heading_rad), math.sin(est.heading_rad)
+                x, y = c * x - s_ * y, s_ * x + c * y
+            north, east, lat0, lon0, alt0 = x, y, est.lat_rad, est.lon_rad, est.altitude_m
+            use_xy = use_xy and (x != 0.0 or y != 0.0)
+        elif frame == d.MAV_FRAME_LOCAL_NED:
+            alt = est.origin_alt_m - z
+            north, east, lat0, lon0, alt0 = x, y, est.origin_lat_rad, est.origin_lon_rad, est.origin_alt_m
+        else:
+            raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (LOCAL_OFFSET_NED, BODY_OFFSET_NED or LOCAL_NED)")
+        if not use_z:
+            alt = float("nan")
+        elif not ALT_RANGE_M[0] <= alt <= ALT_RANGE_M[1]:
+            raise Refusal(d.MAV_RESULT_DENIED, f"altitude {alt:.0f} m out of range")
+        if use_xy:
+            if max(abs(north), abs(east)) > 1e6:
+                raise Refusal(d.MAV_RESULT_DENIED, "offset beyond 1000 km")
+            lat, lon = nav_offset(lat0, lon0, north, east, alt0)
+            self._apply(v.modes.reposition(lat, lon, alt, None))
+        elif use_z:
+            self._apply(v.modes.change_altitude(alt))
+        else:
+            raise Refusal(d.MAV_RESULT_DENIED, "a zero offset with z ignored changes nothing")
 
     def _ack(self, msg, command: int, result: int):
         return d.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
@@ -209,6 +297,29 @@ class CommandHandler:
         alt = self._altitude(p[6], frame, v) if math.isfinite(p[6]) else float("nan")
         self._apply(v.modes.reposition(math.radians(lat), math.radians(lon), alt, radius or None))
 
+    def _orbit(self, v, c, p):
+        """DO_ORBIT: GUIDED, circle the centre (x/y; NaN, or INT32_MAX in a COMMAND_INT: the present
+        position) at |param1| (NaN or 0: LOITER_RAD; the sign the direction, negative counter-clockwise;
+        a radius below the flyable one is enlarged to it, announced) at z (NaN: keep). param2 (speed),
+        param3 (yaw behaviour) and param4 (orbits: circled until the next command) are not used."""
+        radius = p[0] if math.isfinite(p[0]) else 0.0
+        if abs(radius) > 100000.0:
+            raise Refusal(d.MAV_RESULT_DENIED, f"orbit radius {radius:.0f} m beyond 100 km")
+        unset = (not math.isfinite(p[4]) or not math.isfinite(p[5])) if not c.is_int else \
+            (p[4] == _INT32_MAX or p[5] == _INT32_MAX)
+        if unset:
+            est = v.fc.last_estimate
+            if est is None or not est.position_valid:
+                raise Refusal(d.MAV_RESULT_TEMPORARILY_REJECTED, "orbit: no position estimate for the centre")
+            lat, lon = math.degrees(est.lat_rad), math.degrees(est.lon_rad)
+        else:
+            lat, lon = (p[4] / 1e7, p[5] / 1e7) if c.is_int else (p[4], p[5])
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise Refusal(d.MAV_RESULT_DENIED, f"orbit centre {lat}, {lon} deg out of range")
+        frame = c.frame if c.is_int else d.MAV_FRAME_GLOBAL
+        alt = self._altitude(p[6], frame, v) if math.isfinite(p[6]) else float("nan")
+        self._apply(v.modes.reposition(math.radians(lat), math.radians(lon), alt, radius or None))
+
     def _rtl(self, v, c, p):
         self._apply(v.modes.set_mode(11, v.t_s))
 
@@ -275,11 +386,15 @@ class CommandHandler:
                 raise Refusal(code, "mission storage failed")
         return out
 
-    def _apply(self, result) -> None:
-        """Turn a (ok or MAV_RESULT, reason) outcome into a refusal when it is not ACCEPTED."""
+    def _apply(self, result, announced: bool | None = None) -> None:
+        """Turn a (ok or MAV_RESULT, reason) outcome into a refusal when it is not ACCEPTED. The mode
+        manager announces its own refusals (``announced`` None: the outcome came from it when its event
+        queue holds the reason); the vehicle's arming does not."""
         code, reason = _outcome(result)
         if code != d.MAV_RESULT_ACCEPTED:
-            raise Refusal(code, reason or "refused")
+            if announced is None:
+                announced = bool(reason) and self.v.modes.queued(reason)
+            raise Refusal(code, reason or "refused", announced=bool(announced and reason))
 
 
 class CommandArgs:
@@ -300,6 +415,7 @@ _HANDLERS = {
     d.MAV_CMD_DO_CHANGE_SPEED: CommandHandler._change_speed,
     d.MAV_CMD_GUIDED_CHANGE_SPEED: CommandHandler._change_speed,
     d.MAV_CMD_DO_REPOSITION: CommandHandler._reposition,
+    d.MAV_CMD_DO_ORBIT: CommandHandler._orbit,
     d.MAV_CMD_NAV_RETURN_TO_LAUNCH: CommandHandler._rtl,
     d.MAV_CMD_NAV_LOITER_UNLIM: CommandHandler._loiter,
     d.MAV_CMD_MISSION_START: CommandHandler._mission_start,

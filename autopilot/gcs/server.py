@@ -7,7 +7,9 @@ ground station that asked:
 - HEARTBEAT of a ground station -> the GCS failsafe's clock (:class:`autopilot.modes.ModeManager`);
 - PARAM_* -> :mod:`autopilot.gcs.param_protocol`; MISSION_* -> :mod:`autopilot.gcs.mission_protocol`;
 - COMMAND_LONG, COMMAND_INT, SET_MODE -> :mod:`autopilot.gcs.commands`;
-- MANUAL_CONTROL -> the sticks of MANUAL and FBWA.
+- MANUAL_CONTROL and RC_CHANNELS_OVERRIDE -> the sticks of MANUAL and FBWA;
+- SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED -> GUIDED's target (:mod:`autopilot.gcs.commands`);
+- FILE_TRANSFER_PROTOCOL -> an immediate refusal (:mod:`autopilot.gcs.ftp`: no file system).
 
 Then it broadcasts to every ground station the STATUSTEXTs the vehicle queued, MISSION_ITEM_REACHED for
 items reached, and the telemetry streams that are due (:mod:`autopilot.gcs.telemetry`). All times are
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from autopilot.interface.mavlink import dialect as d
 
+from . import ftp
 from .commands import CommandHandler
 from .endpoints import GcsLinks
 from .mission_protocol import MissionProtocol
@@ -84,13 +87,22 @@ class GroundStationServer:
             elif kind in _MISSION:
                 replies = self.missions.handle(msg, t_s)
                 self.handled["mission"] += 1
-            elif kind in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE"):
+            elif kind in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT",
+                          "SET_POSITION_TARGET_LOCAL_NED"):
                 replies = self.commands.handle(msg)
                 self.handled["command"] += 1
+            elif kind == "FILE_TRANSFER_PROTOCOL":
+                replies = ftp.reply(msg, v.sysid, v.compid)
+                self.handled["other"] += 1
             elif kind == "MANUAL_CONTROL":
                 replies = []
                 if msg.target == v.sysid:
                     v.modes.manual_input(msg.x / 1000.0, msg.y / 1000.0, (msg.z - 500.0) / 500.0, msg.r / 1000.0, t_s)
+                self.handled["manual"] += 1
+            elif kind == "RC_CHANNELS_OVERRIDE":
+                replies = []
+                if msg.target_system == v.sysid and msg.target_component in (0, v.compid):
+                    v.modes.rc_override([getattr(msg, f"chan{k}_raw") for k in range(1, 19)], t_s)
                 self.handled["manual"] += 1
             else:
                 self.handled["other"] += 1

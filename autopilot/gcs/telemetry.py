@@ -34,6 +34,7 @@ DEFAULT_RATES_HZ = {
     d.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
     d.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
     d.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    d.MAVLINK_MSG_ID_ALTITUDE: 2.0,
     d.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 2.0,
     d.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
     d.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
@@ -62,27 +63,46 @@ def _f(value: float) -> float:
     return float(value) if math.isfinite(value) else float("nan")
 
 
-def heartbeat(v) -> d.MAVLink_heartbeat_message:
-    """HEARTBEAT: fixed wing, ArduPlane custom mode numbers, armed flag, state; the autopilot field says
-    ArduPilot when GCS_APM_COMPAT is 1 (ground stations then use the ArduPlane mode table and mission
-    conventions this vehicle follows), generic otherwise."""
+STICK_MODES = (0, 5)
+"""MANUAL and FBWA: the modes that read the sticks (no stick mixing in the others)."""
+NAV_MODES = (10, 11, 12, 15)
+"""AUTO, RTL, LOITER, GUIDED: ArduPlane says GUIDED_ENABLED in them."""
+
+
+def base_mode(mode: int, armed: bool) -> int:
+    """HEARTBEAT base_mode flags as ArduPlane sets them (with STICK_MIXING 0, as this vehicle mixes no
+    sticks into the guidance modes): CUSTOM_MODE_ENABLED always; MANUAL_INPUT in MANUAL and FBWA;
+    STABILIZE in every mode but MANUAL and INITIALISING; GUIDED in AUTO, RTL, LOITER and GUIDED (never
+    AUTO_ENABLED: ArduPlane does not claim it either); SAFETY_ARMED when armed and not initialising."""
     base = d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if v.armed:
-        base |= d.MAV_MODE_FLAG_SAFETY_ARMED
-    mode = v.modes.mode
-    if mode != 0:
-        base |= d.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if mode in (10, 11, 12, 15):
-        base |= d.MAV_MODE_FLAG_GUIDED_ENABLED | (d.MAV_MODE_FLAG_AUTO_ENABLED if mode == 10 else 0)
-    if mode == 0:
+    if mode in STICK_MODES:
         base |= d.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    if mode not in (0, 16):
+        base |= d.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if mode in NAV_MODES:
+        base |= d.MAV_MODE_FLAG_GUIDED_ENABLED
+    if armed and mode != 16:
+        base |= d.MAV_MODE_FLAG_SAFETY_ARMED
+    return base
+
+
+def heartbeat(v) -> d.MAVLink_heartbeat_message:
+    """HEARTBEAT: fixed wing, ArduPlane custom mode numbers and base_mode flags (:func:`base_mode`), state;
+    the autopilot field says ArduPilot when GCS_APM_COMPAT is 1 (ground stations then use the ArduPlane
+    mode table and mission conventions this vehicle follows), generic otherwise."""
+    mode = v.modes.mode
+    base = base_mode(mode, v.armed)
     autopilot = d.MAV_AUTOPILOT_ARDUPILOTMEGA if v.apm_compat else d.MAV_AUTOPILOT_GENERIC
     return d.MAVLink_heartbeat_message(d.MAV_TYPE_FIXED_WING, autopilot, base, int(mode), v.system_status(), 3)
 
 
 def sys_status(v) -> d.MAVLink_sys_status_message:
-    """SYS_STATUS: sensors present / enabled / healthy from the estimator's health; load from the loop."""
+    """SYS_STATUS: sensors present / enabled / healthy from the estimator's health; load from the loop.
+
+    No geofence: its bit is neither present nor enabled but healthy, as ArduPilot sends it without a
+    fence (MAVProxy announces "fence breach" when a fence bit turns unhealthy)."""
     present, healthy = v.sensor_bits()
+    healthy |= d.MAV_SYS_STATUS_GEOFENCE
     loop = v.loop_summary()
     load = 0 if not math.isfinite(loop.compute_mean_s) else loop.compute_mean_s / v.fc.dt_s * 1000.0
     return d.MAVLink_sys_status_message(present, present, healthy, _i(load, 0, 65535), 0, -1, -1,
@@ -140,6 +160,18 @@ def vfr_hud(v):
     return d.MAVLink_vfr_hud_message(_f(est.airspeed_m_s), _f(est.ground_speed_m_s),
                                      _i(_deg(est.heading_rad) % 360.0, 0, 359), _i(throttle, 0, 100),
                                      _f(est.altitude_m), _f(-est.velocity_ned_m_s[2]))
+
+
+def altitude(v):
+    """ALTITUDE (m): monotonic and AMSL the estimated altitude, local above the estimator's origin, relative
+    above home; no terrain (NaN)."""
+    est = v.fc.last_estimate
+    if est is None or not math.isfinite(est.altitude_m):
+        return None
+    home_alt = v.modes.home[2] if v.modes.home is not None else est.origin_alt_m
+    return d.MAVLink_altitude_message(_i(est.t_s * 1e6, 0, 2**63 - 1), _f(est.altitude_m), _f(est.altitude_m),
+                                      _f(est.altitude_m - est.origin_alt_m), _f(est.altitude_m - home_alt),
+                                      float("nan"), float("nan"))
 
 
 def nav_controller_output(v):
@@ -248,6 +280,7 @@ BUILDERS = {
     d.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
     d.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
     d.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
+    d.MAVLINK_MSG_ID_ALTITUDE: altitude,
     d.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: nav_controller_output,
     d.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: servo_output_raw,
     d.MAVLINK_MSG_ID_HOME_POSITION: home_position,

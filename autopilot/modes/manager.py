@@ -69,6 +69,7 @@ class ModeManager:
         self._hdg_course = False
         self._speed: float | None = None
         self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self._rc_last: float | None = None  # time of the last RC_CHANNELS_OVERRIDE (s), None: none active
         self._pos_bad_since: float | None = None
         self._gcs_last: float | None = None
         self.gcs_failsafe = False
@@ -129,6 +130,10 @@ class ModeManager:
     def event(self, severity: int, text: str) -> None:
         """Queue a STATUSTEXT."""
         self._events.append((int(severity), text))
+
+    def queued(self, text: str) -> bool:
+        """A STATUSTEXT with exactly ``text`` is queued (the command layer then does not repeat a refusal)."""
+        return any(t == text for _, t in self._events)
 
     def _refuse(self, code: int, reason: str) -> tuple[int, str]:
         self.event(WARNING, reason)
@@ -211,6 +216,7 @@ class ModeManager:
             self._engage_initial()
         self._watch_estimate(est)
         self._watch_gcs(t_s)
+        self._watch_rc(t_s)
         return self._active.update(est, dt)
 
     def _engage_initial(self) -> None:
@@ -453,6 +459,39 @@ class ModeManager:
         self._guided.reposition(float(lat_rad), float(lon_rad), abs(radius_m or 0.0), direction, alt)
         self.event(INFO, f"GUIDED: to {math.degrees(lat_rad):.6f} {math.degrees(lon_rad):.6f} {alt:.0f} m")
         return ACCEPTED, ""
+
+    def rc_override(self, pwm_us, t_s: float) -> tuple[int, str]:
+        """RC_CHANNELS_OVERRIDE: ``pwm_us`` the chan1..chanN raw values (us) at ``t_s`` (s). The sticks are
+        the channels RCMAP_ROLL, _PITCH, _THROTTLE, _YAW as (pwm - 1500) / 500 (pitch: high PWM = stick
+        back = nose up); 0, 65534 and 65535 (unused, released) leave that stick as it was. Given up
+        RC_OVERRIDE_TIME s after the last one (:meth:`_watch_rc`)."""
+        if self.p["RC_OVERRIDE_TIME"] == 0:
+            return DENIED, "RC override: disabled (RC_OVERRIDE_TIME 0)"
+        sticks = list(self._sticks)
+        used = False
+        for axis, name, sign in ((1, "RCMAP_ROLL", 1.0), (0, "RCMAP_PITCH", -1.0), (2, "RCMAP_THROTTLE", 1.0),
+                                 (3, "RCMAP_YAW", 1.0)):
+            k = int(self.p[name]) - 1
+            if k >= len(pwm_us) or pwm_us[k] in (0, 65534, 65535):
+                continue
+            if not 800 <= pwm_us[k] <= 2200:
+                return self._refuse(DENIED, f"RC override: channel {k + 1} at {pwm_us[k]} us outside 800..2200")
+            sticks[axis] = sign * max(-1.0, min(1.0, (float(pwm_us[k]) - 1500.0) / 500.0))
+            used = True
+        if not used:
+            return ACCEPTED, ""
+        if self._rc_last is None:
+            self.event(INFO, "RC override active")
+        self._rc_last = float(t_s)
+        return self.manual_input(*sticks)
+
+    def _watch_rc(self, t_s: float) -> None:
+        timeout = self.p["RC_OVERRIDE_TIME"]
+        if self._rc_last is None or timeout < 0 or t_s - self._rc_last <= timeout:
+            return
+        self._rc_last = None
+        self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self.event(WARNING, f"RC override lost for {timeout:g} s: sticks centred")
 
     def manual_input(self, x: float, y: float, z: float, r: float, t_s: float | None = None) -> tuple[int, str]:
         """MANUAL_CONTROL / RC override sticks, normalised -1..1: x pitch (forward = nose down), y roll

@@ -222,6 +222,29 @@ def _mode_probe(p):
     return np.array(rows), texts
 
 
+def _rc_probe(p):
+    """RC_CHANNELS_OVERRIDE with a distinct value on every channel, each second from 12 to 24 s, in FBWA
+    then (from 18 s) MANUAL; the demands until 50 s (the override given up after RC_OVERRIDE_TIME)."""
+    sim = PointMass(ParamStore())
+    names = ("aileron", "elevator", "rudder", "thrust")
+    mm = M.ModeManager(p, HALF_SPAN, theta_trim_rad=0.05, law_names=names,
+                       law_limits=([-0.1, -0.1, -0.1, -20.0], [0.1, 0.1, 0.1, 20.0]))
+    pwm = [1100 + 50 * k for k in range(18)]
+    rows, texts = [], []
+    for k in range(50):
+        t = float(k)
+        dem = mm.step(t, sim.estimate(t), t >= 10.0)
+        if k == 11:
+            texts.append(str(mm.set_mode(M.FBWA)))
+        if k == 18:
+            texts.append(str(mm.set_mode(M.MANUAL)))
+        if 12 <= k <= 24:
+            texts.append(str(mm.rc_override(pwm, t)))
+        texts += [f"{t:g} {text}" for _, text in mm.pop_events()]
+        rows.append([mm.mode, dem.pitch_rad, dem.bank_rad, dem.airspeed_m_s, *(dem.manual or (0.0,) * 4)])
+    return np.nan_to_num(np.array(rows, float)), texts
+
+
 def _ready_probe(p, feed):
     af, steps = feed
     fc = FlightCode(af, p)
@@ -238,7 +261,9 @@ LIVE_CHANGES = {
     "HDG_K": 0.05, "HDG_FF": 0.0, "TURN_V_FF": 0.0, "TURN_ACC": 0.0, "YAW_RATE_MAX": 0.1, "AIRSPD_MARGIN": 0.2,
     "AIRSPD_CRUISE": 30.0, "LOITER_RAD": 8000.0, "WP_RADIUS": 2000.0, "FS_GCS_TIMEOUT": 20.0,
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
-    "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0}
+    "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
+    "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0}
+_RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
           "TURN_V_FF", "YAW_RATE_MAX", "AIRSPD_MARGIN"}
 
@@ -256,6 +281,8 @@ def test_each_live_parameter_changes_behaviour(feed, name):
             return _outer_probe(p), []
         if name == "EKF_SETTLE_S":
             return _ready_probe(p, feed), []
+        if name in _RC:
+            return _rc_probe(p)
         return _mode_probe(p)
 
     a, ta = probe(ParamStore())
