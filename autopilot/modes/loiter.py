@@ -19,11 +19,23 @@ class Circle:
     """A loiter: centre (lat, lon rad), asked radius (m), direction (+1 clockwise), altitude (m MSL), and
     its progress: established on the circle (at ``t0``, s), angle swept (rad) since then."""
 
-    __slots__ = ("lat", "lon", "radius", "direction", "alt", "established", "t0", "swept", "gamma", "announced")
+    __slots__ = ("lat", "lon", "radius", "direction", "alt", "established", "t0", "swept", "gamma", "announced",
+                 "approach", "approach_t0", "approach_ahead")
 
     def __init__(self, lat, lon, radius, direction, alt):
         self.lat, self.lon, self.radius, self.direction, self.alt = lat, lon, abs(radius), direction, alt
         self.established, self.t0, self.swept, self.gamma, self.announced = False, 0.0, 0.0, None, False
+        self.approach = False  # fly to the centre first (a target inside its circle: set by fly_to_then_circle)
+        self.approach_t0, self.approach_ahead = None, False  # since when (s); the centre has been ahead
+
+
+def fly_to_then_circle(mm, est, c: Circle) -> Circle:
+    """Mark ``c`` to be flown to its centre first when the vehicle is inside its circle (a reposition closer
+    than the loiter radius, as ArduPlane flies to the point, then circles it)."""
+    radius = max(c.radius, mm.min_radius())
+    centre = nav.ned_offset_m(est.lat_rad, est.lon_rad, c.lat, c.lon, est.altitude_m)
+    c.approach = math.hypot(*centre) < radius
+    return c
 
 
 def new_circle(mm, lat, lon, radius_m, direction, alt) -> Circle:
@@ -47,6 +59,19 @@ def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
     radius = max(c.radius, mm.min_radius())
     look = mm.min_radius()
     centre = nav.ned_offset_m(est.lat_rad, est.lon_rad, c.lat, c.lon, est.altitude_m)  # from the vehicle
+    if c.approach:  # straight to the centre; the circle once it is reached, passed or a lap time is over
+        dist, bearing = math.hypot(*centre), math.atan2(centre[1], centre[0])
+        ahead = abs(wrap_pi(bearing - est.ground_course_rad)) < 0.5 * math.pi
+        c.approach_t0 = mm._t if c.approach_t0 is None else c.approach_t0
+        lap_s = 2.0 * math.pi * radius / max(v, 1.0)
+        if dist <= mm.p["WP_RADIUS"] or (c.approach_ahead and not ahead) or mm._t - c.approach_t0 > lap_s:
+            c.approach = False
+            mm.event(INFO, "point reached: circling it")
+        else:
+            c.approach_ahead |= ahead
+            mm._alt = c.alt
+            mm.wp_dist_m, mm.target_bearing_rad, mm.xtrack_error_m = dist, nav.wrap_2pi(bearing), 0.0
+            return nav.heading_for_course(bearing, v, wind)[0]
     course, err, _ = nav.loiter_course((0.0, 0.0), centre, radius, c.direction, look, 0.0)
     heading, gs = nav.heading_for_course(course, v, wind)
     _, _, ff = nav.loiter_course((0.0, 0.0), centre, radius, c.direction, look, gs)
@@ -138,8 +163,9 @@ class Rtl(CircleMode):
 
 
 class Guided(CircleMode):
-    """Circles a commanded point (DO_REPOSITION; at entry: where it is), or holds a commanded heading
-    (GUIDED_CHANGE_HEADING, ``heading_hold``) and altitude."""
+    """Circles a commanded point (DO_REPOSITION, DO_ORBIT, SET_POSITION_TARGET_*; at entry: where it is),
+    or holds a commanded heading (GUIDED_CHANGE_HEADING, ``heading_hold``) and altitude. A point closer
+    than the circle's radius is flown to first, then circled (:func:`fly_to_then_circle`)."""
 
     number = GUIDED
     arrival = "GUIDED: target reached, loitering"
@@ -164,6 +190,8 @@ class Guided(CircleMode):
         """Fly to (lat, lon) (rad) and circle it (``radius_m``: 0 LOITER_RAD) at ``alt`` (m MSL)."""
         self.heading_hold = False
         self.circle = new_circle(self.mm, lat, lon, radius_m, direction, alt)
+        if self.mm._est is not None:
+            fly_to_then_circle(self.mm, self.mm._est, self.circle)
 
     def update(self, est, dt: float) -> Demand:
         if self.heading_hold:

@@ -307,15 +307,23 @@ class ModeManager:
         return nav.min_turn_radius(self.p, v, self.half_span_m, w)
 
     def _restart_slew(self, heading_des: float) -> None:
-        """A new heading target that lies on the other side of the present heading from the slewed command
-        (a reversal while the command leads the turn) restarts the slew from the present heading, so the
-        formation turns the new way at once instead of first following the old command back."""
+        """A new heading target that the slewed command would have to turn back to (it lies behind the
+        command as seen from the present heading: a reversal, or a target between the heading and a
+        command that leads the turn) restarts the slew from the present heading, at the formation's
+        present yaw rate when that turns toward the target (else 0), so the formation turns toward the
+        new target at once instead of first following the old command. A target beyond the command, on
+        the side it leads, keeps the command (a turn that goes on has no glitch)."""
         est = self._est
         if self._psi_cmd is None or est is None:
             return
         lead = wrap_pi(self._psi_cmd - est.heading_rad)
-        if lead * wrap_pi(heading_des - est.heading_rad) < 0.0:
-            self._psi_cmd, self._psi_rate = est.heading_rad, 0.0
+        if lead * wrap_pi(heading_des - self._psi_cmd) < 0.0:
+            to_go = wrap_pi(heading_des - est.heading_rad)
+            rates = est.rates_body_rad_s
+            r = float(rates[(rates.shape[0] - 1) // 2, 2])  # the main (middle) aircraft's yaw rate
+            rate = nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m)
+            self._psi_cmd = est.heading_rad
+            self._psi_rate = max(-rate, min(rate, r)) if r * to_go > 0.0 else 0.0
 
     def guidance(self, est, dt: float, heading_des: float) -> Demand:
         """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""

@@ -469,3 +469,44 @@ def test_one_class_per_mode_behind_the_manager():
 
     r.mm._modes[M.CRUISE] = r.mm._active = Probe(r.mm)
     assert r.mm.step(r.t, r.sim.estimate(r.t), True).kind == "trim"
+
+
+def test_a_target_between_the_heading_and_a_leading_command_turns_back_at_once():
+    """+60 deg; while the command leads the turn, a target between the heading and the command: the slew
+    restarts from the present heading (the old command would first carry the turn on past the target)."""
+    r = Run(dt=0.5)
+    r.run(11)
+    r.mm.change_heading(math.radians(60.0))
+    r.run(60, until=lambda run: run.sim.psi > math.radians(20.0))
+    psi0 = r.sim.psi
+    assert nav.wrap_pi(r.mm._psi_cmd - psi0) > math.radians(1.0)
+    target = psi0 + math.radians(0.5)
+    assert r.mm.change_heading(target)[0] == M.ACCEPTED
+    assert r.mm._psi_cmd == r.mm._est.heading_rad  # from the present heading (the last estimate's)
+    beyond = []
+    for _ in range(240):
+        r.step()
+        beyond.append(nav.wrap_pi(r.sim.psi - target))
+    assert abs(beyond[-1]) < math.radians(0.3)
+    assert max(beyond) < math.radians(2.0)  # the old command would have carried it on toward 60 deg
+
+
+def test_a_reposition_inside_the_loiter_radius_flies_to_the_point_then_circles_it():
+    """A point 1.5 km away, 43 deg right, LOITER_RAD 4 km: the first turn is to the right, the formation
+    passes close to the point, then circles it at the radius (ArduPlane's behaviour)."""
+    r = Run(psi=0.0)
+    r.run(11)
+    n0, e0 = r.sim.n, r.sim.e
+    bearing = math.radians(43.0)
+    lat, lon = nav.offset_latlon(LAT0, LON0, n0 + 1500.0 * math.cos(bearing), e0 + 1500.0 * math.sin(bearing), ALT0)
+    assert r.mm.reposition(lat, lon, ALT0, None) == (M.ACCEPTED, "")
+    r.run(20)
+    assert nav.wrap_pi(r.sim.psi) > math.radians(5.0)  # turning right, toward the point
+    target = ne_of(lat, lon)
+    r.run(4000)
+    closest = min(math.hypot(n - target[0], e - target[1]) for t, n, e, h, m in r.log)
+    assert closest < 1000.0
+    assert any("point reached" in t for t in r.texts())
+    rad = max(r.p["LOITER_RAD"], nav.min_turn_radius(r.p, 33.15, HALF_SPAN))
+    lo, hi = circle_stats(r.log, target, r.t - 1000)
+    assert rad * 0.97 < lo and hi < rad * 1.03
