@@ -160,7 +160,7 @@ class CommandHandler:
         except Refusal as exc:
             self.executed += 1
             return [] if exc.announced else [self.v.statustext(d.MAV_SEVERITY_WARNING,
-                                                               f"position target refused: {exc.reason}")]
+                                                               f"pos target refused: {exc.reason}")]
         self.executed += 1
         return []
 
@@ -169,14 +169,14 @@ class CommandHandler:
         use_xy = not mask & (d.POSITION_TARGET_TYPEMASK_X_IGNORE | d.POSITION_TARGET_TYPEMASK_Y_IGNORE)
         use_z = not mask & d.POSITION_TARGET_TYPEMASK_Z_IGNORE
         if not (use_xy or use_z):
-            raise Refusal(d.MAV_RESULT_DENIED, "only position or altitude targets (type mask ignores x, y, z)")
+            raise Refusal(d.MAV_RESULT_DENIED, "type mask ignores x, y and z")
         if v.modes.mode != 15:
             raise Refusal(d.MAV_RESULT_DENIED, f"only in GUIDED (now {v.modes.mode_name})")
         frame = int(msg.coordinate_frame)
         if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
             if frame not in (d.MAV_FRAME_GLOBAL, d.MAV_FRAME_GLOBAL_INT, d.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                              d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-                raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (GLOBAL or GLOBAL_RELATIVE_ALT)")
+                raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (GLOBAL, RELATIVE_ALT)")
             alt = self._altitude(float(msg.alt), frame, v) if use_z else float("nan")
             if use_xy:
                 lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
@@ -202,7 +202,7 @@ class CommandHandler:
             alt = est.origin_alt_m - z
             north, east, lat0, lon0, alt0 = x, y, est.origin_lat_rad, est.origin_lon_rad, est.origin_alt_m
         else:
-            raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (LOCAL_OFFSET_NED, BODY_OFFSET_NED or LOCAL_NED)")
+            raise Refusal(d.MAV_RESULT_DENIED, f"frame {frame} (7, 9 or 1)")
         if not use_z:
             alt = float("nan")
         elif not ALT_RANGE_M[0] <= alt <= ALT_RANGE_M[1]:

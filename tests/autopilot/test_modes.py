@@ -510,3 +510,30 @@ def test_a_reposition_inside_the_loiter_radius_flies_to_the_point_then_circles_i
     rad = max(r.p["LOITER_RAD"], nav.min_turn_radius(r.p, 33.15, HALF_SPAN))
     lo, hi = circle_stats(r.log, target, r.t - 1000)
     assert rad * 0.97 < lo and hi < rad * 1.03
+
+
+def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
+    """MAVProxy's `rc 1 1800` (RC_CHANNELS_OVERRIDE, channel 1 at 1800 us): FBWA banks right by 0.6 of the
+    bank limit; pitch channel high = nose up; released channels (0) keep their stick; RC_OVERRIDE_TIME s
+    after the last override the sticks centre, announced; RCMAP_ROLL moves the roll stick to another channel."""
+    r = Run(dt=0.5, law_names=("aileron", "elevator", "rudder", "thrust"),
+            law_limits=([-0.1, -0.1, -0.1, -20.0], [0.1, 0.1, 0.1, 20.0]))
+    r.run(11)
+    assert r.mm.set_mode(M.FBWA, r.t)[0]
+    assert r.mm.rc_override([1800] + [0] * 17, r.t) == (M.ACCEPTED, "")
+    dem = r.step()
+    full = dem.bank_rad / 0.6
+    assert dem.bank_rad > 0.0 and dem.pitch_rad == pytest.approx(0.05)
+    r.mm.rc_override([0, 1700, 0, 0] + [65535] * 14, r.t)  # pitch only: roll kept
+    dem = r.step()
+    assert dem.bank_rad == pytest.approx(0.6 * full) and dem.pitch_rad > 0.05
+    assert r.mm.rc_override([3000] + [0] * 17, r.t)[0] == M.DENIED  # out of range: nothing changes
+    assert r.step().bank_rad == pytest.approx(0.6 * full)
+    r.run(r.p["RC_OVERRIDE_TIME"] + 1.0)
+    assert r.step().bank_rad == 0.0 and any("RC override lost" in t for t in r.texts())
+    r.p.set("RCMAP_ROLL", 5)
+    r.mm.rc_override([1800, 1500, 1500, 1500, 1200] + [0] * 13, r.t)
+    assert r.step().bank_rad == pytest.approx(-0.6 * full)
+    assert r.mm.set_mode(M.MANUAL, r.t)[0]
+    r.mm.rc_override([0, 0, 0, 1750] + [0] * 14, r.t)  # yaw channel: rudder (right pedal -> negative)
+    assert r.step().manual[2] == pytest.approx(-0.5 * 0.1)
