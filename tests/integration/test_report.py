@@ -215,6 +215,28 @@ def test_bank_differences_wrap_through_180_deg():
     assert m["max_bank_difference_neighbour_deg"] == pytest.approx(10.0, rel=1e-6)
 
 
+def test_the_bank_difference_of_any_pair_is_wrapped():
+    """AC4 rolls to +179.8 deg and AC8 to -179.8 deg (a departed flight): at the end they are 0.4 deg apart,
+    and no pair is ever more than 180 deg apart (max - min of the wrapped banks would say 359.6)."""
+    t = time(2.0)
+    bank = np.zeros((t.size, N))
+    bank[:, 3] = np.linspace(0.0, math.radians(179.8), t.size)
+    bank[:, 7] = -bank[:, 3]
+    m = metrics(synthetic(t, bank=bank), [], AF)
+    assert 179.0 < m["max_bank_difference_any_deg"] <= 180.0 + 1e-9
+
+
+def test_a_climb_that_reaches_its_band_at_the_end_has_not_settled():
+    """A slow climb entering the +-1 m band 5 s before the log ends: a reach time, no settling time; the
+    same climb 30 s earlier settles at its reach time (it stays in the band longer than the dwell)."""
+    t = time(200.0)
+    for t_reach, settled in ((195.0, False), (165.0, True)):
+        alt = AF.design_point.altitude_m + np.minimum(t, t_reach) / t_reach * 49.0 + np.maximum(t - t_reach, 0) * 0.02
+        m = metrics(synthetic(t, altitude=alt), [Command(0.0, "altitude", 50.0, relative=True)], AF)
+        assert m["altitude_reach_time_s"] == pytest.approx(t_reach, abs=0.05)
+        assert math.isnan(m["altitude_settling_time_s"]) != settled
+
+
 # --------------------------------------------------------------------------- command tables
 GOOD = """duration_s = 100.0
 [[event]]

@@ -8,7 +8,9 @@ Definitions of the metrics (every key carries its unit):
   step (final - initial) around the final value; the *overshoot* is the largest excursion beyond the
   final value in the direction of the step, in % of the step. Heading, altitude and speed steps: the band
   is fixed around the target (+-1 deg, +-1 m, +-0.1 m/s); *reach time* = first entry, *settling time* =
-  last entry, overshoot beyond the target.
+  last entry, provided the response then stays in the band for at least ``SETTLE_DWELL_S`` (20 s) before
+  the window ends (else NaN: not shown to have settled; a climb that enters the band just before the
+  end of the log has not settled), overshoot beyond the target. Heading errors are wrapped to +-180 deg.
 - shape differences as in the paper (Sect. 3.2): dPhi_i = Phi_main - Phi_i, dTheta_i = Theta_main -
   Theta_i (left side), Theta_right - Theta_i (right side); "neighbour" = between adjacent aircraft; "any" =
   the largest minus the smallest; all of deviations from the trim shape (t = 0).
@@ -42,6 +44,8 @@ HEADING_BAND_DEG = 1.0
 ALTITUDE_BAND_M = 1.0
 SPEED_BAND_M_S = 0.1
 FINAL_FRACTION = 0.1
+SETTLE_DWELL_S = 20.0
+"""A target-band response (heading, altitude, speed) has settled only if it stays in its band this long."""
 
 AIRSPEED_DROP_LIMIT_M_S = 1.198  # paper Sect. 3.1
 CL_OVER_CLMAX_LIMIT = 0.9  # paper Sect. 3.1: the wing stays below 90 % of C_Lmax
@@ -87,11 +91,13 @@ def _commands(commands) -> list[Command]:
 
 
 def step_response(t, y, t0: float, t1: float, *, target: float | None = None, band: float | None = None,
-                  band_fraction: float = PITCH_BAND_FRACTION, final_fraction: float = FINAL_FRACTION) -> dict:
+                  band_fraction: float = PITCH_BAND_FRACTION, final_fraction: float = FINAL_FRACTION,
+                  dwell_s: float = 0.0) -> dict:
     """Step metrics of ``y`` over the window [t0, t1]: initial (last sample at or before t0), final (mean of
     the last ``final_fraction`` of the window), the band (``band`` if given, else ``band_fraction`` x |step|)
     around ``target`` (default: the final value); settling = last entry into the band, reach = first entry
-    (s after t0; NaN if the band is not reached or left again at the window's end); overshoot beyond the
+    (s after t0; NaN if the band is not reached or left again at the window's end, and settling NaN too
+    when the last entry leaves less than ``dwell_s`` of the window in the band); overshoot beyond the
     reference in the direction of the step (absolute and in % of the step)."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
@@ -116,6 +122,8 @@ def step_response(t, y, t0: float, t1: float, *, target: float | None = None, ba
     else:
         last_out = int(np.nonzero(~inside)[0][-1])
         settling = float(tw[last_out + 1] - t0)
+        if tw[-1] - tw[last_out + 1] < dwell_s:
+            settling = nan
     reach = float(tw[int(np.argmax(inside))] - t0) if inside.any() else nan
     sgn = 1.0 if step >= 0 else -1.0
     over = max(0.0, float(np.max(sgn * (yw - ref))))
@@ -286,6 +294,16 @@ def _wrap(a):
     return np.remainder(np.asarray(a) + np.pi, 2 * np.pi) - np.pi
 
 
+def _max_pair_difference(a) -> float:
+    """Largest |wrap(a_i - a_j)| over every pair of columns and every row of ``a`` (K, N) (rad): the largest
+    angle between any two aircraft, never more than pi (max - min of wrapped angles can reach 2 pi)."""
+    a = np.asarray(a, float)
+    best = 0.0
+    for i in range(a.shape[1] - 1):
+        best = max(best, float(np.abs(_wrap(a[:, i + 1:] - a[:, i:i + 1])).max()))
+    return best
+
+
 def _deg(x) -> float:
     return float(np.degrees(x))
 
@@ -332,7 +350,9 @@ def _command_metrics(f: _Flight) -> list[dict]:
             y, target, band, unit, scale = f.altitude_m, f.targets["altitude_m"][i_t], ALTITUDE_BAND_M, "m", 1.0
         else:
             y, target, band, unit, scale = f.airspeed[:, f.m], f.targets["airspeed_m_s"][i_t], SPEED_BAND_M_S, "m_s", 1.0
-        s = step_response(f.t, y, t0, t1, target=target, band=band)
+        if c.type == "heading":  # the heading as the nearest turn to the target (no 360 deg errors)
+            y = target + _wrap(y - target)
+        s = step_response(f.t, y, t0, t1, target=target, band=band, dwell_s=SETTLE_DWELL_S)
         p = c.type
         d[f"{p}_reach_time_s"] = s["reach_time_s"]
         d[f"{p}_settling_time_s"] = s["settling_time_s"]
@@ -409,9 +429,8 @@ def _metrics(f: _Flight) -> dict:
     out["max_abs_bank_deg"] = _deg(np.abs(f.euler[..., 0]).max())
     out["max_pitch_change_deg"] = _deg(np.abs(pitch).max())
     for name, dev, axis in (("bank", bank, 0), ("pitch", pitch, 1)):
-        rel = _wrap(dev - dev[:, m:m + 1])  # relative to the main aircraft, wrapped
         out[f"max_{name}_difference_neighbour_deg"] = _deg(np.abs(_wrap(np.diff(dev, axis=1))).max()) if f.n > 1 else 0.0
-        out[f"max_{name}_difference_any_deg"] = _deg((rel.max(axis=1) - rel.min(axis=1)).max())
+        out[f"max_{name}_difference_any_deg"] = _deg(_max_pair_difference(dev))
         out[f"max_{name}_shape_difference_deg"] = _deg(np.abs(_shape_differences(f, axis)).max())
     out["max_yaw_rate_deg_s"] = _deg(np.abs(f.yaw_rate).max())
     out["max_turn_rate_deg_s"] = _deg(np.abs(f.turn_rate).max())
@@ -499,7 +518,7 @@ def _metrics(f: _Flight) -> dict:
         elif d["type"] == "heading":
             transient_psi |= win
     h_err = f.altitude_m - f.targets["altitude_m"]
-    psi_err = f.heading_rad - f.targets["heading_rad"]
+    psi_err = _wrap(f.heading_rad - f.targets["heading_rad"])
     nan = float("nan")
     sel_h, sel_psi = hold & ~transient_h, hold & ~transient_psi
     out["max_altitude_hold_error_m"] = float(np.abs(h_err[sel_h]).max()) if sel_h.any() else nan
