@@ -322,6 +322,7 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
         assert f"]({name})" in md
     assert "| `max_vertical_wind_m_s` |" in md and "Sect. 3.2.2, Eq. 32" in md and "not reported" in md
     data = json.loads((run / "summary.json").read_text())
+    assert "| verdict |" in md and f"**Verdict: {data['verdict']}**" in md and md.rstrip().endswith(data["verdict"])
     assert data["max_vertical_wind_m_s"] == pytest.approx(6.36, abs=0.5)  # mean over AC2's panels
     assert data["max_local_airspeed_drop_m_s"] > 0.0
     assert "stall_margin.png" in pngs and "## Local stall margin" in md and "| `max_cl_over_clmax` |" in md
@@ -335,3 +336,22 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
     assert main([str(tmp_path), "--paper", "none"]) == 0
     assert json.loads((tmp_path / "summary.json").read_text())["commands"][0]["heading_final_error_deg"] is not None
     assert "Paper Fig. 8" not in (tmp_path / "report.md").read_text()
+
+
+def test_the_verdict_column_judges_the_paper_bounds_and_the_design_limits():
+    """The demo's 1.51 m/s local airspeed drop (limit 1.198) fails and is named in the one-line verdict; a
+    metric not computed is 'n/a', not a pass; S3 judges the bank against the paper's 1 deg."""
+    from sitl.jobs.report.page import bounds_for, verdict_line, verdicts
+
+    summary = {"max_local_airspeed_drop_m_s": 1.51, "max_cl_over_clmax": 0.8, "max_yaw_rate_deg_s": 0.5,
+               "max_abs_bank_deg": 1.5}
+    v = verdicts(summary, bounds_for(None))
+    assert v["max_local_airspeed_drop_m_s"]["pass"] is False and v["max_yaw_rate_deg_s"]["pass"] is True
+    assert v["max_abs_bank_deg"]["pass"] is True  # within BANK_LIM, 2.1 deg
+    line = verdict_line(v)
+    assert line.startswith("FAIL: 3 of 4") and "max_local_airspeed_drop_m_s 1.51 (limit <= 1.198)" in line
+    v3 = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0, heading_reach_time_s=float("nan")), bounds_for("S3"))
+    assert v3["max_abs_bank_deg"]["pass"] is False and v3["heading_reach_time_s"]["pass"] is None
+    assert verdict_line(v3).startswith("FAIL: 3 of 4 bounds met (1 not computed)")
+    ok = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0), bounds_for(None))
+    assert verdict_line(ok) == "PASS: 4 of 4 bounds met"

@@ -16,7 +16,8 @@ from autopilot.interface.atomic import atomic_write
 
 
 from sitl.jobs.report.commands import CommandError, load_commands
-from sitl.jobs.report.metrics import CL_OVER_CLMAX_LIMIT, _config, _flight, _Flight, _metrics, load_truth
+from sitl.jobs.report.metrics import (AIRSPEED_DROP_LIMIT_M_S, CL_OVER_CLMAX_LIMIT, YAW_RATE_LIMIT_DEG_S, _config,
+                                      _flight, _Flight, _metrics, load_truth)
 from sitl.jobs.report.plots import plot_flight
 
 
@@ -64,6 +65,64 @@ PAPER_REFERENCE: dict[str, dict[str, tuple[str, str]]] = {
     "S5": {},
 }
 """Per scenario: metric -> (what the paper reports, where). ``requirements`` apply to every run."""
+
+def _bank_limit_deg() -> float:
+    from autopilot.params import BY_NAME
+
+    return float(BY_NAME["BANK_LIM"].default)
+
+
+BOUNDS: dict[str, dict[str, tuple[str, float, str]]] = {
+    _R: {
+        "max_local_airspeed_drop_m_s": ("<=", AIRSPEED_DROP_LIMIT_M_S, "paper Sect. 3.1 (AIRSPD_MARGIN)"),
+        "max_cl_over_clmax": ("<=", CL_OVER_CLMAX_LIMIT, "paper Sect. 3.1"),
+        "max_yaw_rate_deg_s": ("<=", YAW_RATE_LIMIT_DEG_S, "paper Sect. 3.1 (YAW_RATE_MAX)"),
+        "max_abs_bank_deg": ("<=", _bank_limit_deg(), "design: BANK_LIM"),
+    },
+    "S1": {"pitch_step_settling_time_s": ("<=", 20.0, "paper Sect. 3.2.2")},
+    "S3": {"heading_reach_time_s": ("<=", 160.0, "paper Sect. 3.3, Fig. 9"),
+           "max_abs_bank_deg": ("<=", 1.0, "paper Sect. 3.3 (bank command bound)")},
+}
+"""Per scenario: metric -> (operator, bound, source) of the verdict column; ``requirements`` apply to every
+run (the paper's limits and the design's bank limit); a scenario's entry replaces the requirement."""
+
+
+def bounds_for(paper_reference) -> dict:
+    """The verdict bounds of a scenario id ("S1".."S5") or None (the requirements only)."""
+    b = dict(BOUNDS[_R])
+    if isinstance(paper_reference, str):
+        b.update(BOUNDS.get(paper_reference.upper(), {}))
+    return b
+
+
+def verdicts(summary: dict, bounds: dict) -> dict:
+    """metric -> {"value", "bound", "source", "pass"} (pass None when the metric is not a finite number)."""
+    out = {}
+    for k, (op, bound, source) in bounds.items():
+        v = summary.get(k)
+        ok = None
+        if isinstance(v, (int, float)) and math.isfinite(float(v)):
+            ok = float(v) <= bound if op == "<=" else float(v) >= bound
+        out[k] = {"value": v, "bound": f"{op} {bound:g}", "source": source, "pass": ok}
+    return out
+
+
+def verdict_line(v: dict) -> str:
+    """One line: how many bounds pass, and each failure with its value and bound."""
+    judged = {k: d for k, d in v.items() if d["pass"] is not None}
+    failed = [f"{k} {_fmt(d['value'])} (limit {d['bound']})" for k, d in judged.items() if not d["pass"]]
+    head = f"{'PASS' if not failed else 'FAIL'}: {len(judged) - len(failed)} of {len(judged)} bounds met"
+    unjudged = len(v) - len(judged)
+    return head + (f" ({unjudged} not computed)" if unjudged else "") + (f"; failed: {'; '.join(failed)}"
+                                                                         if failed else "")
+
+
+def _verdict(v: dict, k: str) -> str:
+    d = v.get(k)
+    if d is None:
+        return "-"
+    return "n/a" if d["pass"] is None else (f"PASS ({d['bound']})" if d["pass"] else f"**FAIL** ({d['bound']})")
+
 
 PAPER_SCENARIO_NOTE = {
     "S1": "Paper Fig. 7: inner loop alone, left and right pitch command +5 deg.",
@@ -116,13 +175,16 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _table_rows(summary: dict, ref: dict) -> list[tuple[str, str, str, str]]:
-    keys = [k for k, v in summary.items() if k != "commands" and not isinstance(v, (dict, list))]
-    first = [k for k in ref if k in summary] + [k for k in ref if k not in summary]
+def _table_rows(summary: dict, ref: dict, v: dict | None = None) -> list[tuple[str, str, str, str, str]]:
+    """(metric, value, paper, source, verdict): the judged metrics first, then the paper's, then the rest."""
+    v = v or {}
+    keys = [k for k, x in summary.items() if k != "commands" and not isinstance(x, (dict, list))]
+    first = list(v) + [k for k in ref if k not in v]
+    first = [k for k in first if k in summary] + [k for k in first if k not in summary]
     rows = []
-    for k in first + [k for k in keys if k not in ref]:
-        paper, source = ref.get(k, ("not reported", ""))
-        rows.append((k, _fmt(summary.get(k, "not computed")), paper, source))
+    for k in first + [k for k in keys if k not in first]:
+        paper, source = ref.get(k, ("not reported", v[k]["source"] if k in v else ""))
+        rows.append((k, _fmt(summary.get(k, "not computed")), paper, source, _verdict(v, k)))
     return rows
 
 
@@ -145,9 +207,9 @@ def _stall_markdown(summary: dict) -> list[str]:
     return lines
 
 
-def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, title: str) -> str:
+def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, title: str, v: dict) -> str:
     lines = [f"# Flight report: {title}", "", f"Airframe `{f.af.name}`, {summary['duration_s']:.1f} s simulated, "
-             f"{summary['samples']} samples.", ""]
+             f"{summary['samples']} samples.", "", f"**Verdict: {verdict_line(v)}**", ""]
     if note:
         lines += [note, ""]
     if f.cmds:
@@ -156,8 +218,10 @@ def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight,
         lines += ["SITL events:", ""] + [f"- t = {float(e[0]):g} s: {e[1]}" for e in f.events] + [""]
     lines += ["Dashed grey lines: commands; dotted red lines: SITL events. Definitions of the metrics: "
               "`sitl/jobs/report/`.", "", "## Metrics against the paper", "",
-              "| metric | this run | paper | source |", "| --- | --- | --- | --- |"]
-    lines += [f"| `{k}` | {v} | {p} | {s} |" for k, v, p, s in _table_rows(summary, ref)]
+              "The verdict column judges the paper's bounds and the design limits (`BOUNDS` in "
+              "`sitl/jobs/report/page.py`); '-': no bound.", "",
+              "| metric | this run | paper | source | verdict |", "| --- | --- | --- | --- | --- |"]
+    lines += [f"| `{k}` | {x} | {p} | {s} | {w} |" for k, x, p, s, w in _table_rows(summary, ref, v)]
     lines += _stall_markdown(summary)
     if summary.get("commands"):
         lines += ["", "## Per command", ""]
@@ -167,13 +231,14 @@ def _markdown(summary: dict, ref: dict, note: str, files: list[str], f: _Flight,
     lines += ["", "## Plots", ""]
     for name in files:
         lines += [f"![{name[:-4]}]({name})", ""]
+    lines += ["## Verdict", "", verdict_line(v)]
     return "\n".join(lines) + "\n"
 
 
-def _html(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, title: str) -> str:
+def _html(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, title: str, v: dict) -> str:
     e = html.escape
-    rows = "\n".join(f"<tr><td><code>{e(k)}</code></td><td>{e(v)}</td><td>{e(p)}</td><td>{e(s)}</td></tr>"
-                     for k, v, p, s in _table_rows(summary, ref))
+    rows = "\n".join(f"<tr><td><code>{e(k)}</code></td><td>{e(x)}</td><td>{e(p)}</td><td>{e(s)}</td>"
+                     f"<td>{e(w.replace('**', ''))}</td></tr>" for k, x, p, s, w in _table_rows(summary, ref, v))
     cmds = "".join(f"<li>{e(c.describe())}</li>" for c in f.cmds)
     evs = "".join(f"<li>t = {float(x[0]):g} s: {e(str(x[1]))}</li>" for x in f.events)
     imgs = "\n".join(f'<p><img src="{e(n)}" alt="{e(n)}" style="max-width:100%"></p>' for n in files)
@@ -186,11 +251,12 @@ def _html(summary: dict, ref: dict, note: str, files: list[str], f: _Flight, tit
             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}</style></head><body>\n"
             f"<h1>Flight report: {e(title)}</h1>\n<p>Airframe <code>{e(f.af.name)}</code>, "
             f"{summary['duration_s']:.1f} s simulated, {summary['samples']} samples.</p>\n"
+            f"<p><b>Verdict: {e(verdict_line(v))}</b></p>\n"
             + (f"<p>{e(note)}</p>\n" if note else "")
             + (f"<p>Ground-station commands:</p><ul>{cmds}</ul>\n" if cmds else "")
             + (f"<p>SITL events:</p><ul>{evs}</ul>\n" if evs else "")
             + "<h2>Metrics against the paper</h2>\n<table><tr><th>metric</th><th>this run</th><th>paper</th>"
-            f"<th>source</th></tr>\n{rows}\n</table>\n{stall}<h2>Plots</h2>\n{imgs}\n</body></html>\n")
+            f"<th>source</th><th>verdict</th></tr>\n{rows}\n</table>\n{stall}<h2>Plots</h2>\n{imgs}\n</body></html>\n")
 
 
 def write_report(run_dir, truth_log_path, commands, airframe, paper_reference=None, title: str | None = None) -> dict:
@@ -207,15 +273,18 @@ def write_report(run_dir, truth_log_path, commands, airframe, paper_reference=No
     files = plot_flight(f, out)
     title = title or (paper_reference if isinstance(paper_reference, str) else Path(str(truth_log_path)).stem
                       if not isinstance(truth_log_path, dict) else "run")
+    v = verdicts(summary, bounds_for(paper_reference))
     data = _jsonable(summary)
     data["paper_reference"] = {k: {"paper": p, "source": s} for k, (p, s) in ref.items()}
+    data["verdicts"] = _jsonable(v)
+    data["verdict"] = verdict_line(v)
     data["files"] = files + ["report.md", "report.html", "summary.json"]
     with atomic_write(out / "summary.json", "w") as fh:
         json.dump(data, fh, indent=1, allow_nan=False)
     with atomic_write(out / "report.md", "w") as fh:
-        fh.write(_markdown(summary, ref, note, files, f, title))
+        fh.write(_markdown(summary, ref, note, files, f, title, v))
     with atomic_write(out / "report.html", "w") as fh:
-        fh.write(_html(summary, ref, note, files, f, title))
+        fh.write(_html(summary, ref, note, files, f, title, v))
     return data
 
 
@@ -258,5 +327,6 @@ def main(argv: list[str] | None = None) -> int:
     except (CommandError, ValueError, OSError) as exc:
         print(f"python -m sitl.jobs.report: error: {exc}", file=sys.stderr)
         return 2
-    print(f"report in {run}/: {', '.join(summary['files'])}")
+    print(f"report in {run.resolve()}/: {', '.join(summary['files'])}")
+    print(f"verdict: {summary['verdict']}")
     return 0
