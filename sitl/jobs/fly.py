@@ -10,6 +10,9 @@
    a pitch step ...), or uploads a QGC WPL mission and flies it in AUTO.
 3. When the SITL has flown the duration it exits; the autopilot is stopped by its PID; both are
    bounded in time and killed if they do not stop.
+   While it flies, a progress bar (tqdm, on stderr) shows the simulated time against the duration, the
+   speed (simulated seconds per wall second) and the ETA, and the scripted commands done; each command
+   is printed as it is sent with its answer.
 4. The run folder gets ``truth.npz`` (ground truth at the physics rate), ``autopilot.tlog`` (every
    ground-station message, readable by ``mavlogdump.py``), ``gcs.json`` (the commands as flown, with
    their simulated times), the processes' logs, ``summary.json`` and the report (sitl.jobs.report).
@@ -48,6 +51,62 @@ class FlownCommand:
     t_sent_s: float
     t_ack_s: float
     result: str
+
+
+class Progress:
+    """A tqdm bar on simulated time (s) read from the ground station's clock by a background thread every
+    ``period_s`` of wall time, with the commands done as its postfix; ``note`` prints a line above it.
+    ``enabled`` False: silent (``--json``)."""
+
+    def __init__(self, duration_s: float, n_commands: int, enabled: bool = True, period_s: float = 0.5):
+        import threading
+
+        from tqdm import tqdm
+
+        self.n_commands, self.done = n_commands, 0
+        self.bar = tqdm(total=round(float(duration_s), 1), unit="sim s", disable=not enabled, leave=True,
+                        mininterval=period_s if sys.stderr.isatty() else 10.0, dynamic_ncols=True,
+                        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}, "
+                                   "{rate_fmt}]{postfix}")
+        self._clock = lambda: 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True, name="mba-fly-progress")
+        self._postfix()
+
+    def _postfix(self) -> None:
+        if self.n_commands:
+            self.bar.set_postfix_str(f"commands {self.done}/{self.n_commands}", refresh=False)
+
+    def start(self, clock) -> "Progress":
+        """Follow ``clock()`` (simulated s) from now on."""
+        self._clock = clock
+        self._thread.start()
+        return self
+
+    def _run(self, period_s: float) -> None:
+        while not self._stop.wait(period_s):
+            self._update()
+
+    def _update(self) -> None:
+        t = min(float(self._clock()), float(self.bar.total))
+        if t > self.bar.n:
+            self.bar.update(round(t - self.bar.n, 1))
+
+    def command(self, text: str) -> None:
+        """One scripted command sent and answered: printed above the bar, counted."""
+        self.done += 1
+        self._postfix()
+        self.bar.write(f"mba fly: {text}")
+
+    def note(self, text: str) -> None:
+        self.bar.write(text)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._update()
+        self.bar.close()
 
 
 def scenarios_dir() -> Path:
@@ -162,8 +221,9 @@ class FlightProcesses:
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
         duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
-        log=print) -> dict:
-    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``).
+        log=print, show_progress: bool = False) -> dict:
+    """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``; ``run_dir`` and
+    ``report`` absolute). ``show_progress``: the progress bar on stderr (:class:`Progress`).
     ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
     the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's)."""
     from sitl.jobs import report as rep
@@ -176,26 +236,34 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     scen = load_scenario(scen_file, af.n, channel_names(af.n)) if scen_file else None
     duration = duration_s or (scen.duration_s if scen is not None and scen.duration_s else 300.0)
     commands = [c for c in commands if c.t_s < duration]
-    run_dir = Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = (Path(out) if out else Path("runs") / f"{af.name}-{scen_name}-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     flown: list[FlownCommand] = []
     script_error = None
     aero = aero or (scen.aero if scen is not None else None) or af.aero_model
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
                          seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
                          aero=aero)
-    with fp:
-        log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, "
-            f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
-            f"{fp.sitl.pid}, autopilot pid {fp.autopilot.pid}; run folder {run_dir}")
-        try:
-            fp.gcs.wait_heartbeat(timeout_s=120.0)
-            fp.gcs.wait_ready(timeout_s=120.0)
-            if mission:
-                flown += _fly_mission(fp.gcs, mission)
-            flown += _fly_commands(fp.gcs, commands)
-        except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is recorded
-            script_error = str(exc)
-            log(f"mba fly: script: {exc}")
+    progress = Progress(duration, len(commands) + (1 if mission else 0), enabled=show_progress)
+    try:
+        with fp:
+            log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, "
+                f"{'real time' if realtime else f'paced x{speedup:g}' if speedup else 'lockstep'}; SITL pid "
+                f"{fp.sitl.pid}, autopilot pid {fp.autopilot.pid}; run folder {run_dir}")
+            progress.start(lambda: fp.gcs.sim_time_s)
+            try:
+                fp.gcs.wait_heartbeat(timeout_s=120.0)
+                fp.gcs.wait_ready(timeout_s=120.0)
+                progress.note(f"mba fly: vehicle ready at {fp.gcs.sim_time_s:.1f} s (armed, in its initial mode)")
+                if mission:
+                    flown += _fly_mission(fp.gcs, mission, progress.command)
+                flown += _fly_commands(fp.gcs, commands, progress.command)
+            except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is kept
+                script_error = str(exc)
+                progress.note(f"mba fly: script: {exc}")
+    finally:
+        progress.close()
+    if report and show_progress:
+        log("mba fly: writing the report (metrics and plots) ...")
     with atomic_write(run_dir / "gcs.json", "w") as fh:
         json.dump([asdict(c) for c in flown], fh, indent=1)
     summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
@@ -210,6 +278,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
                                               paper_reference=rep.scenario_id(scen_file) if scen_file else None,
                                               title=f"{af.name} {scen_name}")
         summary["report"] = str(run_dir / "report.md")
+        summary["verdict"] = summary["metrics"].get("verdict")
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
@@ -237,9 +306,10 @@ def _last_json(text: str) -> dict:
     return {}
 
 
-def _fly_commands(gcs, commands) -> list[FlownCommand]:
+def _fly_commands(gcs, commands, done=lambda text: None) -> list[FlownCommand]:
     """Each scenario command (sitl.jobs.report.Command, SI) at its simulated time; relative heading and altitude
-    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready)."""
+    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready).
+    ``done(text)`` is told each command as flown."""
     out = []
     hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()
     for c in sorted(commands, key=lambda c: c.t_s):
@@ -258,23 +328,25 @@ def _fly_commands(gcs, commands) -> list[FlownCommand]:
         else:
             raise ValueError(f"unknown command type {c.type!r}")
         out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, gcs.sim_time_s, "ACCEPTED"))
+        done(f"{c.describe()}: sent at {t_sent:.1f} s, accepted at {gcs.sim_time_s:.1f} s")
     return out
 
 
-def _fly_mission(gcs, path: str) -> list[FlownCommand]:
+def _fly_mission(gcs, path: str, done=lambda text: None) -> list[FlownCommand]:
     from autopilot.mission import Mission
 
     m = Mission.read_wpl(path)
     gcs.upload_mission(list(m.items))
     t = gcs.sim_time_s
     gcs.change_mode("AUTO")
+    done(f"t = {t:.1f} s: mission of {len(m.items)} items uploaded, AUTO")
     return [FlownCommand("mission", float(len(m.items)), t, t, gcs.sim_time_s, "ACCEPTED")]
 
 
 def main_from_args(args) -> int:
     s = fly(args.airframe, scenario=args.scenario, mission=args.mission, out=args.out, realtime=args.realtime,
             speedup=args.speedup, seed=args.seed, duration_s=args.duration, controller=args.controller,
-            aero=args.aero, log=(lambda s: None) if args.json else print)
+            aero=args.aero, log=(lambda s: None) if args.json else print, show_progress=not args.json)
     if args.json:
         print(json.dumps(s, default=_jsonable))
     else:
@@ -287,6 +359,8 @@ def main_from_args(args) -> int:
               + (f"; script error: {s['script_error']}" if s["script_error"] else ""))
         if "report" in s:
             print(f"report: {s['report']} (plots and summary.json in {s['run_dir']})")
+        if s.get("verdict"):
+            print(f"mba fly: verdict {s['verdict']}")
     return 0 if s["script_error"] is None and s["sitl_exit"] == 0 else 1
 
 
