@@ -198,7 +198,8 @@ def test_fuzzing_the_ground_station_port_while_flying_changes_nothing(flight):
     mode, mission = f.vehicle.modes.mode, list(f.vehicle.mission.items)
     state_changing = {"SET_MODE", "MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MANUAL_CONTROL",
                       "RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "MISSION_ITEM",
-                      "MISSION_ITEM_INT", "SETUP_SIGNING", "MISSION_ACK", "PARAM_REQUEST_LIST"}
+                      "MISSION_ITEM_INT", "SETUP_SIGNING", "MISSION_ACK", "PARAM_REQUEST_LIST",
+                      "SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"}
     sent = skipped = 0
     addr = gcs.peers()[0]  # the autopilot's port that talks to us
     sock = gcs.conn.port
