@@ -14,7 +14,16 @@ Checks:
 3. ``wp load FILE`` (params/missions/square_20km.waypoints, QGC WPL 110): the vehicle holds the
    mission, item for item after home (command and position);
 4. ``mode LOITER``: the HEARTBEAT's custom mode becomes LOITER (ArduPlane 12);
-5. ``mode AUTO``: AUTO (10), flying the uploaded mission (MISSION_CURRENT within it).
+5. ``mode AUTO``: AUTO (10), flying the uploaded mission (MISSION_CURRENT within it);
+6. the parameter download takes under 2 s from MAVProxy's "online system" (its FTP request is refused
+   at once, so it falls back to the parameter protocol without waiting for its FTP timeout);
+7. no "fence breach" on the console (SYS_STATUS claims no fence);
+8. ``mode FBWA`` then ``rc 1 1700``: the formation banks right (ATTITUDE roll above 0.3 deg), ``rc 1 0``
+   releases it;
+9. ``mode RTL``: RTL (11).
+
+Checks 6-9 are new with issue 17 and have not been run here (MAVProxy is not installed on this machine);
+the same sequences are replayed with pymavlink in tests/gcs/test_gcs_conformance.py.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 from gcs_check import MISSION, Checks, flight_with_gcs_port
@@ -47,10 +57,20 @@ def main() -> int:
     checks, lines = Checks(), []
     with flight_with_gcs_port(out) as (g, port):
         mp = subprocess.Popen([args.mavproxy, f"--master=udpin:127.0.0.1:{port}",
-                               "--default-modules=mode,param,wp,cmdlong", f"--state-basedir={out / 'mavproxy'}"],
+                               "--default-modules=mode,param,wp,cmdlong,rc,fence", f"--state-basedir={out / 'mavproxy'}"],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               bufsize=1, env=dict(os.environ, PYTHONUNBUFFERED="1"))
-        threading.Thread(target=lambda: lines.extend(mp.stdout), daemon=True).start()
+        stamps: list[float] = []
+
+        def read():
+            for line in mp.stdout:
+                stamps.append(time.monotonic())
+                lines.append(line)
+
+        threading.Thread(target=read, daemon=True).start()
+
+        def first(text: str) -> float:
+            return next((t for t, x in zip(stamps, lines) if text in x), float("nan"))
 
         def typed(command: str) -> None:
             mp.stdin.write(command + "\n")
@@ -75,6 +95,27 @@ def main() -> int:
                 assert a.command == b.command and abs(a.x - b.x) < 2 and abs(a.y - b.y) < 2, (a, b)
             return f"{len(got)} items, home and {len(got) - 1} as in the file"
 
+        def quick_parameters():
+            took = first(f"Received {n_params} parameters") - first("online system")
+            assert took < 2.0, f"{took:.1f} s from 'online system' to the last parameter"
+            return f"{took:.2f} s"
+
+        def no_fence_breach():
+            assert not any("fence breach" in x.lower() for x in lines), "MAVProxy printed a fence breach"
+            return "none printed"
+
+        def rc_override():
+            import math
+
+            typed("mode FBWA")
+            g.wait_mode("FBWA", timeout_s=30.0)
+            typed("rc 1 1700")
+            g.wait("bank right", lambda _: g.wait_message("ATTITUDE", 5.0).roll > math.radians(0.3), 60.0)
+            typed("rc 1 0")
+            typed("mode CRUISE")
+            g.wait_mode("CRUISE", timeout_s=30.0)
+            return "banked right, released"
+
         def mode(name: str):
             def change():
                 typed(f"mode {name}")
@@ -88,6 +129,10 @@ def main() -> int:
             checks.run("wp load", mission)
             checks.run("mode LOITER", mode("LOITER"))
             checks.run("mode AUTO", mode("AUTO"))
+            checks.run("parameters within 2 s", quick_parameters)
+            checks.run("no fence breach", no_fence_breach)
+            checks.run("rc 1 1700 in FBWA", rc_override)
+            checks.run("mode RTL", mode("RTL"))
         finally:
             mp.stdin.close()
             stop_process(mp, 10.0)

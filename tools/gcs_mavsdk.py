@@ -16,7 +16,16 @@ Checks:
    ``upload_mission``: the vehicle holds as many items; ``download_mission`` gives them back;
 5. MissionRaw ``start_mission``: AUTO (ArduPlane 10), Telemetry flight mode MISSION;
 6. Action ``hold``: LOITER (12), flight mode HOLD;
-7. Action ``return_to_launch``: RTL (11), flight mode RETURN_TO_LAUNCH.
+7. Action ``return_to_launch``: RTL (11), flight mode RETURN_TO_LAUNCH;
+8. Param ``get_param_int('FS_GCS_ACTION')`` equals the vehicle's (INT32, float-cast), ``set_param_int``
+   changes it;
+9. Telemetry ``altitude().altitude_amsl_m`` within 5 m of GLOBAL_POSITION_INT (the ALTITUDE message);
+10. Action ``do_orbit`` (radius 100 m, 2 km ahead): GUIDED (15), the radius enlarged and announced;
+11. Action ``goto_location``: GUIDED, flying toward the point;
+12. CRUISE (by the scripted station): MAVSDK's flight mode UNKNOWN (its Telemetry has no CRUISE).
+
+Checks 8-12 are new with issue 17 and have not been run here (MAVSDK is not installed on this machine);
+the same sequences are replayed with pymavlink in tests/gcs/test_gcs_conformance.py.
 """
 
 from __future__ import annotations
@@ -87,6 +96,47 @@ def main() -> int:
                 return f"{name}, MAVSDK {want.name}"
             return run
 
+        def param_int():
+            got = par.get_param_int("FS_GCS_ACTION")
+            assert got == int(g.get_parameter("FS_GCS_ACTION")), got
+            par.set_param_int("FS_GCS_ACTION", 2)
+            assert g.get_parameter("FS_GCS_ACTION") == 2.0
+            par.set_param_int("FS_GCS_ACTION", got)
+            return f"read {got}, set 2 and back"
+
+        def altitude():
+            amsl, own = tel.altitude().altitude_amsl_m, g.wait_message("GLOBAL_POSITION_INT", 5.0).alt * 1e-3
+            assert math.isfinite(amsl) and abs(amsl - own) < 5.0, (amsl, own)
+            return f"altitude_amsl_m {amsl:.1f}"
+
+        def ahead(dist_m: float):
+            pos = g.wait_message("GLOBAL_POSITION_INT", 5.0)
+            hdg = math.radians(pos.hdg / 100.0)
+            lat = pos.lat * 1e-7 + dist_m * math.cos(hdg) / 111320.0
+            lon = pos.lon * 1e-7 + dist_m * math.sin(hdg) / (111320.0 * math.cos(math.radians(pos.lat * 1e-7)))
+            return lat, lon, pos.alt * 1e-3
+
+        def orbit():
+            from mavsdk.plugins.action import OrbitYawBehavior
+
+            lat, lon, alt = ahead(2000.0)
+            start = len(g.statustexts)
+            act.do_orbit(100.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, alt)
+            g.wait_mode("GUIDED", timeout_s=30.0)
+            g.wait("radius announced", lambda _: any("below" in t for t in g.statustexts[start:]), 10.0)
+            return "GUIDED, radius enlarged (announced)"
+
+        def goto():
+            lat, lon, alt = ahead(20000.0)
+            act.goto_location(lat, lon, alt, float("nan"))
+            g.wait_mode("GUIDED", timeout_s=30.0)
+            return f"GUIDED toward {lat:.5f} {lon:.5f}"
+
+        def cruise_unknown():
+            g.change_mode("CRUISE")
+            g.wait("MAVSDK flight mode UNKNOWN", lambda _: FlightMode(tel.flight_mode()) == FlightMode.UNKNOWN, 10.0)
+            return "CRUISE, MAVSDK UNKNOWN"
+
         checks.run("discovery", discovery)
         checks.run("telemetry", telemetry)
         checks.run("param", param)
@@ -94,6 +144,11 @@ def main() -> int:
         checks.run("start_mission", mode("AUTO", mis.start_mission, FlightMode.MISSION))
         checks.run("hold", mode("LOITER", act.hold, FlightMode.HOLD))
         checks.run("return_to_launch", mode("RTL", act.return_to_launch, FlightMode.RETURN_TO_LAUNCH))
+        checks.run("get/set_param_int", param_int)
+        checks.run("altitude_amsl_m", altitude)
+        checks.run("do_orbit", orbit)
+        checks.run("goto_location", goto)
+        checks.run("CRUISE shown", cruise_unknown)
     return checks.report(f"flight logs: {out / 'flight'}")
 
 
