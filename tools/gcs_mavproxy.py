@@ -110,7 +110,8 @@ def main() -> int:
             typed("mode FBWA")
             g.wait_mode("FBWA", timeout_s=30.0)
             typed("rc 1 1700")
-            g.wait("bank right", lambda _: g.wait_message("ATTITUDE", 5.0).roll > math.radians(0.3), 60.0)
+            g.wait("bank right", lambda _: (a := g.last.get("ATTITUDE")) is not None and a.roll > math.radians(0.3),
+                   60.0)
             typed("rc 1 0")
             typed("mode CRUISE")
             g.wait_mode("CRUISE", timeout_s=30.0)
