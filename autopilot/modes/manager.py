@@ -471,8 +471,9 @@ class ModeManager:
     def rc_override(self, pwm_us, t_s: float) -> tuple[int, str]:
         """RC_CHANNELS_OVERRIDE: ``pwm_us`` the chan1..chanN raw values (us) at ``t_s`` (s). The sticks are
         the channels RCMAP_ROLL, _PITCH, _THROTTLE, _YAW as (pwm - 1500) / 500 (pitch: high PWM = stick
-        back = nose up); 0, 65534 and 65535 (unused, released) leave that stick as it was. Given up
-        RC_OVERRIDE_TIME s after the last one (:meth:`_watch_rc`)."""
+        back = nose up). As common.xml says: on channels 1-8, 65535 leaves that stick as it was and 0
+        releases it (centred: there is no radio behind the override); on channels 9-18, 0 and 65535 leave
+        it and 65534 releases it. Given up RC_OVERRIDE_TIME s after the last one (:meth:`_watch_rc`)."""
         if self.p["RC_OVERRIDE_TIME"] == 0:
             return DENIED, "RC override: disabled (RC_OVERRIDE_TIME 0)"
         sticks = list(self._sticks)
@@ -480,7 +481,13 @@ class ModeManager:
         for axis, name, sign in ((1, "RCMAP_ROLL", 1.0), (0, "RCMAP_PITCH", -1.0), (2, "RCMAP_THROTTLE", 1.0),
                                  (3, "RCMAP_YAW", 1.0)):
             k = int(self.p[name]) - 1
-            if k >= len(pwm_us) or pwm_us[k] in (0, 65534, 65535):
+            if k >= len(pwm_us):
+                continue
+            ignore, release = ((65535,), 0) if k < 8 else ((0, 65535), 65534)
+            if pwm_us[k] in ignore:
+                continue
+            if pwm_us[k] == release:
+                sticks[axis], used = 0.0, True
                 continue
             if not 800 <= pwm_us[k] <= 2200:
                 return self._refuse(DENIED, f"RC override: channel {k + 1} at {pwm_us[k]} us outside 800..2200")

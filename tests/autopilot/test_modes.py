@@ -514,7 +514,8 @@ def test_a_reposition_inside_the_loiter_radius_flies_to_the_point_then_circles_i
 
 def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
     """MAVProxy's `rc 1 1800` (RC_CHANNELS_OVERRIDE, channel 1 at 1800 us): FBWA banks right by 0.6 of the
-    bank limit; pitch channel high = nose up; released channels (0) keep their stick; RC_OVERRIDE_TIME s
+    bank limit; pitch channel high = nose up; ignored channels (65535) keep their stick, released ones (0)
+    centre it; RC_OVERRIDE_TIME s
     after the last override the sticks centre, announced; RCMAP_ROLL moves the roll stick to another channel."""
     r = Run(dt=0.5, law_names=("aileron", "elevator", "rudder", "thrust"),
             law_limits=([-0.1, -0.1, -0.1, -20.0], [0.1, 0.1, 0.1, 20.0]))
@@ -524,9 +525,12 @@ def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
     dem = r.step()
     full = dem.bank_rad / 0.6
     assert dem.bank_rad > 0.0 and dem.pitch_rad == pytest.approx(0.05)
-    r.mm.rc_override([0, 1700, 0, 0] + [65535] * 14, r.t)  # pitch only: roll kept
+    r.mm.rc_override([65535, 1700, 65535, 65535] + [0] * 14, r.t)  # pitch only: roll kept (65535: ignore)
     dem = r.step()
     assert dem.bank_rad == pytest.approx(0.6 * full) and dem.pitch_rad > 0.05
+    r.mm.rc_override([0, 65535, 65535, 65535] + [0] * 14, r.t)  # `rc 1 0`: roll released, centred
+    assert r.step().bank_rad == 0.0
+    r.mm.rc_override([1800] + [65535] * 17, r.t)
     assert r.mm.rc_override([3000] + [0] * 17, r.t)[0] == M.DENIED  # out of range: nothing changes
     assert r.step().bank_rad == pytest.approx(0.6 * full)
     r.run(r.p["RC_OVERRIDE_TIME"] + 1.0)
@@ -535,5 +539,5 @@ def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
     r.mm.rc_override([1800, 1500, 1500, 1500, 1200] + [0] * 13, r.t)
     assert r.step().bank_rad == pytest.approx(-0.6 * full)
     assert r.mm.set_mode(M.MANUAL, r.t)[0]
-    r.mm.rc_override([0, 0, 0, 1750] + [0] * 14, r.t)  # yaw channel: rudder (right pedal -> negative)
+    r.mm.rc_override([65535, 65535, 65535, 1750] + [0] * 14, r.t)  # yaw channel: rudder (right pedal -> negative)
     assert r.step().manual[2] == pytest.approx(-0.5 * 0.1)
