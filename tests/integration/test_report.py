@@ -344,14 +344,15 @@ def test_the_verdict_column_judges_the_paper_bounds_and_the_design_limits():
     from sitl.jobs.report.page import bounds_for, verdict_line, verdicts
 
     summary = {"max_local_airspeed_drop_m_s": 1.51, "max_cl_over_clmax": 0.8, "max_yaw_rate_deg_s": 0.5,
-               "max_abs_bank_deg": 1.5}
+               "max_abs_bank_main_deg": 1.5, "max_abs_bank_deg": 1.5}
     v = verdicts(summary, bounds_for(None))
     assert v["max_local_airspeed_drop_m_s"]["pass"] is False and v["max_yaw_rate_deg_s"]["pass"] is True
-    assert v["max_abs_bank_deg"]["pass"] is True  # within BANK_LIM, 2.1 deg
+    assert v["max_abs_bank_main_deg"]["pass"] is True  # within BANK_LIM, 2.1 deg
     line = verdict_line(v)
     assert line.startswith("FAIL: 3 of 4") and "max_local_airspeed_drop_m_s 1.51 (limit <= 1.198)" in line
     v3 = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0, heading_reach_time_s=float("nan")), bounds_for("S3"))
     assert v3["max_abs_bank_deg"]["pass"] is False and v3["heading_reach_time_s"]["pass"] is None
-    assert verdict_line(v3).startswith("FAIL: 3 of 4 bounds met (1 not computed)")
+    assert verdict_line(v3).startswith("FAIL: 4 of 5 bounds met (1 not computed)")
     ok = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0), bounds_for(None))
+    assert metrics(synthetic(time(1.0)), [], AF)["max_abs_bank_main_deg"] == 0.0
     assert verdict_line(ok) == "PASS: 4 of 4 bounds met"

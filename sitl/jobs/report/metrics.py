@@ -427,6 +427,7 @@ def _metrics(f: _Flight) -> dict:
     # ---------------------------------------------------------------- attitude and shape
     bank, pitch = f.d_euler[..., 0], f.d_euler[..., 1]
     out["max_abs_bank_deg"] = _deg(np.abs(f.euler[..., 0]).max())
+    out["max_abs_bank_main_deg"] = _deg(np.abs(f.euler[:, m, 0]).max())  # the bank the laws command (BANK_LIM)
     out["max_pitch_change_deg"] = _deg(np.abs(pitch).max())
     for name, dev, axis in (("bank", bank, 0), ("pitch", pitch, 1)):
         out[f"max_{name}_difference_neighbour_deg"] = _deg(np.abs(_wrap(np.diff(dev, axis=1))).max()) if f.n > 1 else 0.0

@@ -77,7 +77,7 @@ BOUNDS: dict[str, dict[str, tuple[str, float, str]]] = {
         "max_local_airspeed_drop_m_s": ("<=", AIRSPEED_DROP_LIMIT_M_S, "paper Sect. 3.1 (AIRSPD_MARGIN)"),
         "max_cl_over_clmax": ("<=", CL_OVER_CLMAX_LIMIT, "paper Sect. 3.1"),
         "max_yaw_rate_deg_s": ("<=", YAW_RATE_LIMIT_DEG_S, "paper Sect. 3.1 (YAW_RATE_MAX)"),
-        "max_abs_bank_deg": ("<=", _bank_limit_deg(), "design: BANK_LIM"),
+        "max_abs_bank_main_deg": ("<=", _bank_limit_deg(), "design: BANK_LIM (the main aircraft's bank command)"),
     },
     "S1": {"pitch_step_settling_time_s": ("<=", 20.0, "paper Sect. 3.2.2")},
     "S3": {"heading_reach_time_s": ("<=", 160.0, "paper Sect. 3.3, Fig. 9"),
