@@ -63,7 +63,7 @@ class Progress:
 
         from tqdm import tqdm
 
-        self.n_commands, self.done = n_commands, 0
+        self.n_commands, self.done, self.enabled = n_commands, 0, enabled
         self.bar = tqdm(total=round(float(duration_s), 1), unit="sim s", disable=not enabled, leave=True,
                         mininterval=period_s if sys.stderr.isatty() else 10.0, dynamic_ncols=True,
                         bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}, "
@@ -96,10 +96,11 @@ class Progress:
         """One scripted command sent and answered: printed above the bar, counted."""
         self.done += 1
         self._postfix()
-        self.bar.write(f"mba fly: {text}")
+        self.note(f"mba fly: {text}")
 
     def note(self, text: str) -> None:
-        self.bar.write(text)
+        if self.enabled:
+            self.bar.write(text, file=sys.stderr)
 
     def close(self) -> None:
         self._stop.set()

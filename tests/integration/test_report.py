@@ -356,3 +356,22 @@ def test_the_verdict_column_judges_the_paper_bounds_and_the_design_limits():
     ok = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0), bounds_for(None))
     assert metrics(synthetic(time(1.0)), [], AF)["max_abs_bank_main_deg"] == 0.0
     assert verdict_line(ok) == "PASS: 4 of 4 bounds met"
+
+
+def test_the_fly_progress_bar_follows_simulated_time_and_counts_commands(capsys):
+    """mba fly's bar: the simulated time read from the clock, the commands done in its postfix, the lines
+    above it on stderr; disabled (--json) it prints nothing."""
+    from sitl.jobs.fly import Progress
+
+    clock = {"t": 0.0}
+    p = Progress(100.0, 2, enabled=True, period_s=0.01).start(lambda: clock["t"])
+    clock["t"] = 42.0
+    p.command("t = 20 s: heading change +30 deg: accepted")
+    p.close()
+    assert p.bar.n == pytest.approx(42.0) and p.done == 1
+    err = capsys.readouterr()
+    assert "heading change +30 deg" in err.err and "commands 1/2" in err.err and err.out == ""
+    q = Progress(100.0, 1, enabled=False).start(lambda: 10.0)
+    q.command("silent")
+    q.close()
+    assert capsys.readouterr() == ("", "")
