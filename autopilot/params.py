@@ -74,6 +74,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
+    ParamDef("ALT_RATE_MAX", "m/s", 0.0, 20.0, 0.25, "largest climb or descent rate of the altitude reference: a "
+             "new altitude target is approached along a ramp at this rate, within what the spare thrust sustains "
+             "(hale10: about 0.34 m/s), so the climb does not trade the airspeed margin; 0: the target is a step"),
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
     ParamDef("HDG_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
              "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),

@@ -65,6 +65,7 @@ class ModeManager:
         self._psi_cmd: float | None = None
         self._psi_rate = 0.0  # rate of the heading reference (rad/s; nav.slew_heading's trapezoid)
         self._alt = float("nan")
+        self._alt_ref: float | None = None  # the altitude reference ramping to _alt at ALT_RATE_MAX (m MSL)
         self._hdg = float("nan")
         self._hdg_course = False
         self._speed: float | None = None
@@ -168,6 +169,7 @@ class ModeManager:
         old = self._active
         if not old.guidance or self._psi_cmd is None:
             self._psi_cmd, self._psi_rate = (est.heading_rad if est is not None else None), 0.0
+            self._alt_ref = None
         if est is not None and (not old.guidance or not math.isfinite(self._alt)):
             self._alt = est.altitude_m
         old.exit()
@@ -334,8 +336,19 @@ class ModeManager:
                                                          self.p.si("TURN_ACC"), dt)
         self.nav_bearing_rad = self._psi_cmd
         self.alt_error_m = self._alt - est.altitude_m
-        return Demand("guidance", altitude_m=self._alt, heading_rad=self._psi_cmd,
+        return Demand("guidance", altitude_m=self._ramp_altitude(est, dt), heading_rad=self._psi_cmd,
                       airspeed_m_s=self.speed_target_m_s)
+
+    def _ramp_altitude(self, est, dt: float) -> float:
+        """The altitude reference (m MSL): from the present altitude (entering guidance) toward the target
+        at ALT_RATE_MAX (0: the target itself), so a climb asks no more than the spare thrust sustains."""
+        rate = self.p["ALT_RATE_MAX"]
+        if rate <= 0.0 or not math.isfinite(self._alt):
+            self._alt_ref = self._alt
+            return self._alt
+        ref = est.altitude_m if self._alt_ref is None or not math.isfinite(self._alt_ref) else self._alt_ref
+        self._alt_ref = ref + max(-rate * dt, min(rate * dt, self._alt - ref))
+        return self._alt_ref
 
     # ------------------------------------------------------------------ mission commands
     def set_mission(self, mission) -> None:
