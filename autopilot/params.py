@@ -1,8 +1,9 @@
 """Autopilot parameters: every one defined once, with name, unit, range, default and description.
 
-Names follow the MAVLink limit of 16 characters. Values are stored as floats (the parameter protocol's
-MAV_PARAM_TYPE_REAL32 for all); angles are in degrees at this edge (as ground stations show them) and
-converted to SI by the modules that read them (``ParamStore.si``).
+Names follow the MAVLink limit of 16 characters. Values are stored as floats; an ``integer`` parameter
+holds integral values only and is announced as MAV_PARAM_TYPE_INT32 (:attr:`ParamDef.mav_type`, the
+value float-cast as ArduPilot sends it), every other one as REAL32. Angles are in degrees at this edge
+(as ground stations show them) and converted to SI by the modules that read them (``ParamStore.si``).
 
 Files: MAVProxy/Mission Planner ``.parm`` text, one ``NAME VALUE`` (or ``NAME,VALUE``) per line, ``#``
 comments. A bad file is refused with the file, the line and the reason, and changes nothing; saving
@@ -37,6 +38,13 @@ class ParamDef:
     readonly: bool = False
 
     @property
+    def mav_type(self) -> int:
+        """The MAV_PARAM_TYPE announced: INT32 for an integer parameter, REAL32 otherwise (ArduPilot
+        announces its storage width, INT8/INT16/INT32; one width here, as every value fits INT32 and
+        MAVSDK's ``get_param_int`` reads INT32)."""
+        return MAV_PARAM_TYPE_INT32 if self.integer else MAV_PARAM_TYPE_REAL32
+
+    @property
     def doc(self) -> str:
         """The description with how the code reads it (read at start, read-only)."""
         tags = [t for t, on in (("read-only", self.readonly), ("read at start", self.at_start)) if on]
@@ -44,6 +52,8 @@ class ParamDef:
 
 
 DEG = math.pi / 180.0
+MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = 6, 9
+"""common.xml MAV_PARAM_TYPE values (kept here: the parameter table imports no MAVLink)."""
 GATE_SIGMA_0999 = 3.2905267314918945
 """The gate in standard deviations whose two-sided normal probability is 0.999 (norm.isf(0.0005))."""
 
@@ -64,6 +74,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
+    ParamDef("ALT_RATE_MAX", "m/s", 0.0, 20.0, 0.25, "largest climb or descent rate of the altitude reference: a "
+             "new altitude target is approached along a ramp at this rate, within what the spare thrust sustains "
+             "(hale10: about 0.34 m/s), so the climb does not trade the airspeed margin; 0: the target is a step"),
     ParamDef("HDG_K", "-", 0.01, 5.0, 0.25, "heading law gain: Phi_cmd = HDG_K (Psi_cmd - Psi)"),
     ParamDef("HDG_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the bank command: + HDG_FF x the bank of a "
              "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),
@@ -121,6 +134,15 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "AIRSPD_CRUISE (the design's range of interest)"),
     ParamDef("NAV_ALT_MIN", "m", -500.0, 50000.0, 0.0, "lowest altitude (MSL) a command or mission may ask"),
     ParamDef("NAV_ALT_MAX", "m", -500.0, 50000.0, 30000.0, "highest altitude (MSL) a command or mission may ask"),
+    # stick input by RC_CHANNELS_OVERRIDE (autopilot/modes/manager.py): ArduPilot's channel map and timeout
+    ParamDef("RCMAP_ROLL", "-", 1, 18, 1, "RC_CHANNELS_OVERRIDE channel of the roll stick", True),
+    ParamDef("RCMAP_PITCH", "-", 1, 18, 2, "RC_CHANNELS_OVERRIDE channel of the pitch stick (high PWM: "
+             "stick back, nose up)", True),
+    ParamDef("RCMAP_THROTTLE", "-", 1, 18, 3, "RC_CHANNELS_OVERRIDE channel of the throttle (1500 us: trim "
+             "thrust in MANUAL, the speed target in FBWA)", True),
+    ParamDef("RCMAP_YAW", "-", 1, 18, 4, "RC_CHANNELS_OVERRIDE channel of the rudder", True),
+    ParamDef("RC_OVERRIDE_TIME", "s", -1.0, 120.0, 3.0, "RC override given up this long after the last "
+             "RC_CHANNELS_OVERRIDE (the sticks centred, announced); -1: never; 0: overrides ignored"),
     ParamDef("GCS_APM_COMPAT", "-", 0, 1, 1, "1: HEARTBEAT says ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA), so ground "
              "stations use ArduPlane mode names and send a home item at mission seq 0; 0: generic autopilot, no "
              "home item", True, at_start=True),
@@ -219,9 +241,10 @@ class ParamStore:
 
 def reference_markdown() -> str:
     """The parameter reference table for the README, generated from the definitions."""
-    rows = ["| name | unit | range | default | description |", "| --- | --- | --- | --- | --- |"]
+    rows = ["| name | type | unit | range | default | description |", "| --- | --- | --- | --- | --- | --- |"]
     for p in DEFINITIONS:
-        rows.append(f"| `{p.name}` | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.doc} |")
+        kind = "INT32" if p.integer else "REAL32"
+        rows.append(f"| `{p.name}` | {kind} | {p.unit} | {p.min:g} .. {p.max:g} | {p.default:g} | {p.doc} |")
     return "\n".join(rows)
 
 

@@ -65,10 +65,12 @@ class ModeManager:
         self._psi_cmd: float | None = None
         self._psi_rate = 0.0  # rate of the heading reference (rad/s; nav.slew_heading's trapezoid)
         self._alt = float("nan")
+        self._alt_ref: float | None = None  # the altitude reference ramping to _alt at ALT_RATE_MAX (m MSL)
         self._hdg = float("nan")
         self._hdg_course = False
         self._speed: float | None = None
         self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self._rc_last: float | None = None  # time of the last RC_CHANNELS_OVERRIDE (s), None: none active
         self._pos_bad_since: float | None = None
         self._gcs_last: float | None = None
         self.gcs_failsafe = False
@@ -130,6 +132,10 @@ class ModeManager:
         """Queue a STATUSTEXT."""
         self._events.append((int(severity), text))
 
+    def queued(self, text: str) -> bool:
+        """A STATUSTEXT with exactly ``text`` is queued (the command layer then does not repeat a refusal)."""
+        return any(t == text for _, t in self._events)
+
     def _refuse(self, code: int, reason: str) -> tuple[int, str]:
         self.event(WARNING, reason)
         return code, reason
@@ -163,6 +169,7 @@ class ModeManager:
         old = self._active
         if not old.guidance or self._psi_cmd is None:
             self._psi_cmd, self._psi_rate = (est.heading_rad if est is not None else None), 0.0
+            self._alt_ref = None
         if est is not None and (not old.guidance or not math.isfinite(self._alt)):
             self._alt = est.altitude_m
         old.exit()
@@ -211,6 +218,7 @@ class ModeManager:
             self._engage_initial()
         self._watch_estimate(est)
         self._watch_gcs(t_s)
+        self._watch_rc(t_s)
         return self._active.update(est, dt)
 
     def _engage_initial(self) -> None:
@@ -301,15 +309,23 @@ class ModeManager:
         return nav.min_turn_radius(self.p, v, self.half_span_m, w)
 
     def _restart_slew(self, heading_des: float) -> None:
-        """A new heading target that lies on the other side of the present heading from the slewed command
-        (a reversal while the command leads the turn) restarts the slew from the present heading, so the
-        formation turns the new way at once instead of first following the old command back."""
+        """A new heading target that the slewed command would have to turn back to (it lies behind the
+        command as seen from the present heading: a reversal, or a target between the heading and a
+        command that leads the turn) restarts the slew from the present heading, at the formation's
+        present yaw rate when that turns toward the target (else 0), so the formation turns toward the
+        new target at once instead of first following the old command. A target beyond the command, on
+        the side it leads, keeps the command (a turn that goes on has no glitch)."""
         est = self._est
         if self._psi_cmd is None or est is None:
             return
         lead = wrap_pi(self._psi_cmd - est.heading_rad)
-        if lead * wrap_pi(heading_des - est.heading_rad) < 0.0:
-            self._psi_cmd, self._psi_rate = est.heading_rad, 0.0
+        if lead * wrap_pi(heading_des - self._psi_cmd) < 0.0:
+            to_go = wrap_pi(heading_des - est.heading_rad)
+            rates = est.rates_body_rad_s
+            r = float(rates[(rates.shape[0] - 1) // 2, 2])  # the main (middle) aircraft's yaw rate
+            rate = nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m)
+            self._psi_cmd = est.heading_rad
+            self._psi_rate = max(-rate, min(rate, r)) if r * to_go > 0.0 else 0.0
 
     def guidance(self, est, dt: float, heading_des: float) -> Demand:
         """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""
@@ -320,8 +336,19 @@ class ModeManager:
                                                          self.p.si("TURN_ACC"), dt)
         self.nav_bearing_rad = self._psi_cmd
         self.alt_error_m = self._alt - est.altitude_m
-        return Demand("guidance", altitude_m=self._alt, heading_rad=self._psi_cmd,
+        return Demand("guidance", altitude_m=self._ramp_altitude(est, dt), heading_rad=self._psi_cmd,
                       airspeed_m_s=self.speed_target_m_s)
+
+    def _ramp_altitude(self, est, dt: float) -> float:
+        """The altitude reference (m MSL): from the present altitude (entering guidance) toward the target
+        at ALT_RATE_MAX (0: the target itself), so a climb asks no more than the spare thrust sustains."""
+        rate = self.p["ALT_RATE_MAX"]
+        if rate <= 0.0 or not math.isfinite(self._alt):
+            self._alt_ref = self._alt
+            return self._alt
+        ref = est.altitude_m if self._alt_ref is None or not math.isfinite(self._alt_ref) else self._alt_ref
+        self._alt_ref = ref + max(-rate * dt, min(rate * dt, self._alt - ref))
+        return self._alt_ref
 
     # ------------------------------------------------------------------ mission commands
     def set_mission(self, mission) -> None:
@@ -453,6 +480,46 @@ class ModeManager:
         self._guided.reposition(float(lat_rad), float(lon_rad), abs(radius_m or 0.0), direction, alt)
         self.event(INFO, f"GUIDED: to {math.degrees(lat_rad):.6f} {math.degrees(lon_rad):.6f} {alt:.0f} m")
         return ACCEPTED, ""
+
+    def rc_override(self, pwm_us, t_s: float) -> tuple[int, str]:
+        """RC_CHANNELS_OVERRIDE: ``pwm_us`` the chan1..chanN raw values (us) at ``t_s`` (s). The sticks are
+        the channels RCMAP_ROLL, _PITCH, _THROTTLE, _YAW as (pwm - 1500) / 500 (pitch: high PWM = stick
+        back = nose up). As common.xml says: on channels 1-8, 65535 leaves that stick as it was and 0
+        releases it (centred: there is no radio behind the override); on channels 9-18, 0 and 65535 leave
+        it and 65534 releases it. Given up RC_OVERRIDE_TIME s after the last one (:meth:`_watch_rc`)."""
+        if self.p["RC_OVERRIDE_TIME"] == 0:
+            return DENIED, "RC override: disabled (RC_OVERRIDE_TIME 0)"
+        sticks = list(self._sticks)
+        used = False
+        for axis, name, sign in ((1, "RCMAP_ROLL", 1.0), (0, "RCMAP_PITCH", -1.0), (2, "RCMAP_THROTTLE", 1.0),
+                                 (3, "RCMAP_YAW", 1.0)):
+            k = int(self.p[name]) - 1
+            if k >= len(pwm_us):
+                continue
+            ignore, release = ((65535,), 0) if k < 8 else ((0, 65535), 65534)
+            if pwm_us[k] in ignore:
+                continue
+            if pwm_us[k] == release:
+                sticks[axis], used = 0.0, True
+                continue
+            if not 800 <= pwm_us[k] <= 2200:
+                return self._refuse(DENIED, f"RC override: channel {k + 1} at {pwm_us[k]} us outside 800..2200")
+            sticks[axis] = sign * max(-1.0, min(1.0, (float(pwm_us[k]) - 1500.0) / 500.0))
+            used = True
+        if not used:
+            return ACCEPTED, ""
+        if self._rc_last is None:
+            self.event(INFO, "RC override active")
+        self._rc_last = float(t_s)
+        return self.manual_input(*sticks)
+
+    def _watch_rc(self, t_s: float) -> None:
+        timeout = self.p["RC_OVERRIDE_TIME"]
+        if self._rc_last is None or timeout < 0 or t_s - self._rc_last <= timeout:
+            return
+        self._rc_last = None
+        self._sticks = (0.0, 0.0, 0.0, 0.0)
+        self.event(WARNING, f"RC override lost for {timeout:g} s: sticks centred")
 
     def manual_input(self, x: float, y: float, z: float, r: float, t_s: float | None = None) -> tuple[int, str]:
         """MANUAL_CONTROL / RC override sticks, normalised -1..1: x pitch (forward = nose down), y roll

@@ -469,3 +469,75 @@ def test_one_class_per_mode_behind_the_manager():
 
     r.mm._modes[M.CRUISE] = r.mm._active = Probe(r.mm)
     assert r.mm.step(r.t, r.sim.estimate(r.t), True).kind == "trim"
+
+
+def test_a_target_between_the_heading_and_a_leading_command_turns_back_at_once():
+    """+60 deg; while the command leads the turn, a target between the heading and the command: the slew
+    restarts from the present heading (the old command would first carry the turn on past the target)."""
+    r = Run(dt=0.5)
+    r.run(11)
+    r.mm.change_heading(math.radians(60.0))
+    r.run(60, until=lambda run: run.sim.psi > math.radians(20.0))
+    psi0 = r.sim.psi
+    assert nav.wrap_pi(r.mm._psi_cmd - psi0) > math.radians(1.0)
+    target = psi0 + math.radians(0.5)
+    assert r.mm.change_heading(target)[0] == M.ACCEPTED
+    assert r.mm._psi_cmd == r.mm._est.heading_rad  # from the present heading (the last estimate's)
+    beyond = []
+    for _ in range(240):
+        r.step()
+        beyond.append(nav.wrap_pi(r.sim.psi - target))
+    assert abs(beyond[-1]) < math.radians(0.3)
+    assert max(beyond) < math.radians(2.0)  # the old command would have carried it on toward 60 deg
+
+
+def test_a_reposition_inside_the_loiter_radius_flies_to_the_point_then_circles_it():
+    """A point 1.5 km away, 43 deg right, LOITER_RAD 4 km: the first turn is to the right, the formation
+    passes close to the point, then circles it at the radius (ArduPlane's behaviour)."""
+    r = Run(psi=0.0)
+    r.run(11)
+    n0, e0 = r.sim.n, r.sim.e
+    bearing = math.radians(43.0)
+    lat, lon = nav.offset_latlon(LAT0, LON0, n0 + 1500.0 * math.cos(bearing), e0 + 1500.0 * math.sin(bearing), ALT0)
+    assert r.mm.reposition(lat, lon, ALT0, None) == (M.ACCEPTED, "")
+    r.run(20)
+    assert nav.wrap_pi(r.sim.psi) > math.radians(5.0)  # turning right, toward the point
+    target = ne_of(lat, lon)
+    r.run(4000)
+    closest = min(math.hypot(n - target[0], e - target[1]) for t, n, e, h, m in r.log)
+    assert closest < 1000.0
+    assert any("point reached" in t for t in r.texts())
+    rad = max(r.p["LOITER_RAD"], nav.min_turn_radius(r.p, 33.15, HALF_SPAN))
+    lo, hi = circle_stats(r.log, target, r.t - 1000)
+    assert rad * 0.97 < lo and hi < rad * 1.03
+
+
+def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
+    """MAVProxy's `rc 1 1800` (RC_CHANNELS_OVERRIDE, channel 1 at 1800 us): FBWA banks right by 0.6 of the
+    bank limit; pitch channel high = nose up; ignored channels (65535) keep their stick, released ones (0)
+    centre it; RC_OVERRIDE_TIME s
+    after the last override the sticks centre, announced; RCMAP_ROLL moves the roll stick to another channel."""
+    r = Run(dt=0.5, law_names=("aileron", "elevator", "rudder", "thrust"),
+            law_limits=([-0.1, -0.1, -0.1, -20.0], [0.1, 0.1, 0.1, 20.0]))
+    r.run(11)
+    assert r.mm.set_mode(M.FBWA, r.t)[0]
+    assert r.mm.rc_override([1800] + [0] * 17, r.t) == (M.ACCEPTED, "")
+    dem = r.step()
+    full = dem.bank_rad / 0.6
+    assert dem.bank_rad > 0.0 and dem.pitch_rad == pytest.approx(0.05)
+    r.mm.rc_override([65535, 1700, 65535, 65535] + [0] * 14, r.t)  # pitch only: roll kept (65535: ignore)
+    dem = r.step()
+    assert dem.bank_rad == pytest.approx(0.6 * full) and dem.pitch_rad > 0.05
+    r.mm.rc_override([0, 65535, 65535, 65535] + [0] * 14, r.t)  # `rc 1 0`: roll released, centred
+    assert r.step().bank_rad == 0.0
+    r.mm.rc_override([1800] + [65535] * 17, r.t)
+    assert r.mm.rc_override([3000] + [0] * 17, r.t)[0] == M.DENIED  # out of range: nothing changes
+    assert r.step().bank_rad == pytest.approx(0.6 * full)
+    r.run(r.p["RC_OVERRIDE_TIME"] + 1.0)
+    assert r.step().bank_rad == 0.0 and any("RC override lost" in t for t in r.texts())
+    r.p.set("RCMAP_ROLL", 5)
+    r.mm.rc_override([1800, 1500, 1500, 1500, 1200] + [0] * 13, r.t)
+    assert r.step().bank_rad == pytest.approx(-0.6 * full)
+    assert r.mm.set_mode(M.MANUAL, r.t)[0]
+    r.mm.rc_override([65535, 65535, 65535, 1750] + [0] * 14, r.t)  # yaw channel: rudder (right pedal -> negative)
+    assert r.step().manual[2] == pytest.approx(-0.5 * 0.1)

@@ -123,6 +123,11 @@ def test_probabilities_count_the_groups(tmp_path):
     assert [(x["amplitude_m_s"], x["n"], x["k"]) for x in t] == [(0.1, 2, 1), (0.2, 3, 2)]
     dep = probability_table(rows, "amplitude_m_s", None, lambda r: r["departed"])
     assert [x["k"] for x in dep] == [0, 1]
+    # list-valued factors (a gust's aircraft) are grouped like the parquet column holds them
+    rows2 = [judge({"case_id": str(i), "aircraft": [k], "amplitude_m_s": 1.0, "max_bank_difference_any_deg": 1.0,
+                    "error": None}, spec) for i, k in enumerate([1, 2, 2])]
+    t2 = probability_table(rows2, "amplitude_m_s", "aircraft", lambda r: not r["passed"])
+    assert sorted((x["by"], x["n"]) for x in t2) == [("[1]", 1), ("[2]", 2)]
     # a row that errored fails even if its metrics pass
     assert judge({"case_id": "e", "max_bank_difference_any_deg": 0.0, "error": "boom"}, spec)["passed"] is False
 

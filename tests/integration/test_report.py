@@ -215,6 +215,28 @@ def test_bank_differences_wrap_through_180_deg():
     assert m["max_bank_difference_neighbour_deg"] == pytest.approx(10.0, rel=1e-6)
 
 
+def test_the_bank_difference_of_any_pair_is_wrapped():
+    """AC4 rolls to +179.8 deg and AC8 to -179.8 deg (a departed flight): at the end they are 0.4 deg apart,
+    and no pair is ever more than 180 deg apart (max - min of the wrapped banks would say 359.6)."""
+    t = time(2.0)
+    bank = np.zeros((t.size, N))
+    bank[:, 3] = np.linspace(0.0, math.radians(179.8), t.size)
+    bank[:, 7] = -bank[:, 3]
+    m = metrics(synthetic(t, bank=bank), [], AF)
+    assert 179.0 < m["max_bank_difference_any_deg"] <= 180.0 + 1e-9
+
+
+def test_a_climb_that_reaches_its_band_at_the_end_has_not_settled():
+    """A slow climb entering the +-1 m band 5 s before the log ends: a reach time, no settling time; the
+    same climb 30 s earlier settles at its reach time (it stays in the band longer than the dwell)."""
+    t = time(200.0)
+    for t_reach, settled in ((195.0, False), (165.0, True)):
+        alt = AF.design_point.altitude_m + np.minimum(t, t_reach) / t_reach * 49.0 + np.maximum(t - t_reach, 0) * 0.02
+        m = metrics(synthetic(t, altitude=alt), [Command(0.0, "altitude", 50.0, relative=True)], AF)
+        assert m["altitude_reach_time_s"] == pytest.approx(t_reach, abs=0.05)
+        assert math.isnan(m["altitude_settling_time_s"]) != settled
+
+
 # --------------------------------------------------------------------------- command tables
 GOOD = """duration_s = 100.0
 [[event]]
@@ -300,6 +322,7 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
         assert f"]({name})" in md
     assert "| `max_vertical_wind_m_s` |" in md and "Sect. 3.2.2, Eq. 32" in md and "not reported" in md
     data = json.loads((run / "summary.json").read_text())
+    assert "| verdict |" in md and f"**Verdict: {data['verdict']}**" in md and md.rstrip().endswith(data["verdict"])
     assert data["max_vertical_wind_m_s"] == pytest.approx(6.36, abs=0.5)  # mean over AC2's panels
     assert data["max_local_airspeed_drop_m_s"] > 0.0
     assert "stall_margin.png" in pngs and "## Local stall margin" in md and "| `max_cl_over_clmax` |" in md
@@ -313,3 +336,42 @@ def test_write_report_of_a_short_sitl_run(tmp_path):
     assert main([str(tmp_path), "--paper", "none"]) == 0
     assert json.loads((tmp_path / "summary.json").read_text())["commands"][0]["heading_final_error_deg"] is not None
     assert "Paper Fig. 8" not in (tmp_path / "report.md").read_text()
+
+
+def test_the_verdict_column_judges_the_paper_bounds_and_the_design_limits():
+    """The demo's 1.51 m/s local airspeed drop (limit 1.198) fails and is named in the one-line verdict; a
+    metric not computed is 'n/a', not a pass; S3 judges the bank against the paper's 1 deg."""
+    from sitl.jobs.report.page import bounds_for, verdict_line, verdicts
+
+    summary = {"max_local_airspeed_drop_m_s": 1.51, "max_cl_over_clmax": 0.8, "max_yaw_rate_deg_s": 0.5,
+               "max_abs_bank_main_deg": 1.5, "max_abs_bank_deg": 1.5}
+    v = verdicts(summary, bounds_for(None))
+    assert v["max_local_airspeed_drop_m_s"]["pass"] is False and v["max_yaw_rate_deg_s"]["pass"] is True
+    assert v["max_abs_bank_main_deg"]["pass"] is True  # within BANK_LIM, 2.1 deg
+    line = verdict_line(v)
+    assert line.startswith("FAIL: 3 of 4") and "max_local_airspeed_drop_m_s 1.51 (limit <= 1.198)" in line
+    v3 = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0, heading_reach_time_s=float("nan")), bounds_for("S3"))
+    assert v3["max_abs_bank_deg"]["pass"] is False and v3["heading_reach_time_s"]["pass"] is None
+    assert verdict_line(v3).startswith("FAIL: 4 of 5 bounds met (1 not computed)")
+    ok = verdicts(dict(summary, max_local_airspeed_drop_m_s=1.0), bounds_for(None))
+    assert metrics(synthetic(time(1.0)), [], AF)["max_abs_bank_main_deg"] == 0.0
+    assert verdict_line(ok) == "PASS: 4 of 4 bounds met"
+
+
+def test_the_fly_progress_bar_follows_simulated_time_and_counts_commands(capsys):
+    """mba fly's bar: the simulated time read from the clock, the commands done in its postfix, the lines
+    above it on stderr; disabled (--json) it prints nothing."""
+    from sitl.jobs.fly import Progress
+
+    clock = {"t": 0.0}
+    p = Progress(100.0, 2, enabled=True, period_s=0.01).start(lambda: clock["t"])
+    clock["t"] = 42.0
+    p.command("t = 20 s: heading change +30 deg: accepted")
+    p.close()
+    assert p.bar.n == pytest.approx(42.0) and p.done == 1
+    err = capsys.readouterr()
+    assert "heading change +30 deg" in err.err and "commands 1/2" in err.err and err.out == ""
+    q = Progress(100.0, 1, enabled=False).start(lambda: 10.0)
+    q.command("silent")
+    q.close()
+    assert capsys.readouterr() == ("", "")

@@ -34,11 +34,12 @@ RESULTS = "results.parquet"
 
 def judge(row: dict, spec: CampaignSpec) -> dict:
     """``row`` with ``pass_<metric>`` per criterion and ``passed`` (no error, every criterion met; the
-    criterion ``departed eq false`` is judged on the row's own ``departed``)."""
-    out = dict(row)
+    criterion ``departed eq false`` is judged on the row's own ``departed``). Values are made what a
+    parquet column holds (lists as JSON text, non-finite numbers None), so fresh and resumed rows agree."""
+    out = {k: _plain(v) for k, v in row.items()}
     ok = row.get("error") is None
     for c in spec.criteria:
-        p = c.passes(row.get(c.metric))
+        p = c.passes(out.get(c.metric))
         out[f"pass_{c.metric}"] = p
         ok = ok and p
     out["passed"] = bool(ok)
