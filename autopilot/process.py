@@ -15,7 +15,8 @@ Ground stations (:mod:`autopilot.gcs.server`): ``--gcs`` endpoints (default ``ud
 and ``udpin:127.0.0.1:14540``), serviced after every loop; ``--no-gcs`` runs without them.
 ``--state-dir`` keeps parameters, the mission and the signing timestamp across runs; ``--tlog`` logs
 every ground-station message; ``--signing-key`` (a file readable by its owner only) turns on MAVLink 2
-signing for the ground-station links.
+signing for the ground-station links. ``--link-key`` (a 0600 file of :mod:`autopilot.interface.link_key`,
+written by ``mba fly``) authenticates the SITL link: only frames carrying its token are flown.
 
 At the end it prints the loop statistics (loops, overruns, period and compute time) and the link counts.
 """
@@ -41,7 +42,7 @@ DEFAULT_GCS = ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14540")
 
 def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = None, timeout_s: float = 10.0,
         controller_path=None, realtime: bool = False, gcs=DEFAULT_GCS, state_dir=None, tlog=None,
-        signing_key=None, params_file=None, log=print) -> dict:
+        signing_key=None, params_file=None, link_token: int = 0, log=print) -> dict:
     """Fly until the SITL stops sending (``timeout_s``), ``duration_s`` of frame time, or a signal."""
     params = ParamStore()
     state = Path(state_dir) if state_dir else None
@@ -63,11 +64,11 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     old = {s: signal.signal(s, lambda *_: stop.update(flag=True)) for s in (signal.SIGINT, signal.SIGTERM)}
     reason = "SITL stopped sending"
     try:
-        with AutopilotLink(bind, sitl) as link:
+        with AutopilotLink(bind, sitl, token=link_token) as link:
             fc = vehicle.fc
             log(f"mba autopilot: {af.name}, controller {fc.controller.path.name} (order {fc.controller.K.nstates}, "
                 f"dt {fc.dt_s:g} s), {'real time' if realtime else 'lockstep'}, link {link.address[0]}:"
-                f"{link.address[1]} <-> {sitl[0]}:{sitl[1]}"
+                f"{link.address[1]} <-> {sitl[0]}:{sitl[1]} ({'authenticated' if link_token else 'NOT authenticated: no --link-key'})"
                 + (f", ground stations {', '.join(server.describe())}" if server else ""))
             loop = _realtime_loop if realtime else _lockstep_loop
             reason = loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz)
@@ -157,15 +158,18 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
 
 
 def main_from_args(args) -> int:
+    from autopilot.interface.link_key import load_link_key
+
     from .params import ParamError
 
     af = load_airframe(args.airframe)
     gcs = [] if args.no_gcs else (args.gcs or list(DEFAULT_GCS))
     try:
+        token = load_link_key(args.link_key) if args.link_key else 0
         stats = run(af, bind=_addr(args.bind), sitl=_addr(args.sitl), duration_s=args.duration,
                     timeout_s=args.timeout, controller_path=args.controller, realtime=args.realtime, gcs=gcs,
                     state_dir=args.state_dir, tlog=args.tlog, signing_key=args.signing_key,
-                    params_file=args.params, log=lambda s: print(s, file=sys.stderr, flush=True))
+                    params_file=args.params, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
     except (ValueError, ParamError, OSError) as exc:  # includes ControllerMismatch / ControllerFileError
         print(f"mba autopilot: refusing to fly: {exc}", file=sys.stderr)
         return 2
@@ -192,5 +196,6 @@ def add_arguments(p) -> None:
     p.add_argument("--params", help="a .parm file applied at start (after the state folder's)")
     p.add_argument("--tlog", help="write every ground-station message to this .tlog")
     p.add_argument("--signing-key", help="MAVLink 2 signing key file (32 bytes or a passphrase; mode 0600)")
+    p.add_argument("--link-key", help="SITL link key file (mode 0600, written by mba fly)")
     p.add_argument("--duration", type=float, default=None, help="stop after this much frame time (s)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds without frames before stopping")

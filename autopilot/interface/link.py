@@ -27,6 +27,24 @@ messages from any other sender or of a type it does not expect. Datagrams holdin
 a MAVLink 2 packet of the dialect with a valid CRC count as ``bad`` (once per datagram); the valid
 packets in them are still used. Nothing ever raises on received data.
 
+Authentication: each end takes datagrams only from its peer's address and port (others are counted
+``foreign`` and dropped before decoding: on loopback a source address cannot be forged without root),
+and only frames and commands carrying the run's secret link token (``token``, from the 0600 key file of
+:mod:`autopilot.interface.link_key`; others count as ``forged``). Why a token and not MAVLink 2 signing:
+on 127.0.0.1 nobody but root sees the traffic, and root reads the key file anyway, so a secret in the
+frame is as strong as a signature there; it costs one integer compare per datagram (a hale10 frame is
+23 packets: an HMAC-SHA256 each would cost more than the frame's own decoding), it has no wall-clock
+timestamp to go wrong (the ground-station links' signing had exactly that hole), and replays are what
+the frame numbers already refuse. A frame is one datagram, and its closing MBA_FRAME carries the token:
+the messages of a datagram without a valid close are never used. A token of 0 (no key file) leaves the
+link unauthenticated: address and window checks only.
+
+Windows: the autopilot takes a new frame only if its number is at most ``frame_window`` ahead of the
+last one and its time advances (strictly) by at most ``max_frame_step_s`` per frame number (the first
+frame: number below ``frame_window``, time at most (frame_no + 1) ``max_frame_step_s``); the SITL takes
+commands only for frames it has sent and not had answered. Anything else counts ``out_of_window`` and
+moves no counter and no clock: a forged frame_no 0xFFFFFFF0 or time_usec 1e12 is never adopted.
+
 A link belongs to one thread; ``close()`` (or ``with``) closes its socket.
 """
 
@@ -36,7 +54,6 @@ import io
 import select
 import socket
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 from autopilot.interface.mavlink import AUTOPILOT_COMPONENT_ID, MAX_CHANNELS, SITL_COMPONENT_ID, SYSTEM_ID, dialect
@@ -94,7 +111,7 @@ class Frame:
 class _Endpoint:
     """UDP socket on 127.0.0.1 with a MAVLink 2 encoder/decoder of the dialect."""
 
-    def __init__(self, bind, peer, component: int, expected_sender: int, stats: dict[str, int]):
+    def __init__(self, bind, peer, component: int, expected_sender: int, stats: dict[str, int], token: int):
         bind = _address(bind, "bind", allow_port_zero=True)
         self._peer = None if peer is None else _address(peer, "peer", allow_port_zero=False)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -107,7 +124,12 @@ class _Endpoint:
         self.mav = dialect.MAVLink(self._out, srcSystem=SYSTEM_ID, srcComponent=component)
         """Encoder of this end (``mav.hil_sensor_encode(...)`` builds messages; seq counts packets)."""
         self._sender = (SYSTEM_ID, expected_sender)
-        self.stats = {**stats, "datagrams_sent": 0, "datagrams_received": 0, "bad": 0, "ignored": 0}
+        if not 0 <= int(token) < 1 << 64:
+            raise ValueError(f"link token {token}: must be a 64-bit unsigned integer (0: no token)")
+        self.token = int(token)
+        """The run's link token (0: unauthenticated link)."""
+        self.stats = {**stats, "datagrams_sent": 0, "datagrams_received": 0, "bad": 0, "ignored": 0,
+                      "foreign": 0, "forged": 0, "out_of_window": 0}
         """Counters, see the class docstring."""
 
     @property
@@ -144,9 +166,12 @@ class _Endpoint:
             ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
             if not ready:
                 return None
-            data = self.sock.recv(65535)
+            data, source = self.sock.recvfrom(65535)
         except (ConnectionResetError, ConnectionRefusedError):
             return []  # an ICMP error for an earlier datagram (some platforms report it on receive)
+        if source != self._peer:  # checked before decoding: a flood from elsewhere costs one compare
+            self.stats["foreign"] += 1
+            return []
         self.stats["datagrams_received"] += 1
         messages, bad = self._decode(data)
         self.stats["bad"] += bad
@@ -203,16 +228,18 @@ class SitlLink(_Endpoint):
     ``stats``: ``frames`` sent (first transmissions), ``resends`` (retransmissions), ``lost``
     (transmissions unanswered within ``timeout_s``: every resend and every LinkTimeout), ``commands``
     accepted, ``duplicates`` (commands for a frame already answered or older than the one awaited:
-    ignored), ``bad`` (malformed datagrams), ``ignored`` (well-formed messages from another sender, of
-    another type, or answering a frame not sent yet), ``datagrams_sent``, ``datagrams_received``.
+    ignored), ``bad`` (malformed datagrams), ``ignored`` (well-formed messages from another sender or of
+    another type), ``foreign`` (datagrams from another address), ``forged`` (commands without the link
+    token), ``out_of_window`` (commands answering a frame not sent yet), ``datagrams_sent``,
+    ``datagrams_received`` (from the peer).
     """
 
     def __init__(self, bind=(HOST, SITL_PORT), peer=(HOST, AUTOPILOT_PORT), lockstep: bool = True,
-                 timeout_s: float = 1.0, max_retries: int = 3):
+                 timeout_s: float = 1.0, max_retries: int = 3, token: int = 0):
         if timeout_s <= 0 or max_retries < 0:
             raise ValueError("timeout_s must be > 0 and max_retries >= 0")
         super().__init__(bind, peer, SITL_COMPONENT_ID, AUTOPILOT_COMPONENT_ID,
-                         {"frames": 0, "resends": 0, "lost": 0, "commands": 0, "duplicates": 0})
+                         {"frames": 0, "resends": 0, "lost": 0, "commands": 0, "duplicates": 0}, token)
         self.lockstep = lockstep
         self.timeout_s = timeout_s
         self.max_retries = max_retries
@@ -228,7 +255,7 @@ class SitlLink(_Endpoint):
 
     def _transmit(self, frame, attempt: int) -> None:
         frame_no, t_us, messages = frame
-        self._send([*messages, dialect.MAVLink_mba_frame_message(frame_no, t_us, len(messages), attempt)])
+        self._send([*messages, dialect.MAVLink_mba_frame_message(frame_no, t_us, len(messages), attempt, self.token)])
 
     def wait_commands(self, frame_no: int):
         """MBA_ACTUATOR_COMMANDS answering ``frame_no`` (the last frame sent); lockstep only.
@@ -274,10 +301,12 @@ class SitlLink(_Endpoint):
         for m in messages:
             if not isinstance(m, dialect.MAVLink_mba_actuator_commands_message):
                 self.stats["ignored"] += 1
+            elif m.link_token != self.token:
+                self.stats["forged"] += 1
             elif m.frame_no <= self._answered or m.frame_no < oldest:
                 self.stats["duplicates"] += 1
             elif m.frame_no > newest:
-                self.stats["ignored"] += 1
+                self.stats["out_of_window"] += 1
             else:
                 self._answered = m.frame_no
                 self.stats["commands"] += 1
@@ -294,52 +323,64 @@ class AutopilotLink(_Endpoint):
 
     ``stats``: ``frames`` returned, ``lost`` (frames skipped: gaps in frame_no), ``duplicates``,
     ``retries``, ``incomplete`` (frames returned with ``complete`` False), ``commands`` sent, ``bad``,
-    ``ignored`` (well-formed messages from another sender or not for the autopilot), ``datagrams_sent``,
-    ``datagrams_received``.
+    ``ignored`` (well-formed messages from another sender or not for the autopilot), ``foreign``
+    (datagrams from another address), ``forged`` (datagrams without a closing MBA_FRAME carrying the link
+    token), ``out_of_window`` (frames too far ahead in number or time, see the module docstring),
+    ``datagrams_sent``, ``datagrams_received`` (from the peer).
     """
 
-    def __init__(self, bind=(HOST, AUTOPILOT_PORT), peer=(HOST, SITL_PORT)):
+    def __init__(self, bind=(HOST, AUTOPILOT_PORT), peer=(HOST, SITL_PORT), token: int = 0,
+                 frame_window: int = 1000, max_frame_step_s: float = 1.0):
+        if frame_window < 1 or not max_frame_step_s > 0:
+            raise ValueError("frame_window must be >= 1 and max_frame_step_s > 0")
         super().__init__(bind, peer, AUTOPILOT_COMPONENT_ID, SITL_COMPONENT_ID,
                          {"frames": 0, "lost": 0, "duplicates": 0, "retries": 0, "incomplete": 0,
-                          "commands": 0})
-        self._inbox: deque = deque()  # received messages not assembled yet
-        self._pending: list = []  # messages of the frame being assembled
-        self._last: tuple[int, int] | None = None  # frame_no and highest attempt of the last frame returned
+                          "commands": 0}, token)
+        self.frame_window = int(frame_window)
+        self.max_frame_step_us = int(round(max_frame_step_s * 1e6))
+        self._last: tuple[int, int, int] | None = None  # frame_no, highest attempt and t_us of the last frame returned
         self._answer = None  # last MBA_ACTUATOR_COMMANDS sent
 
     def receive_frame(self, timeout_s: float) -> Frame | None:
         """The next new frame, or None if none is complete within ``timeout_s`` (s; 0 never blocks)."""
         deadline = time.monotonic() + timeout_s
         while True:
-            while self._inbox:
-                frame = self._assemble(self._inbox.popleft())
-                if frame is not None:
-                    return frame
             messages = self._receive(deadline - time.monotonic())
             if messages is None:
                 return None
-            self._inbox.extend(messages)
+            frame = self._assemble(messages)
+            if frame is not None:
+                return frame
 
-    def _assemble(self, m) -> Frame | None:
-        if isinstance(m, dialect.MAVLink_mba_actuator_commands_message):
-            self.stats["ignored"] += 1
+    def _assemble(self, messages) -> Frame | None:
+        """The new frame a datagram's messages make, if they make one (a frame is one datagram)."""
+        close = next((i for i in range(len(messages) - 1, -1, -1)
+                      if isinstance(messages[i], dialect.MAVLink_mba_frame_message)), None)
+        if close is None or messages[close].link_token != self.token:
+            self.stats["forged"] += bool(messages)
             return None
-        if not isinstance(m, dialect.MAVLink_mba_frame_message):
-            self._pending.append(m)
-            return None
-        pending, self._pending = self._pending, []
+        m = messages[close]
+        pending = [p for p in messages[:close] if not isinstance(p, (dialect.MAVLink_mba_actuator_commands_message,
+                                                                     dialect.MAVLink_mba_frame_message))]
+        self.stats["ignored"] += len(messages) - 1 - len(pending)  # commands, extra closes, anything after the close
         if self._last is not None and m.frame_no <= self._last[0]:
-            if m.frame_no == self._last[0] and m.attempt > self._last[1]:
-                self._last = (m.frame_no, m.attempt)
+            if m.frame_no == self._last[0] and m.attempt > self._last[1] and m.time_usec == self._last[2]:
+                self._last = (m.frame_no, m.attempt, m.time_usec)
                 self.stats["retries"] += 1
                 if self._answer is not None and self._answer.frame_no == m.frame_no:
                     self._send([self._answer])
             else:
                 self.stats["duplicates"] += 1
             return None
-        if self._last is not None:
-            self.stats["lost"] += m.frame_no - self._last[0] - 1
-        self._last = (m.frame_no, m.attempt)
+        if self._last is None:  # the first frame: the SITL's clock starts at 0 with frame 0
+            gap, step_us, first = m.frame_no + 1, m.time_usec, True
+        else:
+            gap, step_us, first = m.frame_no - self._last[0], m.time_usec - self._last[2], False
+        if gap > self.frame_window or not (0 if first else 1) <= step_us <= gap * self.max_frame_step_us:
+            self.stats["out_of_window"] += 1
+            return None
+        self.stats["lost"] += gap - 1
+        self._last = (m.frame_no, m.attempt, m.time_usec)
         frame = Frame(m.frame_no, m.time_usec, complete=len(pending) == m.msg_count)
         for p in pending:
             frame.messages.setdefault(p.get_type(), []).append(p)
@@ -354,6 +395,6 @@ class AutopilotLink(_Endpoint):
         if len(values) > MAX_CHANNELS:
             raise ValueError(f"{len(values)} commands: at most {MAX_CHANNELS}")
         self._answer = dialect.MAVLink_mba_actuator_commands_message(
-            frame_no, t_us, values + [0.0] * (MAX_CHANNELS - len(values)), len(values))
+            frame_no, t_us, values + [0.0] * (MAX_CHANNELS - len(values)), len(values), self.token)
         self._send([self._answer])
         self.stats["commands"] += 1

@@ -20,11 +20,18 @@ complete truth at the physics rate is in the ``--log`` file anyway.
 Control channel: MBA_SIM_EVENT messages on ``--control`` (default 127.0.0.1:9004) inject sensor and
 actuator faults at a given simulation time (gusts and turbulence come from the scenario file, whose wind
 field is built before the run).
+
+Authentication (``--link-key FILE``, a 0600 file of :mod:`autopilot.interface.link_key`; ``mba fly``
+makes one per run): the link takes only the autopilot's address and frames and commands carrying the
+token, and the control channel only events carrying it (others are counted: ``forged``). Without a key
+the link checks addresses and windows only and the control channel takes events from anyone (a warning
+says so).
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import math
 import signal
 import socket
@@ -176,7 +183,10 @@ def _attitude_and_flow_angles(C, v, wind_ned):
 class ControlChannel:
     """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
 
-    def __init__(self, port: int, n_aircraft: int, root: int):
+    def __init__(self, port: int, n_aircraft: int, root: int, token: int = 0):
+        self.token = token
+        self.forged = 0
+        """Events without the link token (a SITL started with a key)."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((HOST, port))
         self.sock.setblocking(False)
@@ -203,6 +213,9 @@ class ControlChannel:
                 self.rejected += 1
                 continue
             for m in msgs:
+                if self.token and m.get_type() == "MBA_SIM_EVENT" and m.link_token != self.token:
+                    self.forged += 1
+                    continue
                 ev = self._event(m)
                 if ev is None:
                     self.rejected += 1
@@ -212,6 +225,8 @@ class ControlChannel:
     def _event(self, m) -> Event | None:
         if m.get_type() != "MBA_SIM_EVENT":
             return None
+        if not all(math.isfinite(x) for x in m.params):
+            return None  # a NaN or infinite bias or value is refused, never applied
         kind = _EVENT_NAMES.get(m.event)
         if kind is None or not kind.startswith(("sensor_", "actuator_")) or not 0 <= m.aircraft < self.n:
             return None
@@ -240,7 +255,7 @@ class ControlChannel:
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
         peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
-        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
+        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
@@ -255,11 +270,11 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     sensor_messages(dialect.MAVLink(None), sim, copy.deepcopy(sim.sensors).sample(sim.sensor_truth()))
     try:
         link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
-            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
+            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1), token=link_token)
     except OSError as exc:
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
-        control = ControlChannel(control_port, af.n, af.root_index)
+        control = ControlChannel(control_port, af.n, af.root_index, link_token)
     except OSError as exc:
         link.close()
         raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
@@ -270,7 +285,9 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     reason = "duration reached"
     t_wall0 = time.monotonic()
     log(f"mba sitl: {af.name}, {'lockstep' if lockstep else f'real time x{speedup:g}'}, seed {seed}, "
-        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}")
+        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}, "
+        + ("authenticated (link key)" if link_token else "NOT authenticated (no --link-key: any local process "
+           "can send events to the control port)"))
     try:
         frame = 0
         while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
@@ -320,11 +337,12 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         control.close()
     stats = {"reason": reason, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
-             "control_rejected": control.rejected, "events": sim.applied_events}
+             "control_rejected": control.rejected, "control_forged": control.forged, "events": sim.applied_events}
     if log_path:
         truth_log.save(log_path)
         stats["log"] = str(log_path)
-    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
+    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {json.dumps(stats['link'])}; "
+        f"control {json.dumps({'rejected': control.rejected, 'forged': control.forged})}")
     return stats
 
 
@@ -340,6 +358,13 @@ def main_from_args(args) -> int:
     from autopilot.interface.channels import channel_names
     from sitl.executive.scenario import load_scenario
 
+    from autopilot.interface.link_key import LinkKeyError, load_link_key
+
+    try:
+        token = load_link_key(args.link_key) if args.link_key else 0
+    except LinkKeyError as exc:
+        print(f"mba sitl: {exc}", file=sys.stderr)
+        return 2
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
     af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
@@ -347,7 +372,7 @@ def main_from_args(args) -> int:
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
                 control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
-                truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
+                truth_rate_hz=args.truth_rate, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 
@@ -379,6 +404,8 @@ def add_arguments(p) -> None:
     p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
     p.add_argument("--log", help="write the ground-truth log (.npz) here")
+    p.add_argument("--link-key", help="link key file (mode 0600, written by mba fly): authenticates the link and "
+                   "the control port")
     p.add_argument("--truth-rate", type=_rate_hz, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
 

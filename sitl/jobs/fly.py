@@ -1,7 +1,9 @@
 """``mba fly``: a whole flight, headless: SITL and autopilot as two processes, a scripted ground station.
 
 1. The SITL (``mba sitl``) and the autopilot (``mba autopilot``) start as child processes on free UDP
-   ports of 127.0.0.1, in lockstep by default (deterministic, as fast as they go). ``--speedup X``
+   ports of 127.0.0.1, with a per-run link key (``--link-key``: a 0600 file in a private temporary
+   folder, removed at the end; :mod:`autopilot.interface.link_key`) that authenticates their link and the
+   SITL's control port (``fp.link_token`` for a test that sends events), in lockstep by default (deterministic, as fast as they go). ``--speedup X``
    paces the SITL at X times real time (the autopilot answers every frame on the frame's clock);
    ``--realtime`` runs both on the wall clock at 1x and also opens the standard ground-station ports
    (the autopilot sends to 14550 and listens on 14540) so MAVProxy or QGroundControl can join.
@@ -26,6 +28,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,6 +36,7 @@ from pathlib import Path
 from autopilot.interface.airframe import airframes_dir, load_airframe
 from autopilot.interface.atomic import atomic_write
 from autopilot.interface.channels import channel_names
+from autopilot.interface.link_key import write_link_key
 
 DEMO_SCENARIO = "demo"
 """The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
@@ -112,10 +116,13 @@ class FlightProcesses:
         self.duration_s, self.wait_for_sitl = float(duration_s), wait
         p_sitl, p_ap, p_ctl, p_gcs = free_udp_ports(4)
         self.control_port = p_ctl
+        self._key_dir = tempfile.mkdtemp(prefix="mba-link-")  # mode 0700
+        key = Path(self._key_dir) / "link.key"
+        self.link_token = write_link_key(key)
         py = [sys.executable, "-m", "sitl"]
         self.sitl_cmd = py + ["sitl", "--airframe", airframe, "--bind", f"127.0.0.1:{p_sitl}", "--autopilot",
                               f"127.0.0.1:{p_ap}", "--control-port", str(p_ctl), "--duration", f"{duration_s:g}",
-                              "--seed", str(seed), "--timeout", "30"]
+                              "--seed", str(seed), "--timeout", "30", "--link-key", str(key)]
         if truth_log:
             self.sitl_cmd += ["--log", str(self.run_dir / "truth.npz")]
         self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
@@ -126,7 +133,7 @@ class FlightProcesses:
         self.ap_cmd = py + ["autopilot", "--airframe", airframe, "--sitl", f"127.0.0.1:{p_sitl}", "--bind",
                             f"127.0.0.1:{p_ap}", "--gcs", f"udpout:127.0.0.1:{p_gcs}", "--tlog",
                             str(self.run_dir / "autopilot.tlog"), "--state-dir", str(self.run_dir / "state"),
-                            "--json", "--timeout", "30", *extra_autopilot_args]
+                            "--json", "--timeout", "30", "--link-key", str(key), *extra_autopilot_args]
         if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
             self.ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
         self.gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration_s))
@@ -154,6 +161,7 @@ class FlightProcesses:
             out, self.autopilot_exit = _stop_and_read(self.autopilot)
             self.autopilot_stats = _last_json(out)
             self.gcs.close()
+            shutil.rmtree(self._key_dir, ignore_errors=True)
             for f in self._logs.values():
                 f.close()
             self.wall_s = time.monotonic() - self.t_wall0

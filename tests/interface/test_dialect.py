@@ -52,7 +52,7 @@ def test_project_message_ids_and_sizes():
     assert ids == list(range(42200, 42200 + len(PROJECT_MESSAGES)))
     sizes = {name: classes[name].unpacker.size for name in PROJECT_MESSAGES}
     assert max(sizes.values()) <= 255, sizes
-    assert sizes["MBA_ACTUATOR_COMMANDS"] == 4 + 8 + 4 * 50 + 1
+    assert sizes["MBA_ACTUATOR_COMMANDS"] == 4 + 8 + 4 * 50 + 1 + 8  # ... count, link_token
     assert MAX_CHANNELS == len(channel_names(10)) == 50
     assert MAX_JOINT_ANGLES == 2 * (10 - 1)
     for name in ("HIL_SENSOR", "HIL_GPS", "HIL_STATE_QUATERNION"):

@@ -19,6 +19,9 @@ from autopilot.interface.link import HOST, AutopilotLink, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import AUTOPILOT_COMPONENT_ID, SITL_COMPONENT_ID, SYSTEM_ID, dialect
 
 N = 10
+TOKEN = 0x5EC2E7_0F_7E57_0001
+"""The link token of the ``pair`` fixture."""
+NEW_COUNTS = {"foreign": 0, "forged": 0, "out_of_window": 0}
 FRAME_TYPES = {"HIL_SENSOR": N, "HIL_GPS": N, "MBA_JOINT_ENCODERS": 1, "MBA_TRUTH": N, "HIL_STATE_QUATERNION": 1}
 
 
@@ -49,8 +52,8 @@ def _frame_messages(mav, k: int) -> list:
 @pytest.fixture
 def pair():
     """A lockstep SitlLink and an AutopilotLink on ephemeral ports, pointing at each other."""
-    with SitlLink((HOST, 0), None, timeout_s=1.0, max_retries=0) as sitl, \
-            AutopilotLink((HOST, 0), sitl.address) as ap:
+    with SitlLink((HOST, 0), None, timeout_s=1.0, max_retries=0, token=TOKEN) as sitl, \
+            AutopilotLink((HOST, 0), sitl.address, token=TOKEN) as ap:
         sitl.peer = ap.address
         yield sitl, ap
 
@@ -72,9 +75,9 @@ def test_lockstep_200_frames(pair):
     elapsed = time.perf_counter() - start
     assert elapsed < 10.0  # ~0.2 s on a laptop: 1 ms per frame of 32 messages, both ends in Python
     assert sitl.stats == {"frames": 200, "resends": 0, "lost": 0, "commands": 200, "duplicates": 0,
-                          "datagrams_sent": 200, "datagrams_received": 200, "bad": 0, "ignored": 0}
+                          "datagrams_sent": 200, "datagrams_received": 200, "bad": 0, "ignored": 0, **NEW_COUNTS}
     assert ap.stats == {"frames": 200, "lost": 0, "duplicates": 0, "retries": 0, "incomplete": 0, "commands": 200,
-                        "datagrams_sent": 200, "datagrams_received": 200, "bad": 0, "ignored": 0}
+                        "datagrams_sent": 200, "datagrams_received": 200, "bad": 0, "ignored": 0, **NEW_COUNTS}
     assert ap.receive_frame(0.0) is None and sitl.poll_commands() is None
 
 
@@ -204,9 +207,12 @@ def _packet(component: int, msg) -> bytes:
 
 
 def test_garbage_is_counted_and_ignored(pair):
+    """Garbage from the peer's own address is counted bad (the valid packets of a datagram still used);
+    messages of other senders or types are counted ignored; nothing raises."""
     sitl, ap = pair
-    good_cmd = _packet(AUTOPILOT_COMPONENT_ID, dialect.MAVLink_mba_actuator_commands_message(0, 0, [1.0] * 50, 50))
-    good_frame = _packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_frame_message(0, 0, 0, 0))
+    good_cmd = _packet(AUTOPILOT_COMPONENT_ID,
+                       dialect.MAVLink_mba_actuator_commands_message(0, 0, [1.0] * 50, 50, TOKEN))
+    good_frame = _packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_frame_message(0, 0, 0, 0, TOKEN))
     rng = np.random.default_rng(7)
 
     def corrupt(packet: bytes, at: int) -> bytes:
@@ -220,31 +226,81 @@ def test_garbage_is_counted_and_ignored(pair):
                good_cmd[:-1], good_frame[:-3], corrupt(good_cmd, 20), corrupt(good_frame, 12), bytes(unknown),
                b"\xfe\x09\x00\x01\x01\x00" + bytes(11),  # a MAVLink 1 heartbeat
                corrupt(good_frame, 2)]  # incompatibility flags we do not know
-    others = [_packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_actuator_commands_message(0, 0, [0.0] * 50, 0)),
-              _packet(AUTOPILOT_COMPONENT_ID, dialect.MAVLink_mba_frame_message(0, 0, 0, 0))]
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
-        intruder.bind((HOST, 0))
-        sitl.send_frame(0, 5, [])
-        for data in garbage + others:
-            intruder.sendto(data, sitl.address)
-            intruder.sendto(data, ap.address)
-        frame = ap.receive_frame(1.0)
-        assert (frame.frame_no, frame.t_us, frame.messages, frame.complete) == (0, 5, {}, True)
-        ap.send_commands(0, 5, [1.0])
-        assert sitl.wait_commands(0).commands[:1] == [1.0]
-        # a datagram mixing garbage and a valid packet: counted bad, the packet still used
-        intruder.sendto(b"junk" + _packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_frame_message(1, 6, 0, 0)),
-                        ap.address)
-        sitl.send_frame(1, 6, [])
-        frame = ap.receive_frame(1.0)
-        assert (frame.frame_no, frame.t_us) == (1, 6)
-        assert ap.receive_frame(0.0) is None  # the real frame 1 is a duplicate now
-        ap.send_commands(1, 6, [2.0])
-        assert sitl.wait_commands(1).commands[:1] == [2.0]
+    others = [_packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_actuator_commands_message(0, 0, [0.0] * 50, 0, TOKEN)),
+              _packet(AUTOPILOT_COMPONENT_ID, dialect.MAVLink_mba_frame_message(0, 0, 0, 0, TOKEN))]
+    sitl.send_frame(0, 5, [])
+    for data in garbage + others:  # from each end's own socket: the peer's address
+        sitl.sock.sendto(data, ap.address)
+        ap.sock.sendto(data, sitl.address)
+    frame = ap.receive_frame(1.0)
+    assert (frame.frame_no, frame.t_us, frame.messages, frame.complete) == (0, 5, {}, True)
+    ap.send_commands(0, 5, [1.0])
+    assert sitl.wait_commands(0).commands[:1] == [1.0]
+    # a datagram mixing garbage and a valid frame: counted bad, the frame still used
+    sitl.sock.sendto(b"junk" + _packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_frame_message(1, 6, 0, 0, TOKEN)),
+                     ap.address)
+    sitl.send_frame(1, 6, [])
+    frame = ap.receive_frame(1.0)
+    assert (frame.frame_no, frame.t_us) == (1, 6)
+    assert ap.receive_frame(0.0) is None  # the real frame 1 is a duplicate now
+    ap.send_commands(1, 6, [2.0])
+    assert sitl.wait_commands(1).commands[:1] == [2.0]
     n_bad = len(garbage) - 1  # the empty datagram holds nothing wrong
     assert sitl.stats["bad"] == n_bad and ap.stats["bad"] == n_bad + 1
-    assert sitl.stats["ignored"] == ap.stats["ignored"] == len(others)
+    assert sitl.stats["ignored"] == len(others)
+    # for the autopilot the frame of the wrong sender is ignored; the commands, a datagram without a
+    # closing MBA_FRAME, are forged
+    assert ap.stats["ignored"] == ap.stats["forged"] == 1
     assert ap.stats["duplicates"] == 1 and ap.stats["frames"] == 2
+    assert sitl.stats["foreign"] == ap.stats["foreign"] == sitl.stats["forged"] == 0
+
+
+def test_forged_frames_and_commands_move_nothing(pair):
+    """The attacks of issue 16: a frame far ahead (frame_no 0xFFFFFFF0, time_usec 1e12) and commands over
+    a window of frame numbers, sent from another address, from the peer's address without the token, and
+    (a compromised token) with a jump in frame number or time: every one counted and dropped, and the
+    real frames and commands go on as if nothing had been sent."""
+    sitl, ap = pair
+    tx = dialect.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=SITL_COMPONENT_ID)
+    tx_ap = dialect.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=AUTOPILOT_COMPONENT_ID)
+    far = [dialect.MAVLink_mba_frame_message(0xFFFFFFF0, 10**12, 0, 0, t).pack(tx) for t in (0, TOKEN + 1, TOKEN)]
+    for k in range(3):
+        sitl.send_frame(k, _t_us(k), _frame_messages(sitl.mav, k))
+        frame = ap.receive_frame(1.0)
+        assert (frame.frame_no, frame.t_us) == (k, _t_us(k))
+        ap.send_commands(k, frame.t_us, _commands(k))
+        assert sitl.wait_commands(k).commands[:5 * N] == _commands(k)
+    counts = {name: dict(link.stats) for name, link in (("sitl", sitl), ("ap", ap))}
+    forged_cmds = [dialect.MAVLink_mba_actuator_commands_message(f, 0, [1.0] * 50, 50, t).pack(tx_ap)
+                   for f in range(3, 40) for t in (0, TOKEN + 1)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+        intruder.bind((HOST, 0))
+        for data in far:
+            intruder.sendto(data, ap.address)            # foreign: dropped before decoding
+            sitl.sock.sendto(data, ap.address)           # the peer's address: wrong token, then out of window
+        for data in forged_cmds:
+            intruder.sendto(data, sitl.address)
+            ap.sock.sendto(data, sitl.address)
+        ahead = _packet(SITL_COMPONENT_ID, dialect.MAVLink_mba_frame_message(3, 10**12, 0, 0, TOKEN))
+        sitl.sock.sendto(ahead, ap.address)              # the next number with a time jump: out of window
+        for k in range(3, 6):
+            sitl.send_frame(k, _t_us(k), _frame_messages(sitl.mav, k))
+            frame = ap.receive_frame(1.0)
+            assert (frame.frame_no, frame.t_us, frame.complete) == (k, _t_us(k), True)
+            ap.send_commands(k, frame.t_us, _commands(k))
+            assert sitl.wait_commands(k).commands[:5 * N] == _commands(k)
+    # the forged commands for frames 3..5 came before the real ones: had one been taken, a real one
+    # would have been a duplicate
+    assert sitl.stats["foreign"] - counts["sitl"]["foreign"] == len(forged_cmds)
+    assert sitl.stats["forged"] - counts["sitl"]["forged"] == len(forged_cmds)
+    assert ap.stats["foreign"] - counts["ap"]["foreign"] == len(far)
+    assert ap.stats["forged"] - counts["ap"]["forged"] == 2
+    assert ap.stats["out_of_window"] - counts["ap"]["out_of_window"] == 2
+    for key in ("lost", "duplicates", "retries", "incomplete"):
+        assert ap.stats[key] == counts["ap"][key] == 0, key
+    for key in ("lost", "duplicates", "resends", "out_of_window"):
+        assert sitl.stats[key] == counts["sitl"][key] == 0, key
+    assert ap.stats["frames"] == sitl.stats["commands"] == 6
 
 
 def test_fuzzed_frames_never_crash(pair):
@@ -253,20 +309,18 @@ def test_fuzzed_frames_never_crash(pair):
     rng = np.random.default_rng(1)
     tx = dialect.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=SITL_COMPONENT_ID)
     n = 200
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzzer:
-        fuzzer.bind((HOST, 0))
-        for k in range(n):
-            msgs = _frame_messages(tx, k)[:3] + [dialect.MAVLink_mba_frame_message(k, _t_us(k), 3, 0)]
-            data = bytearray(b"".join(m.pack(tx) for m in msgs))
-            data[rng.integers(len(data))] ^= int(rng.integers(1, 256))
-            fuzzer.sendto(bytes(data), ap.address)
-            frame = ap.receive_frame(0.0)
-            assert frame is None or not frame.complete
-        for k in (n, n + 1):  # the second clean frame is clean of any leftover
-            fuzzer.sendto(dialect.MAVLink_mba_frame_message(k, 0, 0, 0).pack(tx), ap.address)
-            last = ap.receive_frame(1.0)
-        assert last.frame_no == n + 1 and last.complete
-        assert ap.stats["bad"] == n
+    for k in range(n):
+        msgs = _frame_messages(tx, k)[:3] + [dialect.MAVLink_mba_frame_message(k, _t_us(k), 3, 0, TOKEN)]
+        data = bytearray(b"".join(m.pack(tx) for m in msgs))
+        data[rng.integers(len(data))] ^= int(rng.integers(1, 256))
+        sitl.sock.sendto(bytes(data), ap.address)
+        frame = ap.receive_frame(0.0)
+        assert frame is None or not frame.complete
+    for k in (n, n + 1):  # the second clean frame is clean of any leftover
+        sitl.sock.sendto(dialect.MAVLink_mba_frame_message(k, _t_us(k), 0, 0, TOKEN).pack(tx), ap.address)
+        last = ap.receive_frame(1.0)
+    assert last.frame_no == n + 1 and last.complete
+    assert ap.stats["bad"] == n
 
 
 def test_real_time_mode_and_frame_gaps():
@@ -289,7 +343,7 @@ def test_real_time_mode_and_frame_gaps():
             if cmd is not None:
                 got.append(cmd.frame_no)
         assert got[-1] == 5 and set(got) <= {2, 5}
-        assert sitl.stats["duplicates"] == 1 and sitl.stats["ignored"] == 1
+        assert sitl.stats["duplicates"] == 1 and sitl.stats["out_of_window"] == 1
         assert sitl.poll_commands() is None
 
 

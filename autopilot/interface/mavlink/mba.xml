@@ -77,6 +77,8 @@
       <field type="uint64_t" name="time_usec" units="us">Simulation time of the frame (the autopilot's clock in lockstep).</field>
       <field type="uint16_t" name="msg_count">Number of messages of the frame sent before this one.</field>
       <field type="uint8_t" name="attempt">0 for the first transmission of the frame, incremented by every resend after a timeout.</field>
+      <extensions/>
+      <field type="uint64_t" name="link_token">The run's secret link token (autopilot.interface.link): a frame whose token differs is dropped as forged; 0 on a link run without a token.</field>
     </message>
     <message id="42201" name="MBA_ACTUATOR_COMMANDS">
       <description>Autopilot to SITL: actuator commands answering frame frame_no. Channel 5 k + c is channel c (flap_left, flap_right, elevator, rudder, thrust) of aircraft k, as autopilot.interface.channels.channel_names(n).</description>
@@ -84,6 +86,8 @@
       <field type="uint64_t" name="time_usec" units="us">Autopilot time of the commands.</field>
       <field type="float[50]" name="commands">Commands: surfaces in rad (trailing edge down positive; rudder trailing edge left positive), thrust in N. Entries from count on are 0.</field>
       <field type="uint8_t" name="count">Number of valid entries of commands (5 N).</field>
+      <extensions/>
+      <field type="uint64_t" name="link_token">The run's secret link token, as in MBA_FRAME: commands whose token differs are dropped as forged.</field>
     </message>
     <message id="42202" name="MBA_JOINT_ENCODERS">
       <description>SITL to autopilot: joint angle encoders of the formation.</description>
@@ -143,6 +147,8 @@
       <field type="uint8_t" name="aircraft">Aircraft index k (0-based) of a sensor or actuator event; ignored by formation-wide events.</field>
       <field type="uint8_t" name="channel">Sensor (MBA_SENSOR_ID) of a sensor event, or control channel of the aircraft (0 flap_left, 1 flap_right, 2 elevator, 3 rudder, 4 thrust) of an actuator event.</field>
       <field type="float[4]" name="params">Event parameters, see MBA_SIM_EVENT_TYPE (SI units).</field>
+      <extensions/>
+      <field type="uint64_t" name="link_token">The run's secret link token, as in MBA_FRAME: a SITL started with a link key drops events whose token differs.</field>
     </message>
   </messages>
 </mavlink>

@@ -6591,22 +6591,22 @@ class MAVLink_mba_frame_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_FRAME
     msgname = "MBA_FRAME"
-    fieldnames = ["frame_no", "time_usec", "msg_count", "attempt"]
-    ordered_fieldnames = ["time_usec", "frame_no", "msg_count", "attempt"]
-    fieldtypes = ["uint32_t", "uint64_t", "uint16_t", "uint8_t"]
+    fieldnames = ["frame_no", "time_usec", "msg_count", "attempt", "link_token"]
+    ordered_fieldnames = ["time_usec", "frame_no", "msg_count", "attempt", "link_token"]
+    fieldtypes = ["uint32_t", "uint64_t", "uint16_t", "uint8_t", "uint64_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us"}
-    native_format = bytearray(b"<QIHB")
-    orders = [1, 0, 2, 3]
-    lengths = [1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0]
+    native_format = bytearray(b"<QIHBQ")
+    orders = [1, 0, 2, 3, 4]
+    lengths = [1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0]
     crc_extra = 3
-    unpacker = struct.Struct("<QIHB")
+    unpacker = struct.Struct("<QIHBQ")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, frame_no: int, time_usec: int, msg_count: int, attempt: int):
+    def __init__(self, frame_no: int, time_usec: int, msg_count: int, attempt: int, link_token: int = 0):
         MAVLink_message.__init__(self, MAVLink_mba_frame_message.id, MAVLink_mba_frame_message.msgname)
         self._fieldnames = MAVLink_mba_frame_message.fieldnames
         self._instance_field = MAVLink_mba_frame_message.instance_field
@@ -6615,9 +6615,10 @@ class MAVLink_mba_frame_message(MAVLink_message):
         self.time_usec = time_usec
         self.msg_count = msg_count
         self.attempt = attempt
+        self.link_token = link_token
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.frame_no, self.msg_count, self.attempt), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.frame_no, self.msg_count, self.attempt, self.link_token), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6635,22 +6636,22 @@ class MAVLink_mba_actuator_commands_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_ACTUATOR_COMMANDS
     msgname = "MBA_ACTUATOR_COMMANDS"
-    fieldnames = ["frame_no", "time_usec", "commands", "count"]
-    ordered_fieldnames = ["time_usec", "frame_no", "commands", "count"]
-    fieldtypes = ["uint32_t", "uint64_t", "float", "uint8_t"]
+    fieldnames = ["frame_no", "time_usec", "commands", "count", "link_token"]
+    ordered_fieldnames = ["time_usec", "frame_no", "commands", "count", "link_token"]
+    fieldtypes = ["uint32_t", "uint64_t", "float", "uint8_t", "uint64_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us"}
-    native_format = bytearray(b"<QIfB")
-    orders = [1, 0, 2, 3]
-    lengths = [1, 1, 50, 1]
-    array_lengths = [0, 0, 50, 0]
+    native_format = bytearray(b"<QIfBQ")
+    orders = [1, 0, 2, 3, 4]
+    lengths = [1, 1, 50, 1, 1]
+    array_lengths = [0, 0, 50, 0, 0]
     crc_extra = 251
-    unpacker = struct.Struct("<QI50fB")
+    unpacker = struct.Struct("<QI50fBQ")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int):
+    def __init__(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int, link_token: int = 0):
         MAVLink_message.__init__(self, MAVLink_mba_actuator_commands_message.id, MAVLink_mba_actuator_commands_message.msgname)
         self._fieldnames = MAVLink_mba_actuator_commands_message.fieldnames
         self._instance_field = MAVLink_mba_actuator_commands_message.instance_field
@@ -6659,9 +6660,10 @@ class MAVLink_mba_actuator_commands_message(MAVLink_message):
         self.time_usec = time_usec
         self.commands = commands
         self.count = count
+        self.link_token = link_token
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.frame_no, self.commands[0], self.commands[1], self.commands[2], self.commands[3], self.commands[4], self.commands[5], self.commands[6], self.commands[7], self.commands[8], self.commands[9], self.commands[10], self.commands[11], self.commands[12], self.commands[13], self.commands[14], self.commands[15], self.commands[16], self.commands[17], self.commands[18], self.commands[19], self.commands[20], self.commands[21], self.commands[22], self.commands[23], self.commands[24], self.commands[25], self.commands[26], self.commands[27], self.commands[28], self.commands[29], self.commands[30], self.commands[31], self.commands[32], self.commands[33], self.commands[34], self.commands[35], self.commands[36], self.commands[37], self.commands[38], self.commands[39], self.commands[40], self.commands[41], self.commands[42], self.commands[43], self.commands[44], self.commands[45], self.commands[46], self.commands[47], self.commands[48], self.commands[49], self.count), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.frame_no, self.commands[0], self.commands[1], self.commands[2], self.commands[3], self.commands[4], self.commands[5], self.commands[6], self.commands[7], self.commands[8], self.commands[9], self.commands[10], self.commands[11], self.commands[12], self.commands[13], self.commands[14], self.commands[15], self.commands[16], self.commands[17], self.commands[18], self.commands[19], self.commands[20], self.commands[21], self.commands[22], self.commands[23], self.commands[24], self.commands[25], self.commands[26], self.commands[27], self.commands[28], self.commands[29], self.commands[30], self.commands[31], self.commands[32], self.commands[33], self.commands[34], self.commands[35], self.commands[36], self.commands[37], self.commands[38], self.commands[39], self.commands[40], self.commands[41], self.commands[42], self.commands[43], self.commands[44], self.commands[45], self.commands[46], self.commands[47], self.commands[48], self.commands[49], self.count, self.link_token), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6864,22 +6866,22 @@ class MAVLink_mba_sim_event_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_MBA_SIM_EVENT
     msgname = "MBA_SIM_EVENT"
-    fieldnames = ["start_time_usec", "event", "aircraft", "channel", "params"]
-    ordered_fieldnames = ["start_time_usec", "params", "event", "aircraft", "channel"]
-    fieldtypes = ["uint64_t", "uint8_t", "uint8_t", "uint8_t", "float"]
+    fieldnames = ["start_time_usec", "event", "aircraft", "channel", "params", "link_token"]
+    ordered_fieldnames = ["start_time_usec", "params", "event", "aircraft", "channel", "link_token"]
+    fieldtypes = ["uint64_t", "uint8_t", "uint8_t", "uint8_t", "float", "uint64_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"event": "MBA_SIM_EVENT_TYPE"}
     fieldunits_by_name: Dict[str, str] = {"start_time_usec": "us"}
-    native_format = bytearray(b"<QfBBB")
-    orders = [0, 2, 3, 4, 1]
-    lengths = [1, 4, 1, 1, 1]
-    array_lengths = [0, 4, 0, 0, 0]
+    native_format = bytearray(b"<QfBBBQ")
+    orders = [0, 2, 3, 4, 1, 5]
+    lengths = [1, 4, 1, 1, 1, 1]
+    array_lengths = [0, 4, 0, 0, 0, 0]
     crc_extra = 22
-    unpacker = struct.Struct("<Q4fBBB")
+    unpacker = struct.Struct("<Q4fBBBQ")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float]):
+    def __init__(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float], link_token: int = 0):
         MAVLink_message.__init__(self, MAVLink_mba_sim_event_message.id, MAVLink_mba_sim_event_message.msgname)
         self._fieldnames = MAVLink_mba_sim_event_message.fieldnames
         self._instance_field = MAVLink_mba_sim_event_message.instance_field
@@ -6889,9 +6891,10 @@ class MAVLink_mba_sim_event_message(MAVLink_message):
         self.aircraft = aircraft
         self.channel = channel
         self.params = params
+        self.link_token = link_token
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.start_time_usec, self.params[0], self.params[1], self.params[2], self.params[3], self.event, self.aircraft, self.channel), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.start_time_usec, self.params[0], self.params[1], self.params[2], self.params[3], self.event, self.aircraft, self.channel, self.link_token), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17585,7 +17588,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def mba_frame_encode(self, frame_no: int, time_usec: int, msg_count: int, attempt: int) -> MAVLink_mba_frame_message:
+    def mba_frame_encode(self, frame_no: int, time_usec: int, msg_count: int, attempt: int, link_token: int = 0) -> MAVLink_mba_frame_message:
         """
         SITL to autopilot: closes one frame. Sent last in every frame, after
         the msg_count sensor (and truth) messages of that frame; a
@@ -17596,11 +17599,12 @@ class MAVLink(object):
         time_usec                 : Simulation time of the frame (the autopilot's clock in lockstep). [us] (type:uint64_t)
         msg_count                 : Number of messages of the frame sent before this one. (type:uint16_t)
         attempt                   : 0 for the first transmission of the frame, incremented by every resend after a timeout. (type:uint8_t)
+        link_token                : The run's secret link token (autopilot.interface.link): a frame whose token differs is dropped as forged; 0 on a link run without a token. (type:uint64_t)
 
         """
-        return MAVLink_mba_frame_message(frame_no, time_usec, msg_count, attempt)
+        return MAVLink_mba_frame_message(frame_no, time_usec, msg_count, attempt, link_token)
 
-    def mba_frame_send(self, frame_no: int, time_usec: int, msg_count: int, attempt: int, force_mavlink1: bool = False) -> None:
+    def mba_frame_send(self, frame_no: int, time_usec: int, msg_count: int, attempt: int, link_token: int = 0, force_mavlink1: bool = False) -> None:
         """
         SITL to autopilot: closes one frame. Sent last in every frame, after
         the msg_count sensor (and truth) messages of that frame; a
@@ -17611,26 +17615,12 @@ class MAVLink(object):
         time_usec                 : Simulation time of the frame (the autopilot's clock in lockstep). [us] (type:uint64_t)
         msg_count                 : Number of messages of the frame sent before this one. (type:uint16_t)
         attempt                   : 0 for the first transmission of the frame, incremented by every resend after a timeout. (type:uint8_t)
+        link_token                : The run's secret link token (autopilot.interface.link): a frame whose token differs is dropped as forged; 0 on a link run without a token. (type:uint64_t)
 
         """
-        self.send(self.mba_frame_encode(frame_no, time_usec, msg_count, attempt), force_mavlink1=force_mavlink1)
+        self.send(self.mba_frame_encode(frame_no, time_usec, msg_count, attempt, link_token), force_mavlink1=force_mavlink1)
 
-    def mba_actuator_commands_encode(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int) -> MAVLink_mba_actuator_commands_message:
-        """
-        Autopilot to SITL: actuator commands answering frame frame_no. Channel
-        5 k + c is channel c (flap_left, flap_right, elevator, rudder,
-        thrust) of aircraft k, as
-        autopilot.interface.channels.channel_names(n).
-
-        frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
-        time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
-        commands                  : Commands: surfaces in rad (trailing edge down positive; rudder trailing edge left positive), thrust in N. Entries from count on are 0. (type:float)
-        count                     : Number of valid entries of commands (5 N). (type:uint8_t)
-
-        """
-        return MAVLink_mba_actuator_commands_message(frame_no, time_usec, commands, count)
-
-    def mba_actuator_commands_send(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int, force_mavlink1: bool = False) -> None:
+    def mba_actuator_commands_encode(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int, link_token: int = 0) -> MAVLink_mba_actuator_commands_message:
         """
         Autopilot to SITL: actuator commands answering frame frame_no. Channel
         5 k + c is channel c (flap_left, flap_right, elevator, rudder,
@@ -17641,9 +17631,26 @@ class MAVLink(object):
         time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
         commands                  : Commands: surfaces in rad (trailing edge down positive; rudder trailing edge left positive), thrust in N. Entries from count on are 0. (type:float)
         count                     : Number of valid entries of commands (5 N). (type:uint8_t)
+        link_token                : The run's secret link token, as in MBA_FRAME: commands whose token differs are dropped as forged. (type:uint64_t)
 
         """
-        self.send(self.mba_actuator_commands_encode(frame_no, time_usec, commands, count), force_mavlink1=force_mavlink1)
+        return MAVLink_mba_actuator_commands_message(frame_no, time_usec, commands, count, link_token)
+
+    def mba_actuator_commands_send(self, frame_no: int, time_usec: int, commands: Sequence[float], count: int, link_token: int = 0, force_mavlink1: bool = False) -> None:
+        """
+        Autopilot to SITL: actuator commands answering frame frame_no. Channel
+        5 k + c is channel c (flap_left, flap_right, elevator, rudder,
+        thrust) of aircraft k, as
+        autopilot.interface.channels.channel_names(n).
+
+        frame_no                  : Frame answered (MBA_FRAME.frame_no). (type:uint32_t)
+        time_usec                 : Autopilot time of the commands. [us] (type:uint64_t)
+        commands                  : Commands: surfaces in rad (trailing edge down positive; rudder trailing edge left positive), thrust in N. Entries from count on are 0. (type:float)
+        count                     : Number of valid entries of commands (5 N). (type:uint8_t)
+        link_token                : The run's secret link token, as in MBA_FRAME: commands whose token differs are dropped as forged. (type:uint64_t)
+
+        """
+        self.send(self.mba_actuator_commands_encode(frame_no, time_usec, commands, count, link_token), force_mavlink1=force_mavlink1)
 
     def mba_joint_encoders_encode(self, time_usec: int, angles: Sequence[float], count: int) -> MAVLink_mba_joint_encoders_message:
         """
@@ -17787,7 +17794,7 @@ class MAVLink(object):
         """
         self.send(self.mba_loop_timing_encode(time_usec, loop_count, overruns, period_mean, period_max, period_p99, compute_mean, compute_max, compute_p99), force_mavlink1=force_mavlink1)
 
-    def mba_sim_event_encode(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float]) -> MAVLink_mba_sim_event_message:
+    def mba_sim_event_encode(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float], link_token: int = 0) -> MAVLink_mba_sim_event_message:
         """
         Control channel to SITL: inject an event (gust, turbulence, sensor or
         actuator fault) at simulation time start_time_usec.
@@ -17797,11 +17804,12 @@ class MAVLink(object):
         aircraft                  : Aircraft index k (0-based) of a sensor or actuator event; ignored by formation-wide events. (type:uint8_t)
         channel                   : Sensor (MBA_SENSOR_ID) of a sensor event, or control channel of the aircraft (0 flap_left, 1 flap_right, 2 elevator, 3 rudder, 4 thrust) of an actuator event. (type:uint8_t)
         params                    : Event parameters, see MBA_SIM_EVENT_TYPE (SI units). (type:float)
+        link_token                : The run's secret link token, as in MBA_FRAME: a SITL started with a link key drops events whose token differs. (type:uint64_t)
 
         """
-        return MAVLink_mba_sim_event_message(start_time_usec, event, aircraft, channel, params)
+        return MAVLink_mba_sim_event_message(start_time_usec, event, aircraft, channel, params, link_token)
 
-    def mba_sim_event_send(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float], force_mavlink1: bool = False) -> None:
+    def mba_sim_event_send(self, start_time_usec: int, event: int, aircraft: int, channel: int, params: Sequence[float], link_token: int = 0, force_mavlink1: bool = False) -> None:
         """
         Control channel to SITL: inject an event (gust, turbulence, sensor or
         actuator fault) at simulation time start_time_usec.
@@ -17811,9 +17819,10 @@ class MAVLink(object):
         aircraft                  : Aircraft index k (0-based) of a sensor or actuator event; ignored by formation-wide events. (type:uint8_t)
         channel                   : Sensor (MBA_SENSOR_ID) of a sensor event, or control channel of the aircraft (0 flap_left, 1 flap_right, 2 elevator, 3 rudder, 4 thrust) of an actuator event. (type:uint8_t)
         params                    : Event parameters, see MBA_SIM_EVENT_TYPE (SI units). (type:float)
+        link_token                : The run's secret link token, as in MBA_FRAME: a SITL started with a link key drops events whose token differs. (type:uint64_t)
 
         """
-        self.send(self.mba_sim_event_encode(start_time_usec, event, aircraft, channel, params), force_mavlink1=force_mavlink1)
+        self.send(self.mba_sim_event_encode(start_time_usec, event, aircraft, channel, params, link_token), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """
