@@ -254,7 +254,7 @@ class ControlChannel:
 
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
-        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
+        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
         log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
     sim = Simulator(af, seed=seed, scenario=scenario)
@@ -269,8 +269,9 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     # compile the per-frame kernels before the clock starts (a cold numba cache takes seconds)
     sensor_messages(dialect.MAVLink(None), sim, copy.deepcopy(sim.sensors).sample(sim.sensor_truth()))
     try:
-        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
-            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1), token=link_token)
+        per = min(resend_s, timeout_s)
+        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=per,
+                        max_retries=max(0, int(math.ceil(timeout_s / per - 1e-9)) - 1), token=link_token)
     except OSError as exc:
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
@@ -371,7 +372,7 @@ def main_from_args(args) -> int:
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=_addr(args.bind), peer=_addr(args.autopilot),
-                control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
+                control_port=args.control_port, timeout_s=args.timeout, resend_s=args.resend, log_path=args.log,
                 truth_rate_hz=args.truth_rate, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
@@ -403,6 +404,8 @@ def add_arguments(p) -> None:
     p.add_argument("--autopilot", default=f"{HOST}:9003", help="autopilot link address")
     p.add_argument("--control-port", type=int, default=CONTROL_PORT, help="UDP port of the event channel")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds without autopilot answers before giving up")
+    p.add_argument("--resend", type=float, default=1.0, help="lockstep: seconds without an answer before a frame "
+                   "is sent again (default 1)")
     p.add_argument("--log", help="write the ground-truth log (.npz) here")
     p.add_argument("--link-key", help="link key file (mode 0600, written by mba fly): authenticates the link and "
                    "the control port")
