@@ -12,7 +12,9 @@ Scheduling (:mod:`autopilot.executive`):
   repeats the last commands and does not run the laws (they are discrete in the sensor time).
 
 Ground stations (:mod:`autopilot.gcs.server`): ``--gcs`` endpoints (default ``udpout:127.0.0.1:14550``
-and ``udpin:127.0.0.1:14540``), serviced after every loop; ``--no-gcs`` runs without them.
+and ``udpin:127.0.0.1:14540``), serviced after every loop within a budget of 20 % of the loop period
+(:data:`autopilot.gcs.server.BUDGET_FRACTION`: a flood of ground-station traffic cannot stall the loop);
+``--no-gcs`` runs without them.
 ``--state-dir`` keeps parameters, the mission and the signing timestamp across runs; ``--tlog`` logs
 every ground-station message; ``--signing-key`` (a file readable by its owner only) turns on MAVLink 2
 signing for the ground-station links. ``--link-key`` (a 0600 file of :mod:`autopilot.interface.link_key`,
@@ -89,6 +91,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
 
 def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
     clock = LockstepClock(rate_hz, stats)
+    budget_s = _gcs_budget_s(rate_hz)
     first = True
     af = vehicle.fc.af
     last = time.monotonic()
@@ -98,7 +101,7 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
             if time.monotonic() - last > (max(timeout_s, 60.0) if first else timeout_s):
                 return "SITL stopped sending"
             if server is not None:
-                server.service(vehicle.t_s)  # ground stations are answered while the SITL is paused
+                server.service(vehicle.t_s, budget_s)  # ground stations are answered while the SITL is paused
             continue
         last = time.monotonic()
         first = False
@@ -108,7 +111,7 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
         clock.run_once(t_s, lambda: box.update(c=vehicle.loop(t_s)))
         link.send_commands(frame.frame_no, frame.t_us, box["c"])
         if server is not None:
-            server.service(t_s)
+            server.service(t_s, budget_s)
         if duration_s is not None and t_s >= duration_s:
             return "duration reached"
     return "stopped by signal"
@@ -116,6 +119,7 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
 
 def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
     sched = RealTimeScheduler(rate_hz, stats)
+    budget_s = _gcs_budget_s(rate_hz)
     af = vehicle.fc.af
     state = {"last_frame_wall": time.monotonic(), "frame": None, "commands": None, "reason": None,
              "skipped": 0, "idle": 0, "first": True}
@@ -146,7 +150,7 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
         state["frame"] = newest
         link.send_commands(newest.frame_no, newest.t_us, state["commands"])
         if server is not None:
-            server.service(t_s)
+            server.service(t_s, budget_s)
         if duration_s is not None and t_s >= duration_s:
             state["reason"] = "duration reached"
 
@@ -155,6 +159,13 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     link.stats["skipped_frames"] = state["skipped"]
     link.stats["loops_without_frame"] = state["idle"]
     return state["reason"] or "stopped by signal"
+
+
+def _gcs_budget_s(rate_hz: float) -> float:
+    """Wall time (s) one ground-station service may take: BUDGET_FRACTION of the loop period."""
+    from .gcs.server import BUDGET_FRACTION
+
+    return BUDGET_FRACTION / rate_hz
 
 
 def main_from_args(args) -> int:

@@ -38,6 +38,20 @@ With a :class:`~autopilot.gcs.tlog.TlogWriter`, every packet sent (once, whateve
 and every packet accepted is logged. With signing on, accepted messages have ``get_signed()`` True and
 ``get_link_id()`` set (they were authenticated).
 
+Fair, bounded intake (a flood from one address cannot crowd out another ground station, nor stall
+the flight loop). Every learnt peer gets its own socket, bound to the endpoint's address with
+SO_REUSEPORT and connected to the peer: the kernel then queues each peer's datagrams apart (a
+connected socket is the better match), so a flooding peer overflows only its own queue, and what a
+peer not learnt yet sends (garbage included) waits in the endpoint's own socket. :meth:`GcsLinks.poll`
+reads the sockets round-robin, :data:`POLL_BATCH` datagrams at a time, at most
+:data:`MAX_DATAGRAMS_PER_PEER` per learnt peer and ``max_datagrams`` for the endpoint's own socket per
+call, and stops at its time budget (``budget_s``); what is left waits in the kernel (whose queue drops
+beyond its size). Counted per endpoint: ``capped`` (sockets left with data at their cap) and
+``budget_stops`` (polls ended by the budget). Before decoding, a packet whose message id is not in
+``accept_ids`` is dropped (``unwanted``), and a CRC is checked before pymavlink decodes anything. The
+price: with SO_REUSEPORT another process *of the same user* could bind the port too (one of another
+user cannot); a second GcsLinks on a taken udpin port is still refused (a plain probe bind first).
+
 The links belong to one thread: wait on :meth:`GcsLinks.filenos` with ``select`` (or just call
 :meth:`GcsLinks.poll` every loop); :meth:`GcsLinks.receive_datagram` feeds bytes without a socket
 (replays, fuzzing). ``close()`` (or ``with``) closes the sockets, saves the signing timestamp and closes
@@ -63,8 +77,13 @@ DEFAULT_ENDPOINTS = ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14540")
 """Default endpoints: ArduPilot SITL's GCS output and an input for more ground stations."""
 MAX_PEERS = 8
 """Default largest number of learnt peers per endpoint."""
-MAX_DATAGRAMS_PER_POLL = 1024
-"""Default bound on the datagrams read per endpoint by one poll (a flood cannot stall the loop)."""
+MAX_DATAGRAMS_PER_POLL = 256
+"""Default bound on the datagrams read from an endpoint's own socket (peers not learnt yet) per poll."""
+MAX_DATAGRAMS_PER_PEER = 32
+"""Datagrams read from one learnt peer's socket per poll at most (a ground station sends a few per loop)."""
+POLL_BATCH = 4
+"""Datagrams read from one socket before the next socket's turn (round-robin)."""
+_REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
 MAX_PACKETS_PER_DATAGRAM = 128
 """Packets decoded per datagram at most (a 1500-byte MTU holds <= 125); the rest of a datagram beyond it
 is dropped and the datagram counted ``bad``, so that one 64 KiB datagram cannot stall the loop."""
@@ -86,7 +105,8 @@ _HEARTBEAT = dialect.MAVLINK_MSG_ID_HEARTBEAT
 _GCS = dialect.MAV_TYPE_GCS
 _KINDS = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout"}
 _STAT_KEYS = ("datagrams_in", "packets_in", "bad", "unsigned_dropped", "bad_signature_dropped",
-              "replay_dropped", "packets_out", "send_errors", "peers", "peers_forgotten")
+              "replay_dropped", "packets_out", "send_errors", "peers", "peers_forgotten", "unwanted", "capped",
+              "budget_stops")
 _DROPS = {UNSIGNED: "unsigned_dropped", BAD_SIGNATURE: "bad_signature_dropped", REPLAY: "replay_dropped"}
 
 
@@ -135,7 +155,13 @@ class _Endpoint:
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             except OSError:
                 pass
-            self.sock.bind((HOST, spec.port if spec.kind == "udpin" else 0))
+            port = spec.port if spec.kind == "udpin" else 0
+            if port and _REUSEPORT is not None:
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+                    probe.bind((HOST, port))  # refuses a port taken by anyone, another autopilot included
+            if _REUSEPORT is not None:
+                self.sock.setsockopt(socket.SOL_SOCKET, _REUSEPORT, 1)
+            self.sock.bind((HOST, port))
             self.sock.setblocking(False)
         except OSError as exc:
             self.sock.close()
@@ -143,6 +169,8 @@ class _Endpoint:
         self.address = self.sock.getsockname()
         self.target = (HOST, spec.port) if spec.kind == "udpout" else None
         self.learnt: dict[tuple[str, int], float] = {}  # peer -> last time heard (poll clock), LRU order
+        self.conns: dict[tuple[str, int], socket.socket] = {}  # peer -> its connected socket
+        self._turn = 0  # round-robin start
         self._out = io.BytesIO()
         self.mav = dialect.MAVLink(self._out, srcSystem=src_system, srcComponent=src_component)
         self.parser = dialect.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
@@ -163,6 +191,40 @@ class _Endpoint:
             signing.commit(self.mav)
         return self._out.getvalue()
 
+    def connect(self, addr) -> None:
+        """A socket of our own for ``addr`` (see the module docstring); nothing if the OS refuses."""
+        if _REUSEPORT is None or addr in self.conns:
+            return
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.setsockopt(socket.SOL_SOCKET, _REUSEPORT, 1)
+            s.bind(self.address)
+            s.connect(addr)
+            s.setblocking(False)
+        except OSError:
+            s.close()
+            return
+        self.conns[addr] = s
+
+    def disconnect(self, addr) -> None:
+        s = self.conns.pop(addr, None)
+        if s is not None:
+            s.close()
+
+    def sources(self) -> list[tuple[socket.socket, int]]:
+        """(socket, cap) of this poll, the learnt peers' in rotating order, then the endpoint's own."""
+        conns = list(self.conns.values())
+        if conns:
+            self._turn = (self._turn + 1) % len(conns)
+            conns = conns[self._turn:] + conns[:self._turn]
+        return [(c, MAX_DATAGRAMS_PER_PEER) for c in conns]
+
+    def close(self) -> None:
+        for c in self.conns.values():
+            c.close()
+        self.conns.clear()
+        self.sock.close()
+
     def sendto(self, data: bytes, addr) -> bool:
         try:
             self.sock.sendto(data, addr)
@@ -179,11 +241,14 @@ class GcsLinks:
     ``endpoints``: specs (:data:`DEFAULT_ENDPOINTS`); ``src_system``, ``src_component``: our MAVLink
     identity (SYSID_THISMAV, COMPID_THISMAV); ``signing``: a :class:`Signing` (None or keyless: no
     signing); ``tlog``: a :class:`TlogWriter` or None; ``max_peers``: learnt peers kept per endpoint.
-    ``close()`` (or ``with``) closes the sockets, persists the signing timestamp and closes the tlog.
+    ``accept_ids``: message ids worth decoding (None: all); other packets are dropped before their CRC
+    (``unwanted``). ``close()`` (or ``with``) closes the sockets, persists the signing timestamp and closes
+    the tlog.
     """
 
     def __init__(self, endpoints=DEFAULT_ENDPOINTS, src_system: int = 1, src_component: int = 1,
-                 signing: Signing | None = None, tlog: TlogWriter | None = None, max_peers: int = MAX_PEERS):
+                 signing: Signing | None = None, tlog: TlogWriter | None = None, max_peers: int = MAX_PEERS,
+                 accept_ids=None):
         if not (1 <= int(src_system) <= 255 and 1 <= int(src_component) <= 255):
             raise ValueError(f"MAVLink ids out of range 1..255: system {src_system}, component {src_component}")
         if max_peers < 1:
@@ -197,6 +262,7 @@ class GcsLinks:
         change at run time (:meth:`Signing.set_key`), the links follow."""
         self.tlog = tlog
         self.max_peers = max_peers
+        self._accept = None if accept_ids is None else frozenset(int(i) for i in accept_ids)
         self._eps: list[_Endpoint] = []
         try:
             for i, spec in enumerate(specs):
@@ -225,7 +291,7 @@ class GcsLinks:
 
     def filenos(self) -> list[int]:
         """File descriptors of the sockets, to wait on with ``select`` before :meth:`poll`."""
-        return [ep.sock.fileno() for ep in self._eps if ep.sock.fileno() >= 0]
+        return [s.fileno() for ep in self._eps for s in (ep.sock, *ep.conns.values()) if s.fileno() >= 0]
 
     @property
     def stats(self) -> list[dict[str, int]]:
@@ -250,28 +316,50 @@ class GcsLinks:
 
     # --- receive ------------------------------------------------------------------------------------
 
-    def poll(self, t_s: float | None = None, max_datagrams: int | None = MAX_DATAGRAMS_PER_POLL) -> list[Received]:
-        """Every accepted message pending on every endpoint, without blocking (at most ``max_datagrams``
-        datagrams per endpoint and call; None: no bound). ``t_s``: time of this poll (s) on the clock of
+    def poll(self, t_s: float | None = None, max_datagrams: int | None = MAX_DATAGRAMS_PER_POLL,
+             budget_s: float | None = None) -> list[Received]:
+        """Accepted messages pending on every endpoint, without blocking: the sockets read round-robin
+        (module docstring), at most ``max_datagrams`` datagrams from an endpoint's own socket (None: no
+        bound), :data:`MAX_DATAGRAMS_PER_PEER` from each learnt peer's, until ``budget_s`` (s of
+        ``time.perf_counter``; None: no budget) is spent. ``t_s``: time of this poll (s) on the clock of
         ``last_gcs_heartbeat_s`` (default ``time.monotonic()``). Never raises on received data."""
         if self._closed:
             return []
         t = time.monotonic() if t_s is None else float(t_s)
+        deadline = None if budget_s is None else time.perf_counter() + budget_s
         out: list[Received] = []
-        for ep in self._eps:
-            n = 0
-            while max_datagrams is None or n < max_datagrams:
-                try:
-                    data, addr = ep.sock.recvfrom(65535)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except (ConnectionRefusedError, ConnectionResetError):  # ICMP error of an earlier send
+        active = [[ep, sock, cap, 0] for ep in self._eps
+                  for sock, cap in (*ep.sources(), (ep.sock, max_datagrams))]
+        while active:
+            for entry in list(active):
+                ep, sock, cap, n = entry
+                done = False
+                for _ in range(POLL_BATCH):
+                    if cap is not None and n >= cap:
+                        ep.stats["capped"] += 1
+                        done = True
+                        break
+                    try:
+                        data, addr = sock.recvfrom(65535)
+                    except (BlockingIOError, InterruptedError):
+                        done = True
+                        break
+                    except (ConnectionRefusedError, ConnectionResetError):  # ICMP error of an earlier send
+                        n += 1
+                        continue
+                    except OSError:
+                        done = True
+                        break
                     n += 1
-                    continue
-                except OSError:
+                    self._datagram(ep, data, addr, t, out)
+                entry[3] = n
+                if done:
+                    active.remove(entry)
+                if deadline is not None and time.perf_counter() > deadline:
+                    if active:
+                        ep.stats["budget_stops"] += 1
+                    active = []
                     break
-                n += 1
-                self._datagram(ep, data, addr, t, out)
         if self.signing is not None:
             self.signing.maybe_save()
         return out
@@ -306,9 +394,14 @@ class GcsLinks:
                 continue
             signed = bool(flags & _SIGNED)
             end = i + _HEADER + mlen + 2 + (_SIG if signed else 0)
-            cls = _MAP.get(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16)
+            msg_id = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+            cls = _MAP.get(msg_id)
             if end > n or cls is None or mlen > cls.unpacker.size:
                 bad, i = True, i + 1
+                continue
+            if self._accept is not None and msg_id not in self._accept:  # not ours to decode: skip it whole
+                stats["unwanted"] += 1
+                i = end
                 continue
             crc_at = i + _HEADER + mlen
             crc = _x25crc(data[i + 1:crc_at])
@@ -349,9 +442,13 @@ class GcsLinks:
         learnt = ep.learnt
         if addr in learnt:
             del learnt[addr]  # re-inserted last: dict order is least recently heard first
-        elif len(learnt) >= self.max_peers:
-            del learnt[next(iter(learnt))]
-            ep.stats["peers_forgotten"] += 1
+        else:
+            if len(learnt) >= self.max_peers:
+                old = next(iter(learnt))
+                del learnt[old]
+                ep.disconnect(old)
+                ep.stats["peers_forgotten"] += 1
+            ep.connect(addr)
         learnt[addr] = t
 
     # --- send ---------------------------------------------------------------------------------------
@@ -391,7 +488,7 @@ class GcsLinks:
 
     def _close_sockets(self) -> None:
         for ep in self._eps:
-            ep.sock.close()
+            ep.close()
 
     def close(self) -> None:
         """Close the sockets, persist the signing timestamp, close the tlog (idempotent)."""

@@ -12,6 +12,12 @@ ground station that asked:
 Then it broadcasts to every ground station the STATUSTEXTs the vehicle queued, MISSION_ITEM_REACHED for
 items reached, and the telemetry streams that are due (:mod:`autopilot.gcs.telemetry`). All times are
 the vehicle's clock (the SITL's time in lockstep): the heartbeat-loss failsafe counts simulated seconds.
+
+Ground-station work cannot starve the flight loop: reading and answering stop after ``budget_s`` (the
+caller gives :data:`BUDGET_FRACTION` of its loop period), the endpoints are read round-robin per peer
+with a cap per peer (:mod:`autopilot.gcs.endpoints`: one flooding ground station cannot crowd out
+another's heartbeats and commands), and packets of a type no service handles are dropped before they
+are decoded (:data:`ACCEPTED_IDS`). The outgoing part (STATUSTEXT, telemetry, heartbeats) always runs.
 """
 
 from __future__ import annotations
@@ -31,6 +37,12 @@ from .tlog import TlogWriter
 _PARAM = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
 _MISSION = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
             "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"}
+_COMMANDS = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE"}
+ACCEPTED_IDS = frozenset(getattr(d, f"MAVLINK_MSG_ID_{name}")
+                         for name in ("HEARTBEAT", "MANUAL_CONTROL", *_PARAM, *_MISSION, *_COMMANDS))
+"""Message ids the services handle: only these are decoded."""
+BUDGET_FRACTION = 0.2
+"""Share of the loop period the flight loop gives :meth:`GroundStationServer.service` (at most)."""
 
 
 class GroundStationServer:
@@ -41,7 +53,8 @@ class GroundStationServer:
         state = Path(state_dir) if state_dir else None
         self.signing = Signing.from_files(signing_key_path, state / "signing.json" if state else None)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
-        self.links = GcsLinks(endpoints, vehicle.sysid, vehicle.compid, signing=self.signing, tlog=self.tlog)
+        self.links = GcsLinks(endpoints, vehicle.sysid, vehicle.compid, signing=self.signing, tlog=self.tlog,
+                              accept_ids=ACCEPTED_IDS)
         self.params = ParamProtocol(vehicle.params, vehicle.sysid, vehicle.compid, state_dir=state,
                                     on_set=self._param_changed)
         p = vehicle.params
@@ -67,10 +80,11 @@ class GroundStationServer:
     def describe(self) -> list[str]:
         return [f"{spec} (bound {self.links.address(i)[1]})" for i, spec in enumerate(self.links.specs)]
 
-    def service(self, t_s: float) -> None:
-        """Read and answer everything pending, then send what is due at vehicle time ``t_s`` (s)."""
+    def service(self, t_s: float, budget_s: float | None = None) -> None:
+        """Read and answer what is pending (within ``budget_s`` s of wall time; None: no budget), then send
+        what is due at vehicle time ``t_s`` (s)."""
         v = self.v
-        for rx in self.links.poll(t_s):
+        for rx in self.links.poll(t_s, budget_s=budget_s):
             msg = rx.msg
             kind = msg.get_type()
             if kind == "HEARTBEAT":
@@ -84,7 +98,7 @@ class GroundStationServer:
             elif kind in _MISSION:
                 replies = self.missions.handle(msg, t_s)
                 self.handled["mission"] += 1
-            elif kind in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE"):
+            elif kind in _COMMANDS:
                 replies = self.commands.handle(msg)
                 self.handled["command"] += 1
             elif kind == "MANUAL_CONTROL":
