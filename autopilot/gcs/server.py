@@ -14,7 +14,11 @@ items reached, and the telemetry streams that are due (:mod:`autopilot.gcs.telem
 the vehicle's clock (the SITL's time in lockstep): the heartbeat-loss failsafe counts simulated seconds.
 
 Ground-station work cannot starve the flight loop: reading and answering stop after ``budget_s`` (the
-caller gives :data:`BUDGET_FRACTION` of its loop period), the endpoints are read round-robin per peer
+caller gives :data:`BUDGET_FRACTION` of its loop period; what was read and not answered in time is
+answered first next time, from a backlog of at most :data:`BACKLOG` messages whose oldest are dropped,
+counted ``backlog_dropped``; nothing new is read while a backlog remains), at most
+:data:`MAX_STATUSTEXT_PER_SERVICE` STATUSTEXTs go out per call (the rest wait in the vehicle's bounded
+queue), the endpoints are read round-robin per peer
 with a cap per peer (:mod:`autopilot.gcs.endpoints`: one flooding ground station cannot crowd out
 another's heartbeats and commands), and packets of a type no service handles are dropped before they
 are decoded (:data:`ACCEPTED_IDS`). The outgoing part (STATUSTEXT, telemetry, heartbeats) always runs.
@@ -22,6 +26,8 @@ are decoded (:data:`ACCEPTED_IDS`). The outgoing part (STATUSTEXT, telemetry, he
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from pathlib import Path
 
 from autopilot.interface.mavlink import dialect as d
@@ -43,6 +49,10 @@ ACCEPTED_IDS = frozenset(getattr(d, f"MAVLINK_MSG_ID_{name}")
 """Message ids the services handle: only these are decoded."""
 BUDGET_FRACTION = 0.2
 """Share of the loop period the flight loop gives :meth:`GroundStationServer.service` (at most)."""
+BACKLOG = 256
+"""Messages read but not answered within the budget, kept for the next service at most."""
+MAX_STATUSTEXT_PER_SERVICE = 8
+"""STATUSTEXTs sent per service at most (a flood of refused commands cannot flood the ground stations)."""
 
 
 class GroundStationServer:
@@ -69,7 +79,9 @@ class GroundStationServer:
             except ValueError as exc:  # MissionError: a bad saved mission is reported, not flown
                 vehicle.event(d.MAV_SEVERITY_ERROR, f"saved mission not loaded: {exc}")
         self.commands = CommandHandler(vehicle, params=self.params, missions=self.missions)
-        self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0}
+        self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0,
+                        "backlog_dropped": 0}
+        self._backlog: deque = deque()
 
     def _param_changed(self, name: str, old: float, new: float) -> None:
         if name == "MIS_ITEM_TIMEOUT":
@@ -84,7 +96,11 @@ class GroundStationServer:
         """Read and answer what is pending (within ``budget_s`` s of wall time; None: no budget), then send
         what is due at vehicle time ``t_s`` (s)."""
         v = self.v
-        for rx in self.links.poll(t_s, budget_s=budget_s):
+        deadline = None if budget_s is None else time.perf_counter() + budget_s
+        if not self._backlog:
+            self._backlog.extend(self.links.poll(t_s, budget_s=None if budget_s is None else budget_s / 2))
+        while self._backlog and (deadline is None or time.perf_counter() < deadline):
+            rx = self._backlog.popleft()
             msg = rx.msg
             kind = msg.get_type()
             if kind == "HEARTBEAT":
@@ -111,11 +127,14 @@ class GroundStationServer:
                 continue
             for r in replies:
                 self._send_to(rx, r)
+        while len(self._backlog) > BACKLOG:
+            self._backlog.popleft()
+            self.handled["backlog_dropped"] += 1
         for r in self.params.tick(t_s) + self.missions.tick(t_s):
             self.links.send(r)
         for seq in v.pop_reached():
             self.links.send(d.MAVLink_mission_item_reached_message(seq))
-        while v.events:
+        for _ in range(min(len(v.events), MAX_STATUSTEXT_PER_SERVICE)):
             sev, text = v.events.popleft()
             self.links.send(v.statustext(sev, text))
         for msg_id in v.telemetry.due(t_s):

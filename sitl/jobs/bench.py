@@ -293,6 +293,10 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         results["closedloop"] = bench_closed_loop(airframe)
     if what in ("design", "all"):
         results["design"] = bench_design(airframe)
+    if what in ("flood", "all"):
+        from sitl.jobs.flood import bench_flood
+
+        results["flood"] = bench_flood(airframe)
     if as_json:
         print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
     else:
@@ -303,6 +307,9 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
                           "the lattice at every stage, truth)",
                   "design": "the design pipeline from an empty cache (mba design, nothing exported)",
+                  "flood": "the autopilot's 100 Hz real-time loop (vehicle + ground-station service within 20 % of "
+                           "the period) while one peer floods its ground-station port and a ground station sends "
+                           "heartbeats and a command every second (err = period - 10 ms)",
                   "closedloop": "SITL and autopilot processes in lockstep over MAVLink with a ground station",
                   "autopilot": "the flight code (compute per 100 Hz loop; period error of the real-time loop)",
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
