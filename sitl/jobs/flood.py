@@ -183,7 +183,7 @@ def flood_case(af, frames, rate: float, duration_s: float) -> dict:
         f = fl_here.recv() if flooder is not None and fl_here.poll(10.0) else {"sent": 0, "wall_s": duration_s}
     finally:
         for p in (gcs, flooder):
-            if p is not None:
+            if p is not None and p.pid is not None:  # started
                 p.join(5.0)
                 if p.is_alive():
                     p.terminate()
