@@ -293,6 +293,10 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         results["closedloop"] = bench_closed_loop(airframe)
     if what in ("design", "all"):
         results["design"] = bench_design(airframe)
+    if what in ("robustness", "all"):
+        from sitl.jobs.robustness import bench_robustness
+
+        results["robustness"] = bench_robustness()
     if what in ("flood", "all"):
         from sitl.jobs.flood import bench_flood
 
@@ -307,6 +311,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                           "sim_step_us / sim_rtf = one 100 Hz SITL physics step: actuators, wind, RK4 with "
                           "the lattice at every stage, truth)",
                   "design": "the design pipeline from an empty cache (mba design, nothing exported)",
+                  "robustness": "a lockstep demo3 flight (30 s simulated) while 1,000,000 forged, replayed and "
+                                "garbage datagrams hit its four ports, against the same flight undisturbed",
                   "flood": "the autopilot's 100 Hz real-time loop (vehicle + ground-station service within 20 % of "
                            "the period) while one peer floods its ground-station port and a ground station sends "
                            "heartbeats and a command every second (err = period - 10 ms)",

@@ -135,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
         return s
 
     b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
-    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "design", "flood", "all"])
+    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "design", "flood", "robustness", "all"])
     a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
     a.add_argument("--alpha", type=float, required=True, help="angle of attack (deg)")
     a.add_argument("--beta", type=float, default=0.0, help="sideslip (deg)")
