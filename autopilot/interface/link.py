@@ -33,7 +33,7 @@ and only frames and commands carrying the run's secret link token (``token``, fr
 :mod:`autopilot.interface.link_key`; others count as ``forged``). Why a token and not MAVLink 2 signing:
 on 127.0.0.1 nobody but root sees the traffic, and root reads the key file anyway, so a secret in the
 frame is as strong as a signature there; it costs one integer compare per datagram (a hale10 frame is
-23 packets: an HMAC-SHA256 each would cost more than the frame's own decoding), it has no wall-clock
+13 to 34 packets: an HMAC-SHA256 for each is a cost per packet), it has no wall-clock
 timestamp to go wrong (the ground-station links' signing had exactly that hole), and replays are what
 the frame numbers already refuse. A frame is one datagram, and its closing MBA_FRAME carries the token:
 the messages of a datagram without a valid close are never used. A token of 0 (no key file) leaves the

@@ -51,9 +51,10 @@ def load_link_key(path) -> int:
     except OSError as exc:
         raise LinkKeyError(f"link key file {path}: cannot open: {exc.strerror}") from None
     st = os.fstat(fd)  # of the file actually opened: no race with a rename
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise LinkKeyError(f"link key file {path}: not a regular file")
     with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(st.st_mode):
-            raise LinkKeyError(f"link key file {path}: not a regular file")
         if st.st_uid != os.geteuid():
             raise LinkKeyError(f"link key file {path}: owned by uid {st.st_uid}, not by this user (uid {os.geteuid()})")
         if st.st_mode & 0o077:
