@@ -321,5 +321,6 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}
         for name, rows in results.items():
-            print_table(f"mba bench {name}, airframe {airframe}: {titles[name]}", rows)
+            print_table(f"mba bench {name}, airframe {'demo3' if name == 'robustness' else airframe}: {titles[name]}",
+                        rows)
     return 0
