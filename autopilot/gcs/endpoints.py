@@ -43,12 +43,13 @@ the flight loop). Every learnt peer gets its own socket, bound to the endpoint's
 SO_REUSEPORT and connected to the peer: the kernel then queues each peer's datagrams apart (a
 connected socket is the better match), so a flooding peer overflows only its own queue, and what a
 peer not learnt yet sends (garbage included) waits in the endpoint's own socket. :meth:`GcsLinks.poll`
-reads the sockets round-robin, :data:`POLL_BATCH` datagrams at a time, at most
-:data:`MAX_DATAGRAMS_PER_PEER` per learnt peer and ``max_datagrams`` for the endpoint's own socket per
-call, and stops at its time budget (``budget_s``); what is left waits in the kernel (whose queue drops
+reads the sockets round-robin, :data:`POLL_BATCH` datagrams at a time, at most ``max_datagrams`` per
+socket per call (with a time budget ``budget_s``: :data:`MAX_DATAGRAMS_PER_PEER` per learnt peer), and
+stops at its budget; what is left waits in the kernel (whose queue drops
 beyond its size). Counted per endpoint: ``capped`` (sockets left with data at their cap) and
-``budget_stops`` (polls ended by the budget). Before decoding, a packet whose message id is not in
-``accept_ids`` is dropped (``unwanted``), and a CRC is checked before pymavlink decodes anything. The
+``budget_stops`` (polls ended by the budget). A packet's CRC is checked before pymavlink decodes
+anything, and a valid packet whose message id is not in ``accept_ids`` is then dropped undecoded
+(``unwanted``). The
 price: with SO_REUSEPORT another process *of the same user* could bind the port too (one of another
 user cannot); a second GcsLinks on a taken udpin port is still refused (a plain probe bind first).
 
@@ -77,10 +78,11 @@ DEFAULT_ENDPOINTS = ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14540")
 """Default endpoints: ArduPilot SITL's GCS output and an input for more ground stations."""
 MAX_PEERS = 8
 """Default largest number of learnt peers per endpoint."""
-MAX_DATAGRAMS_PER_POLL = 256
-"""Default bound on the datagrams read from an endpoint's own socket (peers not learnt yet) per poll."""
+MAX_DATAGRAMS_PER_POLL = 1024
+"""Default bound on the datagrams read per socket by one poll."""
 MAX_DATAGRAMS_PER_PEER = 32
-"""Datagrams read from one learnt peer's socket per poll at most (a ground station sends a few per loop)."""
+"""Datagrams read from one learnt peer's socket per poll with a time budget (a ground station sends a
+few per loop; a flooder's excess waits, then the kernel drops it)."""
 POLL_BATCH = 4
 """Datagrams read from one socket before the next socket's turn (round-robin)."""
 _REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
@@ -211,13 +213,13 @@ class _Endpoint:
         if s is not None:
             s.close()
 
-    def sources(self) -> list[tuple[socket.socket, int]]:
-        """(socket, cap) of this poll, the learnt peers' in rotating order, then the endpoint's own."""
+    def sources(self, cap: int | None) -> list[tuple[socket.socket, int | None]]:
+        """(socket, cap) of this poll: the learnt peers' in rotating order."""
         conns = list(self.conns.values())
         if conns:
             self._turn = (self._turn + 1) % len(conns)
             conns = conns[self._turn:] + conns[:self._turn]
-        return [(c, MAX_DATAGRAMS_PER_PEER) for c in conns]
+        return [(c, cap) for c in conns]
 
     def close(self) -> None:
         for c in self.conns.values():
@@ -241,7 +243,7 @@ class GcsLinks:
     ``endpoints``: specs (:data:`DEFAULT_ENDPOINTS`); ``src_system``, ``src_component``: our MAVLink
     identity (SYSID_THISMAV, COMPID_THISMAV); ``signing``: a :class:`Signing` (None or keyless: no
     signing); ``tlog``: a :class:`TlogWriter` or None; ``max_peers``: learnt peers kept per endpoint.
-    ``accept_ids``: message ids worth decoding (None: all); other packets are dropped before their CRC
+    ``accept_ids``: message ids worth decoding (None: all); other valid packets are dropped undecoded
     (``unwanted``). ``close()`` (or ``with``) closes the sockets, persists the signing timestamp and closes
     the tlog.
     """
@@ -319,8 +321,8 @@ class GcsLinks:
     def poll(self, t_s: float | None = None, max_datagrams: int | None = MAX_DATAGRAMS_PER_POLL,
              budget_s: float | None = None) -> list[Received]:
         """Accepted messages pending on every endpoint, without blocking: the sockets read round-robin
-        (module docstring), at most ``max_datagrams`` datagrams from an endpoint's own socket (None: no
-        bound), :data:`MAX_DATAGRAMS_PER_PEER` from each learnt peer's, until ``budget_s`` (s of
+        (module docstring), at most ``max_datagrams`` datagrams per socket (None: no bound; with a budget
+        at most :data:`MAX_DATAGRAMS_PER_PEER` from each learnt peer's), until ``budget_s`` (s of
         ``time.perf_counter``; None: no budget) is spent. ``t_s``: time of this poll (s) on the clock of
         ``last_gcs_heartbeat_s`` (default ``time.monotonic()``). Never raises on received data."""
         if self._closed:
@@ -328,8 +330,9 @@ class GcsLinks:
         t = time.monotonic() if t_s is None else float(t_s)
         deadline = None if budget_s is None else time.perf_counter() + budget_s
         out: list[Received] = []
+        per_peer = max_datagrams if budget_s is None else min(MAX_DATAGRAMS_PER_PEER, max_datagrams or MAX_DATAGRAMS_PER_PEER)
         active = [[ep, sock, cap, 0] for ep in self._eps
-                  for sock, cap in (*ep.sources(), (ep.sock, max_datagrams))]
+                  for sock, cap in (*ep.sources(per_peer), (ep.sock, max_datagrams))]
         while active:
             for entry in list(active):
                 ep, sock, cap, n = entry
@@ -399,10 +402,6 @@ class GcsLinks:
             if end > n or cls is None or mlen > cls.unpacker.size:
                 bad, i = True, i + 1
                 continue
-            if self._accept is not None and msg_id not in self._accept:  # not ours to decode: skip it whole
-                stats["unwanted"] += 1
-                i = end
-                continue
             crc_at = i + _HEADER + mlen
             crc = _x25crc(data[i + 1:crc_at])
             crc.accumulate(_CRC_EXTRA[cls.id])
@@ -410,6 +409,10 @@ class GcsLinks:
                 bad, i, budget_crc = True, i + 1, budget_crc - 1
                 if budget_crc <= 0:
                     break
+                continue
+            if self._accept is not None and msg_id not in self._accept:  # valid, but not ours to decode
+                stats["unwanted"] += 1
+                i = end
                 continue
             if budget_packets <= 0:
                 bad = True
