@@ -199,6 +199,10 @@ class _Endpoint:
             return
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
+            try:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)  # as the endpoint's own
+            except OSError:
+                pass
             s.setsockopt(socket.SOL_SOCKET, _REUSEPORT, 1)
             s.bind(self.address)
             s.connect(addr)
