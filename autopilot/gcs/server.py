@@ -14,10 +14,22 @@ ground station that asked:
 Then it broadcasts to every ground station the STATUSTEXTs the vehicle queued, MISSION_ITEM_REACHED for
 items reached, and the telemetry streams that are due (:mod:`autopilot.gcs.telemetry`). All times are
 the vehicle's clock (the SITL's time in lockstep): the heartbeat-loss failsafe counts simulated seconds.
+
+Ground-station work cannot starve the flight loop: reading and answering stop after ``budget_s`` (the
+caller gives :data:`BUDGET_FRACTION` of its loop period; what was read and not answered in time is
+answered first next time, from a backlog of at most :data:`BACKLOG` messages whose oldest are dropped,
+counted ``backlog_dropped``; nothing new is read while a backlog remains), at most
+:data:`MAX_STATUSTEXT_PER_SERVICE` STATUSTEXTs go out per call (the rest wait in the vehicle's bounded
+queue), the endpoints are read round-robin per peer
+with a cap per peer (:mod:`autopilot.gcs.endpoints`: one flooding ground station cannot crowd out
+another's heartbeats and commands), and packets of a type no service handles are dropped before they
+are decoded (:data:`ACCEPTED_IDS`). The outgoing part (STATUSTEXT, telemetry, heartbeats) always runs.
 """
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from pathlib import Path
 
 from autopilot.interface.mavlink import dialect as d
@@ -34,6 +46,17 @@ from .tlog import TlogWriter
 _PARAM = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
 _MISSION = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
             "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"}
+_COMMANDS = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"}
+_INPUT = {"MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "FILE_TRANSFER_PROTOCOL"}
+ACCEPTED_IDS = frozenset(getattr(d, f"MAVLINK_MSG_ID_{name}")
+                         for name in ("HEARTBEAT", *_INPUT, *_PARAM, *_MISSION, *_COMMANDS))
+"""Message ids the services handle: only these are decoded."""
+BUDGET_FRACTION = 0.2
+"""Share of the loop period the flight loop gives :meth:`GroundStationServer.service` (at most)."""
+BACKLOG = 256
+"""Messages read but not answered within the budget, kept for the next service at most."""
+MAX_STATUSTEXT_PER_SERVICE = 8
+"""STATUSTEXTs sent per service at most (a flood of refused commands cannot flood the ground stations)."""
 
 
 class GroundStationServer:
@@ -44,7 +67,8 @@ class GroundStationServer:
         state = Path(state_dir) if state_dir else None
         self.signing = Signing.from_files(signing_key_path, state / "signing.json" if state else None)
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
-        self.links = GcsLinks(endpoints, vehicle.sysid, vehicle.compid, signing=self.signing, tlog=self.tlog)
+        self.links = GcsLinks(endpoints, vehicle.sysid, vehicle.compid, signing=self.signing, tlog=self.tlog,
+                              accept_ids=ACCEPTED_IDS)
         self.params = ParamProtocol(vehicle.params, vehicle.sysid, vehicle.compid, state_dir=state,
                                     on_set=self._param_changed)
         p = vehicle.params
@@ -58,7 +82,9 @@ class GroundStationServer:
             # not start, rather than fly without the mission it was given
             vehicle.set_mission(self.missions.load())
         self.commands = CommandHandler(vehicle, params=self.params, missions=self.missions)
-        self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0}
+        self.handled = {"param": 0, "mission": 0, "command": 0, "manual": 0, "heartbeat": 0, "other": 0,
+                        "backlog_dropped": 0}
+        self._backlog: deque = deque()
 
     def _param_changed(self, name: str, old: float, new: float) -> None:
         if name == "MIS_ITEM_TIMEOUT":
@@ -69,10 +95,15 @@ class GroundStationServer:
     def describe(self) -> list[str]:
         return [f"{spec} (bound {self.links.address(i)[1]})" for i, spec in enumerate(self.links.specs)]
 
-    def service(self, t_s: float) -> None:
-        """Read and answer everything pending, then send what is due at vehicle time ``t_s`` (s)."""
+    def service(self, t_s: float, budget_s: float | None = None) -> None:
+        """Read and answer what is pending (within ``budget_s`` s of wall time; None: no budget), then send
+        what is due at vehicle time ``t_s`` (s)."""
         v = self.v
-        for rx in self.links.poll(t_s):
+        deadline = None if budget_s is None else time.perf_counter() + budget_s
+        if not self._backlog:
+            self._backlog.extend(self.links.poll(t_s, budget_s=None if budget_s is None else budget_s / 2))
+        while self._backlog and (deadline is None or time.perf_counter() < deadline):
+            rx = self._backlog.popleft()
             msg = rx.msg
             kind = msg.get_type()
             if kind == "HEARTBEAT":
@@ -86,8 +117,7 @@ class GroundStationServer:
             elif kind in _MISSION:
                 replies = self.missions.handle(msg, t_s)
                 self.handled["mission"] += 1
-            elif kind in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT",
-                          "SET_POSITION_TARGET_LOCAL_NED"):
+            elif kind in _COMMANDS:
                 replies = self.commands.handle(msg)
                 self.handled["command"] += 1
             elif kind == "FILE_TRANSFER_PROTOCOL":
@@ -108,11 +138,14 @@ class GroundStationServer:
                 continue
             for r in replies:
                 self._send_to(rx, r)
+        while len(self._backlog) > BACKLOG:
+            self._backlog.popleft()
+            self.handled["backlog_dropped"] += 1
         for r in self.params.tick(t_s) + self.missions.tick(t_s):
             self.links.send(r)
         for seq in v.pop_reached():
             self.links.send(d.MAVLink_mission_item_reached_message(seq))
-        while v.events:
+        for _ in range(min(len(v.events), MAX_STATUSTEXT_PER_SERVICE)):
             sev, text = v.events.popleft()
             self.links.send(v.statustext(sev, text))
         for msg_id in v.telemetry.due(t_s):

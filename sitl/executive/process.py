@@ -20,11 +20,18 @@ complete truth at the physics rate is in the ``--log`` file anyway.
 Control channel: MBA_SIM_EVENT messages on ``--control`` (default 127.0.0.1:9004) inject sensor and
 actuator faults at a given simulation time (gusts and turbulence come from the scenario file, whose wind
 field is built before the run).
+
+Authentication (``--link-key FILE``, a 0600 file of :mod:`autopilot.interface.link_key`; ``mba fly``
+makes one per run): the link takes only the autopilot's address and frames and commands carrying the
+token, and the control channel only events carrying it (others are counted: ``forged``). Without a key
+the link checks addresses and windows only and the control channel takes events from anyone (a warning
+says so).
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import math
 import signal
 import socket
@@ -177,7 +184,10 @@ def _attitude_and_flow_angles(C, v, wind_ned):
 class ControlChannel:
     """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
 
-    def __init__(self, port: int, n_aircraft: int, root: int):
+    def __init__(self, port: int, n_aircraft: int, root: int, token: int = 0):
+        self.token = token
+        self.forged = 0
+        """Events without the link token (a SITL started with a key)."""
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((HOST, port))
         self.sock.setblocking(False)
@@ -204,6 +214,9 @@ class ControlChannel:
                 self.rejected += 1
                 continue
             for m in msgs:
+                if self.token and m.get_type() == "MBA_SIM_EVENT" and m.link_token != self.token:
+                    self.forged += 1
+                    continue
                 ev = self._event(m)
                 if ev is None:
                     self.rejected += 1
@@ -213,6 +226,8 @@ class ControlChannel:
     def _event(self, m) -> Event | None:
         if m.get_type() != "MBA_SIM_EVENT":
             return None
+        if not all(math.isfinite(x) for x in m.params):
+            return None  # a NaN or infinite bias or value is refused, never applied
         kind = _EVENT_NAMES.get(m.event)
         if kind is None or not kind.startswith(("sensor_", "actuator_")) or not 0 <= m.aircraft < self.n:
             return None
@@ -244,8 +259,8 @@ class ControlChannel:
 
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
-        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0,
-        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, log=print) -> dict:
+        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
+        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
     if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
         raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
@@ -261,13 +276,14 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     # compile the per-frame kernels before the clock starts (a cold numba cache takes seconds)
     sensor_messages(dialect.MAVLink(None), sim, copy.deepcopy(sim.sensors).sample(sim.sensor_truth()))
     try:
-        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=min(1.0, timeout_s), max_retries=max(
-            0, int(math.ceil(timeout_s / min(1.0, timeout_s))) - 1))
+        per = min(resend_s, timeout_s)
+        link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=per,
+                        max_retries=max(0, int(math.ceil(timeout_s / per - 1e-9)) - 1), token=link_token)
     except OSError as exc:
         truth_log.close()
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
-        control = ControlChannel(control_port, af.n, af.root_index)
+        control = ControlChannel(control_port, af.n, af.root_index, link_token)
     except OSError as exc:
         link.close()
         truth_log.close()
@@ -279,7 +295,9 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     reason = "duration reached"
     t_wall0 = time.monotonic()
     log(f"mba sitl: {af.name}, {'lockstep' if lockstep else f'real time x{speedup:g}'}, seed {seed}, "
-        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}")
+        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}, "
+        + ("authenticated (link key)" if link_token else "NOT authenticated (no --link-key: any local process "
+           "can send events to the control port)"))
     try:
         frame = 0
         while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
@@ -336,11 +354,12 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         control.close()
     stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
-             "control_rejected": control.rejected, "events": sim.applied_events}
+             "control_rejected": control.rejected, "control_forged": control.forged, "events": sim.applied_events}
     if log_path:
         truth_log.close()
         stats["log"] = str(log_path)
-    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {stats['link']}")
+    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {json.dumps(stats['link'])}; "
+        f"control {json.dumps({'rejected': control.rejected, 'forged': control.forged})}")
     return stats
 
 
@@ -371,14 +390,21 @@ def main_from_args(args) -> int:
 
     if args.speedup is not None and not args.realtime:
         raise UsageError("--speedup paces real time only: it is ignored in lockstep (add --realtime, or drop it)")
+    from autopilot.interface.link_key import LinkKeyError, load_link_key
+
+    try:
+        token = load_link_key(args.link_key) if args.link_key else 0
+    except LinkKeyError as exc:
+        print(f"mba sitl: {exc}", file=sys.stderr)
+        return 2
     af = load_airframe(args.airframe)
     scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
     af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
     seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=args.bind, peer=args.autopilot,
-                control_port=args.control_port, timeout_s=args.timeout, log_path=args.log,
-                truth_rate_hz=args.truth_rate, log=lambda s: print(s, file=sys.stderr, flush=True))
+                control_port=args.control_port, timeout_s=args.timeout, resend_s=args.resend, log_path=args.log,
+                truth_rate_hz=args.truth_rate, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
     if stats["departure"] is not None:
         return 0  # a departure is a result of the flight, recorded in the log: the run ended cleanly
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
@@ -429,3 +455,7 @@ def add_arguments(p) -> None:
                    "or .npz (converted at the end); sitl.executive.truthlog")
     p.add_argument("--truth-rate", type=_truth_rate, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
+    p.add_argument("--resend", type=at.positive, default=1.0, help="lockstep: seconds without an answer before a "
+                   "frame is sent again (default 1)")
+    p.add_argument("--link-key", help="link key file (mode 0600, written by mba fly): authenticates the link and "
+                   "the control port")
