@@ -91,8 +91,11 @@ OPEN_TURBULENCE = {
 
 
 @pytest.mark.parametrize("airframe", [
-    pytest.param(a, marks=pytest.mark.xfail(strict=False, reason="open (control-law issue): still over the "
-                                            "bound with the bank-holding law (not re-measured); the law before it: " + OPEN_TURBULENCE[a])) for a in sorted(CASES)])
+    pytest.param(a, marks=pytest.mark.xfail(run=False, reason="open (control-law issue): failed again with the "
+                                            "bank-holding law (suite of d6c523d, 182 s hale10 / 125 s demo3 of CI time "
+                                            "for a known failure, so not run: tools/acceptance.py flies the 10-minute "
+                                            "turbulence cases with figures); the law before it: " + OPEN_TURBULENCE[a]))
+    for a in sorted(CASES)])
 def test_ten_minutes_of_turbulence_holding_altitude_and_heading(airframe):
     rms, bound = CASES[airframe]
     w = fly(airframe, 620.0, TURBULENCE.format(rms=rms))
