@@ -64,6 +64,12 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "controller's sample time fixes it (a controller of another rate is refused)", True, readonly=True),
     ParamDef("SCHED_OVERRUN", "-", 1.0, 5.0, 1.2, "a loop longer than this many periods is an overrun",
              at_start=True),
+    ParamDef("SCHED_OVR_PCT", "%", 1.0, 100.0, 20.0, "share of late loops (overrun or missed deadline) over "
+             "SCHED_OVR_WIN that declares a CPU overload (cleared below half of it; autopilot.overload)",
+             at_start=True),
+    ParamDef("SCHED_OVR_WIN", "s", 0.1, 60.0, 2.0, "window of the late-loop share", at_start=True),
+    ParamDef("SCHED_OVR_FS", "-", 0, 1, 1, "on a CPU overload: 0 announce only, 1 announce and shed "
+             "ground-station work (a quarter of its time budget, telemetry at half rate)", True, at_start=True),
     ParamDef("WASHOUT_TD", "s", 0.01, 10.0, 0.2, "time constant of the yaw-rate washout T_D s/(T_D s+1)"),
     ParamDef("BANK_K", "1/s", 0.0, 20.0, 0.0, "bank loop integral gain dxi_bank/dt = K (Phi_cmd - Phi), used "
              "only with a controller file without PI bank gains (mba design: bank_kp, bank_ki); the paper's 2 "

@@ -145,8 +145,11 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
 
 
 def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
+    from .overload import SHED_BUDGET_FACTOR, SHED_TELEMETRY_SLOWDOWN
+
     sched = RealTimeScheduler(rate_hz, stats)
     budget_s = _gcs_budget_s(rate_hz)
+    monitor = vehicle.overload
     af = vehicle.fc.af
     state = {"last_frame_wall": time.monotonic(), "frame": None, "commands": None, "reason": None,
              "skipped": 0, "idle": 0, "first": True}
@@ -178,13 +181,18 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
         state["frame"] = newest
         link.send_commands(newest.frame_no, newest.t_us, state["commands"])
         if server is not None:
-            server.service(t_s, budget_s)
+            server.service(t_s, budget_s * (SHED_BUDGET_FACTOR if monitor.shedding else 1.0))
         if duration_s is not None and t_s >= duration_s:
             state["reason"] = "duration reached"
 
     while not stop["flag"] and state["reason"] is None:
         sched.run_once(one_loop)
+        change = monitor.update(stats.overruns, stats.missed)  # CPU overload: announce, shed (autopilot.overload)
+        if change is not None:
+            vehicle.event(*change)
+            vehicle.telemetry.slowdown = SHED_TELEMETRY_SLOWDOWN if monitor.shedding else 1.0
     link.stats["skipped_frames"] = state["skipped"]
+    link.stats["overloads"] = monitor.entries
     link.stats["loops_without_frame"] = state["idle"]
     return state["reason"] or "stopped by signal"
 

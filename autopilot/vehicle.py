@@ -66,6 +66,10 @@ class Vehicle:
                                  law_limits=law_limits(af, fc.names, fc.trim),
                                  design_airspeed_m_s=af.design_point.airspeed_m_s)
         self.telemetry = TelemetryScheduler()
+        from .overload import OverloadMonitor
+
+        self.overload = OverloadMonitor(self.params, self.params["SCHED_LOOP_RATE"])
+        """CPU overload of the real-time loop (autopilot.overload; fed by autopilot.process)."""
         self.state_dir = Path(state_dir) if state_dir else None
         self.armed = False
         self._disarmed_by_gcs = False

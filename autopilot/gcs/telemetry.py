@@ -97,7 +97,9 @@ def heartbeat(v) -> d.MAVLink_heartbeat_message:
 
 
 def sys_status(v) -> d.MAVLink_sys_status_message:
-    """SYS_STATUS: sensors present / enabled / healthy from the estimator's health; load from the loop.
+    """SYS_STATUS: sensors present / enabled / healthy from the estimator's health; load from the loop
+    (mean compute time in 0.1 % of the period), errors_count1 its overruns and errors_count2 its missed
+    deadlines since the start (mod 2^16; autopilot.overload).
 
     No geofence: its bit is neither present nor enabled but healthy, as ArduPilot sends it without a
     fence (MAVProxy announces "fence breach" when a fence bit turns unhealthy)."""
@@ -106,7 +108,7 @@ def sys_status(v) -> d.MAVLink_sys_status_message:
     loop = v.loop_summary()
     load = 0 if not math.isfinite(loop.compute_mean_s) else loop.compute_mean_s / v.fc.dt_s * 1000.0
     return d.MAVLink_sys_status_message(present, present, healthy, _i(load, 0, 65535), 0, -1, -1,
-                                        0, 0, 0, 0, 0, 0)
+                                        0, 0, loop.overruns & 0xFFFF, loop.missed & 0xFFFF, 0, 0)
 
 
 def system_time(v) -> d.MAVLink_system_time_message:
@@ -304,6 +306,8 @@ class TelemetryScheduler:
     def __init__(self, rates_hz: dict | None = None):
         self.interval_s = {k: 1.0 / r for k, r in (rates_hz or DEFAULT_RATES_HZ).items() if r > 0}
         self._next: dict[int, float] = {}
+        self.slowdown = 1.0
+        """Every interval times this (autopilot.overload sheds telemetry by 2 while the CPU is overloaded)."""
 
     def set_interval(self, msg_id: int, interval_us: float) -> tuple[bool, str]:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 stops, 0 default, else the interval in us (>= 1 ms)."""
@@ -333,6 +337,7 @@ class TelemetryScheduler:
         """The message ids due at ``t_s`` (s, vehicle time); each is rescheduled one interval on."""
         out = []
         for msg_id, dt in self.interval_s.items():
+            dt = dt * self.slowdown
             nxt = self._next.get(msg_id)
             if nxt is None or t_s >= nxt:
                 out.append(msg_id)
