@@ -39,12 +39,11 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import os
-import stat
 import time
 from pathlib import Path
 
 from autopilot.interface.atomic import atomic_write
+from autopilot.interface.private_file import read_private_file
 from autopilot.interface.mavlink import dialect
 
 KEY_BYTES = 32
@@ -91,22 +90,7 @@ def unix_to_ticks(t_unix_s: float) -> int:
 def load_key(path) -> bytes:
     """The 32-byte signing key of a key file (raw key or passphrase; see the module docstring)."""
     path = Path(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
-    except OSError as exc:
-        raise SigningError(f"signing key file {path}: cannot open: {exc.strerror}") from None
-    st = os.fstat(fd)  # of the file actually opened: no race with a rename
-    if not stat.S_ISREG(st.st_mode):
-        os.close(fd)
-        raise SigningError(f"signing key file {path}: not a regular file")
-    with os.fdopen(fd, "rb") as fh:
-        if st.st_uid != os.geteuid():
-            raise SigningError(f"signing key file {path}: owned by uid {st.st_uid}, not by this user "
-                               f"(uid {os.geteuid()})")
-        if st.st_mode & 0o077:
-            raise SigningError(f"signing key file {path}: mode {stat.S_IMODE(st.st_mode):04o} lets group or "
-                               f"others read or write it; run chmod 600 {path}")
-        data = fh.read(64 * 1024 + 1)
+    data = read_private_file(path, "signing key file", 64 * 1024 + 1, SigningError)
     if not data:
         raise SigningError(f"signing key file {path}: empty")
     if len(data) == KEY_BYTES and not set(data) <= _PRINTABLE:

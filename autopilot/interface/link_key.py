@@ -13,12 +13,11 @@ such a line, with :class:`LinkKeyError` naming the file and the reason.
 
 from __future__ import annotations
 
-import os
 import secrets
-import stat
 from pathlib import Path
 
 from autopilot.interface.atomic import atomic_write
+from autopilot.interface.private_file import read_private_file
 
 TOKEN_BITS = 64
 """Bits of a link token (the MAVLink field is uint64)."""
@@ -46,21 +45,7 @@ def write_link_key(path, token: int | None = None) -> int:
 def load_link_key(path) -> int:
     """The token of a link key file written by :func:`write_link_key`."""
     path = Path(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
-    except OSError as exc:
-        raise LinkKeyError(f"link key file {path}: cannot open: {exc.strerror}") from None
-    st = os.fstat(fd)  # of the file actually opened: no race with a rename
-    if not stat.S_ISREG(st.st_mode):
-        os.close(fd)
-        raise LinkKeyError(f"link key file {path}: not a regular file")
-    with os.fdopen(fd, "rb") as fh:
-        if st.st_uid != os.geteuid():
-            raise LinkKeyError(f"link key file {path}: owned by uid {st.st_uid}, not by this user (uid {os.geteuid()})")
-        if st.st_mode & 0o077:
-            raise LinkKeyError(f"link key file {path}: mode {stat.S_IMODE(st.st_mode):04o} lets group or others "
-                               f"read or write it; run chmod 600 {path}")
-        data = fh.read(64)
+    data = read_private_file(path, "link key file", 64, LinkKeyError)
     text = data.decode("ascii", "replace").strip()
     if len(text) != TOKEN_BITS // 4 or any(c not in "0123456789abcdefABCDEF" for c in text) or int(text, 16) == 0:
         raise LinkKeyError(f"link key file {path}: line 1: expected a nonzero token of {TOKEN_BITS // 4} hexadecimal "
