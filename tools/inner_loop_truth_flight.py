@@ -193,13 +193,28 @@ def step_metrics(t, y, t0: float, size: float) -> dict:
             "final_deg": math.degrees(final)}
 
 
+def feed_truth(fc, sim) -> None:
+    """Make the flight code ``fc`` fly on the simulator's truth: its estimator's attitude, body rates,
+    airspeed, altitude and heading replaced by the plant's (the rest of the estimate is kept)."""
+    import dataclasses as dc
+
+    m = sim.airframe.root_index
+    real = fc.estimator.step
+
+    def truth_step(t):
+        est = real(t)
+        e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
+        _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
+        return dc.replace(est, euler_rad=e, rates_body_rad_s=w, airspeed_m_s=float(sim.truth.airspeed_m_s[m]),
+                          altitude_m=float(sim.home.alt_m - sim.q[2]), heading_rad=float(e[m, 2]))
+    fc.estimator.step = truth_step
+
+
 def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulence: float = 0.0,
                     pitch_step_deg: float | None = None, heading_step_deg: float | None = None,
                     truth_feedback: bool = False, seed: int = 2, every: float = 0.0, log=print,
                     controller=None) -> dict:
     """The whole flight code in lockstep (see the module docstring); returns the worst deviations."""
-    import dataclasses as dc
-
     from autopilot.flight import FlightCode
     from autopilot.hal import decode
     from autopilot.messages import Demand
@@ -214,15 +229,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
 
     fc = FlightCode(af, p, controller_path=controller)
     if truth_feedback:
-        real = fc.estimator.step
-
-        def truth_step(t):
-            est = real(t)
-            e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
-            _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
-            return dc.replace(est, euler_rad=e, rates_body_rad_s=w, airspeed_m_s=float(sim.truth.airspeed_m_s[m]),
-                              altitude_m=float(sim.home.alt_m - sim.q[2]), heading_rad=float(e[m, 2]))
-        fc.estimator.step = truth_step
+        feed_truth(fc, sim)
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
     rx = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
     worst = {"dH_m": 0.0, "dphi_deg": 0.0, "dV_m_s": 0.0, "dpsi_deg": 0.0, "phi_deg": 0.0, "att_est_err_deg": 0.0}

@@ -24,7 +24,6 @@ of yaw-rate error, linear over the span, within the engine limits).
 from __future__ import annotations
 
 import argparse
-import dataclasses as dc
 import math
 import sys
 from pathlib import Path
@@ -33,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from inner_loop_truth_flight import turbulence_scenario  # noqa: E402
+from inner_loop_truth_flight import feed_truth, turbulence_scenario  # noqa: E402
 
 from autopilot import navigation as nav  # noqa: E402
 from autopilot.flight import FlightCode  # noqa: E402
@@ -84,15 +83,7 @@ def main(argv=None) -> int:
     print(f"turn loop: yaw_ff {fc.outer.yaw_ff:.3g}, yaw_kp {fc.outer.yaw_kp:.3g}, yaw_ki {fc.outer.yaw_ki:.3g}, "
           f"heading_k {fc.outer.heading_k}, bank held {fc.outer.bank_held}")
     if a.truth_feedback:
-        real = fc.estimator.step
-
-        def truth_step(t):
-            est = real(t)
-            e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
-            _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
-            return dc.replace(est, euler_rad=e, rates_body_rad_s=w, airspeed_m_s=float(sim.truth.airspeed_m_s[m]),
-                              altitude_m=float(sim.home.alt_m - sim.q[2]), heading_rad=float(e[m, 2]))
-        fc.estimator.step = truth_step
+        feed_truth(fc, sim)
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
     rx = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
     half_span = af.n * af.wing.span_m / 2.0
