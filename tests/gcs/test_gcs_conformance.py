@@ -23,28 +23,16 @@ import pytest
 from autopilot.interface.mavlink import dialect as d
 from autopilot.mission import MissionItem
 from autopilot.params import DEFINITIONS
-from sitl.jobs.autotest import GroundStation
 
-from flight_harness import InProcessFlight
-from processes import free_ports
+from flight_harness import flying_with_gcs
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
-    port = free_ports(1)[0]
     state = tmp_path_factory.mktemp("state")
-    gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
-    f = InProcessFlight(port, airframe="demo3", state_dir=state).start()
-    gcs.alive = lambda: f.alive
-    try:
-        gcs.wait_heartbeat(60.0)
-        gcs.wait_ready(60.0)
-        yield f, gcs
-    finally:
-        gcs.close()
-        f.stop()
+    yield from flying_with_gcs(state, airframe="demo3")
 
 
 def _statustexts_after(gcs, start, settle_s=2.0):

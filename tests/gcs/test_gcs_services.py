@@ -16,10 +16,9 @@ import pytest
 from autopilot.interface.mavlink import dialect as d
 from autopilot.mission import Mission, MissionItem
 from autopilot.params import DEFINITIONS
-from sitl.jobs.autotest import CommandRefused, GroundStation
+from sitl.jobs.autotest import CommandRefused
 
-from flight_harness import InProcessFlight
-from processes import free_ports
+from flight_harness import flying_with_gcs
 
 pytestmark = pytest.mark.slow  # in-process flights with a ground station
 
@@ -27,18 +26,8 @@ pytestmark = pytest.mark.slow  # in-process flights with a ground station
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
-    port = free_ports(1)[0]
     state = tmp_path_factory.mktemp("state")
-    gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
-    f = InProcessFlight(port, state_dir=state, tlog=state / "gcs.tlog").start()
-    gcs.alive = lambda: f.alive
-    try:
-        gcs.wait_heartbeat(60.0)
-        gcs.wait_ready(60.0)
-        yield f, gcs
-    finally:
-        gcs.close()
-        f.stop()
+    yield from flying_with_gcs(state, tlog=state / "gcs.tlog")
 
 
 def test_heartbeat_says_fixed_wing_in_cruise_and_armed(flight):

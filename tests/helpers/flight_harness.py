@@ -91,3 +91,23 @@ class InProcessFlight:
         return {"t_s": self.sim.t_s, "alt_m": self.sim.home.alt_m - float(q[2]),
                 "heading_deg": float(np.degrees(e[m, 2]) % 360.0),
                 "bank_diff_deg": float(np.degrees(np.abs(e[:, 0] - e[m, 0]).max()))}
+
+
+def flying_with_gcs(state_dir, **flight_kw):
+    """Generator for a module fixture: an :class:`InProcessFlight` (``flight_kw``) on a free port with a
+    scripted ground station that has seen it ready; yields ``(flight, gcs)``, stops both after."""
+    from sitl.jobs.autotest import GroundStation
+
+    from processes import free_ports
+
+    port = free_ports(1)[0]
+    gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
+    f = InProcessFlight(port, state_dir=state_dir, **flight_kw).start()
+    gcs.alive = lambda: f.alive
+    try:
+        gcs.wait_heartbeat(60.0)
+        gcs.wait_ready(60.0)
+        yield f, gcs
+    finally:
+        gcs.close()
+        f.stop()
