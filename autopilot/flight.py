@@ -6,7 +6,8 @@ the committed controller of the airframe; it is refused when its configuration h
 
 Mixing (paper Eq. 19 and Sect. 3.2): elevator_k = trim + delta_e,k; flap_left,k = trim - xi_k / 2,
 flap_right,k = trim + xi_k / 2 (xi_k = eta_right - eta_left); one common rudder and one common thrust
-change added to every aircraft's trim. The law's inputs are limited to what the actuators can reach
+change added to every aircraft's trim, and (if the law has it) a differential thrust thrust_diff added
+with the side s_k of :func:`autopilot.interface.channels.thrust_side` (-1 left, +1 right half). The law's inputs are limited to what the actuators can reach
 around trim, with anti-windup in the law.
 """
 
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.interface.channels import (CHANNELS_PER_AIRCRAFT, ELEVATOR, FLAP_L, FLAP_R, RUDDER, THRUST, channel_names,
-                                          control_index)
+                                          control_index, thrust_side)
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.controller_file import controllers_dir, load_controller
 
@@ -30,7 +31,8 @@ from .stall import StallMarginEstimator
 
 
 def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
-    """Bounds (lo, hi) of the law's inputs (deviations from trim) from the actuator and engine limits."""
+    """Bounds (lo, hi) of the law's inputs (deviations from trim) from the actuator and engine limits;
+    thrust_diff alone within every engine's limits (the engines clip the sum with the common thrust)."""
     lim = af.actuators.limit_rad
     thrust = trim[THRUST::CHANNELS_PER_AIRCRAFT]
     lo, hi = [], []
@@ -38,6 +40,13 @@ def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
         if name == "thrust":
             lo.append(af.engine.thrust_min_n - float(thrust.max()))
             hi.append(af.engine.thrust_max_n - float(thrust.min()))
+        elif name == "thrust_diff":
+            s = thrust_side(af.n)
+            side = s != 0.0
+            room = min(float(np.min(af.engine.thrust_max_n - thrust[side])),
+                       float(np.min(thrust[side] - af.engine.thrust_min_n))) if side.any() else 0.0
+            lo.append(-room)
+            hi.append(room)
         elif name == "rudder":
             lo.append(-lim)
             hi.append(lim)
@@ -57,7 +66,9 @@ def mix(trim: np.ndarray, names: list[str], law_u) -> np.ndarray:
     """Physical commands (5 N,) from the law's inputs (deviations, named by ``names``) around ``trim``."""
     d = dict(zip(names, law_u))
     c = np.array(trim, dtype=float)
-    for k in range(c.size // CHANNELS_PER_AIRCRAFT):
+    n = c.size // CHANNELS_PER_AIRCRAFT
+    c[THRUST::CHANNELS_PER_AIRCRAFT] += thrust_side(n) * d.get("thrust_diff", 0.0)
+    for k in range(n):
         c[control_index(k, ELEVATOR)] += d[f"elevator_{k + 1}"]
         c[control_index(k, FLAP_L)] -= 0.5 * d[f"aileron_{k + 1}"]
         c[control_index(k, FLAP_R)] += 0.5 * d[f"aileron_{k + 1}"]

@@ -47,6 +47,7 @@ from autopilot.params import ParamStore  # noqa: E402
 from sitl.executive.process import sensor_messages  # noqa: E402
 from sitl.executive.simulator import Simulator  # noqa: E402
 from sitl.models import multibody as mb  # noqa: E402
+from sitl.models import stall as stall_model  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -89,6 +90,7 @@ def main(argv=None) -> int:
     half_span = af.n * af.wing.span_m / 2.0
     y_rel = (np.arange(af.n) - (af.n - 1) / 2.0) / ((af.n - 1) / 2.0)  # -1 left tip .. +1 right tip
     rud, thr = slice(RUDDER, None, CHANNELS_PER_AIRCRAFT), slice(THRUST, None, CHANNELS_PER_AIRCRAFT)
+    stall = stall_model.for_simulator(sim)
     t_eng = psi_ref = psi0 = h0 = None
     rate = 0.0
     every = max(1, int(round(a.every / sim.dt_s)))
@@ -126,13 +128,16 @@ def main(argv=None) -> int:
         e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
         r_cmd = G0_M_S2 * math.tan(lo.bank_cmd) / max(est.airspeed_m_s, 1.0)
+        clr = stall.worst(stall.ratio(sim.truth.strip_cl))[0]  # worst wing strip's c_l / c_l,max per aircraft
         d = math.degrees
         print(f"t {sim.t_s - t_eng:6.1f} s  psi {d(e[m, 2] - psi0):7.2f} ref {d(psi_ref - psi0):7.2f}  r {d(w[m, 2]):6.3f} "
               f"(est {d(est.rates_body_rad_s[m, 2]):6.3f}) r_cmd {d(r_cmd):6.3f}  Phi_cmd {d(lo.bank_cmd):5.2f} "
               f"Phi {d(e[m, 0]):5.2f}  xi {d(lo.xi_bank):6.3f} (int {d(fc.outer.xi_bank):6.3f})  V "
               f"{sim.truth.airspeed_m_s[m]:6.2f}  dPhi_max {d(np.abs(e[:, 0] - e[m, 0]).max()):5.2f}  dH "
               f"{-sim.q[2] - h0:7.1f}  rudder {d(fc.commands[RUDDER]):6.1f}  thrust {fc.commands[THRUST]:5.1f}  "
-              f"theta {d(e[m, 1]):5.2f}  limited {int(fc.law.saturated.sum())}", flush=True)
+              f"dT {0.5 * (fc.commands[thr][-1] - fc.commands[thr][0]):6.1f}  theta {d(e[m, 1]):5.2f}  "
+              f"c_l/c_l,max {clr.max():4.2f} (AC{int(np.argmax(clr)) + 1})  limited {int(fc.law.saturated.sum())}",
+              flush=True)
     return 0
 
 

@@ -59,3 +59,12 @@ def surface_indices(n: int) -> np.ndarray:
 def thrust_indices(n: int) -> np.ndarray:
     """Channel indices (n,) of the engines."""
     return kind_indices(n, "thrust")
+
+
+def thrust_side(n: int) -> np.ndarray:
+    """Side s_k (n,) of every aircraft for the differential-thrust law input ``thrust_diff`` (N):
+    thrust_k = trim_k + thrust + s_k thrust_diff, with s_k = -1 on the left half of the formation (AC1 at
+    the left tip, body y < 0), +1 on the right half and 0 for the centre aircraft of an odd n. A positive
+    thrust_diff yaws the formation left: N = -sum_k y_k s_k thrust_diff < 0 about body z (down)."""
+    k = np.arange(n)
+    return np.sign(k + 0.5 - n / 2.0)

@@ -37,6 +37,7 @@ eigenvector of Q M for the largest |eigenvalue| (normalised to max 1).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import control as ct
@@ -275,15 +276,16 @@ def disk_margins(L: ct.StateSpace, channels: list[str] | None = None, omega: np.
 
 
 def actuated_plant(G: ct.StateSpace, controls: list[str], omega_act: float = 18.95, zeta: float = 0.7,
-                   thrust_tau_s: float = 0.5, thrust_pattern: str = "thrust") -> ct.StateSpace:
+                   thrust_tau_s: float = 0.5, thrust_pattern: str = r"thrust(_diff)?") -> ct.StateSpace:
     """G (continuous, named) in series with the actuators on ``controls`` (its inputs of those names):
-    second order w^2/(s^2 + 2 zeta w s + w^2) on every surface channel, 1/(tau s + 1) on thrust. The
+    second order w^2/(s^2 + 2 zeta w s + w^2) on every surface channel, 1/(tau s + 1) on the engine channels
+    (names matching ``thrust_pattern``: the common and the differential thrust). The
     other inputs of G pass directly. Names kept; actuator states act_<u>_x0/x1."""
     blocks_a, blocks_b, blocks_c, names = [], [], [], []
     for u in G.input_labels:
         if u not in controls:
             continue
-        if u == thrust_pattern:
+        if re.fullmatch(thrust_pattern, u):
             a, b, c = np.array([[-1.0 / thrust_tau_s]]), np.array([[1.0 / thrust_tau_s]]), np.array([[1.0]])
         else:
             w = omega_act

@@ -32,10 +32,11 @@ DEG = math.pi / 180.0
 
 PAPER_INPUT_MAX: tuple[tuple[str, float], ...] = (
     (r"(elevator|aileron)_\d+|rudder", 10.0 * DEG),
-    (r"thrust", 50.0),
+    (r"thrust(_diff)?", 50.0),
     (r"w_gust_\d+", 7.0),
 )
-"""D_u (paper Sect. 3.2.1): 10 deg for every surface, 50 N for thrust, 7 m/s for the vertical gusts."""
+"""D_u (paper Sect. 3.2.1): 10 deg for every surface, 50 N for thrust, 7 m/s for the vertical gusts; ours:
+50 N for the differential thrust (by side)."""
 
 PAPER_OUTPUT_MAX: tuple[tuple[str, float], ...] = (
     (r"[pq]_\d+", 5.0 * DEG),

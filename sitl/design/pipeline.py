@@ -115,6 +115,7 @@ import control as ct
 import numpy as np
 
 from autopilot.interface.airframe import Airframe
+from autopilot.interface.channels import thrust_side
 from sitl.plant import FlightModel
 from sitl.analysis.linearize import jacobians, linearize, paper_state_names
 from . import discretise as dz
@@ -206,11 +207,28 @@ def _rename_output(name: str, af: Airframe) -> str:
     return name
 
 
-def control_map(n: int, physical_inputs: list[str]) -> tuple[np.ndarray, list[str]]:
-    """Matrix M (5 N + N, 2 N + 2 + N) from the law's inputs to the physical ones: B_law = B_phys M."""
-    idx = {s: i for i, s in enumerate(physical_inputs)}
+DIFFERENTIAL_THRUST = True
+"""The law has a differential-thrust input ``thrust_diff`` (N; thrust_k += s_k thrust_diff with the side
+s_k = -1/+1 of :func:`autopilot.interface.channels.thrust_side`) beside the common thrust: per
+normalised input (50 N) it gives 5.4 x the formation yaw acceleration of the common rudder (10 deg), which
+saturates within seconds in turbulence; the engines' 0.5 s lag is in the design plant."""
+
+
+def law_input_names(n: int, differential_thrust: bool = DIFFERENTIAL_THRUST) -> list[str]:
+    """The law's inputs in order: elevator_1..n, aileron_1..n, rudder, thrust[, thrust_diff]."""
     names = [f"elevator_{k + 1}" for k in range(n)] + [f"aileron_{k + 1}" for k in range(n)] + ["rudder", "thrust"]
+    return names + (["thrust_diff"] if differential_thrust else [])
+
+
+def control_map(n: int, physical_inputs: list[str], differential_thrust: bool = DIFFERENTIAL_THRUST
+                ) -> tuple[np.ndarray, list[str]]:
+    """Matrix M (5 N + N, n_law + N) from the law's inputs (:func:`law_input_names`) and the N vertical
+    gusts to the physical inputs: B_law = B_phys M."""
+    idx = {s: i for i, s in enumerate(physical_inputs)}
+    names = law_input_names(n, differential_thrust)
+    n_law = len(names)
     names += [f"w_gust_{k + 1}" for k in range(n)]
+    side = thrust_side(n)
     M = np.zeros((len(physical_inputs), len(names)))
     for k in range(n):
         M[idx[f"elevator_{k + 1}"], k] = 1.0
@@ -218,7 +236,9 @@ def control_map(n: int, physical_inputs: list[str]) -> tuple[np.ndarray, list[st
         M[idx[f"flap_left_{k + 1}"], n + k] = -0.5
         M[idx[f"rudder_{k + 1}"], 2 * n] = 1.0
         M[idx[f"thrust_{k + 1}"], 2 * n + 1] = 1.0
-        M[idx[f"wind_d_{k + 1}"], 2 * n + 2 + k] = 1.0
+        if differential_thrust:
+            M[idx[f"thrust_{k + 1}"], 2 * n + 2] = side[k]
+        M[idx[f"wind_d_{k + 1}"], n_law + k] = 1.0
     return M, names
 
 
@@ -228,11 +248,13 @@ the bank the heading law commands, with every surface, instead of an outer bank 
 left/right pitch difference alone."""
 
 
-def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT) -> ct.StateSpace:
-    """The design plant (physical units, named) from the reduced linear model; ``bank_output``: with the
-    main aircraft's bank angle Phi_main as the last output ``phi`` (rad)."""
+def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
+                     differential_thrust: bool = DIFFERENTIAL_THRUST) -> ct.StateSpace:
+    """The design plant (physical units, named) from the reduced linear model: inputs the law's
+    (:func:`law_input_names`) then the gusts ``w_gust_k``; ``bank_output``: with the main aircraft's bank
+    angle Phi_main as the last output ``phi`` (rad)."""
     red = lm.reduced
-    M, names = control_map(af.n, list(red.input_labels))
+    M, names = control_map(af.n, list(red.input_labels), differential_thrust)
     outs = [_rename_output(y, af) for y in red.output_labels]
     C, D = red.C, red.D @ M
     if bank_output:
@@ -272,8 +294,10 @@ class Cache:
             tmp.replace(self.folder / f"{key}.pkl")
 
 
-def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: int = 0, progress: bool = True):
-    """Extreme slopes (min, max) of every entry of the inner-loop A and B over the range of interest."""
+def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: int = 0, progress: bool = True,
+                   differential_thrust: bool = DIFFERENTIAL_THRUST):
+    """Extreme slopes (min, max) of every entry of the inner-loop A and B (the law's inputs) over the
+    range of interest."""
     from tqdm import tqdm
 
     tr = lm.trim
@@ -296,14 +320,15 @@ def slope_extremes(af: Airframe, model: FlightModel, lm, n_points: int, seed: in
     lhs = (rng.permuted(np.tile(np.arange(n_points), (x0.size + 1, 1)), axis=1).T + rng.random((n_points, x0.size + 1)))
     lhs = 2.0 * lhs / n_points - 1.0
     k = 4 * af.n + 4
-    M, _ = control_map(af.n, model.control_names + [f"wind_d_{j + 1}" for j in range(af.n)])
+    M, _ = control_map(af.n, model.control_names + [f"wind_d_{j + 1}" for j in range(af.n)], differential_thrust)
+    n_law = len(law_input_names(af.n, differential_thrust))
     A_lo = A_hi = B_lo = B_hi = None
     it = tqdm(range(n_points), desc="uncertainty: slopes", disable=not progress, leave=False)
     for p in it:
         x = x0 + lhs[p, :x0.size] * half
         x[iu:iu + 3] *= (V + 1.198 * lhs[p, -1]) / V
         _, _, _, (Ap, Bp, _) = jacobians(model, x, tr.controls)
-        a, b = Ap[:k, :k], (Bp @ M)[:k, :2 * af.n + 2]
+        a, b = Ap[:k, :k], (Bp @ M)[:k, :n_law]
         A_lo = a if A_lo is None else np.minimum(A_lo, a)
         A_hi = a if A_hi is None else np.maximum(A_hi, a)
         B_lo = b if B_lo is None else np.minimum(B_lo, b)
@@ -317,7 +342,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                export_dir: Path | None = None, sensitivity: wt.ParamTable | None = None,
                actuators: bool = True, input_weight: wt.ParamTable | None = None,
                control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
-               gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False, mapper=map, log=print) -> dict:
+               gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False,
+               differential_thrust: bool = DIFFERENTIAL_THRUST, mapper=map, log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
@@ -336,7 +362,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     GTOL otherwise); ``envelope``: also stage 8c, the law's stability, disk margins and nu-gap at re-trimmed
     operating points and perturbed airframes (sitl.design.envelope; summary ``envelope``); ``mapper``: runs
     the independent tasks of stages 3 and 8c (builtin ``map`` semantics; ``mba design --scheduler`` passes
-    a Dask cluster's)."""
+    a Dask cluster's); ``differential_thrust``: the law has the input thrust_diff (:data:`DIFFERENTIAL_THRUST`)."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
@@ -348,10 +374,11 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     # 1. trim, linearise, inner-loop plant, normalisation
     model = FlightModel(af)
     lm = linearize(af, model)
-    G = inner_loop_plant(lm, af)
+    G = inner_loop_plant(lm, af, differential_thrust=differential_thrust)
     n = af.n
-    controls = list(G.input_labels[:2 * n + 2])
-    disturbances = list(G.input_labels[2 * n + 2:])
+    n_law = len(law_input_names(n, differential_thrust))
+    controls = list(G.input_labels[:n_law])
+    disturbances = list(G.input_labels[n_law:])
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     outputs = list(Gn.output_labels)
     surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
@@ -360,11 +387,11 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 3. uncertainty (before the weights: it decides W_A)
     t = time.perf_counter()
-    key = Cache.key("uncertainty", af.config_hash, n_points, n_models, seed)
+    key = Cache.key("uncertainty", af.config_hash, n_points, n_models, seed, differential_thrust)
     unc = cache.get(key)
     if unc is None:
-        A_lo, A_hi, B_lo, B_hi = slope_extremes(af, model, lm, n_points, seed, progress)
-        entries = un.classify(G.A, G.B[:, :2 * n + 2], A_lo, A_hi, B_lo, B_hi, threshold=0.1)
+        A_lo, A_hi, B_lo, B_hi = slope_extremes(af, model, lm, n_points, seed, progress, differential_thrust)
+        entries = un.classify(G.A, G.B[:, :n_law], A_lo, A_hi, B_lo, B_hi, threshold=0.1)
         values = un.sample(entries, n_models, seed=seed)
         i_rates = [outputs.index(y) for y in rates]
         i_surf = [controls.index(u) for u in surfaces]
@@ -408,7 +435,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     key = Cache.key("synthesis", af.config_hash, a_reading, gamma_factor, regularisation,
                     repr(sensitivity or (wt.reading_table(a_reading) if a_reading in wt.TABLE_READINGS else None)),
                     wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN, actuators, repr(in_rules),
-                    repr(control_boost if control_boost is not None else wt.CONTROL_BOOST), gamma_start, gtol, w_dm, wt.DISK_MARGIN_INPUT_SCALE)
+                    repr(control_boost if control_boost is not None else wt.CONTROL_BOOST), gamma_start, gtol, w_dm,
+                    wt.DISK_MARGIN_INPUT_SCALE, differential_thrust)
     syn = cache.get(key)
     if syn is None:
         gp = sy.generalized_plant(G_design, W_S, W_u, W_A, controls, design_disturbances, rates, surfaces,

@@ -133,6 +133,8 @@ CONTROL_BOOST: tuple[tuple[str, tuple[float, float]], ...] = ()
 """Low-frequency boost of the control weight in the 'margin' reading: rules ``(regex, (b, w0))``, W_u times
 (s + b w0)/(s + w0) (DC gain x b, unchanged above w0): washes a channel out at DC (e.g. the rudder)."""
 
+ENGINE_CHANNELS = ("thrust", "thrust_diff")
+"""The law inputs that the engines fly (common and differential thrust, N): the thrust control weight."""
 THRUST_BANDWIDTH = 0.5
 """Corner (rad/s) of the thrust control weight in the 'shaped' reading (Eq. 28 with w_act = 0.5 rad/s)."""
 THRUST_WEIGHT_GAIN = 10.0
@@ -241,11 +243,13 @@ def sensitivity_weights(outputs: Sequence[str], params: ParamTable | None = None
 def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thrust_bandwidth: float | None = None,
                     thrust_gain: float = 1.0) -> ct.StateSpace:
     """Diagonal W_u over ``controls`` (inputs u names, outputs zu_<u>), Eq. 28 on every channel; the
-    'thrust' channel with corner ``thrust_bandwidth`` (default w_act) and times ``thrust_gain``."""
+    engine channels (:data:`ENGINE_CHANNELS`) with corner ``thrust_bandwidth`` (default w_act) and times
+    ``thrust_gain``."""
     ws = []
     for u in controls:
-        w = control_weight(thrust_bandwidth or w_act if u == "thrust" else w_act, inp=u, out=f"zu_{u}")
-        if u == "thrust" and thrust_gain != 1.0:
+        engine = u in ENGINE_CHANNELS
+        w = control_weight(thrust_bandwidth or w_act if engine else w_act, inp=u, out=f"zu_{u}")
+        if engine and thrust_gain != 1.0:
             w = ct.ss(w.A, w.B, thrust_gain * w.C, thrust_gain * w.D, inputs=w.input_labels,
                       outputs=w.output_labels, states=w.state_labels, name=w.name)
         ws.append(w)

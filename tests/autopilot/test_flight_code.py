@@ -45,3 +45,44 @@ def test_mixing_splits_the_aileron_and_shares_rudder_and_thrust():
     c = mix(trim, names, [0.1, 0.2, 0.4, -0.6, 0.05, 3.0])
     delta = c - trim
     np.testing.assert_allclose(delta, [-0.2, 0.2, 0.1, 0.05, 3.0, 0.3, -0.3, 0.2, 0.05, 3.0])
+
+
+def test_differential_thrust_pushes_the_right_half_and_yaws_left():
+    from autopilot.flight import mix
+    from autopilot.interface.channels import thrust_side
+
+    names = ["elevator_1", "elevator_2", "elevator_3", "aileron_1", "aileron_2", "aileron_3", "rudder", "thrust",
+             "thrust_diff"]
+    trim = np.zeros(15)
+    c = mix(trim, names, [0.0] * 7 + [1.0, 4.0])
+    np.testing.assert_allclose(c[4::5], [1.0 - 4.0, 1.0, 1.0 + 4.0])  # AC1 left tip, AC2 centre, AC3 right
+    y = np.array([-1.0, 0.0, 1.0])  # spanwise positions, body y right
+    assert -np.sum(y * thrust_side(3) * 4.0) < 0.0  # N = -sum y_k F_x,k about body z (down): yaws left
+
+
+def test_the_flight_mixer_is_the_design_plants_control_map():
+    """Two codings of one mixing: autopilot.flight.mix (what flies) and sitl.design.pipeline.control_map (what
+    the law was designed for) must move every physical channel alike, differential thrust included."""
+    from autopilot.flight import mix
+    from autopilot.interface.channels import channel_names
+    from sitl.design.pipeline import control_map
+
+    n = 4
+    phys = channel_names(n) + [f"wind_d_{k + 1}" for k in range(n)]
+    M, names = control_map(n, phys, differential_thrust=True)
+    law = [s for s in names if not s.startswith("w_gust_")]
+    u = np.random.default_rng(3).normal(size=len(law))
+    trim = np.random.default_rng(4).normal(size=5 * n)
+    np.testing.assert_allclose(mix(trim, law, u) - trim, (M[:5 * n, :len(law)] @ u), atol=1e-12)
+
+
+def test_differential_thrust_limits_keep_both_sides_within_the_engine_range():
+    af = load_airframe("hale10")
+    fc = FlightCode(af)
+    names = list(fc.names) + (["thrust_diff"] if "thrust_diff" not in fc.names else [])
+    lo, hi = law_limits(af, names, fc.trim)
+    i = names.index("thrust_diff")
+    t = fc.trim[4::5]
+    assert lo[i] == -hi[i] and hi[i] > 0.0
+    assert np.all(t + hi[i] <= af.engine.thrust_max_n + 1e-9) and np.all(t - hi[i] >= af.engine.thrust_min_n - 1e-9)
+    assert np.any(np.isclose(t + hi[i], af.engine.thrust_max_n)) or np.any(np.isclose(t - hi[i], af.engine.thrust_min_n))

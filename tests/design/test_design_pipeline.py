@@ -36,7 +36,8 @@ def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str
     af = with_aero(load_airframe(airframe), aero)
     G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af, bank_output=bank_output)
     n = af.n
-    controls, dist = list(G.input_labels[:2 * n + 2]), list(G.input_labels[2 * n + 2:])
+    n_law = len(pl.law_input_names(n))
+    controls, dist = list(G.input_labels[:n_law]), list(G.input_labels[n_law:])
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     outputs = list(Gn.output_labels)
     surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
