@@ -625,7 +625,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                                  "(commands from the samples at t are applied over [t, t + dt])"},
         "lqr_baseline": dict(lqr_rec["summary"], closed_loop_max_real=lqr_rec["max_real"],
                              weights="Bryson: sitl.design.lqr.BRYSON_STATE_MAX, R = I (normalised inputs)"),
-        "design_plant": {"actuators": actuators, "input_weight": [list(r) for r in in_rules],
+        "design_plant": {"actuators": actuators, "differential_thrust": bool(differential_thrust),
+                         "input_weight": [list(r) for r in in_rules],
                          "disk_margin_weight": w_dm, "disk_margin_input_scale": wt.DISK_MARGIN_INPUT_SCALE,
                          "control_boost": [list(r) for r in (control_boost if control_boost is not None
                                                              else wt.CONTROL_BOOST)] if a_reading == "margin" else []},
