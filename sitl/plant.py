@@ -74,7 +74,7 @@ def _applied_loads(mass, C, g, delta, force):
 # --------------------------------------------------------------------------- compiled step of the executive
 @njit(cache=True)
 def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
-           owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+           owner, coll, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
            clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
     """qdot, udot, applied force and torque (body axes), strip c_l, the air speed of every panel and the
     polar strips' rotations (started from ``theta0``, :func:`sitl.models.vlm._decamber`)."""
@@ -85,7 +85,7 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
         k = owner[i]
         for j in range(3):
             wb[i, j] = C[k, 0, j] * wind_ned[i, 0] + C[k, 1, j] * wind_ned[i, 1] + C[k, 2, j] * wind_ned[i, 2]
-    force, moment, f_ind, gamma, cl, flag, theta = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl,
+    force, moment, f_ind, gamma, cl, flag, theta = vlm._step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl,
                                                       e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
                                                       polar, v, w, wb, delta, rho, theta0)
     F = _applied_loads(mass, C, g, delta, force)
@@ -98,22 +98,22 @@ def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta1
     """RK4 step from the stage-1 derivative (q1d, u1d) at the start; returns (q, u) at the end. The strip
     iteration of every stage starts from the previous stage's rotations (``theta1``: stage 1's)."""
     (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
-    (owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
+    (owner, coll, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax,
      clmin, n_owner, polar) = vlm_args
     q2 = q + 0.5 * dt * q1d
     u2 = u + 0.5 * dt * u1d
     q2d, u2d, _, _, _, _, _, th2 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr,
                                      strip_chord, clmax, clmin, n_owner, polar, q2, u2, d1, w1, rho, g, theta1)
     q3 = q + 0.5 * dt * q2d
     u3 = u + 0.5 * dt * u2d
     q3d, u3d, _, _, _, _, _, th3 = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr,
                                      strip_chord, clmax, clmin, n_owner, polar, q3, u3, d1, w1, rho, g, th2)
     q4 = q + dt * q3d
     u4 = u + dt * u3d
     q4d, u4d, _, _, _, _, _, _ = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll,
-                                     mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr,
+                                     mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr,
                                      strip_chord, clmax, clmin, n_owner, polar, q4, u4, d2, w1, rho, g, th3)
     qn = q + dt / 6.0 * (q1d + 2.0 * q2d + 2.0 * q3d + q4d)
     un = u + dt / 6.0 * (u1d + 2.0 * u2d + 2.0 * u3d + u4d)

@@ -199,7 +199,7 @@ class Simulator:
         lat = self.lattice
         lat.precompute()
         self._vlm_args = (lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
-                          lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
+                          lat.fast_matrix, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
                           lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args)
         self._wing_strips = np.array([lat.surfaces[s].name.startswith("wing") for s in lat.strip_surface])
         self._theta = vlm.NO_START  # polar strips' rotations of the last truth evaluation (warm start)

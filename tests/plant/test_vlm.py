@@ -332,6 +332,24 @@ def test_lu_path_equals_fast_path():
     same(vlm.evaluate(lat, *args, rho=0.3), vlm.evaluate(slow, *args, rho=0.3), 1e-10)
 
 
+@pytest.mark.parametrize("n", [2, 3])
+def test_mirror_split_product_equals_the_dense_product(n):
+    # The symmetric formation takes the half-size split; an asymmetric lattice (a fin off the mirror
+    # plane of a single wing) keeps K whole. Both against the dense K b for inputs of no symmetry.
+    lat, _ = conv.formation(n=n)
+    fin = vlm.LiftingSurface((0.2, 0.7, 0.0), (0.2, 0.7, -0.6), 0.3, 0.2, n_chord=2, n_span=3)
+    odd = single([rect_wing(6.0, n_span=8), fin])
+    rng = np.random.default_rng(4)
+    for lattice, split in ((lat, True), (odd, False)):
+        K = lattice.precompute()
+        fm = lattice.fast_matrix
+        assert (fm[0].size + fm[5].size < 0.6 * K.size) == split
+        for _ in range(3):
+            b = rng.normal(size=K.shape[1])
+            ref = K @ b
+            np.testing.assert_allclose(vlm._fast_matvec(fm, b, K.shape[0]), ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
 # --------------------------------------------------------------------------- convergence and speed
 def test_default_panel_count_converged():
     # Cheap version of tools/vlm_convergence.py: the default lattice against a 7x finer one, within 1 %.
