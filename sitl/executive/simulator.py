@@ -124,6 +124,54 @@ def _wind(wind_args, pts, t_s, owner, turb_on, gain, gain_rate):
     return wind
 
 
+# --------------------------------------------------------------------------- compiled truth and step
+@njit(cache=True)
+def _truth_stage(mb_args, vlm_args, q, u, c, wind_ned, rho, g, theta0):
+    """The stage-1 derivative at (q, u) with controls ``c`` and the wind (NED) at the panels, and everything
+    the truth record adds to it in one call: (qdot, udot, force and torque (body axes), strip c_l, polar
+    strip rotations, joint force and moment, DCMs body -> NED, v and omega (body), v NED, CG acceleration
+    and specific force (body), strip airspeeds, mean wind at every aircraft (NED), CG true airspeeds)."""
+    (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
+    owner, mid, strip_ptr = vlm_args[0], vlm_args[2], vlm_args[13]
+    qd, ud, F, T, cl, flag, wb, theta = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
+                                               *vlm_args, q, u, c, wind_ned, rho, g, theta0)
+    FJ, MJ = mb._joint_loads(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, ud, F, T)
+    R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
+    n_b = mass.shape[0]
+    strip_speed, wind_cg, airspeed = _air_data(owner, mid, strip_ptr, n_b, C, v, w, wb, wind_ned)
+    a, _ = mb._accelerations(parent, order, slot, r_pj, r_cj, cols, ncols, q, u, ud)
+    vn = np.empty((n_b, 3))
+    spec = np.empty((n_b, 3))
+    for k in range(n_b):
+        for i in range(3):
+            vn[k, i] = C[k, i, 0] * v[k, 0] + C[k, i, 1] * v[k, 1] + C[k, i, 2] * v[k, 2]
+            spec[k, i] = a[k, i] - g * C[k, 2, i]  # inertial acceleration - gravity, body axes
+    return qd, ud, F, T, cl, theta, FJ, MJ, C, v, w, vn, a, spec, strip_speed, wind_cg, airspeed
+
+
+@njit(cache=True)
+def _step_truth(mb_args, vlm_args, wind_args, sampled, steady, turb, q, u, q1d, u1d, d1, d2, w1, rho, g, dt,
+                theta, t_end, alt0):
+    """One RK4 step (:func:`sitl.plant._rk4_plant`) and the truth at its end (:func:`_truth_stage`) in one
+    call: the wind at the end's collocation points (``sampled`` False: the steady wind (NED) alone, else
+    ``_wind`` with ``turb`` = (on, gain, gain rate) at ``t_end``), the density at the end's altitude
+    (alt0 - pD) and the end controls ``d2``. The strip iteration of the truth starts from ``theta`` (the last
+    truth's), as :meth:`Simulator._evaluate_truth` does. Returns (q, u, NED CG positions, wind at the
+    panels, the outputs of :func:`_truth_stage`)."""
+    qn, un = _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta)
+    pos, C = mb._positions(mb_args[2], mb_args[3], mb_args[4], mb_args[5], mb_args[6], qn)
+    owner, coll = vlm_args[0], vlm_args[1]
+    if sampled:
+        w0 = _wind(wind_args, _panel_points(pos, C, owner, coll), t_end, owner, turb[0] != 0.0, turb[1], turb[2])
+    else:
+        w0 = np.empty((owner.shape[0], 3))
+        for i in range(owner.shape[0]):
+            for j in range(3):
+                w0[i, j] = steady[j]
+    rho_end = density_kg_m3(alt0 - qn[2])
+    return (qn, un, pos, w0) + _truth_stage(mb_args, vlm_args, qn, un, d2, w0, rho_end, g, theta)
+
+
 def _check_events(scenario: Scenario, af: Airframe) -> None:
     """Refuse, before the run, events that the sensors or actuators cannot take (file, line, reason)."""
     from sitl.executive.scenario import ScenarioError
@@ -329,22 +377,17 @@ class Simulator:
         pos, C = mb.body_poses(self.formation, self.q)
         w0 = self._wind_at_points(self.t_s, pos, C)
         rho = density_kg_m3(self._alt0 - self.q[2])
-        qd, ud, F, T, cl, flag, wb, theta = _stage(*self._mb_args, *self._vlm_args, self.q, self.u, c, w0, rho,
-                                                   self.g_m_s2, self._theta)
-        self._theta = theta  # the next look starts from it (deterministic: the same sequence, the same start)
-        self._stage1 = (qd, ud, c)
-        return self._truth_record(ud, F, T, cl, wb, c, w0, pos)
+        return self._truth_record(c, pos, _truth_stage(self._mb_args, self._vlm_args, self.q, self.u, c, w0, rho,
+                                                       self.g_m_s2, self._theta))
 
-    def _truth_record(self, ud, F, T, cl, wb, controls, wind_ned, pos) -> StepTruth:
-        f = self.formation
-        FJ, MJ = mb.joint_loads(f, self.q, self.u, ud, F, T)
-        R, C, v, w = mb._kinematics(*f._topo(), self.q, self.u)
-        lat = self.lattice
-        strip_speed, wind_cg, airspeed = _air_data(lat.owner, lat.mid, lat.strip_ptr, f.n, C, v, w, wb, wind_ned)
-        a, _ = mb.body_accelerations(f, self.q, self.u, ud)
+    def _truth_record(self, controls, pos, out) -> StepTruth:
+        """The truth and the kinematics of :meth:`body_state` from the output of :func:`_truth_stage`."""
+        qd, ud, F, T, cl, theta, FJ, MJ, C, v, w, vn, a, spec, strip_speed, wind_cg, airspeed = out
+        self._theta = theta  # the next look starts from it (deterministic: the same sequence, the same start)
+        self._stage1 = (qd, ud, controls)
         self._truth_state = (self.q, self.u)
-        self._kin = (pos, C, v, w, np.einsum("kij,kj->ki", C, v), a, a - self.g_m_s2 * C[:, 2, :])
-        return StepTruth(self.t_s, self.q.copy(), self.u.copy(), ud, F, T, FJ, MJ, controls.copy(), cl.copy(),
+        self._kin = (pos, C, v, w, vn, a, spec)
+        return StepTruth(self.t_s, self.q.copy(), self.u.copy(), ud, F, T, FJ, MJ, controls.copy(), cl,
                          strip_speed, airspeed, wind_cg)
 
     def body_state(self):
@@ -380,12 +423,26 @@ class Simulator:
             q1d, u1d, _ = self._stage1
         d1 = self.actuators.step(dt / 2, commands)
         d2 = self.actuators.step(dt / 2, commands)
-        pos, C, v = self._kin[:3]  # the points move on with their CG's velocity (rotation over dt/2 neglected)
-        w1 = self._wind_at_points(self.t_s + dt / 2, pos + dt / 2 * np.einsum("kij,kj->ki", C, v), C)
+        pos, C, vn = self._kin[0], self._kin[1], self._kin[4]
+        # the points move on with their CG's velocity (rotation over dt/2 neglected)
+        w1 = self._wind_at_points(self.t_s + dt / 2, pos + dt / 2 * vn, C)
         rho = density_kg_m3(self._alt0 - self.q[2])
-        self.q, self.u = _rk4_plant(self._mb_args, self._vlm_args, self.q, self.u, q1d, u1d, d1, d2, w1,
-                                    rho, self.g_m_s2, dt, self._theta)
+        t_end = (self.step_count + 1) * dt
+        if self._wind_args is None:  # a wind field sampled in Python: the RK4 step and the truth apart
+            self.q, self.u = _rk4_plant(self._mb_args, self._vlm_args, self.q, self.u, q1d, u1d, d1, d2, w1,
+                                        rho, self.g_m_s2, dt, self._theta)
+            self.step_count += 1
+            self.t_s = t_end
+            self.truth = self._evaluate_truth()
+            return self.truth
+        sampled = bool(self.wind.gusts) or self.wind.turbulence is not None
+        on, gain, rate = self._turbulence_at(t_end)
+        out = _step_truth(self._mb_args, self._vlm_args, self._wind_args, sampled,
+                          np.asarray(self.wind.steady_ned, dtype=float), (float(on), float(gain), float(rate)),
+                          self.q, self.u, q1d, u1d, d1, d2, w1, rho, self.g_m_s2, dt, self._theta, t_end,
+                          self._alt0)
+        self.q, self.u = out[0], out[1]
         self.step_count += 1
-        self.t_s = self.step_count * dt
-        self.truth = self._evaluate_truth()
+        self.t_s = t_end
+        self.truth = self._truth_record(d2, out[2], out[4:])
         return self.truth
