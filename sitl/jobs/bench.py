@@ -15,6 +15,7 @@ from numba import njit
 
 from autopilot.interface.airframe import load_airframe, with_overrides
 from sitl.models import multibody as mb
+from sitl.models import vlm
 from sitl.plant import Plant, PlantState
 
 
@@ -45,6 +46,118 @@ def _best_time_s(fn, repeat: int = 5) -> float:
         fn()
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+@njit(cache=True)
+def _lattice_loop(n, vlm_args, v, w, wind_body, delta, rho, theta):
+    acc = 0.0
+    for _ in range(n):
+        acc += vlm._step(*vlm_args, v, w, wind_body, delta, rho, theta)[0][0, 0]
+    return acc
+
+
+def _best_step_s(step, steps: int, batches: int) -> float:
+    """Wall time of one call of ``step``: the best of ``batches`` batches of ``steps`` calls (the machine's
+    load falls on the slower batches)."""
+    best = math.inf
+    for _ in range(batches):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step()
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def bench_c172x(dt_s: float = 0.01, frames: int = 1000, batches: int = 5) -> dict:
+    """JSBSim's c172x trimmed in level flight (3000 ft, 100 kt) at 100 Hz: the yardstick of every real-time
+    factor of ``mba bench`` (a whole one-aircraft flight model with tables; measured in the same run, so
+    that the ratios compare between machines). Best of ``batches`` batches of ``frames`` frames."""
+    import jsbsim
+
+    jsbsim.FGJSBBase().debug_lvl = 0  # no banner on stdout (the --json output)
+    fdm = jsbsim.FGFDMExec(None)
+    fdm.set_debug_level(0)
+    fdm.load_model("c172x")
+    fdm.set_dt(dt_s)
+    fdm["ic/h-sl-ft"], fdm["ic/vc-kts"] = 3000.0, 100.0
+    fdm.run_ic()
+    fdm["propulsion/set-running"] = -1
+    fdm["fcs/mixture-cmd-norm"] = 1.0
+    fdm.run()
+    fdm.do_trim(1)
+    step = _best_step_s(fdm.run, frames, batches)
+    return {"case": "JSBSim c172x (trimmed, 100 Hz)", "step_us": round(step * 1e6, 1), "rtf": round(dt_s / step, 1)}
+
+
+def _fit_exponent(n, cost) -> float:
+    """p of the least-squares fit cost = a N^p (log-log)."""
+    return float(np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(cost, float)), 1)[0])
+
+
+def bench_scaling(airframe: str = "hale10", sizes=(1, 2, 3, 5, 10, 20), steps: int = 50, batches: int = 5) -> list[dict]:
+    """The plant's cost per 100 Hz step against the number of aircraft N (airframes generated from the
+    airframe's aircraft, :func:`formation_variant`): one evaluation of the generalized accelerations and one
+    of the vortex lattice (each inside compiled code), and the whole step with the sensors (Simulator.step
+    and sample_sensors from Python: four stages of both, the truth and the sensors); the last row is the
+    exponent p of the fitted growth cost ~ N^p."""
+    from sitl.executive.simulator import Simulator
+
+    base = load_airframe(airframe)
+    rows = []
+    for n in sizes:
+        sim = Simulator(formation_variant(base, n))
+        cmd = sim.trim.controls
+        for _ in range(3):
+            sim.sample_sensors()
+            sim.step(cmd)
+        f, lat = sim.formation, sim.lattice
+        q, u = sim.q, sim.u
+        F, T = sim.truth.force_body_n, sim.truth.torque_body_n_m
+        v, w = mb.body_velocities(f, q, u)
+        wb = np.zeros((lat.n_panels, 3))
+        c = sim.actuators.positions()
+        calls = max(200, 20000 // lat.n_panels)
+        _udot_loop(1, *f._all(), q, u, F, T)
+        _lattice_loop(1, sim._vlm_args, v, w, wb, c, 0.1, sim._theta)
+        accel = _best_time_s(lambda: _udot_loop(calls, *f._all(), q, u, F, T)) / calls
+        lattice = _best_time_s(lambda: _lattice_loop(calls, sim._vlm_args, v, w, wb, c, 0.1, sim._theta)) / calls
+
+        def step():
+            sim.sample_sensors()
+            sim.step(cmd)
+        whole = _best_step_s(step, steps, batches)
+        rows.append({"N": n, "panels": lat.n_panels, "accel_us": round(accel * 1e6, 2),
+                     "lattice_us": round(lattice * 1e6, 2), "step_us": round(whole * 1e6, 1),
+                     "rtf": round(sim.dt_s / whole, 1)})
+    fit = {k: round(_fit_exponent([r["N"] for r in rows], [r[k] for r in rows]), 2)
+           for k in ("panels", "accel_us", "lattice_us", "step_us")}
+    rows.append({"N": "fit N^p", **fit, "rtf": "-"})
+    return rows
+
+
+def bench_startup(airframe: str = "hale10") -> list[dict]:
+    """Start-up of a plant (import, Simulator construction with its trim, one step with the sensors) in a
+    fresh interpreter: with an empty numba cache (every kernel compiled: a first run) and again with the
+    cache that run left (``cache=True``: what every later run, test and process pays)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    code = ("import time; t0 = time.perf_counter()\n"
+            "from autopilot.interface.airframe import load_airframe\n"
+            "from sitl.executive.simulator import Simulator\n"
+            f"s = Simulator(load_airframe({airframe!r})); s.sample_sensors(); s.step(s.trim.controls)\n"
+            "print(time.perf_counter() - t0)")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="mba-bench-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for case in ("first run (empty numba cache)", "cached (numba cache=True)"):
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            rows.append({"case": case, "in_process_s": round(float(out.stdout.split()[-1]), 2),
+                         "with_interpreter_s": round(time.perf_counter() - t0, 2)})
+    return rows
 
 
 def bench_plant(airframe: str = "hale10", sizes=(1, 3, 10), sim_s: float = 20.0) -> list[dict]:
@@ -145,12 +258,13 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
     steps = int(sim_s / sim.dt_s)
     sim.sample_sensors()
     sim.step(cmd)
-    t0 = time.perf_counter()
-    for _ in range(steps):
+
+    def step():
         sim.sample_sensors()
         sim.step(cmd)
-    wall = time.perf_counter() - t0
-    rows.append({"case": "plant+sensors", "step_us": round(wall / steps * 1e6, 1), "rtf": round(sim_s / wall, 1)})
+    best = _best_step_s(step, steps // 5, 5)
+    rows.append({"case": "plant+sensors (best of 5 batches)", "step_us": round(best * 1e6, 1),
+                 "rtf": round(sim.dt_s / best, 1)})
     rows.append(_bench_truth_log(sim, cmd, steps))
     sim = Simulator(af)
     with SitlLink(("127.0.0.1", 0), None, lockstep=True, timeout_s=2.0) as sl, \
@@ -290,6 +404,20 @@ def bench_design(airframe: str = "hale10") -> list[dict]:
     return rows
 
 
+def _against_c172x(results: dict, c172x_rtf: float) -> None:
+    """Add vs_c172x (real-time factor / JSBSim c172x's, measured in the same run) next to every speed: the
+    rtf of a row, or its value when its unit is 'x real time'."""
+    for name, rows in results.items():
+        if name == "c172x":
+            continue
+        for r in rows:
+            speed = r.get("rtf", r["value"] if r.get("unit") == "x real time" else None)
+            if isinstance(speed, (int, float)):
+                r["vs_c172x"] = round(speed / c172x_rtf, 3)
+            elif "rtf" in r or "unit" in r:
+                r["vs_c172x"] = "-"
+
+
 def print_table(title: str, rows: list[dict]) -> None:
     keys = list(rows[0])
     widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
@@ -302,11 +430,17 @@ def print_table(title: str, rows: list[dict]) -> None:
 def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
     """Entry point of ``mba bench``."""
     results = {}
+    if what in ("plant", "sitl", "scaling", "closedloop", "all"):  # the speeds, and their yardstick
+        results["c172x"] = [bench_c172x()]
     if what in ("plant", "all"):
         results["plant"] = bench_plant(airframe)
         results["aero"] = bench_aero(airframe)
     if what in ("sitl", "all"):
         results["sitl"] = bench_sitl(airframe)
+    if what in ("scaling", "all"):
+        results["scaling"] = bench_scaling(airframe)
+    if what in ("startup", "all"):
+        results["startup"] = bench_startup(airframe)
     if what in ("autopilot", "all"):
         results["autopilot"] = bench_autopilot(airframe)
     if what in ("closedloop", "all"):
@@ -321,8 +455,11 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
         from sitl.jobs.flood import bench_flood
 
         results["flood"] = bench_flood(airframe)
+    if "c172x" in results:
+        _against_c172x(results, results["c172x"][0]["rtf"])
     if as_json:
-        print(json.dumps({"rows": results["plant"], "aero": results["aero"]} if what == "plant" else results))
+        print(json.dumps({"rows": results["plant"], "aero": results["aero"], "c172x": results["c172x"]}
+                         if what == "plant" else results))
     else:
         titles = {"plant": "multibody (eval_us = one generalized-acceleration evaluation from Python, "
                            "eval_kernel_us = inside compiled code; rtf = simulated / wall time of 100 Hz RK4 "
@@ -338,9 +475,16 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                            "heartbeats and a command every second (err = period - 10 ms)",
                   "closedloop": "SITL and autopilot processes in lockstep over MAVLink with a ground station",
                   "autopilot": "the flight code (compute per 100 Hz loop; period error of the real-time loop)",
+                  "c172x": "the yardstick, measured in this run: JSBSim's c172x (vs_c172x in the other tables = "
+                           "their real-time factor / this one)",
+                  "scaling": "the plant against N (airframes from hale10's aircraft): accel_us = one evaluation of "
+                             "the generalized accelerations, lattice_us = one of the vortex lattice (both inside "
+                             "compiled code), step_us = the whole 100 Hz step with sensors; best of batches",
+                  "startup": "a fresh interpreter to the first step of the plant (import, Simulator with its trim, "
+                             "one step), with an empty numba cache and then with that cache",
                   "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}
         for name, rows in results.items():
-            print_table(f"mba bench {name}, airframe {'demo3' if name == 'robustness' else airframe}: {titles[name]}",
-                        rows)
+            where = "" if name == "c172x" else f", airframe {'demo3' if name == 'robustness' else airframe}"
+            print_table(f"mba bench {name}{where}: {titles[name]}", rows)
     return 0

@@ -171,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
         return s
 
     b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
-    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "autopilot", "closedloop", "design", "flood", "robustness", "all"])
+    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "scaling", "startup", "autopilot", "closedloop", "design", "flood", "robustness", "all"])
     a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
     a.add_argument("--alpha", type=at.angle_deg, required=True, help="angle of attack (deg, -90..90)")
     a.add_argument("--beta", type=at.angle_deg, default=0.0, help="sideslip (deg, -90..90)")
