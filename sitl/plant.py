@@ -78,7 +78,20 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
            clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
     """qdot, udot, applied force and torque (body axes), strip c_l, the air speed of every panel and the
     polar strips' rotations (started from ``theta0``, :func:`sitl.models.vlm._decamber`)."""
-    R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
+    return _stage_partials(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, owner, coll, mid, nb, hxn,
+                           hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
+                           polar, q, u, delta, wind_ned, rho, g, theta0)[:8]
+
+
+@njit(cache=True)
+def _stage_partials(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
+                    owner, coll, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+                    clmax, clmin, n_owner, polar, q, u, delta, wind_ned, rho, g, theta0):
+    """:func:`_stage`, and the kinematics, partial velocities and bias accelerations it was computed with
+    (:func:`sitl.models.multibody._partials_and_bias`: once for the lattice's velocities and the equations
+    of motion)."""
+    P = mb._partials_and_bias(parent, order, slot, r_pj, r_cj, cols, ncols, q, u)
+    R, C, v, w, V, W, abar, albar = P
     n_p = owner.shape[0]
     wb = np.empty((n_p, 3))
     for i in range(n_p):
@@ -89,8 +102,9 @@ def _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
                                                       e2xl, cd0w, strip_ptr, strip_chord, clmax, clmin, n_owner,
                                                       polar, v, w, wb, delta, rho, theta0)
     F = _applied_loads(mass, C, g, delta, force)
-    udot = mb._udot(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, moment)
-    return mb._qdot(q, u), udot, F, moment, cl, flag, wb, theta
+    M, f = mb._mass_matrix_and_forcing_from(mass, inertia, cols, ncols, w, V, W, abar, albar, F, moment)
+    udot = mb._cholesky_solve(M, f)
+    return mb._qdot(q, u), udot, F, moment, cl, flag, wb, theta, P
 
 
 @njit(cache=True)

@@ -42,7 +42,7 @@ from sitl.models import vlm
 from sitl.models.actuators import ActuatorBank
 from sitl.models.sensors import GeodeticReference, SensorSuite, Truth
 from sitl.models.wind import DrydenTurbulence, TravellingGust, WindField, _sample_field, _travelling_gust, intensity
-from sitl.plant import FlightModel, _rk4_plant, _stage
+from sitl.plant import FlightModel, _rk4_plant, _stage_partials
 
 
 # --------------------------------------------------------------------------- truth air data
@@ -133,13 +133,14 @@ def _truth_stage(mb_args, vlm_args, q, u, c, wind_ned, rho, g, theta0):
     and specific force (body), strip airspeeds, mean wind at every aircraft (NED), CG true airspeeds)."""
     (mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols) = mb_args
     owner, mid, strip_ptr = vlm_args[0], vlm_args[2], vlm_args[13]
-    qd, ud, F, T, cl, flag, wb, theta = _stage(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols,
-                                               *vlm_args, q, u, c, wind_ned, rho, g, theta0)
-    FJ, MJ = mb._joint_loads(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, ud, F, T)
-    R, C, v, w = mb._kinematics(parent, order, slot, r_pj, r_cj, q, u)
+    qd, ud, F, T, cl, flag, wb, theta, P = _stage_partials(mass, inertia, parent, order, slot, r_pj, r_cj, cols,
+                                                          ncols, *vlm_args, q, u, c, wind_ned, rho, g, theta0)
+    R, C, v, w, V, W, abar, albar = P
+    FJ, MJ = mb._joint_loads_from(mass, inertia, parent, order, r_pj, r_cj, cols, ncols, R, w, V, W, abar, albar,
+                                  ud, F, T)
     n_b = mass.shape[0]
     strip_speed, wind_cg, airspeed = _air_data(owner, mid, strip_ptr, n_b, C, v, w, wb, wind_ned)
-    a, _ = mb._accelerations(parent, order, slot, r_pj, r_cj, cols, ncols, q, u, ud)
+    a, _ = mb._accelerations_from(cols, ncols, V, W, abar, albar, ud)
     vn = np.empty((n_b, 3))
     spec = np.empty((n_b, 3))
     for k in range(n_b):

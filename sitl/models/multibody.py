@@ -231,9 +231,16 @@ def _cholesky_solve(M, f):
 
 @njit(cache=True)
 def _mass_matrix_and_forcing(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q, u, F, T):
-    n_b = parent.shape[0]
-    n_u = u.shape[0]
     R, C, v, w, V, W, abar, albar = _partials_and_bias(parent, order, slot, r_pj, r_cj, cols, ncols, q, u)
+    M, f = _mass_matrix_and_forcing_from(mass, inertia, cols, ncols, w, V, W, abar, albar, F, T)
+    return M, f, R, C, v, w, V, W, abar, albar
+
+
+@njit(cache=True)
+def _mass_matrix_and_forcing_from(mass, inertia, cols, ncols, w, V, W, abar, albar, F, T):
+    """M and f of M udot = f from the partial velocities and bias accelerations of :func:`_partials_and_bias`."""
+    n_b = mass.shape[0]
+    n_u = V.shape[2]
     M = np.zeros((n_u, n_u))
     f = np.zeros(n_u)
     IW = np.empty((3, n_u))
@@ -262,7 +269,7 @@ def _mass_matrix_and_forcing(mass, inertia, parent, order, slot, r_pj, r_cj, col
                 M[ca, cb] += val
                 if ca != cb:
                     M[cb, ca] += val
-    return M, f, R, C, v, w, V, W, abar, albar
+    return M, f
 
 
 @njit(cache=True)
@@ -349,8 +356,15 @@ def _joint_loads(mass, inertia, parent, order, slot, r_pj, r_cj, cols, ncols, q,
                 + sum_c (R_c M_J,c + r_PJ,c x R_c F_J,c)
     The root row holds the residual of the root's balance (zero up to round-off).
     """
-    n_b = parent.shape[0]
     R, C, v, w, V, W, abar, albar = _partials_and_bias(parent, order, slot, r_pj, r_cj, cols, ncols, q, u)
+    return _joint_loads_from(mass, inertia, parent, order, r_pj, r_cj, cols, ncols, R, w, V, W, abar, albar, udot,
+                             F, T)
+
+
+@njit(cache=True)
+def _joint_loads_from(mass, inertia, parent, order, r_pj, r_cj, cols, ncols, R, w, V, W, abar, albar, udot, F, T):
+    """:func:`_joint_loads` from the output of :func:`_partials_and_bias`."""
+    n_b = parent.shape[0]
     FJ = np.zeros((n_b, 3))
     MJ = np.zeros((n_b, 3))
     for idx in range(n_b - 1, -1, -1):
@@ -625,7 +639,13 @@ def momenta(formation: Formation, q, u):
 @njit(cache=True)
 def _accelerations(parent, order, slot, r_pj, r_cj, cols, ncols, q, u, udot):
     R, C, v, w, V, W, abar, albar = _partials_and_bias(parent, order, slot, r_pj, r_cj, cols, ncols, q, u)
-    n_b = parent.shape[0]
+    return _accelerations_from(cols, ncols, V, W, abar, albar, udot)
+
+
+@njit(cache=True)
+def _accelerations_from(cols, ncols, V, W, abar, albar, udot):
+    """CG and angular accelerations (body axes) from the output of :func:`_partials_and_bias`."""
+    n_b = abar.shape[0]
     a = abar.copy()
     al = albar.copy()
     for k in range(n_b):
