@@ -360,13 +360,16 @@ class Simulator:
         gain, rate = self.wind.turbulence_gain(t_s)
         return gain > 0.0 or rate != 0.0, gain, rate
 
-    def _wind_at_points(self, t_s, pos, C) -> np.ndarray:
-        """Wind (NED) at every collocation point of bodies at positions pos (N,3), attitudes C (N,3,3)."""
+    def _wind_at_points(self, t_s, pos, C, v_ned=None, ahead_s: float = 0.0) -> np.ndarray:
+        """Wind (NED) at every collocation point of bodies at positions pos (N,3) m, moved on by ahead_s (s)
+        with their CG velocities v_ned (N,3) m/s if given, attitudes C (N,3,3)."""
         if self.wind is not self._wind_compiled:  # a wind field set after construction
             self._wind_args, self._wind_compiled = self._compile_wind(self.wind), self.wind
         lat = self.lattice
         if not self.wind.gusts and self.wind.turbulence is None:  # steady: the same everywhere
             return np.repeat(self.wind.steady_ned[None, :], lat.owner.shape[0], axis=0)
+        if v_ned is not None:
+            pos = pos + ahead_s * v_ned
         pts = _panel_points(pos, C, lat.owner, lat.coll)
         if self._wind_args is None:
             return np.ascontiguousarray(self.wind.wind_ned(t_s, pts, lat.owner))
@@ -412,21 +415,21 @@ class Simulator:
     def step(self, commands) -> StepTruth:
         """Advance one step with the actuator commands (5 N,) held; returns the truth at the new time."""
         commands = np.asarray(commands, float)
-        if commands.shape != (5 * self.airframe.n,) or not np.all(np.isfinite(commands)):
+        if commands.shape != (5 * self.airframe.n,) or not np.isfinite(commands).all():
             raise ValueError(f"actuator commands must be {5 * self.airframe.n} finite values")
         self._apply_events()
         dt = self.dt_s
         q1d, u1d, c_truth = self._stage1
         q_truth, u_truth = self._truth_state
         if (self.q is not q_truth or self.u is not u_truth
-                or not np.array_equal(c_truth, self.actuators.positions())):  # an event moved a surface
+                or not (c_truth == self.actuators.position.ravel()).all()):  # an event moved a surface
             self.truth = self._evaluate_truth()
             q1d, u1d, _ = self._stage1
         d1 = self.actuators.step(dt / 2, commands)
         d2 = self.actuators.step(dt / 2, commands)
         pos, C, vn = self._kin[0], self._kin[1], self._kin[4]
         # the points move on with their CG's velocity (rotation over dt/2 neglected)
-        w1 = self._wind_at_points(self.t_s + dt / 2, pos + dt / 2 * vn, C)
+        w1 = self._wind_at_points(self.t_s + dt / 2, pos, C, vn, dt / 2)
         rho = density_kg_m3(self._alt0 - self.q[2])
         t_end = (self.step_count + 1) * dt
         if self._wind_args is None:  # a wind field sampled in Python: the RK4 step and the truth apart
