@@ -94,16 +94,17 @@ def _fit_exponent(n, cost) -> float:
     return float(np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(cost, float)), 1)[0])
 
 
-def bench_scaling(airframe: str = "hale10", sizes=(1, 2, 3, 5, 10, 20), steps: int = 50, batches: int = 5) -> list[dict]:
+def bench_scaling(airframe: str = "hale10", sizes=(1, 2, 3, 5, 10, 20), steps: int = 20, rounds: int = 15) -> list[dict]:
     """The plant's cost per 100 Hz step against the number of aircraft N (airframes generated from the
     airframe's aircraft, :func:`formation_variant`): one evaluation of the generalized accelerations and one
     of the vortex lattice (each inside compiled code), and the whole step with the sensors (Simulator.step
-    and sample_sensors from Python: four stages of both, the truth and the sensors); the last row is the
-    exponent p of the fitted growth cost ~ N^p."""
+    and sample_sensors from Python: four stages of both, the truth and the sensors). The sizes are timed in
+    alternation, ``rounds`` times, best of the rounds, so that a burst of load on the machine falls on all of
+    them; the last row is the exponent p of the fitted growth cost ~ N^p."""
     from sitl.executive.simulator import Simulator
 
     base = load_airframe(airframe)
-    rows = []
+    cases = []
     for n in sizes:
         sim = Simulator(formation_variant(base, n))
         cmd = sim.trim.controls
@@ -111,22 +112,31 @@ def bench_scaling(airframe: str = "hale10", sizes=(1, 2, 3, 5, 10, 20), steps: i
             sim.sample_sensors()
             sim.step(cmd)
         f, lat = sim.formation, sim.lattice
-        q, u = sim.q, sim.u
         F, T = sim.truth.force_body_n, sim.truth.torque_body_n_m
-        v, w = mb.body_velocities(f, q, u)
-        wb = np.zeros((lat.n_panels, 3))
-        c = sim.actuators.positions()
-        calls = max(200, 20000 // lat.n_panels)
-        _udot_loop(1, *f._all(), q, u, F, T)
-        _lattice_loop(1, sim._vlm_args, v, w, wb, c, 0.1, sim._theta)
-        accel = _best_time_s(lambda: _udot_loop(calls, *f._all(), q, u, F, T)) / calls
-        lattice = _best_time_s(lambda: _lattice_loop(calls, sim._vlm_args, v, w, wb, c, 0.1, sim._theta)) / calls
-
-        def step():
-            sim.sample_sensors()
-            sim.step(cmd)
-        whole = _best_step_s(step, steps, batches)
-        rows.append({"N": n, "panels": lat.n_panels, "accel_us": round(accel * 1e6, 2),
+        v, w = mb.body_velocities(f, sim.q, sim.u)
+        lattice_in = (sim._vlm_args, v, w, np.zeros((lat.n_panels, 3)), sim.actuators.positions(), 0.1, sim._theta)
+        accel_in = (*f._all(), sim.q.copy(), sim.u.copy(), F, T)
+        _udot_loop(1, *accel_in)
+        _lattice_loop(1, *lattice_in)
+        cases.append((sim, cmd, accel_in, lattice_in, max(50, 5000 // lat.n_panels)))
+    best = {n: [math.inf] * 3 for n in sizes}
+    for _ in range(rounds):
+        for n, (sim, cmd, accel_in, lattice_in, calls) in zip(sizes, cases):
+            t0 = time.perf_counter()
+            _udot_loop(calls, *accel_in)
+            t1 = time.perf_counter()
+            _lattice_loop(calls, *lattice_in)
+            t2 = time.perf_counter()
+            for _ in range(steps):
+                sim.sample_sensors()
+                sim.step(cmd)
+            t3 = time.perf_counter()
+            b = best[n]
+            best[n] = [min(b[0], (t1 - t0) / calls), min(b[1], (t2 - t1) / calls), min(b[2], (t3 - t2) / steps)]
+    rows = []
+    for n, (sim, *_) in zip(sizes, cases):
+        accel, lattice, whole = best[n]
+        rows.append({"N": n, "panels": sim.lattice.n_panels, "accel_us": round(accel * 1e6, 2),
                      "lattice_us": round(lattice * 1e6, 2), "step_us": round(whole * 1e6, 1),
                      "rtf": round(sim.dt_s / whole, 1)})
     fit = {k: round(_fit_exponent([r["N"] for r in rows], [r[k] for r in rows]), 2)
