@@ -273,7 +273,7 @@ def bench_sitl(airframe: str = "hale10", sim_s: float = 5.0) -> list[dict]:
         sim.sample_sensors()
         sim.step(cmd)
     best = _best_step_s(step, steps // 5, 5)
-    rows.append({"case": "plant+sensors (best of 5 batches)", "step_us": round(best * 1e6, 1),
+    rows.append({"case": "plant+sensors", "step_us": round(best * 1e6, 1),
                  "rtf": round(sim.dt_s / best, 1)})
     rows.append(_bench_truth_log(sim, cmd, steps))
     sim = Simulator(af)
@@ -492,7 +492,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                              "compiled code), step_us = the whole 100 Hz step with sensors; best of batches",
                   "startup": "a fresh interpreter to the first step of the plant (import, Simulator with its trim, "
                              "one step), with an empty numba cache and then with that cache",
-                  "sitl": "the SITL at 100 Hz (step_us per physics step; rtf = simulated / wall time); the "
+                  "sitl": "the SITL at 100 Hz (step_us per physics step, plant+sensors: best of 5 batches; rtf = simulated / "
+                          "wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}
         for name, rows in results.items():
             where = "" if name == "c172x" else f", airframe {'demo3' if name == 'robustness' else airframe}"
