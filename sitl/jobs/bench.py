@@ -74,18 +74,24 @@ def bench_c172x(dt_s: float = 0.01, frames: int = 1000, batches: int = 5) -> dic
     that the ratios compare between machines). Best of ``batches`` batches of ``frames`` frames."""
     import jsbsim
 
+    import tempfile
+
     jsbsim.FGJSBBase().debug_lvl = 0  # no banner on stdout (the --json output)
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    fdm.load_model("c172x")
-    fdm.set_dt(dt_s)
-    fdm["ic/h-sl-ft"], fdm["ic/vc-kts"] = 3000.0, 100.0
-    fdm.run_ic()
-    fdm["propulsion/set-running"] = -1
-    fdm["fcs/mixture-cmd-norm"] = 1.0
-    fdm.run()
-    fdm.do_trim(1)
-    step = _best_step_s(fdm.run, frames, batches)
+    with tempfile.TemporaryDirectory(prefix="mba-bench-jsbsim-") as tmp:
+        fdm = jsbsim.FGFDMExec(None)
+        fdm.set_debug_level(0)
+        fdm.set_output_path(tmp)  # the model's output directive writes a CSV: not into the working directory
+        fdm.load_model("c172x")
+        fdm.disable_output()
+        fdm.set_dt(dt_s)
+        fdm["ic/h-sl-ft"], fdm["ic/vc-kts"] = 3000.0, 100.0
+        fdm.run_ic()
+        fdm["propulsion/set-running"] = -1
+        fdm["fcs/mixture-cmd-norm"] = 1.0
+        fdm.run()
+        fdm.do_trim(1)
+        step = _best_step_s(fdm.run, frames, batches)
+        del fdm
     return {"case": "JSBSim c172x (trimmed, 100 Hz)", "step_us": round(step * 1e6, 1), "rtf": round(dt_s / step, 1)}
 
 
