@@ -422,16 +422,19 @@ def bench_design(airframe: str = "hale10") -> list[dict]:
 
 def _against_c172x(results: dict, c172x_rtf: float) -> None:
     """Add vs_c172x (real-time factor / JSBSim c172x's, measured in the same run) next to every speed: the
-    rtf of a row, or its value when its unit is 'x real time'."""
+    rtf (or sim_rtf) of a row, or its value when its unit is 'x real time'; '-' on the other rows of a table
+    that has speeds."""
+    def speed(r):
+        if r.get("unit") == "x real time":
+            return r["value"]
+        return next((r[k] for k in ("rtf", "sim_rtf") if k in r), None)
+
     for name, rows in results.items():
-        if name == "c172x":
+        if name == "c172x" or not any(isinstance(speed(r), (int, float)) for r in rows):
             continue
         for r in rows:
-            speed = r.get("rtf", r["value"] if r.get("unit") == "x real time" else None)
-            if isinstance(speed, (int, float)):
-                r["vs_c172x"] = round(speed / c172x_rtf, 3)
-            elif "rtf" in r or "unit" in r:
-                r["vs_c172x"] = "-"
+            v = speed(r)
+            r["vs_c172x"] = round(v / c172x_rtf, 3) if isinstance(v, (int, float)) else "-"
 
 
 def print_table(title: str, rows: list[dict]) -> None:
