@@ -157,8 +157,8 @@ def _step_truth(mb_args, vlm_args, wind_args, sampled, steady, turb, q, u, q1d, 
     call: the wind at the end's collocation points (``sampled`` False: the steady wind (NED) alone, else
     ``_wind`` with ``turb`` = (on, gain, gain rate) at ``t_end``), the density at the end's altitude
     (alt0 - pD) and the end controls ``d2``. The strip iteration of the truth starts from ``theta`` (the last
-    truth's), as :meth:`Simulator._evaluate_truth` does. Returns (q, u, NED CG positions, wind at the
-    panels, the outputs of :func:`_truth_stage`)."""
+    truth's), as :meth:`Simulator._evaluate_truth` does. Returns (q, u, NED CG positions, the outputs of
+    :func:`_truth_stage`)."""
     qn, un = _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta)
     pos, C = mb._positions(mb_args[2], mb_args[3], mb_args[4], mb_args[5], mb_args[6], qn)
     owner, coll = vlm_args[0], vlm_args[1]
@@ -170,7 +170,7 @@ def _step_truth(mb_args, vlm_args, wind_args, sampled, steady, turb, q, u, q1d, 
             for j in range(3):
                 w0[i, j] = steady[j]
     rho_end = density_kg_m3(alt0 - qn[2])
-    return (qn, un, pos, w0) + _truth_stage(mb_args, vlm_args, qn, un, d2, w0, rho_end, g, theta)
+    return (qn, un, pos) + _truth_stage(mb_args, vlm_args, qn, un, d2, w0, rho_end, g, theta)
 
 
 def _check_events(scenario: Scenario, af: Airframe) -> None:
@@ -448,5 +448,5 @@ class Simulator:
         self.q, self.u = out[0], out[1]
         self.step_count += 1
         self.t_s = t_end
-        self.truth = self._truth_record(d2, out[2], out[4:])
+        self.truth = self._truth_record(d2, out[2], out[3:])
         return self.truth
