@@ -21,6 +21,7 @@ from scipy.interpolate import PchipInterpolator
 from numba import njit
 
 from sitl.models.vlm_geometry import LiftingSurface, _panel_surface, _unit
+from sitl.models.vlm_products import _fast_matvec, _matvec, _mirror_split
 
 FOUR_PI = 4.0 * math.pi
 
@@ -215,6 +216,7 @@ class Lattice:
         self.lu = scipy.linalg.lu_factor(A_mat)
         self._Wn, self._Wt = Wn, Wt
         self._K = None
+        self.fast_matrix = None
         self._strip_response()
         if precompute:
             self.precompute()
@@ -267,11 +269,13 @@ class Lattice:
                 self._pol_da, self._pol_n, self._pol_cl, self._pol_cd, self._pol_scl, self._pol_scd, self.area)
 
     def precompute(self):
-        """Build K = [A^-1; Wn A^-1; Wt A^-1] (3n x n) for the fast path from the LU factors."""
+        """Build K = [A^-1; Wn A^-1; Wt A^-1] (3n x n) for the fast path from the LU factors, and its
+        mirror-symmetric split :attr:`fast_matrix` (:func:`_mirror_split`)."""
         if self._K is None:
             n = self.n_panels
             Ainv = scipy.linalg.lu_solve(self.lu, np.eye(n))
             self._K = np.ascontiguousarray(np.vstack([Ainv, self._Wn @ Ainv, self._Wt @ Ainv]))
+            self.fast_matrix = _mirror_split(self, self._K)
         return self._K
 
     def owner_area(self) -> np.ndarray:
@@ -412,18 +416,6 @@ def _rhs(vc, nb, hxn, hhn, ctrl, gain, delta):
         else:
             b[i] = d0
     return b
-
-
-@njit(cache=True, fastmath=True)
-def _matvec(K, b):
-    m, n = K.shape
-    out = np.empty(m)
-    for i in range(m):
-        s = 0.0
-        for j in range(n):
-            s += K[i, j] * b[j]
-        out[i] = s
-    return out
 
 
 @njit(cache=True)
@@ -588,22 +580,22 @@ def _polar_rhs(polar, b, vc, vm, strip_ptr, strip_chord, cd0w, theta0):
 
 
 @njit(cache=True)
-def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+def _step(owner, coll, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
           clmax, clmin, n_owner, polar, v_body, omega, wind, delta, rho, theta0):
     """One frozen-geometry evaluation: velocities, RHS, section-polar correction, K b, Kutta-Joukowski loads;
     also the polar strips' rotations (the next call's ``theta0``)."""
     vc, vm = _velocities(owner, coll, mid, v_body, omega, wind)
-    return _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+    return _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
                             clmax, clmin, n_owner, polar, vc, vm, delta, rho, theta0)
 
 
 @njit(cache=True)
-def _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, K, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
+def _step_velocities(owner, mid, nb, hxn, hhn, ctrl, gain, fm, l, e1xl, e2xl, cd0w, strip_ptr, strip_chord,
                      clmax, clmin, n_owner, polar, vc, vm, delta, rho, theta0):
     b0 = _rhs(vc, nb, hxn, hhn, ctrl, gain, delta)
     b, cdw, theta = _polar_rhs(polar, b0, vc, vm, strip_ptr, strip_chord, cd0w, theta0)
-    sol = _matvec(K, b)
     n = owner.shape[0]
+    sol = _fast_matvec(fm, b, 3 * n)
     gamma = sol[:n]
     force, moment, f_ind, cl, flag = _loads(owner, mid, l, e1xl, e2xl, cdw, strip_ptr, strip_chord, clmax,
                                             clmin, n_owner, vm, gamma, sol[n:2 * n], sol[2 * n:], rho)
@@ -658,7 +650,7 @@ def evaluate(lat: Lattice, v_body, omega_body, wind_body=None, delta=None, rho=1
         vc, vm = panel_air_velocity(lat, vb, om, wind_body)
         return evaluate_velocities(lat, vc, vm, delta, rho)
     return _result(_step(lat.owner, lat.coll, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
-                         lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
+                         lat.fast_matrix, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr, lat.strip_chord,
                          lat.strip_cl_max, lat.strip_cl_min, lat.n_owners, lat.polar_args, vb, om,
                          _wind(lat, wind_body), _delta(lat, delta), float(rho), NO_START))
 
@@ -671,7 +663,7 @@ def evaluate_velocities(lat: Lattice, v_coll, v_mid, delta=None, rho=1.225) -> V
     d = _delta(lat, delta)
     if lat._K is not None:
         return _result(_step_velocities(lat.owner, lat.mid, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain,
-                                        lat._K, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr,
+                                        lat.fast_matrix, lat.l, lat._e1xl, lat._e2xl, lat._cd0w, lat.strip_ptr,
                                         lat.strip_chord, lat.strip_cl_max, lat.strip_cl_min, lat.n_owners,
                                         lat.polar_args, vc, vm, d, float(rho), NO_START))
     b, cdw, _ = _polar_rhs(lat.polar_args, _rhs(vc, lat.n_base, lat._hxn, lat._hhn, lat.ctrl, lat.gain, d), vc, vm,
