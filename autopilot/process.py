@@ -46,19 +46,9 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
         controller_path=None, realtime: bool = False, gcs=DEFAULT_GCS, state_dir=None, tlog=None,
         signing_key=None, params_file=None, link_token: int = 0, log=print) -> dict:
     """Fly until the SITL stops sending (``timeout_s``), ``duration_s`` of frame time, or a signal."""
-    params = ParamStore()
-    state = Path(state_dir) if state_dir else None
-    if state is not None:
-        state.mkdir(parents=True, exist_ok=True)
-        if (state / "params.parm").is_file():
-            check_state_file(state / "params.parm")
-            params.load_parm(state / "params.parm")
-        if (state / "mission.waypoints").is_file():
-            check_state_file(state / "mission.waypoints")
-    if params_file:
-        params.load_parm(params_file)
-    vehicle = Vehicle(af, params, controller_path=controller_path, state_dir=state)
-    rate_hz = params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
+    vehicle = build_vehicle(af, controller_path=controller_path, state_dir=state_dir, params_file=params_file)
+    state = vehicle.state_dir
+    rate_hz = vehicle.params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
     stats = vehicle.loop_stats
     server = None
     if gcs:
@@ -92,6 +82,35 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     return result
 
 
+def build_vehicle(af, *, controller_path=None, state_dir=None, params_file=None) -> Vehicle:
+    """The vehicle of ``af``: parameters from the state folder (checked, :func:`check_state_file`), then
+    ``params_file``; the controller file ``controller_path`` (default the airframe's)."""
+    params = ParamStore()
+    state = Path(state_dir) if state_dir else None
+    if state is not None:
+        state.mkdir(parents=True, exist_ok=True)
+        if (state / "params.parm").is_file():
+            check_state_file(state / "params.parm")
+            params.load_parm(state / "params.parm")
+        if (state / "mission.waypoints").is_file():
+            check_state_file(state / "mission.waypoints")
+    if params_file:
+        params.load_parm(params_file)
+    return Vehicle(af, params, controller_path=controller_path, state_dir=state)
+
+
+def answer_frame(vehicle, link, clock: LockstepClock, frame) -> float:
+    """One lockstep loop: the frame's SITL text relayed, its sensor samples to the estimator, the loop at
+    the frame's time, the commands sent back on ``link`` answering it; returns the frame's time (s)."""
+    t_s = frame.t_us / 1e6
+    relay_sitl_text(vehicle, frame)
+    vehicle.push(decode_frame(frame, vehicle.fc.af.n))
+    box = {}
+    clock.run_once(t_s, lambda: box.update(c=vehicle.loop(t_s)))
+    link.send_commands(frame.frame_no, frame.t_us, box["c"])
+    return t_s
+
+
 def relay_sitl_text(vehicle, frame) -> None:
     """STATUSTEXT of the SITL in a frame (a departure of the plant) to the ground stations, prefixed "SITL:"."""
     for m in frame.messages.get("STATUSTEXT", []):
@@ -119,7 +138,6 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     clock = LockstepClock(rate_hz, stats)
     budget_s = _gcs_budget_s(rate_hz)
     first = True
-    af = vehicle.fc.af
     last = time.monotonic()
     while not stop["flag"]:
         frame = link.receive_frame(0.2)  # short waits: a stop signal is seen within 0.2 s
@@ -131,12 +149,7 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
             continue
         last = time.monotonic()
         first = False
-        t_s = frame.t_us / 1e6
-        relay_sitl_text(vehicle, frame)
-        vehicle.push(decode_frame(frame, af.n))
-        box = {}
-        clock.run_once(t_s, lambda: box.update(c=vehicle.loop(t_s)))
-        link.send_commands(frame.frame_no, frame.t_us, box["c"])
+        t_s = answer_frame(vehicle, link, clock, frame)
         if server is not None:
             server.service(t_s, budget_s)
         if duration_s is not None and t_s >= duration_s:

@@ -45,6 +45,10 @@ frame: number below ``frame_window``, time at most (frame_no + 1) ``max_frame_st
 commands only for frames it has sent and not had answered. Anything else counts ``out_of_window`` and
 moves no counter and no clock: a forged frame_no 0xFFFFFFF0 or time_usec 1e12 is never adopted.
 
+In one process (``mba campaign --engine inprocess``, :mod:`sitl.jobs.inprocess`) the same two ends talk
+through an in-memory pipe instead of UDP (``pipe=``, one end each of :func:`memory_pipes`): the same
+datagrams, packed and parsed the same way, with the same checks; only the socket is gone.
+
 A link belongs to one thread; ``close()`` (or ``with``) closes its socket.
 """
 
@@ -54,6 +58,7 @@ import io
 import select
 import socket
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 from autopilot.interface.mavlink import AUTOPILOT_COMPONENT_ID, MAX_CHANNELS, SITL_COMPONENT_ID, SYSTEM_ID, dialect
@@ -108,18 +113,49 @@ class Frame:
     complete: bool = True
 
 
-class _Endpoint:
-    """UDP socket on 127.0.0.1 with a MAVLink 2 encoder/decoder of the dialect."""
+class MemoryPipe:
+    """One end of an in-memory datagram pipe (:func:`memory_pipes`): datagrams keep their order and are
+    never lost. Receiving never waits: in one thread nothing can arrive during a wait, so a lockstep
+    caller lets the peer answer before it waits for the answer."""
 
-    def __init__(self, bind, peer, component: int, expected_sender: int, stats: dict[str, int], token: int):
-        bind = _address(bind, "bind", allow_port_zero=True)
-        self._peer = None if peer is None else _address(peer, "peer", allow_port_zero=False)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind(bind)
-        except OSError:
-            self.sock.close()
-            raise
+    def __init__(self, address: tuple[str, str], peer: tuple[str, str], inbox: deque, outbox: deque):
+        self.address, self.peer = address, peer
+        self._inbox, self._outbox = inbox, outbox
+
+    def send(self, data: bytes) -> None:
+        self._outbox.append((bytes(data), self.address))
+
+    def receive(self) -> tuple[bytes, tuple[str, str]] | None:
+        """The oldest datagram and its sender's address, or None."""
+        return self._inbox.popleft() if self._inbox else None
+
+
+def memory_pipes() -> tuple[MemoryPipe, MemoryPipe]:
+    """The SITL end and the autopilot end of one in-memory link (``SitlLink(pipe=...)``, ``AutopilotLink(pipe=...)``)."""
+    to_sitl, to_autopilot = deque(), deque()
+    sitl, autopilot = ("memory", "sitl"), ("memory", "autopilot")
+    return MemoryPipe(sitl, autopilot, to_sitl, to_autopilot), MemoryPipe(autopilot, sitl, to_autopilot, to_sitl)
+
+
+class _Endpoint:
+    """UDP socket on 127.0.0.1 (or, with ``pipe``, an in-memory :class:`MemoryPipe`; ``bind`` and ``peer``
+    unused) with a MAVLink 2 encoder/decoder of the dialect."""
+
+    def __init__(self, bind, peer, component: int, expected_sender: int, stats: dict[str, int], token: int,
+                 pipe: MemoryPipe | None = None):
+        self._pipe = pipe
+        self.sock = None
+        if pipe is not None:
+            self._peer = pipe.peer
+        else:
+            bind = _address(bind, "bind", allow_port_zero=True)
+            self._peer = None if peer is None else _address(peer, "peer", allow_port_zero=False)
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                self.sock.bind(bind)
+            except OSError:
+                self.sock.close()
+                raise
         self._out = io.BytesIO()
         self.mav = dialect.MAVLink(self._out, srcSystem=SYSTEM_ID, srcComponent=component)
         """Encoder of this end (``mav.hil_sensor_encode(...)`` builds messages; seq counts packets)."""
@@ -134,8 +170,8 @@ class _Endpoint:
 
     @property
     def address(self) -> tuple[str, int]:
-        """The (host, port) actually bound."""
-        return self.sock.getsockname()
+        """The (host, port) actually bound (an in-memory end: its pipe's address)."""
+        return self._pipe.address if self._pipe is not None else self.sock.getsockname()
 
     @property
     def peer(self) -> tuple[str, int] | None:
@@ -157,18 +193,28 @@ class _Endpoint:
         data = self._out.getvalue()
         if len(data) > MAX_DATAGRAM_BYTES:
             raise ValueError(f"{len(data)} bytes do not fit one UDP datagram ({MAX_DATAGRAM_BYTES})")
-        self.sock.sendto(data, self._peer)
+        if self._pipe is not None:
+            self._pipe.send(data)
+        else:
+            self.sock.sendto(data, self._peer)
         self.stats["datagrams_sent"] += 1
 
     def _receive(self, timeout_s: float) -> list | None:
-        """Messages of the next datagram from the expected sender (None if none within timeout_s)."""
-        try:
-            ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
-            if not ready:
+        """Messages of the next datagram from the expected sender (None if none within timeout_s; an
+        in-memory end never waits)."""
+        if self._pipe is not None:
+            got = self._pipe.receive()
+            if got is None:
                 return None
-            data, source = self.sock.recvfrom(65535)
-        except (ConnectionResetError, ConnectionRefusedError):
-            return []  # an ICMP error for an earlier datagram (some platforms report it on receive)
+            data, source = got
+        else:
+            try:
+                ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+                if not ready:
+                    return None
+                data, source = self.sock.recvfrom(65535)
+            except (ConnectionResetError, ConnectionRefusedError):
+                return []  # an ICMP error for an earlier datagram (some platforms report it on receive)
         if source != self._peer:  # checked before decoding: a flood from elsewhere costs one compare
             self.stats["foreign"] += 1
             return []
@@ -210,7 +256,8 @@ class _Endpoint:
 
     def close(self) -> None:
         """Close the socket (idempotent)."""
-        self.sock.close()
+        if self.sock is not None:
+            self.sock.close()
 
     def __enter__(self):
         return self
@@ -235,11 +282,11 @@ class SitlLink(_Endpoint):
     """
 
     def __init__(self, bind=(HOST, SITL_PORT), peer=(HOST, AUTOPILOT_PORT), lockstep: bool = True,
-                 timeout_s: float = 1.0, max_retries: int = 3, token: int = 0):
+                 timeout_s: float = 1.0, max_retries: int = 3, token: int = 0, pipe: MemoryPipe | None = None):
         if timeout_s <= 0 or max_retries < 0:
             raise ValueError("timeout_s must be > 0 and max_retries >= 0")
         super().__init__(bind, peer, SITL_COMPONENT_ID, AUTOPILOT_COMPONENT_ID,
-                         {"frames": 0, "resends": 0, "lost": 0, "commands": 0, "duplicates": 0}, token)
+                         {"frames": 0, "resends": 0, "lost": 0, "commands": 0, "duplicates": 0}, token, pipe)
         self.lockstep = lockstep
         self.timeout_s = timeout_s
         self.max_retries = max_retries
@@ -330,12 +377,12 @@ class AutopilotLink(_Endpoint):
     """
 
     def __init__(self, bind=(HOST, AUTOPILOT_PORT), peer=(HOST, SITL_PORT), token: int = 0,
-                 frame_window: int = 1000, max_frame_step_s: float = 1.0):
+                 frame_window: int = 1000, max_frame_step_s: float = 1.0, pipe: MemoryPipe | None = None):
         if frame_window < 1 or not max_frame_step_s > 0:
             raise ValueError("frame_window must be >= 1 and max_frame_step_s > 0")
         super().__init__(bind, peer, AUTOPILOT_COMPONENT_ID, SITL_COMPONENT_ID,
                          {"frames": 0, "lost": 0, "duplicates": 0, "retries": 0, "incomplete": 0,
-                          "commands": 0}, token)
+                          "commands": 0}, token, pipe)
         self.frame_window = int(frame_window)
         self.max_frame_step_us = int(round(max_frame_step_s * 1e6))
         self._last: tuple[int, int, int] | None = None  # frame_no, highest attempt and t_us of the last frame returned

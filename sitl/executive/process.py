@@ -259,11 +259,20 @@ class ControlChannel:
 
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
-        peer=(HOST, 9003), control_port: int = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
-        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, log=print) -> dict:
-    """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM."""
+        peer=(HOST, 9003), control_port: int | None = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
+        log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, pipe=None,
+        answer=None, handle_signals: bool = True, log=print) -> dict:
+    """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM.
+
+    In one process (:mod:`sitl.jobs.inprocess`): ``pipe`` (an in-memory
+    :class:`autopilot.interface.link.MemoryPipe`) instead of the UDP socket, ``answer()`` called after every
+    frame is sent, before its commands are awaited (the autopilot's loop on the other end of the pipe;
+    lockstep only), ``control_port`` None (no control channel) and ``handle_signals`` False (a worker
+    thread cannot install signal handlers)."""
     if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
         raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
+    if answer is not None and not lockstep:
+        raise ValueError("an in-process autopilot (answer) flies in lockstep only")
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
@@ -278,44 +287,54 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     try:
         per = min(resend_s, timeout_s)
         link = SitlLink(bind, peer, lockstep=lockstep, timeout_s=per,
-                        max_retries=max(0, int(math.ceil(timeout_s / per - 1e-9)) - 1), token=link_token)
+                        max_retries=max(0, int(math.ceil(timeout_s / per - 1e-9)) - 1), token=link_token, pipe=pipe)
     except OSError as exc:
         truth_log.close()
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
-        control = ControlChannel(control_port, af.n, af.root_index, link_token)
+        control = None if control_port is None else ControlChannel(control_port, af.n, af.root_index, link_token)
     except OSError as exc:
         link.close()
         truth_log.close()
         raise OSError(f"cannot bind the control channel to {HOST}:{control_port}: {exc.strerror}") from None
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if handle_signals else {}
     mav = link.mav
     commands = sim.trim.controls.copy()
     behind = 0
     reason = "duration reached"
     t_wall0 = time.monotonic()
+    to = link.peer
     log(f"mba sitl: {af.name}, {'lockstep' if lockstep else f'real time x{speedup:g}'}, seed {seed}, "
-        f"link {link.address[0]}:{link.address[1]} -> {peer[0]}:{peer[1]}, control port {control.port}, "
+        f"link {link.address[0]}:{link.address[1]} -> {to[0]}:{to[1]}, "
+        + (f"control port {control.port}, " if control is not None else "no control channel, ")
         + ("authenticated (link key)" if link_token else "NOT authenticated (no --link-key: any local process "
            "can send events to the control port)"))
+
+    def exchange(frame_no: int, t_us: int, msgs):
+        """Send a frame and, in lockstep, return its answer (LinkTimeout after every resend)."""
+        link.send_frame(frame_no, t_us, msgs)
+        if answer is not None:
+            answer()
+        return link.wait_commands(frame_no) if lockstep else None
+
     try:
         frame = 0
         while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
-            for ev in control.poll():
+            for ev in control.poll() if control is not None else ():
                 sim._events.append(ev)
                 sim._events.sort(key=lambda e: e.t_s)
             samples = sim.sample_sensors()
             msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim, truth_rate_hz)
             t_us = int(round(sim.t_s * 1e6))
-            link.send_frame(frame, t_us, msgs)
             if lockstep:
                 try:
-                    cm = link.wait_commands(frame)
+                    cm = exchange(frame, t_us, msgs)
                 except LinkTimeout as exc:
                     reason = str(exc)
                     break
                 commands = _commands(cm, af.n, commands)
             else:
+                exchange(frame, t_us, msgs)
                 cm = link.poll_commands()
                 if cm is not None:
                     commands = _commands(cm, af.n, commands)
@@ -339,7 +358,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                 frame += 1
                 reason = dep.text
                 log(f"mba sitl: {reason}")
-                _announce(link, sim, frame, dep, lockstep)
+                _announce(link, exchange, sim, frame, dep)
                 truth_log.departure = dep.as_dict()
                 break
             if frame == 0 and not lockstep:  # re-anchor after the first step (its kernels compile)
@@ -351,28 +370,29 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         for s, h in old.items():
             signal.signal(s, h)
         link.close()
-        control.close()
+        if control is not None:
+            control.close()
+    rejected, forged = (control.rejected, control.forged) if control is not None else (0, 0)
     stats = {"reason": reason, "departure": truth_log.departure, "t_s": sim.t_s, "frames": frame, "late_steps": behind,
              "wall_s": time.monotonic() - t_wall0, "link": dict(link.stats),
-             "control_rejected": control.rejected, "control_forged": control.forged, "events": sim.applied_events}
+             "control_rejected": rejected, "control_forged": forged, "events": sim.applied_events}
     if log_path:
         truth_log.close()
         stats["log"] = str(log_path)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {json.dumps(stats['link'])}; "
-        f"control {json.dumps({'rejected': control.rejected, 'forged': control.forged})}")
+        f"control {json.dumps({'rejected': rejected, 'forged': forged})}")
     return stats
 
 
-def _announce(link, sim, frame: int, dep, lockstep: bool) -> None:
-    """Send the departure as a STATUSTEXT (severity CRITICAL) in one last frame, so the autopilot relays it
-    to its ground stations; in lockstep wait (bounded by the link's timeout) for that frame's answer."""
+def _announce(link, exchange, sim, frame: int, dep) -> None:
+    """Send the departure as a STATUSTEXT (severity CRITICAL) in one last frame (``exchange``), so the
+    autopilot relays it to its ground stations; in lockstep wait (bounded by the link's timeout) for that
+    frame's answer."""
     text = dep.statustext().encode()
-    link.send_frame(frame, int(round(sim.t_s * 1e6)), [link.mav.statustext_encode(dialect.MAV_SEVERITY_CRITICAL, text)])
-    if lockstep:
-        try:
-            link.wait_commands(frame)
-        except LinkTimeout:
-            pass
+    try:
+        exchange(frame, int(round(sim.t_s * 1e6)), [link.mav.statustext_encode(dialect.MAV_SEVERITY_CRITICAL, text)])
+    except LinkTimeout:
+        pass
 
 
 def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
@@ -382,11 +402,22 @@ def _commands(msg, n: int, previous: np.ndarray) -> np.ndarray:
     return c
 
 
-def main_from_args(args) -> int:
+def plant_inputs(airframe: str, scenario: str | None, aero: str | None, seed: int | None):
+    """The SITL's airframe (with ``aero``, else the scenario's aerodynamics), scenario (None without a file)
+    and seed (``seed``, else the scenario's, else 0) from the command line's values."""
     from autopilot.interface.airframe import load_airframe, with_aero
-    from autopilot.interface.argtypes import UsageError
     from autopilot.interface.channels import channel_names
     from sitl.executive.scenario import load_scenario
+
+    af = load_airframe(airframe)
+    scen = load_scenario(scenario, af.n, channel_names(af.n)) if scenario else None
+    af = with_aero(af, aero or (scen.aero if scen else None))
+    seed = seed if seed is not None else (scen.seed if scen and scen.seed is not None else 0)
+    return af, scen, seed
+
+
+def main_from_args(args) -> int:
+    from autopilot.interface.argtypes import UsageError
 
     if args.speedup is not None and not args.realtime:
         raise UsageError("--speedup paces real time only: it is ignored in lockstep (add --realtime, or drop it)")
@@ -397,16 +428,19 @@ def main_from_args(args) -> int:
     except LinkKeyError as exc:
         print(f"mba sitl: {exc}", file=sys.stderr)
         return 2
-    af = load_airframe(args.airframe)
-    scen = load_scenario(args.scenario, af.n, channel_names(af.n)) if args.scenario else None
-    af = with_aero(af, getattr(args, "aero", None) or (scen.aero if scen else None))
-    seed = args.seed if args.seed is not None else (scen.seed if scen and scen.seed is not None else 0)
+    af, scen, seed = plant_inputs(args.airframe, args.scenario, getattr(args, "aero", None), args.seed)
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, resend_s=args.resend, log_path=args.log,
                 truth_rate_hz=args.truth_rate, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
+    return exit_status(stats)
+
+
+def exit_status(stats: dict) -> int:
+    """``mba sitl``'s exit status for the statistics of :func:`run`: 0 for a run that ended cleanly (its
+    duration, a signal, or a departure: a result of the flight, recorded in the log), 3 otherwise."""
     if stats["departure"] is not None:
-        return 0  # a departure is a result of the flight, recorded in the log: the run ended cleanly
+        return 0
     return 0 if stats["reason"] in ("duration reached", "stopped by signal") else 3
 
 

@@ -45,6 +45,9 @@ TRUTH_FILE = "truth.h5"
 """The truth log of a run folder (streamed HDF5, :mod:`sitl.executive.truthlog`; readable while flying)."""
 DEMO_SCENARIO = "demo"
 """The scenario flown when ``mba fly`` gets neither --mission nor --scenario."""
+ENGINES = ("processes", "inprocess")
+"""How a flight runs: the SITL and the autopilot as two processes with a scripted ground station, or in
+one process over the same wire, without a ground station (:mod:`sitl.jobs.inprocess`)."""
 
 
 @dataclass
@@ -233,15 +236,20 @@ class FlightProcesses:
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
         duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
-        plant_airframe: str | None = None, log=print, show_progress: bool = False) -> dict:
+        plant_airframe: str | None = None, engine: str = "processes", log=print, show_progress: bool = False) -> dict:
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``; ``run_dir`` and
     ``report`` absolute). ``show_progress``: the progress bar on stderr (:class:`Progress`).
+    ``engine``: one of :data:`ENGINES` ('inprocess': lockstep, no mission and no ground-station commands).
     ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
     the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's);
     ``plant_airframe``: an airframe file for the SITL only (a perturbed plant; the autopilot keeps ``airframe``)."""
     from sitl.jobs import report as rep
     from sitl.executive.scenario import load_scenario
 
+    from autopilot.interface.argtypes import UsageError
+
+    if engine not in ENGINES:
+        raise UsageError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
     af = load_airframe(airframe)
     check_inputs(af, mission=mission, controller=controller)
     scen_file = scenario_path(scenario or DEMO_SCENARIO) if mission is None or scenario else None
@@ -254,6 +262,55 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     flown: list[FlownCommand] = []
     script_error = None
     aero = aero or (scen.aero if scen is not None else None) or af.aero_model
+    if engine == "inprocess":
+        if mission or commands or realtime or speedup:
+            what = "a mission" if mission else f"{len(commands)} ground-station command(s) of {scen_file}" \
+                if commands else "real time"
+            raise UsageError(f"the in-process engine flies lockstep without a ground station: {what} needs "
+                             "the processes engine")
+        from sitl.jobs.inprocess import fly_in_process
+
+        log(f"mba fly: {af.name}, {scen_name}, aerodynamics {aero}, {duration:g} s simulated, lockstep in process; "
+            f"run folder {run_dir}")
+        flight = fly_in_process(airframe, run_dir, duration, scenario_file=scen_file, seed=seed, aero=aero,
+                                plant_airframe=plant_airframe, controller=controller,
+                                truth_log=str(run_dir / TRUTH_FILE))
+    else:
+        flight = _fly_processes(airframe, run_dir, duration, af=af, scen_file=scen_file, scen_name=scen_name,
+                                commands=commands, mission=mission, realtime=realtime, speedup=speedup, seed=seed,
+                                controller=controller, aero=aero, plant_airframe=plant_airframe, log=log,
+                                show_progress=show_progress)
+        flown, script_error = flight["flown"], flight["script_error"]
+    if report and show_progress:
+        log("mba fly: writing the report (metrics and plots) ...")
+    with atomic_write(run_dir / "gcs.json", "w") as fh:
+        json.dump([asdict(c) for c in flown], fh, indent=1)
+    wall_s = flight["wall_s"]
+    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
+               "engine": engine, "wall_s": wall_s, "speed_x_realtime": duration / wall_s if wall_s > 0 else math.nan,
+               "sitl_exit": flight["sitl_exit"], "autopilot_exit": flight["autopilot_exit"],
+               "script_error": script_error, "autopilot": flight["autopilot"], "statustext": flight["statustext"][-50:],
+               **departure_summary(run_dir / TRUTH_FILE, flight["statustext"])}
+    if report and (run_dir / TRUTH_FILE).is_file():
+        if scen_file:
+            shutil.copyfile(scen_file, run_dir / "scenario.toml")
+        as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
+        summary["metrics"] = rep.write_report(run_dir, run_dir / TRUTH_FILE, as_flown, af,
+                                              paper_reference=rep.scenario_id(scen_file) if scen_file else None,
+                                              title=f"{af.name} {scen_name}")
+        summary["report"] = str(run_dir / "report.md")
+        summary["verdict"] = summary["metrics"].get("verdict")
+    with atomic_write(run_dir / "summary.json", "w") as fh:
+        json.dump(summary, fh, indent=1, default=_jsonable)
+    return summary
+
+
+def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_file, scen_name, commands, mission,
+                   realtime, speedup, seed, controller, aero, plant_airframe, log, show_progress) -> dict:
+    """The flight on the two processes with the scripted ground station (:class:`FlightProcesses`): what
+    :func:`fly` summarises (``flown`` commands, ``script_error``, exits, statistics, STATUSTEXTs, ``wall_s``)."""
+    flown: list[FlownCommand] = []
+    script_error = None
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
                          seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
                          aero=aero, plant_airframe=plant_airframe)
@@ -276,27 +333,8 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
                 progress.note(f"mba fly: script: {exc}")
     finally:
         progress.close()
-    if report and show_progress:
-        log("mba fly: writing the report (metrics and plots) ...")
-    with atomic_write(run_dir / "gcs.json", "w") as fh:
-        json.dump([asdict(c) for c in flown], fh, indent=1)
-    summary = {"run_dir": str(run_dir), "airframe": af.name, "scenario": scen_name, "aero": aero, "duration_s": duration,
-               "wall_s": fp.wall_s, "speed_x_realtime": duration / fp.wall_s if fp.wall_s > 0 else math.nan,
-               "sitl_exit": fp.sitl_exit, "autopilot_exit": fp.autopilot_exit, "script_error": script_error,
-               "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts[-50:],
-               **departure_summary(run_dir / TRUTH_FILE, fp.gcs.statustexts)}
-    if report and (run_dir / TRUTH_FILE).is_file():
-        if scen_file:
-            shutil.copyfile(scen_file, run_dir / "scenario.toml")
-        as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
-        summary["metrics"] = rep.write_report(run_dir, run_dir / TRUTH_FILE, as_flown, af,
-                                              paper_reference=rep.scenario_id(scen_file) if scen_file else None,
-                                              title=f"{af.name} {scen_name}")
-        summary["report"] = str(run_dir / "report.md")
-        summary["verdict"] = summary["metrics"].get("verdict")
-    with atomic_write(run_dir / "summary.json", "w") as fh:
-        json.dump(summary, fh, indent=1, default=_jsonable)
-    return summary
+    return {"flown": flown, "script_error": script_error, "wall_s": fp.wall_s, "sitl_exit": fp.sitl_exit,
+            "autopilot_exit": fp.autopilot_exit, "autopilot": fp.autopilot_stats, "statustext": fp.gcs.statustexts}
 
 
 def departure_summary(truth_path: Path, statustexts) -> dict:
@@ -410,8 +448,8 @@ def main_from_args(args) -> int:
         kw["aero"] = args.aero or kw["aero"]
         args.out = args.out or str(Path(args.case) / f"refly-{time.strftime('%Y%m%d-%H%M%S')}")
     s = fly(kw.pop("airframe"), mission=args.mission, out=args.out, realtime=args.realtime, speedup=args.speedup,
-            duration_s=args.duration, log=(lambda s: None) if args.json else print, show_progress=not args.json,
-            **kw)
+            duration_s=args.duration, engine=args.engine, log=(lambda s: None) if args.json else print,
+            show_progress=not args.json, **kw)
     if args.json:
         print(json.dumps(s, default=_jsonable))
     else:
@@ -448,3 +486,6 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=at.int_at_least(0), default=1, help="random seed of sensors and turbulence")
     p.add_argument("--duration", type=at.positive, help="simulated seconds (default: the scenario's)")
     p.add_argument("--controller", help="controller file for the autopilot (default params/controllers/AIRFRAME.npz)")
+    p.add_argument("--engine", choices=ENGINES, default="processes",
+                   help="processes: SITL and autopilot as two processes with the scripted ground station (default); "
+                        "inprocess: both in this process over the same wire, no ground station (sitl.jobs.inprocess)")
