@@ -127,7 +127,7 @@ def _campaign(args) -> int:
     from sitl.jobs.campaign import run_campaign
 
     s = run_campaign(args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                     progress=not args.json, log=(lambda s: None) if args.json else print)
+                     engine=args.engine, progress=not args.json, log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(s))
     else:
@@ -206,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     dwhere.add_argument("--workers", type=at.int_at_least(1), help="spread the uncertainty sampling and the envelope "
                                                               "checks over a local Dask cluster of N workers")
     dwhere.add_argument("--scheduler", help="spread them over this Dask scheduler (tcp://HOST:PORT)")
+    from sitl.jobs.fly import ENGINES
+
     cp = sub.add_parser("campaign", help="many nonlinear flights on a Dask cluster (spec TOML), with a report")
     cp.add_argument("spec", help="campaign spec TOML (sitl/jobs/campaign/spec.py)")
     where = cp.add_mutually_exclusive_group()
@@ -213,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     cp.add_argument("--out", help="campaign folder (default runs/campaign-SPEC-TIME)")
     cp.add_argument("--resume", action="store_true", help="skip the cases already in DIR/results.parquet")
+    cp.add_argument("--engine", choices=ENGINES, default=None,
+                    help="how each flight runs (default the spec's [engine] kind, else processes): the two-process "
+                         "lockstep stack, or the same flight code in one process over the same wire (faster)")
     cp.add_argument("--json", action="store_true", help="print one JSON object")
     cp.set_defaults(func=_campaign)
     md = cmd("modes", _modes, "modal analysis of the linear model")

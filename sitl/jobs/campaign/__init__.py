@@ -1,9 +1,10 @@
 """``mba campaign``: many nonlinear flights on a Dask cluster, with probabilities in the report.
 
-``mba campaign SPEC.toml [--workers N | --scheduler tcp://HOST:PORT] [--out DIR] [--resume] [--json]``
+``mba campaign SPEC.toml [--workers N | --scheduler tcp://HOST:PORT] [--out DIR] [--resume] [--engine E] [--json]``
 reads the spec (:mod:`.spec`: a scenario template, factors as grids or random draws, metrics and pass
-criteria), flies every case as one Dask task on the full two-process lockstep stack (:mod:`.case`,
-:mod:`.engine`), writes one row per flight to ``DIR/results.parquet`` and the report ``DIR/report.md``
+criteria), flies every case as one Dask task on the full two-process lockstep stack, or with
+``--engine inprocess`` on the same flight code in one process (:mod:`.case`, :mod:`.engine`,
+:mod:`sitl.jobs.inprocess`), writes one row per flight to ``DIR/results.parquet`` and the report ``DIR/report.md``
 (:mod:`.report`). ``mba fly --case DIR/cases/CASE_ID`` re-flies one case with its full report.
 """
 

@@ -76,7 +76,8 @@ def _last_line(path: Path) -> str:
 
 
 def run_case(case_dir: str, airframe: str, case_id: str, factors: dict, flight: dict, settings: dict) -> dict:
-    """Fly one case on the full two-process lockstep stack; returns its results row (plain data):
+    """Fly one case on the engine of ``settings["engine"]`` (default the full two-process lockstep stack;
+    'inprocess': :mod:`sitl.jobs.inprocess`); returns its results row (plain data):
     ``case_id``, the factors, the kept metrics, ``departed``, ``passed``, per-criterion ``pass_<metric>``,
     ``error`` (None or the reason), ``wall_s`` and ``run_dir``."""
     from sitl.jobs import report as rep
@@ -93,7 +94,8 @@ def run_case(case_dir: str, airframe: str, case_id: str, factors: dict, flight: 
         plant = case_dir / "plant_airframe.toml" if flight.get("airframe_overrides") else None
         s = fly(airframe, scenario=str(case_dir / "scenario.toml"), out=str(run_dir), seed=int(flight["seed"]),
                 controller=flight.get("controller"), aero=flight.get("aero"), report=bool(settings.get("report")),
-                plant_airframe=str(plant) if plant else None, log=lambda *_: None)
+                plant_airframe=str(plant) if plant else None, engine=settings.get("engine", "processes"),
+                log=lambda *_: None)
         m = s.get("metrics")
         log = _truth_log(run_dir)
         if m is None and log is not None:

@@ -8,7 +8,9 @@ worker processes by default, or the scheduler at ``scheduler`` (``tcp://HOST:POR
 scheduler on another worker (Dask's ``allowed-failures``, default 3), and each task has ``retries`` on
 top of that, so no case is lost. Rows are judged against the spec's criteria on the client and written
 to ``results.parquet`` (atomically: temporary file, then rename) as they arrive, so an interrupted
-campaign keeps what it flew and ``--resume`` picks up from there.
+campaign keeps what it flew and ``--resume`` picks up from there. Each task flies its case on the spec's
+engine (``[engine] kind``, or ``engine``): the two processes of ``mba fly``, or both in the worker's
+process over the same wire (:mod:`sitl.jobs.inprocess`).
 
 The case folders must be reachable by the workers at the same path (a shared file system on a real
 cluster; the workers write the run folders, the client writes the results and the report).
@@ -27,7 +29,7 @@ from pathlib import Path
 from autopilot.interface.atomic import atomic_write
 
 from .case import run_case
-from .spec import CampaignSpec, case_id, expand_cases, load_spec, materialise
+from .spec import CampaignSpec, SpecError, case_id, check_engine, expand_cases, load_spec, materialise
 
 RESULTS = "results.parquet"
 
@@ -116,15 +118,23 @@ def plan(spec: CampaignSpec, out_dir: Path) -> list[dict]:
 
 
 def run_campaign(spec_path, out_dir=None, *, workers: int | None = None, scheduler: str | None = None,
-                 resume: bool = False, retries: int = 2, progress: bool = True, log=print) -> dict:
+                 resume: bool = False, retries: int = 2, engine: str | None = None, progress: bool = True,
+                 log=print) -> dict:
     """Fly every case of the spec (see the module docstring); returns the campaign summary (also in
-    ``DIR/campaign.json``), with the report written by :func:`sitl.jobs.campaign.report.write_report`."""
+    ``DIR/campaign.json``), with the report written by :func:`sitl.jobs.campaign.report.write_report`.
+    ``engine``: 'processes' or 'inprocess', instead of the spec's ``[engine] kind``."""
     from tqdm import tqdm
     from distributed import as_completed
 
     from .report import write_report
 
     spec = load_spec(spec_path)
+    if engine is not None:
+        try:
+            check_engine(spec, engine)
+        except SpecError as exc:
+            raise SpecError(f"{spec.source}: --engine {engine}: {exc}") from None
+        spec.engine = engine
     out_dir = Path(out_dir or Path("runs") / f"campaign-{Path(spec_path).stem}-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(spec_path, out_dir / "spec.toml")
@@ -137,9 +147,10 @@ def run_campaign(spec_path, out_dir=None, *, workers: int | None = None, schedul
         (out_dir / RESULTS).unlink()
     kept = {k: v for k, v in done.items() if v.get("error") is None and k in set(ids)}
     todo = list({c["id"]: c for c in cases if c["id"] not in kept}.values())
-    settings = {"report": spec.report, "metrics": spec.metrics, "keep_logs": False}
+    settings = {"report": spec.report, "metrics": spec.metrics, "keep_logs": False, "engine": spec.engine}
     rows = {k: judge(v, spec) for k, v in kept.items()}
-    log(f"mba campaign: {spec.name}: {len(cases)} cases, {len(kept)} already done, {len(todo)} to fly; "
+    log(f"mba campaign: {spec.name}: {len(cases)} cases, {len(kept)} already done, {len(todo)} to fly "
+        f"({spec.engine} engine); "
         f"results in {out_dir / RESULTS}")
     t0 = time.monotonic()
     failed = 0

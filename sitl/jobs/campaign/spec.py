@@ -6,9 +6,13 @@ A spec (every key is checked; an error names the file, the line and the reason):
     airframe = "demo3"
     template = "S2"                 # scenario: a name of params/scenarios[/AIRFRAME] or a TOML path
     duration_s = 40.0               # optional: overrides the template's duration
-    engine = "processes"            # optional: the two-process lockstep stack (the only engine, see README)
     report = false                  # optional: each flight's plots and report.md (slow); metrics always
     metrics = ["max_bank_difference_any_deg"]   # optional: metrics kept (default: every number)
+
+    [engine]                        # optional
+    kind = "processes"              # the two-process lockstep stack (default), or "inprocess": the same
+                                    # flight code in one process over the same wire (faster; no
+                                    # ground-station commands in the template); mba campaign --engine overrides
 
     [sampling]                      # optional
     draws = 4                       # random draws of the random factors per grid point (default 1)
@@ -51,13 +55,14 @@ from typing import Any
 
 import numpy as np
 
+from sitl.jobs.fly import ENGINES
+
 _TOP = {"name", "airframe", "template", "duration_s", "engine", "report", "metrics", "sampling", "factor",
         "criterion", "description"}
 _FACTOR = {"name", "set", "values", "uniform", "uniform_int", "normal", "choice", "mode"}
 _DRAWS = ("uniform", "uniform_int", "normal", "choice")
 _OPS = {"le": lambda v, x: v <= x, "ge": lambda v, x: v >= x, "lt": lambda v, x: v < x,
         "gt": lambda v, x: v > x, "eq": lambda v, x: v == x}
-ENGINES = ("processes",)
 _SET = re.compile(r"^(event\.\d+\.[a-z_]+|wind\.(north|east|down)_m_s|seed|duration_s|controller|aero|"
                   r"airframe\.[a-z_]+\.[a-z_0-9]+)$")
 
@@ -118,7 +123,10 @@ class CampaignSpec:
 def _line_of(text: str, pattern: str, start: int = 0) -> int:
     """1-based line of the first match of ``pattern`` at or after character ``start`` (0 if none)."""
     m = re.compile(pattern, re.M).search(text, start)
-    return text.count("\n", 0, m.start()) + 1 if m else 0
+    if not m:
+        return 0
+    at = m.start() + len(m.group(0)) - len(m.group(0).lstrip())  # a leading ``^\s*`` may span blank lines
+    return text.count("\n", 0, at) + 1
 
 
 def _nth_table_line(text: str, table: str, k: int) -> int:
@@ -177,9 +185,15 @@ def load_spec(path) -> CampaignSpec:
         raise err(_line_of(text, r"^\s*template\s*="), f"template scenario {data['template']!r} not found "
                   "(a name of params/scenarios or a .toml path)") from None
     template = tomllib.loads(tpath.read_text())
-    engine = data.get("engine", "processes")
+    table = data.get("engine", {})
+    if not isinstance(table, dict) or set(table) - {"kind"}:
+        raise err(_line_of(text, r"^\s*(\[\s*engine\s*\]|engine\s*=)"), "[engine] takes kind "
+                  f"(one of {', '.join(ENGINES)})")
+    engine = table.get("kind", "processes")
+    header = re.compile(r"^\s*\[\s*engine\s*\]", re.M).search(text)
+    engine_line = _line_of(text, r"^\s*kind\s*=", header.end()) if header else 0
     if engine not in ENGINES:
-        raise err(_line_of(text, r"^\s*engine\s*="), f"engine {engine!r}: one of {', '.join(ENGINES)}")
+        raise err(engine_line, f"engine kind {engine!r}: one of {', '.join(ENGINES)}")
     dur = data.get("duration_s")
     if dur is not None and (not isinstance(dur, (int, float)) or not math.isfinite(dur) or dur <= 0):
         raise err(_line_of(text, r"^\s*duration_s\s*="), f"duration_s must be a finite number > 0, got {dur!r}")
@@ -242,11 +256,26 @@ def load_spec(path) -> CampaignSpec:
                         None if dur is None else float(dur), engine, bool(data.get("report", False)), draws,
                         int(sampling.get("seed", 0)))
     try:
+        check_engine(spec, engine)
+    except SpecError as exc:
+        raise err(engine_line, str(exc)) from None
+    try:
         for case in expand_cases(spec)[:1]:
             materialise(spec, case["factors"])
     except (KeyError, TypeError, ValueError) as exc:
         raise err(0, f"a case cannot be built from the template {tpath.name}: {exc}") from exc
     return spec
+
+
+def check_engine(spec: CampaignSpec, engine: str) -> None:
+    """Refuse (SpecError) an engine that cannot fly the spec's cases: the in-process engine has no ground
+    station, so no ``[[command]]`` in the template."""
+    if engine not in ENGINES:
+        raise SpecError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
+    n = len(spec.template.get("command", []))
+    if engine == "inprocess" and n:
+        raise SpecError(f"the in-process engine flies no ground-station script, and the template "
+                        f"{spec.template_path.name} has {n} [[command]] table(s): use the processes engine")
 
 
 def _draw(rng: np.random.Generator, draw: tuple[str, tuple]):
