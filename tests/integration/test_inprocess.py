@@ -158,3 +158,18 @@ def test_both_engines_fly_a_case_to_a_bit_identical_truth_log(tmp_path):
     nudged = dict(i, commands=i["commands"].copy())
     nudged["commands"][1500, 0] = np.nextafter(nudged["commands"][1500, 0], np.inf)
     assert _differences(p, nudged) == ["commands"]
+
+
+@pytest.mark.slow
+def test_an_inprocess_campaign_flies_in_a_dask_worker_thread(tmp_path):
+    """A Dask worker runs its task in a thread (no signal handlers there): the in-process engine flies."""
+    from sitl.jobs.campaign import read_results, run_campaign
+
+    gust = 'duration_s = 15.0\n\n[[event]]\nt_s = 13.0\ntype = "gust"\naircraft = [1]\namplitude_m_s = 1.0\n' \
+        'length_m = 6.25\ndirection = "up"\n'
+    spec = _write(tmp_path, SPEC.replace('set = "event.2.', 'set = "event.1.'), gust)
+    s = run_campaign(spec, tmp_path / "camp", workers=1, progress=False, log=lambda *_: None)
+    (row,) = read_results(tmp_path / "camp")
+    assert s["flown"] == 1 and row["error"] is None, row["error"]
+    assert isinstance(row["max_bank_difference_any_deg"], float) and row["sitl_exit"] == 0
+    assert json.loads((Path(row["run_dir"]) / "summary.json").read_text())["engine"] == "inprocess"
