@@ -37,8 +37,8 @@ def fly_in_process(airframe: str, run_dir, duration_s: float, *, scenario_file=N
     ``mba autopilot`` (``airframe``, ``controller``, state folder ``run_dir/state``) would. Writes
     ``sitl.log`` and ``autopilot.log`` to ``run_dir``; returns ``sitl`` (the SITL's statistics),
     ``sitl_exit`` (its exit status), ``autopilot`` (the autopilot's final statistics), ``autopilot_exit``,
-    ``statustext`` (the vehicle's messages to ground stations, cut to STATUSTEXT's 50 bytes as a ground
-    station reads them) and ``wall_s``."""
+    ``statustext`` (the vehicle's last 200 messages to ground stations, cut to STATUSTEXT's 50 bytes as a
+    ground station reads them) and ``wall_s`` (s)."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
