@@ -123,23 +123,31 @@ def _differences(a: dict, b: dict) -> list[str]:
     return out
 
 
-@pytest.mark.slow
-def test_both_engines_fly_a_case_to_a_bit_identical_truth_log(tmp_path):
+def _fly_both(spec_path):
+    """The spec's one case flown on each engine in the same case folder (the truth log records the scenario's
+    path): per engine its results row, truth log, summary and whether an autopilot.tlog was written."""
     from sitl.executive.truthlog import read_truth
     from sitl.jobs.campaign.case import run_case
     from sitl.jobs.campaign.engine import plan
 
-    spec = load_spec(_write(tmp_path))
-    (case,) = plan(spec, tmp_path / "camp")
+    spec = load_spec(spec_path)
+    (case,) = plan(spec, Path(spec_path).parent / "camp")
     rows, logs, summaries, tlog = {}, {}, {}, {}
     run = Path(case["dir"]) / "run"
-    for engine in ("processes", "inprocess"):  # the same case folder (the log records the scenario's path)
+    for engine in ("processes", "inprocess"):
         settings = {"report": False, "metrics": spec.metrics, "keep_logs": True, "engine": engine}
         rows[engine] = run_case(case["dir"], spec.airframe, case["id"], case["factors"], case["flight"], settings)
-        assert rows[engine]["error"] is None, (engine, rows[engine]["error"])
         logs[engine] = read_truth(run / "truth.h5")
         summaries[engine] = json.loads((run / "summary.json").read_text())
         tlog[engine] = (run / "autopilot.tlog").is_file()
+        rows[engine].pop("wall_s")
+    return spec, rows, logs, summaries, tlog
+
+
+@pytest.mark.slow
+def test_both_engines_fly_a_case_to_a_bit_identical_truth_log(tmp_path):
+    spec, rows, logs, summaries, tlog = _fly_both(_write(tmp_path))
+    assert rows["processes"]["error"] is None and rows["inprocess"]["error"] is None, rows
     p, i = logs["processes"], logs["inprocess"]
     # the flight did something: 22 s at 100 Hz, laws engaged, the events applied, the gust felt by AC1
     assert p["t_s"].size == 2200 and summaries["inprocess"]["autopilot"]["engaged"]
@@ -150,14 +158,25 @@ def test_both_engines_fly_a_case_to_a_bit_identical_truth_log(tmp_path):
     assert np.ptp(i["wind_ned_m_s"][1400:1500, 0, 2]) > 0.5  # the gust on AC1 at 14 s
     # identical: every array of the truth log, bit for bit, and so every metric and the verdicts
     assert _differences(p, i) == []
-    metrics = [k for k in rows["processes"] if k in spec.metrics]
-    assert len(metrics) == len(spec.metrics)
-    assert {k: rows["processes"][k] for k in metrics} == {k: rows["inprocess"][k] for k in metrics}
-    assert rows["processes"]["departed"] == rows["inprocess"]["departed"]
+    assert all(isinstance(rows["inprocess"].get(k), float) for k in spec.metrics)
+    assert rows["processes"] == rows["inprocess"]  # every metric, the departure, the error
     # the comparison sees a difference of one ulp in one command
     nudged = dict(i, commands=i["commands"].copy())
     nudged["commands"][1500, 0] = np.nextafter(nudged["commands"][1500, 0], np.inf)
     assert _differences(p, nudged) == ["commands"]
+
+
+@pytest.mark.slow
+def test_both_engines_fly_a_perturbed_plant_to_the_same_departure(tmp_path):
+    """Linear aerodynamics and 5 % more mass on the plant only: demo3 departs before its laws engage (the
+    ground-station script of the processes engine never sees it ready: a result, not the row's error)."""
+    spec = SPEC.replace("[engine]\nkind = \"inprocess\"\n", "") + \
+        '\n[[factor]]\nname = "mass"\nset = "airframe.mass.mass_kg"\nvalues = [1.05]\nmode = "scale"\n' \
+        '\n[[factor]]\nname = "aero"\nset = "aero"\nvalues = ["linear"]\n'
+    _, rows, logs, _, _ = _fly_both(_write(tmp_path, spec))
+    assert rows["inprocess"]["departed"] and rows["inprocess"]["departure_time_s"] < 10.0, rows["inprocess"]
+    assert rows["processes"] == rows["inprocess"] and rows["inprocess"]["error"] is None
+    assert _differences(logs["processes"], logs["inprocess"]) == []
 
 
 @pytest.mark.slow

@@ -102,7 +102,7 @@ def run_case(case_dir: str, airframe: str, case_id: str, factors: dict, flight: 
             m = rep.metrics(log, case_dir / "scenario.toml", airframe)
         if m is None:
             raise RuntimeError(f"no truth log (SITL exit {s.get('sitl_exit')}: {_last_line(run_dir / 'sitl.log')})")
-        if s.get("script_error"):
+        if s.get("script_error") and not s.get("departed"):  # a departure ends the script early: a result (as mba fly)
             row["error"] = f"ground-station script: {s['script_error']}"
         keep = settings.get("metrics")
         for k, v in m.items():
