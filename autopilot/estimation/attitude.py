@@ -10,8 +10,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .kinematics import (_E3, _dcm1, _euler, _euler_dcm, _filterpy_update, _gravity_m_s2, _k_ekf_update, _k_inv,
-                         _k_rot_predict, _qexp1, _qmul1, _quat_from_dcm, _wrap)
+from autopilot.interface.atmosphere import gravity_m_s2
+from autopilot.interface.frames import dcm_to_quat, euler_321, euler_to_dcm, quat_to_dcm
+
+from .kinematics import _E3, _filterpy_update, _k_ekf_update, _k_inv, _k_rot_predict, _qexp1, _qmul1, _wrap
 from .tuning import (ACCEL_MODEL_STD_M_S2, ACCEL_POWER_TAU_S, FAULT_HOLD_S, GYRO_BIAS_INIT_STD_RAD_S,
                      MAG_INIT_WAIT_S, MIN_AIRSPEED_M_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
                      SUBSTITUTE_RATE_STD_RAD_S)
@@ -127,13 +129,13 @@ class AttitudeFilter:
     def _set_q(self, q) -> None:
         """Set the root quaternion (normalised) and its DCM."""
         self._q = q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        self._Cr = _dcm1(self._q)
+        self._Cr = quat_to_dcm(self._q)
 
     def _dcm_root(self) -> np.ndarray:
         return self._Cr
 
     def _gravity(self) -> float:
-        return _gravity_m_s2(self._altitude_guess())
+        return gravity_m_s2(self._altitude_guess())
 
     def _attitude_init(self, t: float) -> None:
         """Tilt from the root accelerometer, heading from the mean tilt-compensated field of all aircraft."""
@@ -147,12 +149,12 @@ class AttitudeFilter:
         mrows = mag.fresh(t) & ~mag.frozen & ok
         if not mrows.any() and t - self._t_start < MAG_INIT_WAIT_S:
             return
-        C0 = _euler_dcm(phi, theta, 0.0)
+        C0 = euler_to_dcm(phi, theta, 0.0)
         psi = 0.0
         if mrows.any():
             m_l = np.einsum("ab,kbc,kc->ka", C0, self._A[mrows], self._mag[mrows])
             psi = float(_wrap(self._declination - np.arctan2(m_l[:, 1], m_l[:, 0]).mean()))
-        self._set_q(_quat_from_dcm(_euler_dcm(phi, theta, psi)))
+        self._set_q(dcm_to_quat(euler_to_dcm(phi, theta, psi)))
         self._att.x = np.zeros(6)
         yaw_std = math.radians(5.0) if mrows.any() else math.pi
         self._att.P = np.diag([math.radians(2.0) ** 2] * 2 + [yaw_std ** 2] + [GYRO_BIAS_INIT_STD_RAD_S ** 2] * 3)
@@ -260,8 +262,8 @@ class AttitudeFilter:
             return
         accept, diverged = mag.gate(rows, nis)
         if diverged:  # heading lost: re-initialise it from the magnetometers, keep tilt and biases
-            phi, theta, psi = _euler(C)
-            self._set_q(_quat_from_dcm(_euler_dcm(phi, theta, psi - float(z[rows].mean()))))
+            phi, theta, psi = euler_321(C)
+            self._set_q(dcm_to_quat(euler_to_dcm(phi, theta, psi - float(z[rows].mean()))))
             self._att.P[:3, :3] += C.T @ np.diag([0.0, 0.0, math.radians(5.0) ** 2]) @ C
             return
         if accept.any():

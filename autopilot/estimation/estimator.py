@@ -11,12 +11,13 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from autopilot.interface.airframe import Airframe, formation_mass_geometry
 from autopilot.interface.atmosphere import G0, R_AIR, altitude_from_pressure_m, density_kg_m3
+from autopilot.interface.frames import euler_321
 
 from ..messages import (AirspeedSample, BaroSample, EncoderSample, Estimate, GpsSample, ImuSample, Sample)
 from ..params import ParamStore
 from .attitude import AttitudeFilter
 from .joints import JointFilters
-from .kinematics import WGS84_A_M, WGS84_E2, _euler, _ro
+from .kinematics import WGS84_A_M, WGS84_E2, _ro
 from .monitor import _Monitor, gate_value
 from .navigation import NavigationFilter
 from .tuning import (ALTITUDE_VALID_STD_M, ATTITUDE_VALID_STD_RAD, ENCODER_NOISE_FACTOR, HEADING_VALID_STD_RAD,
@@ -311,7 +312,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         att_std = np.sqrt(np.abs([Pa[0, 0], Pa[1, 1], yaw_var]))
         att_valid = self._att_ready and max(att_std[0], att_std[1]) < ATTITUDE_VALID_STD_RAD
         heading_valid = att_valid and self._heading_known and att_std[2] < HEADING_VALID_STD_RAD
-        heading = float(_euler(Cr)[2])
+        heading = float(euler_321(Cr)[2])
         t_mag, t_course = t - self._mag_t, t - self._course_t
         heading_source = "mag" if t_mag < SOURCE_HOLD_S else "gps_course" if t_course < SOURCE_HOLD_S else "gyro"
 
@@ -348,7 +349,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         clean = [v if math.isfinite(v) else 0.0 for v in values]
         return Estimate(
             t_s=t,
-            euler_rad=_ro(_euler(C)),
+            euler_rad=_ro(euler_321(C)),
             rates_body_rad_s=_ro(omega),
             gyro_bias_rad_s=_ro(bias),
             position_ned_m=_ro(pos),

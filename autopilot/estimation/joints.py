@@ -10,7 +10,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .kinematics import _E3, _k_dcm, _k_inv, _k_qexp, _k_qmul, _k_rot_predict, _k_sym, _quat_from_dcm
+from autopilot.interface.frames import dcm_to_quat
+
+from .kinematics import _E3, _k_dcm, _k_inv, _k_qexp, _k_qmul, _k_rot_predict, _k_sym
 from .tuning import (FAULT_HOLD_S, FAULT_WINDOW_S, GYRO_BIAS_INIT_STD_RAD_S, JOINT_LOCK_STD_RAD, ROOT_SHIFT_RAD_S,
                      ROOT_SHIFT_TAU_S, ROOT_SHIFT_WARMUP_S, SUBSTITUTE_RATE_STD_RAD_S)
 
@@ -137,7 +139,7 @@ class JointFilters:
         _k_joint_innovation(self._jq, self._jP, self._enc, self._se ** 2, JOINT_LOCK_STD_RAD ** 2, Rm, y, S, Si, nis)
         init = new & ~ready
         if init.any():
-            self._jq[init] = [_quat_from_dcm(R) for R in Rm[init]]
+            self._jq[init] = [dcm_to_quat(R) for R in Rm[init]]
             self._jb[init] = 0.0
             self._jP[init] = np.diag([self._se ** 2] * 3 + [GYRO_BIAS_INIT_STD_RAD_S ** 2] * 3)
             self._jready |= init
@@ -150,7 +152,7 @@ class JointFilters:
         # and re-opens the child's bias, which a gyro bias step then re-learns quickly.
         accept, diverged = m.gate(rows, nis, per_row=True, t_s=t)
         for j in np.flatnonzero(diverged):
-            self._jq[j] = _quat_from_dcm(Rm[j])
+            self._jq[j] = dcm_to_quat(Rm[j])
             self._jP[j] = np.diag([self._se ** 2] * 3 + [GYRO_BIAS_INIT_STD_RAD_S ** 2] * 3)
         if diverged.any():
             self._blame(t, m.reset_t)

@@ -1,6 +1,7 @@
-"""Small kinematics of the estimator (docs/conventions.md): quaternions (scalar first), DCMs (v_to = C v_from),
-Euler angles, gravity, covariance helpers, and the compiled kernels of
-the generic EKF arithmetic (numba, cached) that the filters share."""
+"""Small kinematics of the estimator (docs/conventions.md): quaternion products and exponentials (scalar
+first), angle wrapping, covariance helpers, and the compiled kernels of the generic EKF arithmetic (numba,
+cached) that the filters share. The rotation conversions and gravity are the contract's
+(:mod:`autopilot.interface.frames`, :func:`autopilot.interface.atmosphere.gravity_m_s2`)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,6 @@ from typing import Callable
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numba import njit
-
-from autopilot.interface.atmosphere import G0, R0_EARTH_M
 
 
 WGS84_A_M = 6378137.0
@@ -31,14 +30,6 @@ def _qmul1(a, b):
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
-def _dcm1(q):
-    """DCM (3, 3) of one unit quaternion (4,) with float arithmetic."""
-    a, b, c, d = q
-    return np.array([[a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
-                     [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
-                     [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
-
-
 def _qexp1(v):
     """Quaternion (4,) of one rotation vector (3,) rad."""
     x, y, z = v
@@ -47,48 +38,9 @@ def _qexp1(v):
     return (math.cos(0.5 * a), s * x, s * y, s * z)
 
 
-def _quat_from_dcm(C):
-    """Quaternion (4,) of one DCM (Shepperd's method)."""
-    t = np.trace(C)
-    i = int(np.argmax([t, C[0, 0], C[1, 1], C[2, 2]]))
-    if i == 0:
-        w = 0.5 * math.sqrt(1.0 + t)
-        q = [w, (C[2, 1] - C[1, 2]) / (4 * w), (C[0, 2] - C[2, 0]) / (4 * w), (C[1, 0] - C[0, 1]) / (4 * w)]
-    else:
-        j, k = (i % 3) + 1, ((i + 1) % 3) + 1
-        r = 0.5 * math.sqrt(max(1.0 + 2.0 * C[i - 1, i - 1] - t, 1e-300))
-        q = [0.0] * 4
-        q[i] = r
-        q[0] = (C[k - 1, j - 1] - C[j - 1, k - 1]) / (4 * r)
-        q[j] = (C[j - 1, i - 1] + C[i - 1, j - 1]) / (4 * r)
-        q[k] = (C[k - 1, i - 1] + C[i - 1, k - 1]) / (4 * r)
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
-def _euler(C):
-    """3-2-1 Euler angles [roll, pitch, yaw] (rad) of DCMs body -> NED (..., 3, 3)."""
-    return np.stack([np.arctan2(C[..., 2, 1], C[..., 2, 2]), -np.arcsin(np.clip(C[..., 2, 0], -1.0, 1.0)),
-                     np.arctan2(C[..., 1, 0], C[..., 0, 0])], -1)
-
-
-def _euler_dcm(phi, theta, psi):
-    """DCM body -> NED of 3-2-1 Euler angles (rad)."""
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cs, ss = math.cos(psi), math.sin(psi)
-    return np.array([[ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss],
-                     [ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs],
-                     [-st, sf * ct, cf * ct]])
-
-
 def _wrap(a):
     """Angle(s) wrapped to [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _gravity_m_s2(alt_m: float) -> float:
-    """Gravity at altitude h (m): g0 (r0 / (r0 + h))^2 (the standard atmosphere's law)."""
-    return G0 * (R0_EARTH_M / (R0_EARTH_M + alt_m)) ** 2
 
 
 def _filterpy_update(kf: ExtendedKalmanFilter, z, H, hx: Callable, R) -> bool:

@@ -68,30 +68,42 @@ def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
+def euler_to_dcm(phi: float, theta: float, psi: float) -> np.ndarray:
+    """DCM body -> NED of 3-2-1 Euler angles roll phi, pitch theta, yaw psi (rad)."""
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cs, ss = math.cos(psi), math.sin(psi)
+    return np.array([[ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss],
+                     [ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs],
+                     [-st, sf * ct, cf * ct]])
+
+
 @njit(cache=True)
 def dcm_to_quat(C) -> np.ndarray:
-    """Quaternion (scalar first) of a body -> NED DCM (Shepperd's method)."""
-    q = np.zeros(4)
-    tr = C[0, 0] + C[1, 1] + C[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q[0] = 0.25 * s
-        q[1] = (C[2, 1] - C[1, 2]) / s
-        q[2] = (C[0, 2] - C[2, 0]) / s
-        q[3] = (C[1, 0] - C[0, 1]) / s
+    """Unit quaternion (scalar first, q0 >= 0) of a body -> NED DCM: Shepperd's method, pivoting on the
+    largest of the trace and the diagonal, then normalised (a DCM a little off orthonormal still gives a
+    unit quaternion)."""
+    t = C[0, 0] + C[1, 1] + C[2, 2]
+    i, best = 0, t  # 0: the trace; 1..3: that diagonal element (the first largest)
+    for a in range(3):
+        if C[a, a] > best:
+            i, best = a + 1, C[a, a]
+    q = np.empty(4)
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + t)
+        q[0] = w
+        q[1] = (C[2, 1] - C[1, 2]) / (4.0 * w)
+        q[2] = (C[0, 2] - C[2, 0]) / (4.0 * w)
+        q[3] = (C[1, 0] - C[0, 1]) / (4.0 * w)
     else:
-        i = 0  # the first largest diagonal element
-        if C[1, 1] > C[i, i]:
-            i = 1
-        if C[2, 2] > C[i, i]:
-            i = 2
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + C[i, i] - C[j, j] - C[k, k])
-        q[0] = (C[k, j] - C[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (C[j, i] + C[i, j]) / s
-        q[1 + k] = (C[k, i] + C[i, k]) / s
-    if q[0] < 0:
-        for i in range(4):
-            q[i] = -q[i]
+        j, k = (i % 3) + 1, ((i + 1) % 3) + 1
+        r = 0.5 * math.sqrt(max(1.0 + 2.0 * C[i - 1, i - 1] - t, 1e-300))
+        q[i] = r
+        q[0] = (C[k - 1, j - 1] - C[j - 1, k - 1]) / (4.0 * r)
+        q[j] = (C[j - 1, i - 1] + C[i - 1, j - 1]) / (4.0 * r)
+        q[k] = (C[k - 1, i - 1] + C[i - 1, k - 1]) / (4.0 * r)
+    n = math.sqrt(np.dot(q, q))  # np.dot as numpy's norm sums (the same bits as np.linalg.norm)
+    if q[0] < 0.0:
+        n = -n
+    for a in range(4):
+        q[a] = q[a] / n
     return q
