@@ -3,7 +3,8 @@
 One class per mode (ArduPlane's ``mode.h``: enter, exit, update -> Demand), on the interface of
 :mod:`.base`: the stick modes INITIALISING, MANUAL, FBWA (:mod:`.sticks`); CRUISE, LOITER, RTL, GUIDED
 and the loiter circle (:mod:`.loiter`); AUTO, the mission (:mod:`.auto`). :class:`ModeManager`
-(:mod:`.manager`) switches between them, runs the failsafes and answers the ground station's commands.
+(:mod:`.manager`) switches between them, runs the failsafes and routes the ground station's commands to the
+mode they concern.
 Mode numbers are ArduPlane's ``custom_mode`` numbers, so that pymavlink's ``mode_mapping()`` (fixed wing,
 non-PX4), MAVProxy's ``mode NAME`` and MAVSDK name them. Geometry and guidance laws are in
 :mod:`autopilot.navigation`.

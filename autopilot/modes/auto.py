@@ -11,7 +11,7 @@ from autopilot.interface.mavlink import dialect as d
 from .. import navigation as nav
 from ..guidance import wrap_pi
 from ..messages import Demand
-from .base import ACCEPTED, AUTO, CRITICAL, GUIDED, INFO, LOITER, NOTICE, RTL, Mode, finite
+from .base import ACCEPTED, AUTO, CRITICAL, DENIED, GUIDED, INFO, LOITER, NOTICE, RTL, TEMP_REJECTED, Mode, finite
 from .loiter import Circle, fly_circle, new_circle
 
 RELATIVE_FRAMES = (d.MAV_FRAME_GLOBAL_RELATIVE_ALT, d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
@@ -52,6 +52,66 @@ class Auto(Mode):
 
     def update(self, est, dt: float) -> Demand:
         return self.mm.guidance(est, dt, self.heading(est))
+
+    # ------------------------------------------------------------------ the mission commands
+    def mission_changed(self) -> None:
+        """A new mission in ``mm.mission`` (after an upload or a clear): jump counters reset; in AUTO the leg
+        restarts from here at the new mission's current item, or the manager switches to LOITER when it
+        cannot be flown."""
+        mm = self.mm
+        self.jumps = {}
+        self.item_seq = None
+        if mm.mode == AUTO:
+            why = self.mission_problem()
+            if why is None:
+                self.begin()
+            else:
+                mm.enter_or_cruise(LOITER, f"mission changed: {why}")
+
+    def start(self, first: int = 0, last: int = 0) -> tuple[int, str]:
+        """MAV_CMD_MISSION_START: AUTO from ``first`` (0: the current item, or the start after the end).
+
+        ``last`` is accepted only as 0 or the last item (the mission runs to its end)."""
+        mm = self.mm
+        if not finite(first, last) or first != int(first) or last != int(last):
+            return mm._refuse(DENIED, "mission start: items must be integers")
+        first, last = int(first), int(last)
+        if mm.mission is None or not getattr(mm.mission, "items", None):
+            return mm._refuse(DENIED, "mission start: no mission")
+        n = len(mm.mission.items)
+        if not 0 <= first < n:
+            return mm._refuse(DENIED, f"mission start: no item {first}")
+        if last not in (0, n - 1) and not (last >= n):
+            return mm._refuse(DENIED, "mission start: only the whole mission can run (last item 0)")
+        why = self.why_not()
+        if why is not None:
+            return mm._refuse(TEMP_REJECTED if "not ready" in why or "no position" in why else DENIED,
+                              f"mission start refused: {why}")
+        self.jumps = {}
+        self.set_mission_current(max(first, self.start_seq()))
+        if mm.mode == AUTO:
+            self.begin()
+            mm.event(NOTICE, f"mission restarted at item {mm.current_seq}")
+        else:
+            mm._enter(AUTO, "by the ground station")
+        return ACCEPTED, ""
+
+    def set_current(self, seq: int) -> tuple[int, str]:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next item; in AUTO the leg restarts from here."""
+        mm = self.mm
+        if not finite(seq) or seq != int(seq):
+            return mm._refuse(DENIED, "set current: item must be an integer")
+        seq = int(seq)
+        if mm.mission is None or not 0 <= seq < len(getattr(mm.mission, "items", ())):
+            return mm._refuse(DENIED, f"set current: no item {seq}")
+        if seq < self.start_seq():
+            seq = self.start_seq()  # item 0 is home: restart
+            self.jumps = {}
+        self.set_mission_current(seq)
+        if mm.mode == AUTO and mm._est is not None:
+            self.begin()
+        mm.event(INFO, f"mission: current item {seq}")
+        return ACCEPTED, ""
 
     # ------------------------------------------------------------------ the mission
     def start_seq(self) -> int:

@@ -1,7 +1,9 @@
 """What every flight mode shares: the mode numbers, the command results, the :class:`Mode` interface.
 
 A mode (ArduPlane's ``mode.h``) is entered, updated once per loop and exited; its ``update`` returns the
-:class:`autopilot.messages.Demand` the control laws hold. Modes act on their :class:`ModeManager`
+:class:`autopilot.messages.Demand` the control laws hold, and it answers the ground station's requests
+that concern it (altitude, heading, airspeed changes; GUIDED its target point, AUTO the mission commands)
+with ``(MAV_RESULT, reason)``. Modes act on their :class:`ModeManager`
 (``mm``), which holds the targets every mode shares (altitude, heading, airspeed, the slewed heading
 command, home) and the helpers they use. Angles rad, lengths m, altitudes m above MSL, times s.
 """
@@ -38,17 +40,14 @@ class Mode:
     """One flight mode of a :class:`autopilot.modes.ModeManager` ``mm``.
 
     Class attributes: ``number`` (ArduPlane custom_mode), ``guidance`` (it flies the guidance demand: a
-    slewed heading command, an altitude and an airspeed; False for the stick modes), ``needs_position``,
-    and which ground-station changes it takes: ``takes_altitude`` (DO_CHANGE_ALTITUDE), ``takes_heading``
-    (GUIDED_CHANGE_HEADING), ``takes_speed`` (DO_CHANGE_SPEED).
+    slewed heading command, an altitude and an airspeed; False for the stick modes), ``needs_position``.
+    The ``change_*`` requests come with arguments the manager has checked (finite, within the limits);
+    by default a mode refuses an altitude or heading change and takes an airspeed change.
     """
 
     number = -1
     guidance = True
     needs_position = False
-    takes_altitude = False
-    takes_heading = False
-    takes_speed = True
 
     def __init__(self, mm):
         self.mm = mm
@@ -80,5 +79,15 @@ class Mode:
         """The demand of this loop (``dt``: s since the last loop)."""
         raise NotImplementedError
 
-    def change_heading(self) -> None:
-        """A heading target was set (GUIDED_CHANGE_HEADING, in a mode that takes it)."""
+    def change_altitude(self, alt_m: float) -> tuple[int, str]:
+        """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: hold ``alt_m`` (m MSL)."""
+        return self.mm._refuse(DENIED, f"change altitude: not in {self.name} (CRUISE, LOITER, GUIDED, RTL)")
+
+    def change_heading(self, heading_rad: float, course: bool) -> tuple[int, str]:
+        """GUIDED_CHANGE_HEADING: hold ``heading_rad`` (``course``: as ground course)."""
+        return self.mm._refuse(DENIED, f"change heading: not in {self.name} (CRUISE or GUIDED)")
+
+    def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
+        """DO_CHANGE_SPEED: fly ``airspeed_m_s`` (m/s), kept across modes."""
+        self.mm._speed = float(airspeed_m_s)
+        return ACCEPTED, ""

@@ -12,7 +12,7 @@ import math
 from .. import navigation as nav
 from ..guidance import wrap_pi
 from ..messages import Demand
-from .base import CRUISE, GUIDED, INFO, LOITER, NOTICE, RTL, Mode
+from .base import ACCEPTED, CRUISE, GUIDED, INFO, LOITER, NOTICE, RTL, TEMP_REJECTED, Mode
 
 
 class Circle:
@@ -94,6 +94,24 @@ def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
     return nav.wrap_2pi(heading + lead)
 
 
+def set_altitude(mm, alt_m: float, circle: Circle | None = None) -> tuple[int, str]:
+    """Take the altitude target ``alt_m`` (m MSL; also the altitude of ``circle``)."""
+    mm._alt = float(alt_m)
+    if circle is not None:
+        circle.alt = float(alt_m)
+    mm.event(INFO, f"altitude target {alt_m:.1f} m")
+    return ACCEPTED, ""
+
+
+def set_heading(mm, heading_rad: float, course: bool) -> tuple[int, str]:
+    """Take the heading target ``heading_rad`` (``course``: as ground course); restart the slew when the
+    new target lies behind the heading command (:meth:`ModeManager._restart_slew`)."""
+    mm._hdg, mm._hdg_course = nav.wrap_2pi(float(heading_rad)), bool(course)
+    mm._restart_slew(mm._hdg)
+    mm.event(INFO, f"{'course' if course else 'heading'} target {math.degrees(mm._hdg):.1f} deg")
+    return ACCEPTED, ""
+
+
 def hold_heading(mm, est, dt: float) -> Demand:
     """The guidance demand holding ``mm``'s heading target (as ground course: crabbed into the wind)."""
     hdg = mm._hdg
@@ -108,11 +126,16 @@ class Cruise(Mode):
     course, airspeed)."""
 
     number = CRUISE
-    takes_altitude = takes_heading = True
 
     def enter(self, est) -> None:
         mm = self.mm
         mm._alt, mm._hdg, mm._hdg_course = est.altitude_m, est.heading_rad, False
+
+    def change_altitude(self, alt_m: float) -> tuple[int, str]:
+        return set_altitude(self.mm, alt_m)
+
+    def change_heading(self, heading_rad: float, course: bool) -> tuple[int, str]:
+        return set_heading(self.mm, heading_rad, course)
 
     def update(self, est, dt: float) -> Demand:
         return hold_heading(self.mm, est, dt)
@@ -122,7 +145,6 @@ class CircleMode(Mode):
     """A mode flying one circle (``circle``), announcing ``arrival`` when established on it."""
 
     needs_position = True
-    takes_altitude = True
     arrival: str | None = None
 
     def __init__(self, mm):
@@ -131,6 +153,9 @@ class CircleMode(Mode):
 
     def exit(self) -> None:
         self.circle = None
+
+    def change_altitude(self, alt_m: float) -> tuple[int, str]:
+        return set_altitude(self.mm, alt_m, self.circle)
 
     def heading(self, est) -> float:
         """The heading of this loop toward/along the circle."""
@@ -169,7 +194,6 @@ class Guided(CircleMode):
 
     number = GUIDED
     arrival = "GUIDED: target reached, loitering"
-    takes_heading = True
 
     def __init__(self, mm):
         super().__init__(mm)
@@ -183,15 +207,25 @@ class Guided(CircleMode):
     def exit(self) -> None:
         self.circle, self.heading_hold = None, False
 
-    def change_heading(self) -> None:
+    def change_heading(self, heading_rad: float, course: bool) -> tuple[int, str]:
         self.heading_hold, self.circle = True, None
+        return set_heading(self.mm, heading_rad, course)
 
-    def reposition(self, lat, lon, radius_m, direction, alt) -> None:
-        """Fly to (lat, lon) (rad) and circle it (``radius_m``: 0 LOITER_RAD) at ``alt`` (m MSL)."""
+    def reposition(self, lat: float, lon: float, alt_m: float | None, radius_m: float | None) -> tuple[int, str]:
+        """DO_REPOSITION and the position targets (arguments checked by the manager, which has switched to
+        GUIDED): fly to (lat, lon) (rad) and circle it at ``alt_m`` (m MSL; None: the present altitude
+        target) with ``radius_m`` (None or 0: LOITER_RAD; negative: counter-clockwise)."""
+        mm = self.mm
+        if not mm._est.position_valid:
+            return mm._refuse(TEMP_REJECTED, "reposition refused: no position estimate")
+        alt = mm._alt if alt_m is None else float(alt_m)
+        direction = None if not radius_m else (-1 if radius_m < 0 else 1)
+        mm._alt = alt
         self.heading_hold = False
-        self.circle = new_circle(self.mm, lat, lon, radius_m, direction, alt)
-        if self.mm._est is not None:
-            fly_to_then_circle(self.mm, self.mm._est, self.circle)
+        self.circle = new_circle(mm, lat, lon, abs(radius_m or 0.0), direction, alt)
+        fly_to_then_circle(mm, mm._est, self.circle)
+        mm.event(INFO, f"GUIDED: to {math.degrees(lat):.6f} {math.degrees(lon):.6f} {alt:.0f} m")
+        return ACCEPTED, ""
 
     def update(self, est, dt: float) -> Demand:
         if self.heading_hold:

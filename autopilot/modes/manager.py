@@ -1,10 +1,12 @@
-"""The mode manager: switches flight modes, runs the failsafes, answers the ground station's commands.
+"""The mode manager: switches flight modes, runs the failsafes, routes the ground station's commands.
 
 :class:`ModeManager` turns the estimate into what the control laws hold (:class:`autopilot.messages.Demand`)
 once per loop by the active mode's ``update`` (one class per mode: :mod:`.sticks`, :mod:`.loiter`,
-:mod:`.auto`), answers the ground station's commands with ``(MAV_RESULT, reason)`` and queues
-``(severity, text)`` events for STATUSTEXT. It holds what the modes share: the altitude, heading and
-airspeed targets, the slewed heading command, home, the sticks, and the telemetry of the guidance.
+:mod:`.auto`). A ground-station command is checked here for what holds in every mode (finite, within the
+parameter limits) and handled by the mode it concerns (the active mode; GUIDED for a reposition, AUTO for
+the mission commands), which answers ``(MAV_RESULT, reason)``; events ``(severity, text)`` are queued for
+STATUSTEXT. The manager holds what the modes share: the altitude, heading and airspeed targets, the slewed
+heading command, home, the sticks (held in every mode), and the telemetry of the guidance.
 
 Every heading the guidance modes command is slewed at the turn rate the heading law can fly (g tan(bank
 limit) / V, within YAW_RATE_MAX): a heading step becomes a turn at the largest rate, never a demand the
@@ -23,7 +25,7 @@ from ..guidance import wrap_pi
 from ..messages import Demand, Estimate
 from ..params import cruise_airspeed_m_s
 from .auto import Auto
-from .base import (ACCEPTED, AUTO, CRITICAL, CRUISE, DENIED, GUIDED, INFO, INITIALISING, LOITER, MANUAL,
+from .base import (ACCEPTED, AUTO, CRITICAL, CRUISE, DENIED, GUIDED, INFO, INITIALISING, LOITER,
                    MODE_NAMES, NAV_MODES, NOTICE, RTL, TEMP_REJECTED, WARNING, Mode, finite)
 from .loiter import Cruise, Guided, Loiter, Rtl
 from .sticks import Fbwa, Initialising, Manual
@@ -350,113 +352,52 @@ class ModeManager:
         self._alt_ref = ref + max(-rate * dt, min(rate * dt, self._alt - ref))
         return self._alt_ref
 
-    # ------------------------------------------------------------------ mission commands
+    # ------------------------------------------------------------------ commands (to the mode they concern)
     def set_mission(self, mission) -> None:
-        """A new mission (after an upload or a clear): jump counters reset; AUTO restarts its leg from
-        here at the new mission's current item, or switches to LOITER when it cannot fly it."""
+        """A new mission (after an upload or a clear): AUTO's :meth:`.auto.Auto.mission_changed`."""
         self.mission = mission
-        auto = self._auto
-        auto.jumps = {}
-        auto.item_seq = None
-        if self._mode == AUTO:
-            why = auto.mission_problem()
-            if why is None:
-                auto.begin()
-            else:
-                self.enter_or_cruise(LOITER, f"mission changed: {why}")
+        self._auto.mission_changed()
 
     def mission_start(self, first: int = 0, last: int = 0) -> tuple[int, str]:
-        """MAV_CMD_MISSION_START: AUTO from ``first`` (0: the current item, or the start after the end).
-
-        ``last`` is accepted only as 0 or the last item (the mission runs to its end)."""
-        if not finite(first, last) or first != int(first) or last != int(last):
-            return self._refuse(DENIED, "mission start: items must be integers")
-        first, last = int(first), int(last)
-        if self.mission is None or not getattr(self.mission, "items", None):
-            return self._refuse(DENIED, "mission start: no mission")
-        n = len(self.mission.items)
-        if not 0 <= first < n:
-            return self._refuse(DENIED, f"mission start: no item {first}")
-        if last not in (0, n - 1) and not (last >= n):
-            return self._refuse(DENIED, "mission start: only the whole mission can run (last item 0)")
-        why = self._possible(AUTO)
-        if why is not None:
-            return self._refuse(TEMP_REJECTED if "not ready" in why or "no position" in why else DENIED,
-                                f"mission start refused: {why}")
-        auto = self._auto
-        auto.jumps = {}
-        auto.set_mission_current(max(first, auto.start_seq()))
-        if self._mode == AUTO:
-            auto.begin()
-            self.event(NOTICE, f"mission restarted at item {self.current_seq}")
-        else:
-            self._enter(AUTO, "by the ground station")
-        return ACCEPTED, ""
+        """MAV_CMD_MISSION_START: AUTO from ``first`` (:meth:`.auto.Auto.start`)."""
+        return self._auto.start(first, last)
 
     def set_current(self, seq: int) -> tuple[int, str]:
-        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next item; in AUTO the leg restarts from here."""
-        if not finite(seq) or seq != int(seq):
-            return self._refuse(DENIED, "set current: item must be an integer")
-        seq = int(seq)
-        if self.mission is None or not 0 <= seq < len(getattr(self.mission, "items", ())):
-            return self._refuse(DENIED, f"set current: no item {seq}")
-        auto = self._auto
-        if seq < auto.start_seq():
-            seq = auto.start_seq()  # item 0 is home: restart
-            auto.jumps = {}
-        auto.set_mission_current(seq)
-        if self._mode == AUTO and self._est is not None:
-            auto.begin()
-        self.event(INFO, f"mission: current item {seq}")
-        return ACCEPTED, ""
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next item (:meth:`.auto.Auto.set_current`)."""
+        return self._auto.set_current(seq)
 
-    # ------------------------------------------------------------------ commands
     def change_altitude(self, alt_m: float) -> tuple[int, str]:
-        """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: the held altitude (m MSL) in CRUISE, LOITER,
-        GUIDED and RTL."""
+        """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: ``alt_m`` (m MSL) within NAV_ALT_MIN..NAV_ALT_MAX, to
+        the active mode (CRUISE, LOITER, GUIDED and RTL take it)."""
         if not finite(alt_m):
             return self._refuse(DENIED, "change altitude: not finite")
         lo, hi = self.p["NAV_ALT_MIN"], self.p["NAV_ALT_MAX"]
         if not lo <= alt_m <= hi:
             return self._refuse(DENIED, f"change altitude: {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
-        if not self._active.takes_altitude:
-            return self._refuse(DENIED, f"change altitude: not in {self.mode_name} (CRUISE, LOITER, GUIDED, RTL)")
-        self._alt = float(alt_m)
-        circle = getattr(self._active, "circle", None)
-        if circle is not None:
-            circle.alt = float(alt_m)
-        self.event(INFO, f"altitude target {alt_m:.1f} m")
-        return ACCEPTED, ""
+        return self._active.change_altitude(alt_m)
 
     def change_heading(self, heading_rad: float, course: bool = False) -> tuple[int, str]:
-        """GUIDED_CHANGE_HEADING: hold ``heading_rad`` (``course``: as ground course, crab from the wind
-        estimate) in CRUISE, or in GUIDED (which then holds heading instead of its point)."""
+        """GUIDED_CHANGE_HEADING: ``heading_rad`` (``course``: as ground course, crab from the wind estimate)
+        to the active mode (CRUISE holds it, GUIDED then holds it instead of its point)."""
         if not finite(heading_rad) or abs(heading_rad) > 4 * math.pi:
             return self._refuse(DENIED, "change heading: not a finite angle")
-        if not self._active.takes_heading:
-            return self._refuse(DENIED, f"change heading: not in {self.mode_name} (CRUISE or GUIDED)")
-        self._hdg, self._hdg_course = nav.wrap_2pi(float(heading_rad)), bool(course)
-        self._restart_slew(self._hdg)
-        self._active.change_heading()
-        self.event(INFO, f"{'course' if course else 'heading'} target {math.degrees(self._hdg):.1f} deg")
-        return ACCEPTED, ""
+        return self._active.change_heading(heading_rad, course)
 
     def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
-        """DO_CHANGE_SPEED (airspeed): within AIRSPD_CRUISE +- AIRSPD_DEV_MAX; kept across modes."""
+        """DO_CHANGE_SPEED (airspeed): within AIRSPD_CRUISE +- AIRSPD_DEV_MAX, to the active mode (all but
+        MANUAL take it; kept across modes)."""
         if not finite(airspeed_m_s):
             return self._refuse(DENIED, "change speed: not finite")
         v0, dv = self.cruise_airspeed_m_s, self.p["AIRSPD_DEV_MAX"]
         if not v0 - dv <= airspeed_m_s <= v0 + dv:
             return self._refuse(DENIED, f"change speed: {airspeed_m_s:.2f} m/s outside {v0 - dv:.2f}..{v0 + dv:.2f}")
-        if not self._active.takes_speed:
-            return self._refuse(DENIED, f"change speed: not in {self.mode_name}")
-        self._speed = float(airspeed_m_s)
-        return ACCEPTED, ""
+        return self._active.change_speed(airspeed_m_s)
 
     def reposition(self, lat_rad: float, lon_rad: float, alt_m: float | None = None,
                    radius_m: float | None = None) -> tuple[int, str]:
-        """DO_REPOSITION: GUIDED, fly to (lat, lon) and loiter there at ``alt_m`` (m MSL; None or NaN: the
-        present altitude target) with ``radius_m`` (None or 0: LOITER_RAD; negative: counter-clockwise)."""
+        """DO_REPOSITION: switch to GUIDED, which flies to (lat, lon) and loiters there at ``alt_m`` (m MSL;
+        None or NaN: the present altitude target) with ``radius_m`` (None or 0: LOITER_RAD; negative:
+        counter-clockwise; :meth:`.loiter.Guided.reposition`)."""
         keep_alt = alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m))
         if not finite(lat_rad, lon_rad) or not (keep_alt or finite(alt_m)):
             return self._refuse(DENIED, "reposition: not finite")
@@ -472,15 +413,9 @@ class ModeManager:
             if why is not None:
                 return self._refuse(TEMP_REJECTED, f"reposition refused: {why}")
             self._enter(GUIDED, "reposition")
-        elif not self._est.position_valid:
-            return self._refuse(TEMP_REJECTED, "reposition refused: no position estimate")
-        alt = self._alt if keep_alt else float(alt_m)
-        direction = None if not radius_m else (-1 if radius_m < 0 else 1)
-        self._alt = alt
-        self._guided.reposition(float(lat_rad), float(lon_rad), abs(radius_m or 0.0), direction, alt)
-        self.event(INFO, f"GUIDED: to {math.degrees(lat_rad):.6f} {math.degrees(lon_rad):.6f} {alt:.0f} m")
-        return ACCEPTED, ""
+        return self._guided.reposition(float(lat_rad), float(lon_rad), None if keep_alt else float(alt_m), radius_m)
 
+    # ------------------------------------------------------------------ the sticks (held in every mode)
     def rc_override(self, pwm_us, t_s: float) -> tuple[int, str]:
         """RC_CHANNELS_OVERRIDE: ``pwm_us`` the chan1..chanN raw values (us) at ``t_s`` (s). The sticks are
         the channels RCMAP_ROLL, _PITCH, _THROTTLE, _YAW as (pwm - 1500) / 500 (pitch: high PWM = stick

@@ -7,7 +7,7 @@ import math
 
 from ..guidance import bank_limit
 from ..messages import Demand
-from .base import FBWA, INITIALISING, MANUAL, Mode
+from .base import DENIED, FBWA, INITIALISING, MANUAL, Mode
 
 SURFACE_SCALE_RAD = 10.0 * math.pi / 180.0
 THRUST_SCALE_N = 50.0
@@ -34,10 +34,12 @@ class Manual(Mode):
 
     number = MANUAL
     guidance = False
-    takes_speed = False
 
     def why_not(self) -> str | None:
         return None if self.mm.law_names else "MANUAL: the law inputs are not known"
+
+    def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
+        return self.mm._refuse(DENIED, f"change speed: not in {self.name}")
 
     def update(self, est, dt: float) -> Demand:
         self.mm._psi_cmd = None

@@ -471,6 +471,49 @@ def test_one_class_per_mode_behind_the_manager():
     assert r.mm.step(r.t, r.sim.estimate(r.t), True).kind == "trim"
 
 
+@pytest.mark.parametrize("mode, takes", [
+    (M.CRUISE, {"altitude", "heading", "speed"}), (M.LOITER, {"altitude", "speed"}),
+    (M.RTL, {"altitude", "speed"}), (M.GUIDED, {"altitude", "heading", "speed"}), (M.AUTO, {"speed"}),
+    (M.FBWA, {"speed"}), (M.MANUAL, set())])
+def test_each_mode_answers_the_ground_station_requests_it_takes(mode, takes):
+    """Altitude, heading and airspeed changes with valid arguments are the active mode's to take or refuse;
+    a refusal changes nothing."""
+    mission, _ = three_waypoints()
+    r = Run(mission=mission, law_names=["aileron_1", "elevator_1", "rudder", "thrust"])
+    r.run(11)
+    assert r.mm.set_mode(mode, r.t)[0] is True and r.mm.mode == mode
+    before = (r.mm.altitude_target_m, r.mm._hdg, r.mm.speed_target_m_s)
+    got = {"altitude": r.mm.change_altitude(ALT0 + 20.0), "heading": r.mm.change_heading(1.0),
+           "speed": r.mm.change_speed(r.mm.cruise_airspeed_m_s + 0.5)}
+    assert {k for k, (code, _) in got.items() if code == M.ACCEPTED} == takes
+    assert all(code == M.DENIED and M.MODE_NAMES[mode] in why for k, (code, why) in got.items() if k not in takes)
+    after = (r.mm.altitude_target_m, r.mm._hdg, r.mm.speed_target_m_s)
+    for i, k in enumerate(("altitude", "heading", "speed")):
+        assert (after[i] != before[i]) == (k in takes)
+
+
+def test_the_manager_checks_the_arguments_and_the_active_mode_answers():
+    """A mode of its own (a probe in place of CRUISE) gets the altitude change once the manager has found
+    it finite and within NAV_ALT_MIN..NAV_ALT_MAX, and its answer is the command's."""
+    r = Run()
+    r.run(12.0)
+    asked = []
+
+    class Probe(M.Mode):
+        number = M.CRUISE
+
+        def update(self, est, dt):
+            return Demand("trim")
+
+        def change_altitude(self, alt_m):
+            asked.append(alt_m)
+            return M.FAILED, "probe"
+
+    r.mm._modes[M.CRUISE] = r.mm._active = Probe(r.mm)
+    assert r.mm.change_altitude(float("nan"))[0] == M.DENIED and r.mm.change_altitude(1e6)[0] == M.DENIED
+    assert r.mm.change_altitude(ALT0 + 5.0) == (M.FAILED, "probe") and asked == [ALT0 + 5.0]
+
+
 def test_a_target_between_the_heading_and_a_leading_command_turns_back_at_once():
     """+60 deg; while the command leads the turn, a target between the heading and the command: the slew
     restarts from the present heading (the old command would first carry the turn on past the target)."""
