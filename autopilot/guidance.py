@@ -5,14 +5,8 @@ Per loop of period dt (discretised exactly for the first-order parts):
 - yaw rate fed to the inner loop: the paper's washout (``yaw_feedback='washout'``)
   r_fed = T_D s / (T_D s + 1) r (x' = (r - x)/T_D, r_fed = r - x; exact: x += (1 - exp(-dt/T_D)) (r - x));
   or (``yaw_feedback='coordinated'``, the default) the yaw rate relative to that of a coordinated turn at the
-  commanded bank, r_fed = r - g sin(Phi_cmd) / V (the commanded, not the estimated, bank: the estimate
-  is off by 1-5 deg in turns and turbulence). Findings (hale10): with the washout the formation turns
-  the wrong way (xi_bank > 0 banks it right but yaws it left: differential lift and drag over the 215 m
-  span beat the common rudder; a 95 deg command ended at -151 deg), the washout lets the spiral diverge
-  (demo3: 10 deg of bank within 50 s of calm flight) and the integral bank loop adds no instability only
-  up to K ~ 0.004 1/s. With the coordinated reference and the committed laws (integral action on r,
-  sitl.design.weights.SHAPED_SENSITIVITY) the inner loop holds the yaw rate of a coordinated turn at
-  the commanded bank: hale10 turns 95 deg at up to 0.53 deg/s, demo3 in ~200 s;
+  commanded bank, r_fed = r - g sin(Phi_cmd) / V (the commanded bank, not the estimated one). Why the
+  default is not the paper's washout: docs/flight-code-notes.md;
 - bank: with a law designed with the main aircraft's bank as an output (``bank_held``: the controller's
   inputs include ``e_phi``), the inner loop holds Phi_main at Phi_cmd with every surface, and the
   left/right pitch difference turns the formation: xi_bank = K_P e_r + x_i, dx_i/dt = K_I e_r, e_r =

@@ -18,10 +18,9 @@ which is stable by the choice of L (the steady Kalman gain of the dual problem: 
 r I)^-1 with P the stabilising solution of the discrete Riccati equation for (A^T, C^T), Q = I, R = r I,
 r = ``aw_r``). Unsaturated, the correction is zero and the law is exactly the designed one. The Hanus
 conditioning (``anti_windup='hanus'``: the error that would have produced u_sat, e_n + D^+ (u_sat,n -
-u_n)) is kept for comparison; with the H-infinity law's small D (sigma_max ~ 0.02) D^+ is large and the
-correction of one limited channel (thrust) corrupts every other channel, which made the closed loop
-diverge in turbulence. Bumpless transfer: on engagement the state is set to the least-squares solution of
-C x = u_now,n - D e_n, so the first output continues the command that was being flown.
+u_n)) is kept for comparison (why it is not the default: docs/flight-code-notes.md). Bumpless transfer:
+on engagement the state is set to the least-squares solution of C x = u_now,n - D e_n, so the first output
+continues the command that was being flown.
 """
 
 from __future__ import annotations
