@@ -129,7 +129,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("MIS_ITEM_TIMEOUT", "s", 0.2, 30.0, 1.5, "mission upload: wait for an item before requesting it again"),
     ParamDef("MIS_ITEM_RETRIES", "-", 0, 20, 5, "mission upload: repeated requests before the upload is given up",
              True),
-    # flight modes and navigation (autopilot/modes.py, autopilot/navigation.py)
+    # flight modes and navigation (autopilot/modes/, autopilot/navigation.py)
     ParamDef("INITIAL_MODE", "-", 0, 15, 7, "mode engaged once the estimate is ready: 0 MANUAL, 5 FBWA, "
              "7 CRUISE, 10 AUTO, 11 RTL, 12 LOITER, 15 GUIDED (ArduPlane numbers)", True),
     ParamDef("LOITER_CCW", "-", 0, 1, 0, "loiter direction: 0 clockwise, 1 counter-clockwise "

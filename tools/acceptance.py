@@ -3,10 +3,10 @@
 Usage: python tools/acceptance.py [--airframe hale10|demo3] [--cases S1,S2,...] [--controller FILE]
                                   [--aero linear|polar] [--out DIR] [--quick]
 
-Each case is one ``sitl.fly.fly(...)`` flight (SITL and autopilot as two processes in lockstep, estimator
+Each case is one ``sitl.jobs.fly.fly(...)`` flight (SITL and autopilot as two processes in lockstep, estimator
 and MAVLink in the loop, the scripted ground station flying the scenario's commands). The tool reads the
-run's ``summary.json`` metrics (sitl.report) and computes what they lack from its ``truth.h5``
-(sitl.truthlog), prints a PASS/FAIL table and writes ``acceptance.json`` into the output folder
+run's ``summary.json`` metrics (sitl.jobs.report.metrics) and computes what they lack from its ``truth.h5``
+(sitl.executive.truthlog), prints a PASS/FAIL table and writes ``acceptance.json`` into the output folder
 (atomically: a temporary file, then a rename). Exit code 0 when every case passes, 1 otherwise.
 
 Cases (scenario files in params/scenarios/; demo3 takes params/scenarios/demo3/NAME.toml where it exists:
@@ -30,19 +30,20 @@ range: summary.json's ``departed``, sitl.executive.departure) or bank difference
 with its time. Definitions (ours, where the limits leave a choice):
 
 * bank differences: the paper's dPhi_i = Phi_main - Phi_i (Eq. 18), deviations from the first sample (trim),
-  the largest over the aircraft at each time, wrapped to +-180 deg (as sitl.report's
-  max_bank_shape_difference_deg). The largest difference between any two aircraft (sitl.report's
+  the largest over the aircraft at each time, wrapped to +-180 deg (as sitl.jobs.report's
+  max_bank_shape_difference_deg). The largest difference between any two aircraft (sitl.jobs.report's
   max_bank_difference_any_deg, up to twice as large when neighbours of the main aircraft move opposite)
   is reported beside it and decides a departure (beyond 90 deg);
 * S2 "after the gust": from the gust's end on the aircraft it hits (onset + length / design airspeed); the time
   is that of the last sample with a bank difference above 0.5 deg; "at its limit": |deflection| >= limit_deg of
   the airframe's [actuators], the time counted per surface channel (cumulative over the flight), the worst one;
-* S1 "steady": sitl.report's pitch_step_settling_time_all_s (every aircraft's pitch within 5 % of the step
+* S1 "steady": sitl.jobs.report's pitch_step_settling_time_all_s (every aircraft's pitch within 5 % of the step
   around its final value, last entry into that band);
 * S3 heading: the main aircraft's true heading; the original heading is its mean over the 5 s before the first
   command; "within 2 deg in <= 160 s": the last entry into the 2 deg band after the command (stays there);
   overshoot: beyond the target in the direction of the turn; yaw rate: the main aircraft's body r
-  (sitl.report's max_yaw_rate_deg_s); airspeed drop: sitl.report's max_local_airspeed_drop_m_s (every wing strip);
+  (sitl.jobs.report's max_yaw_rate_deg_s); airspeed drop: sitl.jobs.report's max_local_airspeed_drop_m_s
+  (every wing strip);
 * S5 altitude and heading: the main aircraft's, from their values at turbulence onset, over the turbulence.
 
 ``--quick``: shortened durations (a smoke run of the whole chain); a criterion whose window was not flown
@@ -289,7 +290,7 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
         pre = (t >= t0 - 5.0) & (t <= t0)
         h0 = float(heading[pre].mean()) if pre.any() else float(heading[0])
         steps = [c.value for c in commands]
-        target = h0 + math.degrees(sum(steps))  # relative commands add up (sitl/fly.py)
+        target = h0 + math.degrees(sum(steps))  # relative commands add up (sitl/jobs/fly.py)
         t_last = cmd_t[-1] if cmd_t else nan
         err = heading - target
         settle, reach = _band_settling(t, err, LIMITS["S3_band_deg"], t_last)
@@ -299,9 +300,9 @@ def case_metrics(case: Case, summary: dict, log: dict, af, scen, commands, flown
         sgn = math.copysign(1.0, target - float(np.interp(t_last, t, heading))) if math.isfinite(t_last) else 1.0
         after = t >= t_last
         out["heading_overshoot_deg"] = float(max(0.0, (sgn * err[after]).max())) if after.any() else nan
-        r_main = math.degrees(float(np.abs(np.asarray(log["u"], float)[:, 5]).max()))  # = sitl.report's
+        r_main = math.degrees(float(np.abs(np.asarray(log["u"], float)[:, 5]).max()))  # = sitl.jobs.report's
         out["max_yaw_rate_deg_s"] = _num(rep.get("max_yaw_rate_deg_s", r_main))
-        if "strip_airspeed_m_s" in log and "strip_is_wing" in log:  # = sitl.report's, also without a report
+        if "strip_airspeed_m_s" in log and "strip_is_wing" in log:  # = sitl.jobs.report's, also without a report
             v = np.asarray(log["strip_airspeed_m_s"], float)[:, np.asarray(log["strip_is_wing"], bool)]
             drop = float((v[0] - v).max())
         else:

@@ -18,7 +18,7 @@ metrics (largest bank difference, last time above 0.5 deg, longest surface time 
 actuators (the law's own limits stay).
 
 ``--flight-code``: fly the whole flight code instead (autopilot.flight.FlightCode: sensors -> MAVLink
-wire -> HAL -> estimator -> outer loops -> inner loop, in lockstep as tests/test_closed_loop.py), holding
+wire -> HAL -> estimator -> outer loops -> inner loop, in lockstep as tests/integration/test_closed_loop.py), holding
 the altitude and heading of engagement, with ``--pitch-step DEG`` (attitude demand 5 s after
 engagement), ``--heading-step DEG`` (guidance demand 5 s after engagement) and ``--turbulence RMS``
 (on at 12 s); ``--truth-feedback`` replaces the estimate by the truth (attitudes, rates, airspeed,

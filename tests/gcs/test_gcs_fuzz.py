@@ -1,5 +1,5 @@
 """Fuzz of the ground-station endpoints: >= 100 000 malformed, truncated, random, MAVLink 1, oversized and
-valid-but-out-of-range datagrams (tests/gcs_fuzz.py) thrown at an endpoint over UDP on 127.0.0.1.
+valid-but-out-of-range datagrams (tests/helpers/gcs_fuzz.py) thrown at an endpoint over UDP on 127.0.0.1.
 
 Nothing may raise, every datagram must be counted as what it is, and a valid message sent afterwards must
 still get through (both ways). Bounded: the whole run must take under 60 s. The datagrams go in batches

@@ -1,6 +1,6 @@
 """The ground-station interface of a flying vehicle, driven by a scripted pymavlink ground station.
 
-One lockstep hale10 flight (tests/flight_harness.py) serves the tests of this module in order, as
+One lockstep hale10 flight (tests/helpers/flight_harness.py) serves the tests of this module in order, as
 ArduPilot's autotest flies many checks in one SITL: parameters listed, set and refused; a mission
 uploaded and downloaded; modes changed; an altitude command followed; commands refused with the right
 MAV_RESULT and no change; the ground-station port fuzzed while flying; heartbeat loss and its failsafe.

@@ -1,4 +1,4 @@
-"""Reusable fuzz generator for MAVLink 2 ground-station inputs (used by tests/test_gcs_fuzz.py; aim it at
+"""Reusable fuzz generator for MAVLink 2 ground-station inputs (used by tests/gcs/test_gcs_fuzz.py; aim it at
 the whole flying autopilot too).
 
 ``fuzz_datagrams(count, seed)`` yields ``count`` :class:`FuzzDatagram` s, deterministic for a seed, each

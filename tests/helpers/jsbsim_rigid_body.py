@@ -1,4 +1,4 @@
-"""JSBSim single-rigid-body reference for the N = 1 case of sitl.models.multibody (tests/test_jsbsim_single.py).
+"""JSBSim single-rigid-body reference for the N = 1 case of sitl.models.multibody (tests/plant/test_jsbsim_single.py).
 
 The aircraft ``tests/data/jsbsim/aircraft/{rigid,rigid_ixz}`` are bare rigid bodies: no aerodynamics,
 propulsion or ground contacts; gravity and the body-axis force/moment of ``<external_reactions>`` (at

@@ -1,4 +1,4 @@
-"""N = 1 case of sitl.models.multibody against a JSBSim rigid body (tests/jsbsim_rigid_body.py), 30 s.
+"""N = 1 case of sitl.models.multibody against a JSBSim rigid body (tests/helpers/jsbsim_rigid_body.py), 30 s.
 
 Both sides fly the same initial state (tumbling at up to 0.3 rad/s, so the gyroscopic terms matter)
 under the same smooth body-axis force and moment history plus gravity, JSBSim at its 1/120 s frame

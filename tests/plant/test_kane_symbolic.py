@@ -1,4 +1,4 @@
-"""sitl.models.multibody against an independent sympy KanesMethod reference (tests/kane_reference.py).
+"""sitl.models.multibody against an independent sympy KanesMethod reference (tests/helpers/kane_reference.py).
 
 Error measure everywhere: ||x_num - x_ref|| / max(||x_ref||, floor), floor = 1 in SI units
 (m/s^2 & rad/s^2 for udot, N for forces, N m for moments).
