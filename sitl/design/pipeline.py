@@ -207,11 +207,12 @@ def _rename_output(name: str, af: Airframe) -> str:
     return name
 
 
-DIFFERENTIAL_THRUST = True
-"""The law has a differential-thrust input ``thrust_diff`` (N; thrust_k += s_k thrust_diff with the side
-s_k = -1/+1 of :func:`autopilot.interface.channels.thrust_side`) beside the common thrust: per
-normalised input (50 N) it gives 5.4 x the formation yaw acceleration of the common rudder (10 deg), which
-saturates within seconds in turbulence; the engines' 0.5 s lag is in the design plant."""
+DIFFERENTIAL_THRUST = False
+"""Whether the law has the differential-thrust input ``thrust_diff`` (N; thrust_k += s_k thrust_diff with
+the side s_k = -1/+1 of :func:`autopilot.interface.channels.thrust_side`) beside the common thrust; the
+engines' 0.5 s lag is in the design plant. Off by default: on hale10 it lowered the input disk margin or
+flew the turns worse on the nonlinear plant (the comparison: docs/design-notes.md, "Differential thrust");
+``mba design --differential-thrust`` designs with it."""
 
 
 def law_input_names(n: int, differential_thrust: bool = DIFFERENTIAL_THRUST) -> list[str]:

@@ -110,7 +110,7 @@ def _design(args) -> int:
                              gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
                              export_dir=Path(args.export_dir) if args.export_dir else None,
                              envelope=args.envelope or bool(args.workers or args.scheduler),
-                             differential_thrust=not args.no_differential_thrust, mapper=mapper,
+                             differential_thrust=args.differential_thrust, mapper=mapper,
                              log=(lambda s: None) if args.json else print)
     if args.json:
         print(json.dumps(summary))
@@ -203,8 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--export-dir", help="write NAME.npz into this folder instead of params/controllers")
     ds.add_argument("--envelope", action="store_true", help="also check the law over re-trimmed operating points "
                                                              "and perturbed airframes (stage 8c)")
-    ds.add_argument("--no-differential-thrust", action="store_true",
-                    help="the paper's law inputs only (no thrust_diff: rudder and common thrust)")
+    ds.add_argument("--differential-thrust", action="store_true",
+                    help="a differential-thrust law input (thrust_diff, N by side) beside the paper's 22 "
+                         "(sitl.design.pipeline.DIFFERENTIAL_THRUST)")
     dwhere = ds.add_mutually_exclusive_group()
     dwhere.add_argument("--workers", type=at.int_at_least(1), help="spread the uncertainty sampling and the envelope "
                                                               "checks over a local Dask cluster of N workers")
