@@ -49,10 +49,10 @@ def normalised_plant(af, scale: float = 1.0) -> ct.StateSpace:
     from sitl.plant import FlightModel
 
     from . import normalise as nm
-    from . import pipeline as pl
+    from . import design_plant as dp
 
     lm = linearize(af, FlightModel(af))
-    G = pl.inner_loop_plant(lm, af)
+    G = dp.inner_loop_plant(lm, af)
     if scale != 1.0:
         n_u = sum(not u.startswith("w_gust_") for u in G.input_labels)  # the law's inputs, then the gusts
         B, D = G.B.copy(), G.D.copy()

@@ -24,82 +24,12 @@ Stages (each cached in ``<out>/cache`` under a hash of its inputs, so a re-run i
    sampled loop (sitl.design.margins) and of the LQR baseline (sitl.design.lqr);
 9. export to ``params/controllers/NAME.npz`` with the airframe's configuration hash.
 
-Design configuration (the defaults of :func:`run_design`; every choice is also written to summary.json
-under ``design_choices``; the paper-literal runs are ``a_reading='as_printed'`` or ``'inverse'`` with
-``gamma_factor=None``):
-
-* Weights (``a_reading='margin'``, the default since the input disk margin became the design target):
-  the output weights of 'robust' (no yaw-rate hold through the rudder at DC), Eq. 28 (thrust as in
-  'shaped'), Eq. 30, and a disk-margin channel (weights.DISK_MARGIN_WEIGHT, DISK_MARGIN_INPUT_SCALE;
-  synthesis.with_disk_margin_channel): input disturbances at the 22 law outputs and the output
-  w (S_i - I/2), so that gamma bounds the input disk margin from below. The synthesis plant carries the
-  actuator models (margins.actuated_plant: second order 18.95 rad/s, zeta 0.7 on every surface channel,
-  0.5 s on thrust). The balanced truncation keeps the input disk margin of the sampled loop
-  (``margin_target``, order ``max_order`` = 61); the disk margins of the exported law (input and
-  output, margins.loop_margins: actuators, ZOH at 100 Hz, the discrete law), of the full-order law and
-  of a Bryson full-state LQR (lqr.py) are in summary.json (``disk_margin_input``, ``disk_margins``,
-  ``lqr_baseline``) and input_sensitivity.png. The heading gain is designed with the PI bank gains
-  (:func:`heading_gain_search`, exported as ``heading_k``): without the yaw-rate hold the formation
-  coordinates its turns only below ~0.02 rad/s. Findings and figures: docs/design-notes.md.
-* Weights (``a_reading='shaped'``, the default before 'margin', after the turbulence and pitch-step divergences of the
-  'mixed' law): weights.SHAPED_SENSITIVITY - rates as printed; the formation yaw rate held at DC (DC gain
-  20, 0.1 rad/s); the 17 shape differences integral-like (DC gain 100, 1 rad/s, peak 2); theta_left/right
-  DC 100 at 0.5 rad/s; V DC 100 at 0.05 rad/s; thrust control weight Eq. 28 at 0.5 rad/s times 10. Cause
-  of the divergences (tools/inner_loop_truth_flight.py, perfect feedback, so not the estimator): with the
-  shape differences 'as printed' (DC weight 0.01) nothing held the wing shape at low frequency (1 deg of
-  bank difference in 0.03 m/s rms turbulence, 45 deg within 15 s at 0.3 m/s), and the V channel at
-  5 rad/s drove the thrust to 0 / 100 N within seconds. hale10: gamma_opt 22.2, order 171, small-gain
-  peak against Eq. 30 6.97 at 0.125 rad/s: NOT robustly stable in that sense, so balanced truncation
-  stops at the full order. The peak is one direction, the rudder's response to the yaw rate and the
-  roll rates: the common rudder moves the formation's yaw rate by only 0.13-0.18 (normalised) at
-  0.05-0.1 rad/s, where |w_a| is 0.7-0.9, so the yaw-rate hold this reading needs (without it the
-  formation does not coordinate its turns and the heading loop is unstable) cannot pass the test.
-  demo3 (rudder -> r 37-42 normalised): small-gain peak 0.41, order 59 -> 33.
-* ``a_reading='robust'`` (weights.ROBUST_SENSITIVITY): 'shaped' without the yaw-rate hold and with a
-  pitch hold of DC gain 3.3. hale10: gamma_opt 19.4, peak 0.92, balanced truncation to 86 states
-  (margin 1.03), and the paper's root locus on the second-order model gives K_bank = 2.61 (criterion
-  met; paper 2). But its linear heading loop is unstable for every PI bank gain (the formation yaws
-  against its bank: r/Phi_main ~ 0 at low frequency instead of g/V), so no bank gains are exported;
-  flown with the integral bank law at 0.56 1/s it turns 24 of 30 deg in 400 s with a 0-3 deg bank
-  limit cycle. A design-study option, not the flown default. Other weights tried on hale10 (synthesis
-  at 1.2 gamma_opt, peak against Eq. 30): the yaw-rate hold at 0.03 / 0.01 rad/s: 5.9 / 3.6; the rudder
-  penalised x10 in W_u: 7.5; the surface uncertainty channel weighted x20 in the synthesis: 3.0, x1000
-  (performance ignored): 0.82; the gust inputs scaled x0.1: 2.7.
-  The 'mixed' reading of before: inverse on theta_left, theta_right and V, as printed on the rest
-  (hale10 gamma_opt 3.50, peak 0.55, but it diverged in 0.3 m/s turbulence).
-* Synthesis: sb10ad finds gamma_opt; the controller is the sb10fd central controller at 1.2 gamma_opt
-  (``gamma_factor``). With the 'mixed' weights the near-optimal central controller is ill-conditioned
-  and, on hale10, not robust against Eq. 30 (small-gain peak 1.71); at 1.2 gamma_opt the peak is 0.55.
-* No regularisation (``regularisation=0``): the rank conditions hold on both airframes.
-* Uncertainty: range of interest :data:`RANGE_OF_INTEREST` (Latin hypercube around trim); the 0.1
-  threshold is applied to the SI (unnormalised) entries of A and B; synthesis and the small-gain test
-  use Eq. 30 as the paper does (the sampled envelope exceeds it; reported, not used).
-* The slowest closed-loop pole (-0.004975 1/s, identical for every reading, gamma and airframe) is
-  not a plant mode: it is the stable zero of the spectral factor of the surface-channel control
-  penalty, W_u(s)^~ W_u(s) + w_a(s)^~ w_a(s) = 0 at s = -0.0049751 (|W_u(0)| = 0.1 meets
-  |w_a(jw)| ~ w/0.05 at w = 0.005). The H-infinity controller places it there; its eigenvector lies
-  ~95 % in controller states, and removing the controller mode just moves a neighbouring one there.
-  It is not the spiral/heading mode (heading is not one of the 4 N + 4 design states; the spiral mode
-  is stabilised) and it is not unobservable: in the closed loop [r; d] -> [y; u] its residue is
-  0.04-0.4 (normalised), a slow tail of a few % of the responses with a 200 s time constant. It is
-  kept (requirement "max real part < -0.02" is therefore NOT met): moving it means changing Eq. 28's
-  DC gain or Eq. 30's low corner, i.e. leaving the paper's weights; balanced truncation keeps it
-  (reduced hale10 controller: -0.0047 +- 0.0006j).
-* Bank loop: analysed on the full-order inner closed loop with plain yaw-rate feedback, as the autopilot
-  flies it (guidance ``yaw_feedback='coordinated'``). The paper's integral law alone around the path
-  xi_bank -> Phi_main: stable nowhere on the grid for the committed laws (integral action on r leaves a
-  slow real divergence, hale10 +0.0017 1/s); with the washout up to 0.004 (the earlier 'mixed' law).
-  The flown gains come from :func:`heading_pi_by_response`: the linear heading loop (heading law,
-  PI bank loop, coordinated yaw reference, psi' = r) on grids capped by what flew
-  (:data:`BANK_KP_GRID`); exported as ``bank_kp``, ``bank_ki`` (hale10 0.02 / 0, demo3 0 / 0) and used by
-  the flight code; flown, hale10 turns 95 deg at up to 0.53 deg/s. The paper's root locus on the
-  second-order 'matchdc' model is still drawn and reported (``bank_gain_root_locus``); it does not
-  predict the full-order loop.
-* Discrete check: the discrete law keeps its sample time through :func:`_order_controller` (before,
-  it was dropped, the check sampled the plant with dt = 0 and reported a spurious radius of 1.01);
-  the true 100 Hz closed-loop spectral radius is exp(-0.004975 x 0.01) = 0.99995 (the slow pole).
-  Controller poles above the Nyquist band (~1000-1700 rad/s, from W_S) are left to Tustin, which
-  maps them inside the unit circle.
+Design configuration: the defaults of :func:`run_design` (weights reading ``'margin'``, synthesis on the
+plant with the actuator models, the sb10fd central controller at 1.2 gamma_opt, balanced truncation to at
+most 61 states keeping the input disk margin, Tustin at 100 Hz); every choice is written to summary.json
+under ``design_choices``. The paper-literal runs are ``a_reading='as_printed'`` or ``'inverse'`` with
+``gamma_factor=None``. Why each choice, with the figures and commands: docs/design-notes.md ("Design
+configuration").
 """
 
 from __future__ import annotations
@@ -115,9 +45,8 @@ import control as ct
 import numpy as np
 
 from autopilot.interface.airframe import Airframe
-from autopilot.interface.channels import thrust_side
 from sitl.plant import FlightModel
-from sitl.analysis.linearize import jacobians, linearize, paper_state_names
+from sitl.analysis.linearize import jacobians, linearize
 from . import discretise as dz
 from autopilot.interface import controller_file as ex
 from . import lqr as lq
@@ -130,6 +59,10 @@ from . import robustness as rb
 from . import synthesis as sy
 from . import uncertainty as un
 from . import weights as wt
+from .design_plant import (DIFFERENTIAL_THRUST, control_map, inner_loop_plant, law_input_names, order_controller,
+                           pack_ss, relabel, unpack_ss)
+from .lateral_loops import bank_gain_by_response, bank_path, full_order_bank_limit, heading_gain_search, lateral_paths
+from .report_plots import design_plots, margin_plot
 
 DEG = math.pi / 180.0
 CACHE_VERSION = "3"
@@ -193,77 +126,6 @@ def _weight_slow_zero() -> float:
     r = np.roots(poly)
     r = r[r.real < 0]
     return float(r[np.argmin(abs(r))].real)
-
-
-def _rename_output(name: str, af: Airframe) -> str:
-    m, r = af.root_index + 1, af.formation.right_pitch_reference
-    table = {f"r_{m}": "r", f"Theta_{m}": "theta_left", f"Theta_{r}": "theta_right", f"V_{m}": "V"}
-    if name in table:
-        return table[name]
-    if name.startswith("dPhi_"):
-        return "dphi_" + name[5:]
-    if name.startswith("dTheta_"):
-        return "dtheta_" + name[7:]
-    return name
-
-
-DIFFERENTIAL_THRUST = False
-"""Whether the law has the differential-thrust input ``thrust_diff`` (N; thrust_k += s_k thrust_diff with
-the side s_k = -1/+1 of :func:`autopilot.interface.channels.thrust_side`) beside the common thrust; the
-engines' 0.5 s lag is in the design plant. Off by default: on hale10 it lowered the input disk margin or
-flew the turns worse on the nonlinear plant (the comparison: docs/design-notes.md, "Differential thrust");
-``mba design --differential-thrust`` designs with it."""
-
-
-def law_input_names(n: int, differential_thrust: bool = DIFFERENTIAL_THRUST) -> list[str]:
-    """The law's inputs in order: elevator_1..n, aileron_1..n, rudder, thrust[, thrust_diff]."""
-    names = [f"elevator_{k + 1}" for k in range(n)] + [f"aileron_{k + 1}" for k in range(n)] + ["rudder", "thrust"]
-    return names + (["thrust_diff"] if differential_thrust else [])
-
-
-def control_map(n: int, physical_inputs: list[str], differential_thrust: bool = DIFFERENTIAL_THRUST
-                ) -> tuple[np.ndarray, list[str]]:
-    """Matrix M (5 N + N, n_law + N) from the law's inputs (:func:`law_input_names`) and the N vertical
-    gusts to the physical inputs: B_law = B_phys M."""
-    idx = {s: i for i, s in enumerate(physical_inputs)}
-    names = law_input_names(n, differential_thrust)
-    n_law = len(names)
-    names += [f"w_gust_{k + 1}" for k in range(n)]
-    side = thrust_side(n)
-    M = np.zeros((len(physical_inputs), len(names)))
-    for k in range(n):
-        M[idx[f"elevator_{k + 1}"], k] = 1.0
-        M[idx[f"flap_right_{k + 1}"], n + k] = 0.5  # xi = eta_R - eta_L: eta_R = +xi/2, eta_L = -xi/2
-        M[idx[f"flap_left_{k + 1}"], n + k] = -0.5
-        M[idx[f"rudder_{k + 1}"], 2 * n] = 1.0
-        M[idx[f"thrust_{k + 1}"], 2 * n + 1] = 1.0
-        if differential_thrust:
-            M[idx[f"thrust_{k + 1}"], 2 * n + 2] = side[k]
-        M[idx[f"wind_d_{k + 1}"], n_law + k] = 1.0
-    return M, names
-
-
-BANK_OUTPUT = True
-"""The design plant has the main aircraft's bank angle as an output (``phi``, rad): the inner loop holds
-the bank the heading law commands, with every surface, instead of an outer bank loop through the
-left/right pitch difference alone."""
-
-
-def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
-                     differential_thrust: bool = DIFFERENTIAL_THRUST) -> ct.StateSpace:
-    """The design plant (physical units, named) from the reduced linear model: inputs the law's
-    (:func:`law_input_names`) then the gusts ``w_gust_k``; ``bank_output``: with the main aircraft's bank
-    angle Phi_main as the last output ``phi`` (rad)."""
-    red = lm.reduced
-    M, names = control_map(af.n, list(red.input_labels), differential_thrust)
-    outs = [_rename_output(y, af) for y in red.output_labels]
-    C, D = red.C, red.D @ M
-    if bank_output:
-        C = np.vstack([C, np.eye(1, red.nstates, list(red.state_labels).index(f"Phi_{af.root_index + 1}"))])
-        D = np.vstack([D, np.zeros((1, D.shape[1]))])
-        outs = outs + ["phi"]
-    return ct.ss(red.A, red.B @ M, C, D, states=list(red.state_labels), inputs=names, outputs=outs,
-                 name=f"{af.name}_inner")
 
 
 class Cache:
@@ -429,7 +291,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                                   outputs=[u]) for u in controls])
         G_design = sy.with_input_disturbance(G_design, controls, unit, prefix="dm_")
         design_disturbances += [f"dm_{u}" for u in controls]
-    W_A = wt.diagonal([_relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
+    W_A = wt.diagonal([relabel(w_a_siso, f"zA_{u}", u) for u in surfaces], name="W_A")
 
     # 4. synthesis
     t = time.perf_counter()
@@ -454,11 +316,11 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         if gamma_factor is not None:  # the better-conditioned central controller at factor x optimum
             result = sy.synthesize(gp, gamma=gamma_factor * gamma_opt, suboptimal_routine="sb10ad")
         cl_norm = float(_hinf_norm_grid(result.closed_loop))
-        syn = {"K": _pack(result.K), "gamma": float(result.gamma), "gamma_opt": gamma_opt,
+        syn = {"K": pack_ss(result.K), "gamma": float(result.gamma), "gamma_opt": gamma_opt,
                "synthesis_call_s": time.perf_counter() - t_syn, "sb10ad_s": t_opt,
                "closed_loop_norm": cl_norm}
         cache.put(key, syn)
-    K = _unpack(syn["K"])
+    K = unpack_ss(syn["K"])
     times["4 synthesis"] = time.perf_counter() - t
     log(f"H-infinity: gamma {syn['gamma']:.4g} (optimum {syn['gamma_opt']:.4g}, ||F_l(P,K)|| {syn['closed_loop_norm']:.4g}), "
         f"controller order {K.nstates} (synthesis calls {syn['synthesis_call_s']:.1f} s)")
@@ -481,22 +343,22 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
             curve = rd.reduction_curve(K, test)
             low = curve.lowest_order
             red = {"orders": [int(o) for o in curve.orders], "margins": [float(m) for m in curve.margins],
-                   "lowest": low, "K_red": _pack(curve.controller(low) if low is not None else K),
+                   "lowest": low, "K_red": pack_ss(curve.controller(low) if low is not None else K),
                    "criterion": "small gain (Eq. 30)"}
         else:
             dm = lambda k: mg.loop_margins(Gn, dz.discretise(k, 1.0 / dz.RATE_HZ), controls, outputs,
                                            output=False, omega=mg.default_grid(1.0 / dz.RATE_HZ, 150)).input.alpha
             res_red = rd.reduce_by_margin(K, dm, max_order, margin_target)
             red = {"orders": res_red["orders"], "margins": res_red["margins"], "lowest": res_red["order"],
-                   "K_red": _pack(res_red["K"]), "criterion": res_red["criterion"]}
+                   "K_red": pack_ss(res_red["K"]), "criterion": res_red["criterion"]}
         cache.put(key, red)
     low = red["lowest"]
-    K_red = _unpack(red["K_red"])
+    K_red = unpack_ss(red["K_red"])
     rs_red = test.check(K_red)
     times["6 reduction"] = time.perf_counter() - t
     log(f"balanced truncation ({red['criterion']}): order {K_red.nstates} (paper: 61), small-gain margin "
         f"{1 / rs_red.peak:.3f}")
-    W_fit = wt.diagonal([_relabel(bound.weight, f"zA_{u}", u) for u in surfaces], name="W_A_fit")
+    W_fit = wt.diagonal([relabel(bound.weight, f"zA_{u}", u) for u in surfaces], name="W_A_fit")
     rs_sampled = rb.SmallGainTest(Gn, W_fit, rates, surfaces, controls, outputs).check(K_red)
 
     # 7. outer loops: bank gain by root locus on the second-order model xi_bank -> Phi_main
@@ -505,8 +367,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     # the coordinated-turn reference being a feedforward), and with the paper's washout for comparison
     # the loop analyses use the plant the law was designed on (with the actuators if ``actuators``)
     G_loop = mg.actuated_plant(Gn, controls) if actuators else Gn
-    g_bank = _bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs, washout_s=None)
-    g_bank_wo = _bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
+    g_bank = bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs, washout_s=None)
+    g_bank_wo = bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
     g2 = ol.second_order_model(g_bank)
     choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
     k_stable = full_order_bank_limit(g_bank)
@@ -516,7 +378,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         pi = {"kp": 0.0, "ki": 0.0, "heading_k": None, "criterion_met": None, "rise_s": None,
               "overshoot_pct": None, "max_real": None, "note": "not used: the law holds the bank (turn loop, 8a)"}
     else:
-        lat = _lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
+        lat = lateral_paths(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
         pi = heading_gain_search(lat, af.design_point.airspeed_m_s)
     times["7 outer loops"] = time.perf_counter() - t
     log(f"bank gain: root locus on the reduced model (order {g2.nstates}) gives {choice.gain:.3g} 1/s "
@@ -531,7 +393,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     t = time.perf_counter()
     K_d = dz.discretise(K_red, dt=1.0 / dz.RATE_HZ)
     G_cl = rb._sub(G_loop, outputs, controls)
-    rho_d = dz.closed_loop_spectral_radius(G_cl, _order_controller(K_d, controls, outputs))
+    rho_d = dz.closed_loop_spectral_radius(G_cl, order_controller(K_d, controls, outputs))
     times["8 discretisation"] = time.perf_counter() - t
     log(f"Tustin at {dz.RATE_HZ:g} Hz: discrete closed-loop spectral radius {rho_d:.6f}")
 
@@ -586,7 +448,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # report
     t = time.perf_counter()
-    cl_poles = rb.closed_loop_poles(rb._sub(G_loop, outputs, controls), _order_controller(K_red, controls, outputs))
+    cl_poles = rb.closed_loop_poles(rb._sub(G_loop, outputs, controls), order_controller(K_red, controls, outputs))
     summary = {
         "airframe": af.name, "config_hash": af.config_hash, "gamma": syn["gamma"], "full_order": int(K.nstates),
         "reduced_order": int(K_red.nstates), "robust_peak": float(rs_red.peak), "robust_peak_full": float(rs.peak),
@@ -634,8 +496,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "stage_times_s": None,
         "envelope": env_rows,
     }
-    _plots(out_dir, G_loop, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
-    _margin_plot(out_dir, lm_law, lqr_rec, af)
+    design_plots(out_dir, G_loop, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
+    margin_plot(out_dir, lm_law, lqr_rec, af)
     times["report"] = time.perf_counter() - t
     if export:
         summary_export = {k: v for k, v in summary.items() if k not in ("margin_vs_order",)}
@@ -658,416 +520,8 @@ def _steady_error_bound(y: str, a_reading: str) -> float:
     return wt.steady_error_bound(100.0, wt.output_reading(y, a_reading))
 
 
-def _bank_loop(g_bank: ct.StateSpace, k: float) -> ct.StateSpace:
-    """Phi_cmd -> Phi_main with dxi/dt = k (Phi_cmd - Phi) around the path xi_bank -> Phi_main."""
-    return ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g_bank), 1)
-
-
-def full_order_bank_limit(g_bank: ct.StateSpace, gains=None, tol: float = 1e-4) -> float:
-    """Largest gain of the grid (1/s) of the first interval of gains for which the bank loop
-    dxi/dt = k (Phi_cmd - Phi) closed around the full-order path xi_bank -> Phi_main adds no instability
-    (see :func:`bank_gain_interval`); 0 if none."""
-    return bank_gain_interval(g_bank, gains, tol)[1]
-
-
-def bank_gain_interval(g_bank: ct.StateSpace, gains=None, tol: float = 1e-4) -> tuple[float, float]:
-    """(lowest, highest) gain (1/s) of the first interval of the grid whose full-order bank loop adds no
-    instability: its largest real part stays below max(0, that of the path) + ``tol`` ((0, 0) if none).
-    With the washout the path keeps a slow divergence (hale10: ~+0.0016 1/s, a yaw/heading mode that
-    Phi_main feedback does not reach; the heading law has to), hence the bound relative to the path."""
-    gains = np.logspace(-3, 1, 81) if gains is None else np.asarray(gains, float)
-    bound = max(0.0, float(np.max(g_bank.poles().real)) if g_bank.nstates else 0.0) + tol
-    lo = hi = 0.0
-    for k in gains:
-        if np.max(np.linalg.eigvals(_bank_loop(g_bank, k).A).real) < bound:
-            lo = lo or float(k)
-            hi = float(k)
-        elif lo:
-            break
-    return lo, hi
-
-
-def bank_gain_by_response(g_bank: ct.StateSpace, k_max: float, gains=None, horizon_s: float = 120.0,
-                          overshoot_max_pct: float = 20.0) -> dict:
-    """The bank-loop gain (1/s) with the fastest 10-90 % rise of Phi_main after a Phi_cmd step among the
-    gains up to ``k_max`` whose overshoot stays below ``overshoot_max_pct`` (linear, full order, with
-    the washout, over ``horizon_s``); the smallest grid gain if none qualifies."""
-    gains = np.logspace(-3, 1, 81) if gains is None else np.asarray(gains, float)
-    k_lo, k_hi = bank_gain_interval(g_bank, gains)
-    gains = gains[(gains >= k_lo * (1 - 1e-9)) & (gains <= min(k_hi, k_max) * (1 + 1e-9))] if k_hi > 0 else gains[:1]
-    t = np.linspace(0.0, horizon_s, 2401)
-    best = None
-    for k in gains:
-        y = np.asarray(ct.step_response(_bank_loop(g_bank, k), t).outputs).reshape(-1)
-        final = float(np.mean(y[t >= 0.8 * horizon_s]))
-        if not np.isfinite(final) or final <= 0.1:
-            continue
-        over = 100.0 * (float(y.max()) - final) / final
-        if np.any(y >= 0.9 * final) and np.any(y >= 0.1 * final):
-            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
-        else:
-            continue
-        row = {"gain": float(k), "rise_s": rise, "overshoot_pct": over, "final": final}
-        if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
-            best = row
-    return best or {"gain": float(gains[0]), "rise_s": None, "overshoot_pct": None, "final": None}
-
-
-def _pack(sys: ct.StateSpace) -> dict:
-    """Picklable form of a named state-space system."""
-    return {"A": sys.A, "B": sys.B, "C": sys.C, "D": sys.D, "inputs": list(sys.input_labels),
-            "outputs": list(sys.output_labels), "dt": sys.dt}
-
-
-def _unpack(d: dict) -> ct.StateSpace:
-    return ct.ss(d["A"], d["B"], d["C"], d["D"], d["dt"], inputs=d["inputs"], outputs=d["outputs"])
-
-
-def _relabel(w: ct.StateSpace, out: str, inp: str) -> ct.StateSpace:
-    return ct.ss(w.A, w.B, w.C, w.D, inputs=[inp], outputs=[out], states=[f"{out}_x{i}" for i in range(w.nstates)])
-
-
-def _order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
-    """K with inputs e_<y> in ``outputs`` order and outputs in ``controls`` order; keeps K's sample time
-    (rb._sub builds a continuous system: the discrete law lost its dt here before, so the discrete
-    closed-loop check sampled the plant with dt = 0 and reported a spurious spectral radius > 1)."""
-    k = rb._sub(K, controls, [f"e_{y}" for y in outputs])
-    if K.isdtime(strict=True):
-        k = ct.ss(k.A, k.B, k.C, k.D, K.dt, inputs=k.input_labels, outputs=k.output_labels, states=k.state_labels,
-                  name=k.name)
-    return k
-
-
-BANK_KP_GRID = (0.0, 0.005, 0.01, 0.02, 0.05)
-BANK_KI_GRID = (0.0, 0.0005, 0.001, 0.002, 0.005)
-"""Grids of the PI bank-gain search, capped at kp 0.05, ki 0.005 1/s by what flew on the nonlinear plant:
-the linear full-order loop of hale10 stays stable up to kp 5 (integral alone: 0.126), but in 0.3 m/s
-rms turbulence kp 0.2 / ki 0.01 and the integral 0.01 alone diverged within 160 s even with perfect
-feedback (the heading law closes a loop around the bank loop that this analysis leaves out), and with
-the real estimator (bank errors of 1-3 deg in turbulence) kp 0.5 .. 5 diverged within 70 s in calm air;
-kp 0.05 / ki 0.005 flew 300 s of turbulence and the 95 deg turn."""
-
-
-def bank_pi_by_response(g_bank: ct.StateSpace, kps=BANK_KP_GRID, kis=BANK_KI_GRID, horizon_s: float = 120.0,
-                        overshoot_max_pct: float = 20.0, tol: float = 1e-4) -> dict:
-    """PI bank law xi_bank = kp e + ki/s e, e = Phi_cmd - Phi_main, on the full-order path: among the grid
-    pairs whose loop is stable (max real part < ``tol``; the -0.005 weight artefact stays), whose step
-    response settles within 20 % of the command (final value 0.8 .. 1.2) and overshoots by at most
-    ``overshoot_max_pct``, the one with the fastest 10-90 % rise. Falls back on the smallest stable
-    pair (or kp = ki = 0) with ``criterion_met`` False."""
-    t = np.linspace(0.0, horizon_s, 1201)
-    best, fallback = None, None
-    for kp in kps:
-        for ki in kis:
-            if kp == 0.0 and ki == 0.0:
-                continue
-            loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[ki]], [[kp]]), g_bank), 1)
-            max_re = float(np.max(np.linalg.eigvals(loop.A).real))
-            if max_re >= tol:
-                continue
-            y = np.asarray(ct.step_response(loop, t).outputs).reshape(-1)
-            final = float(np.mean(y[t >= 0.9 * horizon_s]))
-            if not np.isfinite(final) or not 0.8 <= final <= 1.2:
-                continue
-            over = 100.0 * (float(y.max()) - final) / final
-            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
-            row = {"kp": float(kp), "ki": float(ki), "rise_s": rise, "overshoot_pct": over, "final": final,
-                   "max_real": max_re, "criterion_met": True}
-            fallback = fallback or dict(row, criterion_met=False)
-            if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
-                best = row
-    return best or fallback or {"kp": 0.0, "ki": 0.0, "rise_s": None, "overshoot_pct": None,
-                                "final": None, "max_real": None, "criterion_met": False}
-
-
 def _hinf_norm_grid(sys: ct.StateSpace, omega: np.ndarray = np.logspace(-4, 4, 800)) -> float:
     """sup sigma_max over a log grid (a check of the achieved gamma, not a certified norm)."""
     return float(np.linalg.svd(rb.freqresp(sys, omega), compute_uv=False)[:, 0].max())
 
 
-def _loop_with_bank_output(af, G, Gn, K, controls, outputs):
-    """The loop broken at the law's error input: (main aircraft number, open loop e -> [y; Phi_main] with
-    u = K e and y = Gu u, the unit feedback matrix [I 0] from [y; Phi] to e, number of outputs)."""
-    m = af.root_index + 1
-    names = paper_state_names(af.n, af.root_index)
-    c_phi = np.zeros((1, G.nstates))
-    c_phi[0, names.index(f"Phi_{m}")] = 1.0
-    Gu = rb._sub(Gn, outputs, controls)
-    Kc = _order_controller(K, controls, outputs)
-    n_y = len(outputs)
-    Ka = ct.ss(Kc.A, Kc.B, Kc.C, Kc.D)
-    Ga = ct.ss(Gu.A, Gu.B, np.vstack([Gu.C, c_phi]), np.vstack([Gu.D, np.zeros((1, Gu.ninputs))]))
-    fb = np.zeros((n_y, n_y + 1))
-    fb[:, :n_y] = np.eye(n_y)
-    return m, ct.series(Ka, Ga), fb, n_y
-
-
-def _bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = ol.T_WASHOUT
-               ) -> ct.StateSpace:
-    """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main,
-    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) as the autopilot flies it by
-    default (autopilot.guidance, ``yaw_feedback='washout'``; ``washout_s`` None: plain feedback, which is
-    also the path of ``yaw_feedback='coordinated'``, whose yaw reference g sin(Phi_cmd)/V is a
-    feedforward that does not change the loop's poles)."""
-    m, ol_sys, fb, n_y = _loop_with_bank_output(af, G, Gn, K, controls, outputs)
-    if washout_s:
-        # washout on r: out = r - x, x' = (r - x) / T_D
-        i_r = outputs.index("r")
-        b = np.zeros((1, n_y + 1))
-        b[0, i_r] = 1.0 / washout_s
-        c = np.zeros((n_y, 1))
-        c[i_r, 0] = -1.0
-        H = ct.ss([[-1.0 / washout_s]], b, c, fb)
-    else:
-        H = ct.ss([], [], [], fb)
-    cl = ct.feedback(ol_sys, H, sign=-1)  # r -> [y; Phi] with e = r - H y
-    r = np.zeros((n_y, 1))
-    de = np.diag(D_e)
-    r[outputs.index("theta_left"), 0] = 1.0 / de[outputs.index("theta_left")]
-    r[outputs.index("theta_right"), 0] = -1.0 / de[outputs.index("theta_right")]
-    sel = np.zeros((1, n_y + 1))
-    sel[0, -1] = 1.0
-    sys = ct.ss(cl.A, cl.B @ r, sel @ cl.C, sel @ cl.D @ r, inputs=["xi_bank"], outputs=[f"Phi_{m}"])
-    return ct.minreal(sys, verbose=False) if sys.nstates > 0 else sys
-
-
-def _lateral_paths(lm, af, G, Gn, D_u, D_e, K, controls, outputs) -> ct.StateSpace:
-    """Inner closed loop (plain yaw-rate feedback) from [xi_bank (rad), r_ref (rad/s)] to [Phi_main (rad),
-    r (rad/s)]: theta_left,cmd = +xi, theta_right,cmd = -xi, the yaw-rate reference r_ref."""
-    m, ol_sys, fb, n_y = _loop_with_bank_output(af, G, Gn, K, controls, outputs)
-    cl = ct.feedback(ol_sys, ct.ss([], [], [], fb), sign=-1)
-    de = np.diag(D_e)
-    i_l, i_r, i_y = outputs.index("theta_left"), outputs.index("theta_right"), outputs.index("r")
-    r = np.zeros((n_y, 2))
-    r[i_l, 0], r[i_r, 0], r[i_y, 1] = 1.0 / de[i_l], -1.0 / de[i_r], 1.0 / de[i_y]
-    sel = np.zeros((2, n_y + 1))
-    sel[0, -1] = 1.0
-    sel[1, i_y] = de[i_y]
-    return ct.ss(cl.A, cl.B @ r, sel @ cl.C, sel @ cl.D @ r, inputs=["xi_bank", "r_ref"], outputs=[f"Phi_{m}", "r"])
-
-
-def heading_loop(paths: ct.StateSpace, kp: float, ki: float, k_psi: float, airspeed_m_s: float) -> ct.StateSpace:
-    """psi_cmd -> [psi, Phi_main] with the outer loops of autopilot.guidance (unlimited, linear): heading law
-    Phi_cmd = k_psi (psi_cmd - psi), PI bank loop xi = kp e + x_i, x_i' = ki e, e = Phi_cmd - Phi, the
-    coordinated-turn yaw reference r_ref = (g / V) Phi_cmd, and psi' = r (small angles)."""
-    A, B, C, D = paths.A, paths.B, paths.C, paths.D
-    n = A.shape[0]
-    c = ol.G / airspeed_m_s
-    # u = [xi, r_ref] = N z + m Phi + q psi_cmd,   z = [x, x_i, psi]
-    N = np.zeros((2, n + 2))
-    N[0, n], N[0, n + 1], N[1, n + 1] = 1.0, -kp * k_psi, -c * k_psi
-    mv = np.array([[-kp], [0.0]])
-    q = np.array([[kp * k_psi], [c * k_psi]])
-    C1 = np.hstack([C[:1], np.zeros((1, 2))])
-    den = 1.0 - (D[:1] @ mv).item()
-    Cz = (C1 + D[:1] @ N) / den  # Phi = Cz z + dq psi_cmd
-    dq = (D[:1] @ q).item() / den
-    U, Uq = N + mv @ Cz, q + mv * dq
-    a = np.zeros((n + 2, n + 2))
-    a[:n, :n] = A
-    a[:n] += B @ U
-    a[n] = ki * (-k_psi * np.eye(1, n + 2, n + 1)[0] - Cz[0])
-    a[n + 1] = np.hstack([C[1:2], np.zeros((1, 2))])[0] + (D[1:2] @ U)[0]
-    b = np.vstack([B @ Uq, [[ki * (k_psi - dq)]], D[1:2] @ Uq])
-    cc = np.vstack([np.eye(1, n + 2, n + 1), Cz])
-    return ct.ss(a, b, cc, np.array([[0.0], [dq]]), inputs=["psi_cmd"], outputs=["psi", paths.output_labels[0]])
-
-
-HEADING_K_GRID = (ol.K_PHI_PSI, 0.1, 0.05, 0.02)
-"""Heading-law gains tried, largest first (paper 0.25): the first whose linear heading loop meets the
-criterion of :func:`heading_pi_by_response` is exported as ``heading_k`` with its PI bank gains."""
-
-
-def heading_gain_search(paths: ct.StateSpace, airspeed_m_s: float, k_grid=HEADING_K_GRID,
-                        horizon_s: float = 600.0) -> dict:
-    """The largest heading gain of ``k_grid`` (and its PI bank gains) whose linear heading loop meets the
-    criterion; without the yaw-rate hold the inner loop coordinates turns only below ~0.02 rad/s (adverse
-    yaw above), so the paper's 0.25 closes no loop there. Returns heading_pi_by_response's dict with
-    ``heading_k`` (the last gain tried and ``criterion_met`` False if none qualifies)."""
-    row = {}
-    for k in k_grid:
-        row = heading_pi_by_response(paths, k, airspeed_m_s, horizon_s=horizon_s if k < ol.K_PHI_PSI else 300.0)
-        row["heading_k"] = float(k)
-        if row["criterion_met"]:
-            return row
-    return row
-
-
-def heading_pi_by_response(paths: ct.StateSpace, k_psi: float, airspeed_m_s: float, kps=None, kis=None,
-                           horizon_s: float = 300.0, overshoot_max_pct: float = 20.0, tol: float = 1e-4) -> dict:
-    """The PI bank gains (grids :data:`BANK_KP_GRID`, :data:`BANK_KI_GRID`) whose linear heading loop
-    (:func:`heading_loop`) is stable (max real part < ``tol``), settles within 20 % and overshoots by at
-    most ``overshoot_max_pct``, with the fastest 10-90 % heading rise; ``criterion_met`` False (and the
-    stable pair with the smallest max real part, or kp = ki = 0) if none qualifies."""
-    kps = BANK_KP_GRID if kps is None else kps
-    kis = BANK_KI_GRID if kis is None else kis
-    t = np.linspace(0.0, horizon_s, 1501)
-    best, stable = None, None
-    for kp in kps:
-        for ki in kis:
-            sys = heading_loop(paths, kp, ki, k_psi, airspeed_m_s)
-            if ki == 0.0:  # the integrator state is then decoupled (a pole at 0 of nothing): drop it
-                keep = [j for j in range(sys.nstates) if j != paths.nstates]
-                sys = ct.ss(sys.A[np.ix_(keep, keep)], sys.B[keep], sys.C[:, keep], sys.D)
-            max_re = float(np.max(np.linalg.eigvals(sys.A).real))
-            row = {"kp": float(kp), "ki": float(ki), "max_real": max_re, "rise_s": None, "overshoot_pct": None,
-                   "final": None, "criterion_met": False}
-            if max_re >= tol:
-                continue
-            y = np.asarray(ct.step_response(sys, t).outputs)[0].reshape(-1)
-            final = float(np.mean(y[t >= 0.9 * horizon_s]))
-            if stable is None or max_re < stable["max_real"]:
-                stable = row
-            if not 0.8 <= final <= 1.2:
-                continue
-            over = 100.0 * (float(y.max()) - final) / final
-            rise = float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)])
-            # (criterion_met only within the overshoot bound: the fallback row is this same dict)
-            row.update(rise_s=rise, overshoot_pct=over, final=final, criterion_met=over <= overshoot_max_pct)
-            if over <= overshoot_max_pct and (best is None or rise < best["rise_s"]):
-                best = row
-    return best or stable or {"kp": 0.0, "ki": 0.0, "max_real": None, "rise_s": None, "overshoot_pct": None,
-                              "final": None, "criterion_met": False}
-
-
-def _plots(out_dir, Gn, K, W_S, W_u, unc, w_a, red, cl_poles, controls, outputs, af) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    omega = np.logspace(-3, 3, 300)
-    Gu = rb._sub(Gn, outputs, controls)
-    Kc = _order_controller(K, controls, outputs)
-    sv = rb.loop_singular_values(Gu, Kc, omega)
-    ws = np.array([1.0 / max(abs(x), 1e-300) for x in np.abs(rb.freqresp(W_S, omega)[:, 0, 0])])
-    wu = 1.0 / np.abs(rb.freqresp(W_u, omega)[:, 0, 0])
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
-    for ax, key, bound, title in ((axes[0], "S", ws, "S and 1/|W_S|"), (axes[1], "KS", wu, "KS and 1/|W_u|"),
-                                  (axes[2], "T", None, "T")):
-        ax.loglog(omega, sv[key].max(axis=1), label=f"sigma_max({key})")
-        ax.loglog(omega, sv[key].min(axis=1), "--", label=f"sigma_min({key})")
-        if bound is not None:
-            ax.loglog(omega, bound, "k:", label="weight bound")
-        ax.set_xlabel("frequency (rad/s)")
-        ax.set_title(title)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out_dir / "sensitivities.png", dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for s in unc["sigma50"]:
-        ax.loglog(unc["omega"], s, color="0.6", lw=0.6)
-    ax.loglog(unc["omega"], un.magnitude(w_a, unc["omega"]), "r", lw=2, label="bound of the samples")
-    ax.loglog(unc["omega"], un.magnitude(wt.additive_weight(1.0), unc["omega"]), "k--", label="Eq. 30")
-    ax.set_xlabel("frequency (rad/s)")
-    ax.set_ylabel("sigma_max(G_k - G_0)")
-    ax.set_title(f"{af.name}: 50 of {unc['n_models']} perturbed models (paper Fig. 6)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_dir / "uncertainty_fig6.png", dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6, 5))
-    ax.plot(cl_poles.real, cl_poles.imag, "x")
-    ax.axvline(0, color="k", lw=0.8)
-    ax.set_xlabel("real part (1/s)")
-    ax.set_ylabel("imaginary part (rad/s)")
-    ax.set_title("closed-loop poles (reduced controller)")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_dir / "closed_loop_poles.png", dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(red["orders"], red["margins"], ".-")
-    ax.axhline(1.0, color="r", lw=0.8)
-    ax.set_xlabel("controller order")
-    ax.set_ylabel("robust-stability margin 1 / sup sigma_max(M)")
-    ax.set_title("balanced truncation")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_dir / "margin_vs_order.png", dpi=110)
-    plt.close(fig)
-    _responses(out_dir, Gu, Gn, Kc, controls, outputs, af)
-
-
-def _margin_plot(out_dir, lm_law, lqr_rec, af) -> None:
-    """input_sensitivity.png: singular values of the input sensitivity S_i and the mu upper bound of
-    S_i - I/2 (1 / disk margin) of the sampled loop, with the LQR baseline's."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5))
-    d = lm_law.input
-    axes[0].semilogx(d.omega, 20 * np.log10(d.sigma_s), color="0.6", lw=0.6)
-    axes[0].semilogx(d.omega, 20 * np.log10(d.sigma_s[:, 0]), "b", lw=1.5, label="sigma_max(S_i), H-infinity law")
-    axes[0].semilogx(lqr_rec["omega"], 20 * np.log10(lqr_rec["sigma_s"][:, 0]), "g--", label="sigma_max(S_i), LQR")
-    axes[0].set_ylabel("dB")
-    axes[0].set_title(f"{af.name}: input sensitivity (sampled loop with actuators)")
-    for ax, (w, mu, lab, style) in zip([axes[1]] * 3, ((d.omega, d.mu_upper, "mu(S_i - I/2), H-inf law", "b"),
-                                                        (d.omega, d.sigma_m, "sigma_max(S_i - I/2), H-inf law", "b:"),
-                                                        (lqr_rec["omega"], lqr_rec["mu"], "mu(S_i - I/2), LQR", "g--"))):
-        ax.loglog(w, mu, style, label=lab)
-    axes[1].axhline(2.0, color="r", lw=0.8, label="disk margin 0.5")
-    axes[1].set_title(f"input disk margin {d.alpha:.3f} at {d.frequency:.3g} rad/s (1 / peak of mu)")
-    for ax in axes:
-        ax.set_xlabel("frequency (rad/s)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out_dir / "input_sensitivity.png", dpi=110)
-    plt.close(fig)
-
-
-def _responses(out_dir, Gu, Gn, Kc, controls, outputs, af) -> None:
-    """Linear closed-loop responses: 5 deg left/right pitch step; 1 - cos gust on aircraft 2."""
-    import matplotlib.pyplot as plt
-
-    n_y = len(outputs)
-    ol_sys = ct.series(ct.ss(Kc.A, Kc.B, Kc.C, Kc.D), ct.ss(Gu.A, Gu.B, Gu.C, Gu.D))
-    cl = ct.feedback(ol_sys, np.eye(n_y), sign=-1)  # r -> y (normalised)
-    t = np.linspace(0.0, 30.0, 1501)
-    r = np.zeros((n_y, t.size))
-    r[outputs.index("theta_left")] = 1.0  # 5 deg normalised
-    r[outputs.index("theta_right")] = 1.0
-    y = ct.forced_response(cl, t, r).outputs
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for name in ("theta_left", "theta_right", "V"):
-        axes[0].plot(t, y[outputs.index(name)] * (5.0 if name != "V" else 1.198), label=name)
-    for name in [o for o in outputs if o.startswith("dtheta_")]:
-        axes[1].plot(t, y[outputs.index(name)] * 5.0, label=name)
-    axes[0].set_ylabel("deg (V: m/s)")
-    axes[1].set_ylabel("pitch differences (deg)")
-    axes[1].set_xlabel("time (s)")
-    axes[0].legend(fontsize=7)
-    axes[0].set_title("linear closed loop: 5 deg pitch step (left and right)")
-    fig.tight_layout()
-    fig.savefig(out_dir / "response_pitch_step.png", dpi=110)
-    plt.close(fig)
-    # gust on aircraft 2: closed loop from w_gust_2 to y with u = -K y
-    d_name = "w_gust_2" if "w_gust_2" in Gn.input_labels else Gn.input_labels[-1]
-    Gd = rb._sub(Gn, outputs, [d_name])
-    A = np.block([[Gu.A - Gu.B @ Kc.D @ Gu.C, -Gu.B @ Kc.C], [Kc.B @ Gu.C, Kc.A]])
-    B = np.vstack([Gd.B, np.zeros((Kc.nstates, 1))])
-    C = np.hstack([Gu.C, np.zeros((n_y, Kc.nstates))])
-    sys = ct.ss(A, B, C, Gd.D)  # Gd.D = 0: the wind acts through the dynamics only
-    V = 33.15
-    H = 25 * 3.2245
-    w = np.where(t * V <= H, 0.5 * (1 - np.cos(2 * np.pi * t * V / H)), 0.0) * (6.36 / 7.0)
-    y = ct.forced_response(sys, t, -w[None, :]).outputs  # updraft: NED down wind negative
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for name in [o for o in outputs if o.startswith("dphi_")]:
-        axes[0].plot(t, y[outputs.index(name)] * 5.0, label=name)
-    for name in [o for o in outputs if o.startswith("dtheta_")]:
-        axes[1].plot(t, y[outputs.index(name)] * 5.0, label=name)
-    axes[0].set_ylabel("bank differences (deg)")
-    axes[1].set_ylabel("pitch differences (deg)")
-    axes[1].set_xlabel("time (s)")
-    axes[0].legend(fontsize=6, ncol=3)
-    axes[0].set_title(f"linear closed loop: 1 - cos gust 6.36 m/s on aircraft 2 ({d_name})")
-    fig.tight_layout()
-    fig.savefig(out_dir / "response_gust_ac2.png", dpi=110)
-    plt.close(fig)

@@ -65,7 +65,7 @@ def test_the_flight_mixer_is_the_design_plants_control_map():
     the law was designed for) must move every physical channel alike, differential thrust included."""
     from autopilot.flight import mix
     from autopilot.interface.channels import channel_names
-    from sitl.design.pipeline import control_map
+    from sitl.design.design_plant import control_map
 
     n = 4
     phys = channel_names(n) + [f"wind_d_{k + 1}" for k in range(n)]

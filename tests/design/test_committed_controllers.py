@@ -16,6 +16,7 @@ from sitl.analysis.linearize import linearize
 from sitl.design import discretise as dz
 from sitl.design import margins as mg
 from sitl.design import normalise as nm
+from sitl.design import design_plant as dp
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
 from sitl.plant import FlightModel
@@ -47,7 +48,7 @@ def test_committed_controller_matches_its_airframe(name):
     with pytest.raises(ex.ControllerMismatch, match="config hash"):
         ex.load_controller(path, other.config_hash, other.name)
     lm = linearize(af, FlightModel(af))
-    G = pl.inner_loop_plant(lm, af)
+    G = dp.inner_loop_plant(lm, af)
     Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     controls = [str(u) for u in cf.K.output_labels]
     outputs = [str(e).removeprefix("e_") for e in cf.K.input_labels]

@@ -17,6 +17,8 @@ from autopilot.interface.airframe import load_airframe, with_aero
 from sitl.analysis.linearize import linearize
 from sitl.design import discretise as dz
 from sitl.design import normalise as nm
+from sitl.design import design_plant as dp
+from sitl.design import lateral_loops as ll
 from sitl.design import pipeline as pl
 from sitl.design import reduction as rd
 from sitl.design import robustness as rb
@@ -28,21 +30,21 @@ pytestmark = pytest.mark.slow  # whole flights or processes
 
 
 def _design_loop(airframe: str, a_reading: str = pl.DEFAULT_A_READING, aero: str | None = None,
-                 bank_output: bool = pl.BANK_OUTPUT) -> dict:
+                 bank_output: bool = dp.BANK_OUTPUT) -> dict:
     """The pipeline's pieces for ``airframe`` (``aero``: its aerodynamic model, default the airframe's;
     ``bank_output``: the plant with the main aircraft's bank as an output, as the pipeline designs):
     normalised plant, Eq. 30 weight, the sb10fd controller at DEFAULT_GAMMA_FACTOR x gamma_opt for
     ``a_reading``, and the small-gain test."""
     af = with_aero(load_airframe(airframe), aero)
-    G = pl.inner_loop_plant(linearize(af, FlightModel(af)), af, bank_output=bank_output)
+    G = dp.inner_loop_plant(linearize(af, FlightModel(af)), af, bank_output=bank_output)
     n = af.n
-    n_law = len(pl.law_input_names(n))
+    n_law = len(dp.law_input_names(n))
     controls, dist = list(G.input_labels[:n_law]), list(G.input_labels[n_law:])
     Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
     outputs = list(Gn.output_labels)
     surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
     rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
-    W_A = wt.diagonal([pl._relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
+    W_A = wt.diagonal([dp.relabel(wt.additive_weight(), f"zA_{u}", u) for u in surfaces], name="W_A")
     W_S = wt.sensitivity_weights(outputs, a_reading=a_reading)
     gp = sy.generalized_plant(Gn, W_S, wt.design_control_weights(controls, a_reading), W_A, controls,
                               dist, rates, surfaces)
@@ -72,7 +74,7 @@ def test_mixed_reading_per_output():
 
 def test_slow_pole_is_the_weight_spectral_factor_zero(demo3):
     G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
-    poles = rb.closed_loop_poles(G_loop, pl._order_controller(demo3["K"], demo3["controls"], demo3["outputs"]))
+    poles = rb.closed_loop_poles(G_loop, dp.order_controller(demo3["K"], demo3["controls"], demo3["outputs"]))
     assert pl._weight_slow_zero() == pytest.approx(-0.0049751, rel=1e-4)
     # within 1 %: with the main aircraft's bank as an output (pipeline.BANK_OUTPUT) a second slow pole sits
     # 0.5 % from the zero (-0.004998 against -0.004975 on demo3)
@@ -83,7 +85,7 @@ def test_controller_stabilises_the_linear_plant(demo3):
     G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
     assert np.sum(G_loop.poles().real > 0) > 0  # the open loop is unstable
     for K in (demo3["K"], demo3["K_red"]):
-        poles = rb.closed_loop_poles(G_loop, pl._order_controller(K, demo3["controls"], demo3["outputs"]))
+        poles = rb.closed_loop_poles(G_loop, dp.order_controller(K, demo3["controls"], demo3["outputs"]))
         assert poles.real.max() < -1e-3
     assert demo3["K_red"].nstates < demo3["K"].nstates
 
@@ -94,7 +96,7 @@ def test_robust_stability_and_its_failure_with_an_inflated_weight(demo3):
     # M = -W_A S_A K S E is linear in W_A: inflating w_a by c scales the peak by c exactly
     Gn, surf = demo3["Gn"], demo3["surfaces"]
     for c, robust in ((0.5 / rs.peak, True), (2.0 / rs.peak, False)):
-        W = wt.diagonal([pl._relabel(wt.additive_weight(c), f"zA_{u}", u) for u in surf], name="W_A")
+        W = wt.diagonal([dp.relabel(wt.additive_weight(c), f"zA_{u}", u) for u in surf], name="W_A")
         r = rb.SmallGainTest(Gn, W, demo3["rates"], surf, demo3["controls"], demo3["outputs"]).check(demo3["K_red"])
         assert r.robust is robust
         assert r.peak == pytest.approx(c * rs.peak, rel=1e-3)
@@ -118,13 +120,13 @@ def test_discretised_law_matches_the_continuous_one_below_a_tenth_of_the_sample_
 
 def test_discrete_closed_loop_is_stable(demo3):
     K_d = dz.discretise(demo3["K_red"])
-    Ko = pl._order_controller(K_d, demo3["controls"], demo3["outputs"])
+    Ko = dp.order_controller(K_d, demo3["controls"], demo3["outputs"])
     assert Ko.dt == pytest.approx(0.01)  # the sample time survives the reordering
     G_loop = rb._sub(demo3["Gn"], demo3["outputs"], demo3["controls"])
     rho = dz.closed_loop_spectral_radius(G_loop, Ko)
     assert rho < 1.0
     # the slowest discrete pole is the continuous slow pole mapped by exp(s T)
-    poles = rb.closed_loop_poles(G_loop, pl._order_controller(demo3["K_red"], demo3["controls"], demo3["outputs"]))
+    poles = rb.closed_loop_poles(G_loop, dp.order_controller(demo3["K_red"], demo3["controls"], demo3["outputs"]))
     assert rho == pytest.approx(np.exp(poles.real.max() * 0.01), abs=1e-4)
 
 
@@ -160,13 +162,13 @@ def test_bank_pi_search_on_a_known_loop():
     that meets its own criterion, and the paper's integral limit is the top of the grid."""
     g = ct.ss(ct.tf([2.0], [1.0, 1.0]))
     kps, kis = (0.0, 0.5, 1.0), (0.0, 0.5, 1.0)
-    pi = pl.bank_pi_by_response(g, kps=kps, kis=kis)
+    pi = ll.bank_pi_by_response(g, kps=kps, kis=kis)
     assert pi["criterion_met"] and pi["overshoot_pct"] <= 20.0 and 0.8 <= pi["final"] <= 1.2
     assert pi["kp"] in kps and pi["ki"] in kis and pi["ki"] > 0.0  # without ki the final value is 2 kp/(1 + 2 kp)
-    assert pl.full_order_bank_limit(g) == pytest.approx(10.0)
+    assert ll.full_order_bank_limit(g) == pytest.approx(10.0)
     # an integrator around a path with a fast non-minimum-phase lag: only small gains are stable
     g2 = ct.ss(ct.tf([-1.0, 1.0], [1.0, 2.0, 1.0]))
-    k = pl.full_order_bank_limit(g2)
+    k = ll.full_order_bank_limit(g2)
     assert 0.0 < k < 10.0
     loop = ct.feedback(ct.series(ct.ss([[0.0]], [[1.0]], [[k]], [[0.0]]), g2), 1)
     assert np.linalg.eigvals(loop.A).real.max() < 0.0

@@ -142,8 +142,8 @@ def test_a_process_loads_nothing_of_the_other_side(entry, foreign):
 
 
 MAX_LINES = 800
-OVERSIZED_PENDING = {"autopilot/estimation.py", "autopilot/modes.py", "sitl/design/pipeline.py"}
-"""Modules being split by their owners (issue 15, items 3, 4 and 7); remove each entry with its split."""
+OVERSIZED_PENDING: set[str] = set()
+"""Modules allowed over the limit while being split (none now)."""
 
 
 def test_no_hand_written_module_is_over_800_lines():

@@ -1,0 +1,109 @@
+"""The inner-loop design plant: the law's inputs mapped onto the physical controls, the paper's outputs
+renamed, the main aircraft's bank as an output; and the named state-space helpers of the design."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.channels import thrust_side
+
+from . import robustness as rb
+
+def _rename_output(name: str, af: Airframe) -> str:
+    m, r = af.root_index + 1, af.formation.right_pitch_reference
+    table = {f"r_{m}": "r", f"Theta_{m}": "theta_left", f"Theta_{r}": "theta_right", f"V_{m}": "V"}
+    if name in table:
+        return table[name]
+    if name.startswith("dPhi_"):
+        return "dphi_" + name[5:]
+    if name.startswith("dTheta_"):
+        return "dtheta_" + name[7:]
+    return name
+
+
+DIFFERENTIAL_THRUST = False
+"""Whether the law has the differential-thrust input ``thrust_diff`` (N; thrust_k += s_k thrust_diff with
+the side s_k = -1/+1 of :func:`autopilot.interface.channels.thrust_side`) beside the common thrust; the
+engines' 0.5 s lag is in the design plant. Off by default: on hale10 it lowered the input disk margin or
+flew the turns worse on the nonlinear plant (the comparison: docs/design-notes.md, "Differential thrust");
+``mba design --differential-thrust`` designs with it."""
+
+
+def law_input_names(n: int, differential_thrust: bool = DIFFERENTIAL_THRUST) -> list[str]:
+    """The law's inputs in order: elevator_1..n, aileron_1..n, rudder, thrust[, thrust_diff]."""
+    names = [f"elevator_{k + 1}" for k in range(n)] + [f"aileron_{k + 1}" for k in range(n)] + ["rudder", "thrust"]
+    return names + (["thrust_diff"] if differential_thrust else [])
+
+
+def control_map(n: int, physical_inputs: list[str], differential_thrust: bool = DIFFERENTIAL_THRUST
+                ) -> tuple[np.ndarray, list[str]]:
+    """Matrix M (5 N + N, n_law + N) from the law's inputs (:func:`law_input_names`) and the N vertical
+    gusts to the physical inputs: B_law = B_phys M."""
+    idx = {s: i for i, s in enumerate(physical_inputs)}
+    names = law_input_names(n, differential_thrust)
+    n_law = len(names)
+    names += [f"w_gust_{k + 1}" for k in range(n)]
+    side = thrust_side(n)
+    M = np.zeros((len(physical_inputs), len(names)))
+    for k in range(n):
+        M[idx[f"elevator_{k + 1}"], k] = 1.0
+        M[idx[f"flap_right_{k + 1}"], n + k] = 0.5  # xi = eta_R - eta_L: eta_R = +xi/2, eta_L = -xi/2
+        M[idx[f"flap_left_{k + 1}"], n + k] = -0.5
+        M[idx[f"rudder_{k + 1}"], 2 * n] = 1.0
+        M[idx[f"thrust_{k + 1}"], 2 * n + 1] = 1.0
+        if differential_thrust:
+            M[idx[f"thrust_{k + 1}"], 2 * n + 2] = side[k]
+        M[idx[f"wind_d_{k + 1}"], n_law + k] = 1.0
+    return M, names
+
+
+BANK_OUTPUT = True
+"""The design plant has the main aircraft's bank angle as an output (``phi``, rad): the inner loop holds
+the bank the heading law commands, with every surface, instead of an outer bank loop through the
+left/right pitch difference alone."""
+
+
+def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
+                     differential_thrust: bool = DIFFERENTIAL_THRUST) -> ct.StateSpace:
+    """The design plant (physical units, named) from the reduced linear model: inputs the law's
+    (:func:`law_input_names`) then the gusts ``w_gust_k``; ``bank_output``: with the main aircraft's bank
+    angle Phi_main as the last output ``phi`` (rad)."""
+    red = lm.reduced
+    M, names = control_map(af.n, list(red.input_labels), differential_thrust)
+    outs = [_rename_output(y, af) for y in red.output_labels]
+    C, D = red.C, red.D @ M
+    if bank_output:
+        C = np.vstack([C, np.eye(1, red.nstates, list(red.state_labels).index(f"Phi_{af.root_index + 1}"))])
+        D = np.vstack([D, np.zeros((1, D.shape[1]))])
+        outs = outs + ["phi"]
+    return ct.ss(red.A, red.B @ M, C, D, states=list(red.state_labels), inputs=names, outputs=outs,
+                 name=f"{af.name}_inner")
+
+
+def pack_ss(sys: ct.StateSpace) -> dict:
+    """Picklable form of a named state-space system."""
+    return {"A": sys.A, "B": sys.B, "C": sys.C, "D": sys.D, "inputs": list(sys.input_labels),
+            "outputs": list(sys.output_labels), "dt": sys.dt}
+
+
+def unpack_ss(d: dict) -> ct.StateSpace:
+    return ct.ss(d["A"], d["B"], d["C"], d["D"], d["dt"], inputs=d["inputs"], outputs=d["outputs"])
+
+
+def relabel(w: ct.StateSpace, out: str, inp: str) -> ct.StateSpace:
+    return ct.ss(w.A, w.B, w.C, w.D, inputs=[inp], outputs=[out], states=[f"{out}_x{i}" for i in range(w.nstates)])
+
+
+def order_controller(K: ct.StateSpace, controls, outputs) -> ct.StateSpace:
+    """K with inputs e_<y> in ``outputs`` order and outputs in ``controls`` order; keeps K's sample time
+    (rb._sub builds a continuous system: the discrete law lost its dt here before, so the discrete
+    closed-loop check sampled the plant with dt = 0 and reported a spurious spectral radius > 1)."""
+    k = rb._sub(K, controls, [f"e_{y}" for y in outputs])
+    if K.isdtime(strict=True):
+        k = ct.ss(k.A, k.B, k.C, k.D, K.dt, inputs=k.input_labels, outputs=k.output_labels, states=k.state_labels,
+                  name=k.name)
+    return k
+
+
