@@ -20,7 +20,9 @@ Per loop of period dt (discretised exactly for the first-order parts):
   from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
   theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank;
 - turn feed-forward: the airspeed reference rises by TURN_V_FF x (half span) x g sin(Phi_cmd) / V, the
-  speed the inner wing tip loses in a coordinated turn at the commanded bank;
+  speed the inner wing tip loses in a coordinated turn at the commanded bank; it comes back down no faster
+  than AIRSPD_DEC (m/s^2), so the slow airspeed loop does not undershoot the cruise speed at the end of a
+  turn (rises are not limited: a faster reference is the safe side);
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
 - heading law: Phi_cmd = HDG_FF atan(r_ref V / g) + k wrap(Psi_cmd - Psi), the first term the turn
@@ -93,6 +95,7 @@ class OuterLoops:
         self.x_wash = 0.0
         self.xi_bank = 0.0
         self._psi_ref_prev: float | None = None
+        self._v_ref: float | None = None
 
     @classmethod
     def from_summary(cls, params, theta_trim_rad: float, half_span_m: float, summary: dict, law_inputs
@@ -112,6 +115,7 @@ class OuterLoops:
         self.x_wash = float(yaw_rate_rad_s)
         self.xi_bank = 0.0
         self._psi_ref_prev = None
+        self._v_ref = None
 
     def pitch_command(self, h_cmd_m: float, h_m: float) -> float:
         lim = self.p.si("PITCH_LIM")
@@ -161,4 +165,7 @@ class OuterLoops:
         # coordinated yaw rate of the commanded bank, r = g sin(Phi_cmd) / V
         r_coord = G * math.sin(bank_cmd) / v
         v_ref = airspeed_cmd + self.p["TURN_V_FF"] * self.half_span_m * abs(r_coord)
+        if self._v_ref is not None and self.p["AIRSPD_DEC"] > 0.0:
+            v_ref = max(v_ref, self._v_ref - self.p["AIRSPD_DEC"] * dt_s)  # decreases rate-limited only
+        self._v_ref = v_ref
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

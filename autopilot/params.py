@@ -88,6 +88,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),
     ParamDef("TURN_V_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the airspeed reference: + TURN_V_FF x half "
              "span x the coordinated yaw rate at the commanded bank (keeps the inner wing tip's airspeed)"),
+    ParamDef("AIRSPD_DEC", "m/s/s", 0.0, 10.0, 0.01, "largest rate at which the airspeed reference comes back "
+             "down (after a turn's feed-forward or a lower speed command); 0: no limit"),
     ParamDef("TURN_ACC", "deg/s/s", 0.0, 10.0, 0.1, "largest change of the heading reference's rate (its turn "
              "starts and stops in YAW_RATE_MAX / TURN_ACC seconds); 0: the rate jumps to the turn rate"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from autopilot.guidance import OuterLoops, bank_limit, wrap_pi, yaw_rate_limit
@@ -99,13 +100,31 @@ def test_turn_feed_forward_keeps_the_inner_tip_airspeed():
     r = 9.80665 * math.sin(phi) / V
     assert oc.airspeed == pytest.approx(V + HALF_SPAN * r, rel=1e-12)
     assert oc.airspeed - HALF_SPAN * r == pytest.approx(V)  # the inner tip at the commanded airspeed
-    level = ol.step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=0.0, airspeed_cmd=V)
+    level = loops().step(0.01, yaw_rate=0.0, bank=0.0, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=0.0,
+                         airspeed_cmd=V)
     assert level.airspeed == V
     p = ParamStore()
     p.set("TURN_V_FF", 0.0)
     off = OuterLoops(p, 0.05, HALF_SPAN).step(0.01, yaw_rate=0.0, bank=phi, airspeed_m_s=V, theta_cmd=0.05,
                                               bank_cmd=phi, airspeed_cmd=V)
     assert off.airspeed == V
+
+
+def test_the_airspeed_reference_comes_down_at_airspd_dec_and_rises_at_once():
+    """After a turn the feed-forward's increment is taken back at AIRSPD_DEC (m/s^2), reaching the commanded
+    airspeed after increment / AIRSPD_DEC seconds and never going below it; a rise is not limited."""
+    V, phi, dt = 33.15, math.radians(2.0), 0.01
+    ol = loops()
+    dec = ol.p["AIRSPD_DEC"]
+    turn = ol.step(dt, yaw_rate=0.0, bank=phi, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=V)
+    rise = turn.airspeed - V
+    assert rise == pytest.approx(HALF_SPAN * 9.80665 * math.sin(phi) / V, rel=1e-12)  # at once
+    refs = [ol.step(dt, yaw_rate=0.0, bank=0.0, airspeed_m_s=V, theta_cmd=0.05, bank_cmd=0.0,
+                    airspeed_cmd=V).airspeed for _ in range(int(1.5 * rise / dec / dt))]
+    assert np.diff([turn.airspeed] + refs).min() == pytest.approx(-dec * dt, rel=1e-9)
+    assert min(refs) == V
+    n_down = next(i for i, v in enumerate(refs) if v == V) + 1
+    assert n_down * dt == pytest.approx(rise / dec, abs=2 * dt)
 
 
 def test_heading_feed_forward_banks_for_the_reference_rate():

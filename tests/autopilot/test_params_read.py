@@ -188,9 +188,9 @@ def _outer_probe(p):
     out = []
     for err in (0.3, 0.01):
         ol = OuterLoops(p, 0.05, HALF_SPAN, yaw_feedback="washout", bank_kp=1.0)
-        for k in range(30):
+        for k in range(60):  # the heading error steps down at k = 30 (the turn's airspeed feed-forward ends)
             theta = ol.pitch_command(20002.0, 20000.0)
-            bank = ol.bank_command(err + 0.0001 * k, 0.0, 33.15, 0.01)
+            bank = ol.bank_command((err if k < 30 else 0.0) + 0.0001 * k, 0.0, 33.15, 0.01)
             c = ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=33.15, theta_cmd=theta, bank_cmd=bank,
                         airspeed_cmd=33.15)
             out.append(list(vars(c).values()))
@@ -258,14 +258,14 @@ def _ready_probe(p, feed):
 
 LIVE_CHANGES = {
     "WASHOUT_TD": 1.0, "BANK_K": 1.0, "BANK_LIM": 1.0, "XI_BANK_LIM": 0.5, "PITCH_LIM": 1.0, "ALT_ERR_FULL": 20.0,
-    "HDG_K": 0.05, "HDG_FF": 0.0, "TURN_V_FF": 0.0, "TURN_ACC": 0.0, "YAW_RATE_MAX": 0.1, "AIRSPD_MARGIN": 0.2,
+    "HDG_K": 0.05, "HDG_FF": 0.0, "TURN_V_FF": 0.0, "AIRSPD_DEC": 0.0, "TURN_ACC": 0.0, "YAW_RATE_MAX": 0.1, "AIRSPD_MARGIN": 0.2,
     "AIRSPD_CRUISE": 30.0, "LOITER_RAD": 8000.0, "WP_RADIUS": 2000.0, "FS_GCS_TIMEOUT": 20.0,
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
     "ALT_RATE_MAX": 0.0, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0}
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
-          "TURN_V_FF", "YAW_RATE_MAX", "AIRSPD_MARGIN"}
+          "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN"}
 
 
 def test_every_live_parameter_has_a_behaviour_probe():
