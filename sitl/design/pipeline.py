@@ -45,6 +45,7 @@ import control as ct
 import numpy as np
 
 from autopilot.interface.airframe import Airframe
+from autopilot.interface.atomic import atomic_write
 from sitl.plant import FlightModel
 from sitl.analysis.linearize import jacobians, linearize
 from . import discretise as dz
@@ -58,6 +59,7 @@ from . import reduction as rd
 from . import robustness as rb
 from . import synthesis as sy
 from . import uncertainty as un
+from . import verdict as vd
 from . import weights as wt
 from .design_plant import (DIFFERENTIAL_THRUST, control_map, inner_loop_plant, law_input_names, order_controller,
                            pack_ss, relabel, unpack_ss)
@@ -509,7 +511,10 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     times["total"] = time.perf_counter() - t0
     summary["stage_times_s"] = {k: round(v, 2) for k, v in times.items()}
     summary["synthesis_call_s"] = round(syn["synthesis_call_s"], 2)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    for name, text in (("summary.json", json.dumps(summary, indent=1)), ("report.md", vd.markdown(summary))):
+        with atomic_write(out_dir / name, "w") as fh:  # report.md: the metric table with its verdict column
+            fh.write(text)
+    log(f"design verdict: {vd.verdict(vd.rows(summary))} ({out_dir / 'report.md'})")
     return summary
 
 
