@@ -123,25 +123,50 @@ def _differences(a: dict, b: dict) -> list[str]:
     return out
 
 
+_FLY_BOTH = """
+import json, shutil, sys
+from pathlib import Path
+from sitl.jobs.campaign.case import run_case
+from sitl.jobs.campaign.engine import plan
+from sitl.jobs.campaign.spec import load_spec
+
+spec_path, out = sys.argv[1], Path(sys.argv[2])
+spec = load_spec(spec_path)
+(case,) = plan(spec, Path(spec_path).parent / "camp")
+run = Path(case["dir"]) / "run"
+result = {}
+for engine in ("processes", "inprocess"):
+    settings = {"report": False, "metrics": spec.metrics, "keep_logs": True, "engine": engine}
+    row = run_case(case["dir"], spec.airframe, case["id"], case["factors"], case["flight"], settings)
+    row.pop("wall_s")
+    shutil.copy(run / "truth.h5", out / f"truth-{engine}.h5")
+    result[engine] = {"row": row, "summary": json.loads((run / "summary.json").read_text()),
+                      "tlog": (run / "autopilot.tlog").is_file()}
+(out / "both.json").write_text(json.dumps(result))
+"""
+
+
 def _fly_both(spec_path):
     """The spec's one case flown on each engine in the same case folder (the truth log records the scenario's
-    path): per engine its results row, truth log, summary and whether an autopilot.tlog was written."""
-    from sitl.executive.truthlog import read_truth
-    from sitl.jobs.campaign.case import run_case
-    from sitl.jobs.campaign.engine import plan
+    path), in a fresh interpreter as `mba fly` and a new campaign worker run it (this test process has run
+    other tests' code before: see the README's campaign section): per engine its results row, truth log,
+    summary and whether an autopilot.tlog was written."""
+    import subprocess
+    import sys
 
-    spec = load_spec(spec_path)
-    (case,) = plan(spec, Path(spec_path).parent / "camp")
-    rows, logs, summaries, tlog = {}, {}, {}, {}
-    run = Path(case["dir"]) / "run"
-    for engine in ("processes", "inprocess"):
-        settings = {"report": False, "metrics": spec.metrics, "keep_logs": True, "engine": engine}
-        rows[engine] = run_case(case["dir"], spec.airframe, case["id"], case["factors"], case["flight"], settings)
-        logs[engine] = read_truth(run / "truth.h5")
-        summaries[engine] = json.loads((run / "summary.json").read_text())
-        tlog[engine] = (run / "autopilot.tlog").is_file()
-        rows[engine].pop("wall_s")
-    return spec, rows, logs, summaries, tlog
+    from sitl.executive.truthlog import read_truth
+
+    out = Path(spec_path).parent / "both"
+    out.mkdir()
+    subprocess.run([sys.executable, "-c", _FLY_BOTH, str(spec_path), str(out)], check=True, timeout=600,
+                   cwd=Path(__file__).resolve().parents[2])
+    result = json.loads((out / "both.json").read_text())
+    engines = ("processes", "inprocess")
+    rows = {e: result[e]["row"] for e in engines}
+    logs = {e: read_truth(out / f"truth-{e}.h5") for e in engines}
+    summaries = {e: result[e]["summary"] for e in engines}
+    tlog = {e: result[e]["tlog"] for e in engines}
+    return load_spec(spec_path), rows, logs, summaries, tlog
 
 
 @pytest.mark.slow
