@@ -32,6 +32,15 @@ import scipy.linalg as sla
 ANTI_WINDUP = ("observer", "hanus", "none")
 
 
+class NonFiniteError(ValueError):
+    """A non-finite error reached the law (:meth:`InnerLoop.errors_vector`); the law's state is unchanged.
+    :meth:`autopilot.vehicle.Vehicle.loop` answers it by holding the last finite commands."""
+
+    def __init__(self, message: str, what: str = "law input"):
+        super().__init__(message)
+        self.what = what
+
+
 def observer_gain(A, C, r: float = 1.0) -> np.ndarray:
     """Anti-windup gain L (n x p) with A - L C stable: the dual steady Kalman gain for Q = I, R = r I."""
     A, C = np.asarray(A, float), np.asarray(C, float)
@@ -79,7 +88,7 @@ class InnerLoop:
         e = np.array([errors[name] for name in self.inputs], dtype=float)
         if not np.all(np.isfinite(e)):
             bad = [n for n, v in zip(self.inputs, e) if not np.isfinite(v)]
-            raise ValueError(f"non-finite errors for {bad}")
+            raise NonFiniteError(f"non-finite errors for {bad}")
         return e / self.de
 
     def engage(self, errors: dict, u_now) -> None:

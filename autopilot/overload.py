@@ -13,7 +13,7 @@ With SCHED_OVR_FS = 1 (the default) the overload is answered deliberately: the g
 gets a quarter of its time budget (:data:`SHED_BUDGET_FACTOR`) and every telemetry stream goes out at
 half its rate (:data:`SHED_TELEMETRY_SLOWDOWN`), so the loop keeps its time for the estimator and the
 laws; SCHED_OVR_FS = 0 only announces. Every sensor sample is still consumed in time order when a loop
-is late (autopilot.process: all queued frames are pushed before the loop runs on the newest).
+is late (autopilot.process.consume_frames: every queued frame is flown at its own time stamp).
 """
 
 from __future__ import annotations

@@ -8,8 +8,14 @@ Scheduling (:mod:`autopilot.executive`):
 - lockstep (default): one loop per SITL frame, the frame's time is the clock; the SITL waits for the
   answer, so the flight is deterministic and runs as fast as both processes can;
 - ``--realtime``: loops on absolute deadlines of the monotonic clock at SCHED_LOOP_RATE; each loop
-  takes the newest frame (older ones are counted as skipped) and answers it; a loop without a new frame
-  repeats the last commands and does not run the laws (they are discrete in the sensor time).
+  takes every frame that arrived since the last one and flies them in time order, each at its own time
+  stamp (:func:`consume_frames`: a late loop catches up, so no sensor sample is overwritten unread and
+  the discrete laws keep their sample time in frame time), and answers the newest; a loop without a new
+  frame repeats the last commands and does not run the laws (they are discrete in the sensor time).
+  Counted in the link statistics: ``caught_up_frames``, ``catch_up_loops``, ``loops_without_frame``,
+  ``overloads`` (autopilot.overload) and ``nonfinite_commands`` (:meth:`Vehicle.loop`'s guard).
+  ``--test-loop-delay`` is a hidden TEST HOOK (:func:`loop_delay_hook`): it delays a fixed pattern of
+  loops to starve the loop deterministically.
 
 Ground stations (:mod:`autopilot.gcs.server`): ``--gcs`` endpoints (default ``udpout:127.0.0.1:14550``
 and ``udpin:127.0.0.1:14540``), serviced after every loop within a budget of 20 % of the loop period
@@ -25,6 +31,7 @@ At the end it prints the loop statistics (loops, overruns, period and compute ti
 
 from __future__ import annotations
 
+import argparse
 import json
 import signal
 import sys
@@ -44,11 +51,16 @@ DEFAULT_GCS = ("udpout:127.0.0.1:14550", "udpin:127.0.0.1:14540")
 
 def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = None, timeout_s: float = 10.0,
         controller_path=None, realtime: bool = False, gcs=DEFAULT_GCS, state_dir=None, tlog=None,
-        signing_key=None, params_file=None, link_token: int = 0, log=print) -> dict:
-    """Fly until the SITL stops sending (``timeout_s``), ``duration_s`` of frame time, or a signal."""
+        signing_key=None, params_file=None, link_token: int = 0, loop_delay: str | None = None,
+        log=print) -> dict:
+    """Fly until the SITL stops sending (``timeout_s``), ``duration_s`` of frame time, or a signal.
+    ``loop_delay``: the test hook of :func:`loop_delay_hook` (real time only)."""
+    if loop_delay is not None and not realtime:
+        raise ValueError("--test-loop-delay throttles the real-time loop: add --realtime")
     vehicle = build_vehicle(af, controller_path=controller_path, state_dir=state_dir, params_file=params_file)
     state = vehicle.state_dir
     rate_hz = vehicle.params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
+    throttle = loop_delay_hook(loop_delay, rate_hz) if loop_delay is not None else None
     stats = vehicle.loop_stats
     server = None
     if gcs:
@@ -65,8 +77,14 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
                 f"dt {fc.dt_s:g} s), {'real time' if realtime else 'lockstep'}, link {link.address[0]}:"
                 f"{link.address[1]} <-> {sitl[0]}:{sitl[1]} ({'authenticated' if link_token else 'NOT authenticated: no --link-key'})"
                 + (f", ground stations {', '.join(server.describe())}" if server else ""))
-            loop = _realtime_loop if realtime else _lockstep_loop
-            reason = loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz)
+            if throttle is not None:
+                log(f"mba autopilot: TEST HOOK --test-loop-delay {loop_delay}: {100 * throttle.share:.0f}% of the "
+                    "loops are delayed on purpose")
+            if realtime:
+                reason = _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz,
+                                        throttle=throttle)
+            else:
+                reason = _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz)
             if stop["flag"]:
                 reason = "stopped by signal"
             result = {"reason": reason, "loop": stats.summary().as_dict(), "link": dict(link.stats),
@@ -157,29 +175,43 @@ def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     return "stopped by signal"
 
 
-def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
+def consume_frames(vehicle, frames):
+    """Every frame of ``frames`` (received since the last loop, oldest first: the link refuses a frame
+    older than one it has taken) through the flight code in time order, each at its own time stamp:
+    its SITL text relayed, its samples pushed, one :meth:`Vehicle.loop` at its time. A late loop thus
+    runs the estimator and the discrete laws once per sensor frame, exactly as lockstep does for the same
+    frames, instead of once on the newest with the older samples overwritten. Returns the commands of the
+    newest frame (the answer that goes out; the older ones are superseded)."""
+    n = vehicle.fc.af.n
+    commands = None
+    for frame in frames:
+        relay_sitl_text(vehicle, frame)
+        vehicle.push(decode_frame(frame, n))
+        commands = vehicle.loop(frame.t_us / 1e6)
+    return commands
+
+
+def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz, *, throttle=None,
+                   clock=time.monotonic, sleep=time.sleep) -> str:
+    """``throttle``: the test hook of :func:`loop_delay_hook` (None in flight); ``clock``, ``sleep``: the
+    scheduler's (injectable for tests)."""
     from .overload import SHED_BUDGET_FACTOR, SHED_TELEMETRY_SLOWDOWN
 
-    sched = RealTimeScheduler(rate_hz, stats)
+    sched = RealTimeScheduler(rate_hz, stats, clock=clock, sleep=sleep)
     budget_s = _gcs_budget_s(rate_hz)
     monitor = vehicle.overload
-    af = vehicle.fc.af
-    state = {"last_frame_wall": time.monotonic(), "frame": None, "commands": None, "reason": None,
-             "skipped": 0, "idle": 0, "first": True}
+    state = {"last_frame_wall": clock(), "frame": None, "commands": None, "reason": None,
+             "caught_up": 0, "bursts": 0, "idle": 0, "first": True, "loop": 0}
 
     def one_loop():
-        newest = None
-        while True:
-            frame = link.receive_frame(0.0)
-            if frame is None:
-                break
-            if newest is not None:
-                state["skipped"] += 1
-            relay_sitl_text(vehicle, frame)
-            vehicle.push(decode_frame(frame, af.n))
-            newest = frame
-        now = time.monotonic()
-        if newest is None:
+        if throttle is not None:
+            throttle(state["loop"])
+        state["loop"] += 1
+        frames = []
+        while (frame := link.receive_frame(0.0)) is not None:
+            frames.append(frame)
+        now = clock()
+        if not frames:
             wait = max(timeout_s, 60.0) if state["first"] else timeout_s
             if now - state["last_frame_wall"] > wait:
                 state["reason"] = "SITL stopped sending"
@@ -189,9 +221,12 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
             return
         state["first"] = False
         state["last_frame_wall"] = now
-        t_s = newest.t_us / 1e6
-        state["commands"] = vehicle.loop(t_s)
+        state["caught_up"] += len(frames) - 1
+        state["bursts"] += len(frames) > 1
+        newest = frames[-1]
+        state["commands"] = consume_frames(vehicle, frames)
         state["frame"] = newest
+        t_s = newest.t_us / 1e6
         link.send_commands(newest.frame_no, newest.t_us, state["commands"])
         if server is not None:
             server.service(t_s, budget_s * (SHED_BUDGET_FACTOR if monitor.shedding else 1.0))
@@ -204,10 +239,37 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
         if change is not None:
             vehicle.event(*change)
             vehicle.telemetry.slowdown = SHED_TELEMETRY_SLOWDOWN if monitor.shedding else 1.0
-    link.stats["skipped_frames"] = state["skipped"]
+    link.stats["caught_up_frames"] = state["caught_up"]  # frames flown in a loop after an older one (late loops)
+    link.stats["catch_up_loops"] = state["bursts"]  # loops that found more than one frame
     link.stats["overloads"] = monitor.entries
     link.stats["loops_without_frame"] = state["idle"]
+    link.stats["nonfinite_commands"] = vehicle.nonfinite_commands
     return state["reason"] or "stopped by signal"
+
+
+def loop_delay_hook(spec: str, rate_hz: float, sleep=time.sleep):
+    """TEST HOOK (``mba autopilot --test-loop-delay SPEC``, hidden; real time only): a deterministic CPU
+    starvation of the flight loop, independent of the machine's load. ``SPEC`` = ``PERIODS@K1,K2,...%N``:
+    loop number i (0, 1, 2, ... since the start) with i mod N in {K1, K2, ...} first sleeps PERIODS loop
+    periods, before it reads its frames. ``1.3@2,5,8%10`` delays 30 % of the loops by 13 ms at 100 Hz,
+    so each of them overruns (the loop after it starts > SCHED_OVERRUN periods later) and its frames
+    queue up. Returns ``throttle(i)``; ValueError on a malformed SPEC."""
+    try:
+        periods, rest = spec.split("@")
+        ks, n = rest.split("%")
+        delay_s, every = float(periods) / rate_hz, int(n)
+        slots = frozenset(int(k) for k in ks.split(","))
+    except ValueError:
+        raise ValueError(f"--test-loop-delay {spec!r}: expected PERIODS@K1,K2,...%N, e.g. 1.3@2,5,8%10") from None
+    if not (0.0 < delay_s < 10.0 and every >= 1 and slots and all(0 <= k < every for k in slots)):
+        raise ValueError(f"--test-loop-delay {spec!r}: PERIODS > 0 (below 10 s), N >= 1, 0 <= K < N")
+
+    def throttle(i: int) -> None:
+        if i % every in slots:
+            sleep(delay_s)
+
+    throttle.share = len(slots) / every
+    return throttle
 
 
 def _gcs_budget_s(rate_hz: float) -> float:
@@ -229,7 +291,8 @@ def main_from_args(args) -> int:
         stats = run(af, bind=args.bind, sitl=args.sitl, duration_s=args.duration,
                     timeout_s=args.timeout, controller_path=args.controller, realtime=args.realtime, gcs=gcs,
                     state_dir=args.state_dir, tlog=args.tlog, signing_key=args.signing_key,
-                    params_file=args.params, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
+                    params_file=args.params, link_token=token, loop_delay=getattr(args, "test_loop_delay", None),
+                    log=lambda s: print(s, file=sys.stderr, flush=True))
     except (ValueError, ParamError, OSError) as exc:  # includes ControllerMismatch / ControllerFileError
         print(f"mba autopilot: refusing to fly: {exc}", file=sys.stderr)
         return 2
@@ -257,3 +320,5 @@ def add_arguments(p) -> None:
     p.add_argument("--link-key", help="SITL link key file (mode 0600, written by mba fly)")
     p.add_argument("--duration", type=at.positive, default=None, help="stop after this much frame time (s)")
     p.add_argument("--timeout", type=at.positive, default=10.0, help="seconds without frames before stopping")
+    # TEST HOOK, hidden from --help: a deterministic starvation of the real-time loop (loop_delay_hook)
+    p.add_argument("--test-loop-delay", metavar="SPEC", default=None, help=argparse.SUPPRESS)

@@ -25,6 +25,7 @@ from autopilot.interface.mavlink import dialect as d
 
 from .executive import LoopStats
 from .flight import FlightCode, law_limits
+from .inner_loop import NonFiniteError
 from .messages import Demand, GpsSample
 from .mission import Mission
 from .modes import ModeManager
@@ -47,6 +48,19 @@ _CONTROL_BITS = (d.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | d.MAV_SYS_STATUS
                  | d.MAV_SYS_STATUS_SENSOR_YAW_POSITION | d.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
                  | d.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | d.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
                  | d.MAV_SYS_STATUS_AHRS)
+
+
+def _demand_finite(demand: Demand) -> bool:
+    """Whether the values a demand's kind flies on are finite (the others are NaN by default)."""
+    if demand.kind == "guidance":
+        values = (demand.altitude_m, demand.heading_rad, demand.airspeed_m_s)
+    elif demand.kind == "attitude":
+        values = (demand.pitch_rad, demand.bank_rad, demand.airspeed_m_s)
+    elif demand.kind == "manual":
+        values = tuple(demand.manual)
+    else:
+        return True
+    return bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
 
 
 class Vehicle:
@@ -78,6 +92,10 @@ class Vehicle:
         self.last_gps: GpsSample | None = None
         self.loop_stats = LoopStats(self.fc.dt_s, self.params["SCHED_OVERRUN"])  # the executive records
         self.events: deque[tuple[int, str]] = deque(maxlen=200)
+        self.nonfinite_commands = 0
+        """Loops whose commands were not finite and were replaced by the last finite ones (:meth:`loop`)."""
+        self._nonfinite_run = 0
+        self._last_finite: np.ndarray | None = None
         self._boot = time.monotonic()
 
     @property
@@ -97,7 +115,37 @@ class Vehicle:
         self.fc.push(samples)
 
     def loop(self, t_s: float) -> np.ndarray:
-        """One period at ``t_s`` (s): estimate, mode, laws; returns the 5 N actuator commands."""
+        """One period at ``t_s`` (s): estimate, mode, laws; returns the 5 N actuator commands, always finite.
+
+        The guard of the actuators: a command vector with a non-finite value (or a non-finite error
+        refused by the law, :class:`autopilot.inner_loop.NonFiniteError`) never goes out. Instead the last
+        finite commands are held (trim before any), the law is disengaged so that it re-engages bumplessly
+        from them on the next finite loop (its outer loops reset), ``nonfinite_commands`` counts the loop,
+        and a STATUSTEXT (CRITICAL) says so once per episode, another (INFO) when the commands are finite
+        again. A flight mode's demand with a non-finite value it flies on (:func:`_demand_finite`) is
+        refused the same way before it reaches the laws (whose limits would turn a NaN into a limit)."""
+        try:
+            c = self._loop(t_s)
+            why = "" if np.all(np.isfinite(c)) else "command"
+        except NonFiniteError as exc:
+            c, why = None, exc.what
+        if not why:
+            if self._nonfinite_run:
+                self.event(d.MAV_SEVERITY_INFO, f"commands finite again after {self._nonfinite_run} loops")
+                self._nonfinite_run = 0
+            self._last_finite = c.copy()
+            return c
+        self.nonfinite_commands += 1
+        if not self._nonfinite_run:
+            self.event(d.MAV_SEVERITY_CRITICAL, f"non-finite {why}: holding last commands")
+        self._nonfinite_run += 1
+        held = (self._last_finite if self._last_finite is not None else self.fc.trim).copy()
+        fc = self.fc
+        fc.commands, fc.engaged = held.copy(), False
+        fc.outer.reset(0.0)
+        return held
+
+    def _loop(self, t_s: float) -> np.ndarray:
         self.t_s = t_s
         est = self.fc.estimate(t_s)
         ready = self.fc.ready
@@ -108,6 +156,8 @@ class Vehicle:
         demand = self.modes.step(t_s, est, ready)
         for sev, text in self.modes.pop_events():
             self.event(sev, text)
+        if not _demand_finite(demand):
+            raise NonFiniteError(f"non-finite {demand}", what="demand")
         if not self.armed:
             c = self.fc.step(t_s, Demand("trim")).copy()
             if self._disarmed_by_gcs:
