@@ -8,12 +8,15 @@ Scheduling (:mod:`autopilot.executive`):
 - lockstep (default): one loop per SITL frame, the frame's time is the clock; the SITL waits for the
   answer, so the flight is deterministic and runs as fast as both processes can;
 - ``--realtime``: loops on absolute deadlines of the monotonic clock at SCHED_LOOP_RATE; each loop
-  takes every frame that arrived since the last one and flies them in time order, each at its own time
+  queues every frame that arrived since the last one and flies them in time order, each at its own time
   stamp (:func:`consume_frames`: a late loop catches up, so no sensor sample is overwritten unread and
-  the discrete laws keep their sample time in frame time), and answers the newest; a loop without a new
-  frame repeats the last commands and does not run the laws (they are discrete in the sensor time).
-  Counted in the link statistics: ``caught_up_frames``, ``catch_up_loops``, ``loops_without_frame``,
-  ``overloads`` (autopilot.overload) and ``nonfinite_commands`` (:meth:`Vehicle.loop`'s guard).
+  the discrete laws keep their sample time in frame time), within CATCHUP_BUDGET_PERIODS of wall time
+  (the rest waits for the next loop: after a long stall fresh commands go out every few periods while
+  the backlog drains), and answers the newest it flew; a loop without a frame repeats the last commands
+  and does not run the laws (they are discrete in the sensor time). Counted in the link statistics:
+  ``caught_up_frames``, ``catch_up_loops``, ``max_backlog_frames``, ``unflown_frames``,
+  ``loops_without_frame``, ``overloads`` (autopilot.overload) and ``nonfinite_commands``
+  (:meth:`Vehicle.loop`'s guard).
   ``--test-loop-delay`` is a hidden TEST HOOK (:func:`loop_delay_hook`): it delays a fixed pattern of
   loops to starve the loop deterministically.
 
@@ -191,27 +194,44 @@ def consume_frames(vehicle, frames):
     return commands
 
 
+CATCHUP_BUDGET_PERIODS = 3.0
+"""Wall time (loop periods) one real-time loop may spend flying queued frames before it answers the
+newest flown and leaves the rest for the next loop: after a long stall the SITL gets fresh commands
+every few periods while the backlog drains, instead of none until all of it is flown."""
+
+
 def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz, *, throttle=None,
-                   clock=time.monotonic, sleep=time.sleep) -> str:
+                   clock=time.monotonic, sleep=time.sleep, catchup_budget_s: float | None = None) -> str:
     """``throttle``: the test hook of :func:`loop_delay_hook` (None in flight); ``clock``, ``sleep``: the
-    scheduler's (injectable for tests)."""
+    scheduler's (injectable for tests); ``catchup_budget_s``: default CATCHUP_BUDGET_PERIODS periods.
+
+    Every frame received is flown, oldest first (:func:`consume_frames`); a loop flies at least one and
+    goes on while frames are queued and its catch-up budget lasts, then answers the newest it flew."""
+    from collections import deque
+
     from .overload import SHED_BUDGET_FACTOR, SHED_TELEMETRY_SLOWDOWN
 
     sched = RealTimeScheduler(rate_hz, stats, clock=clock, sleep=sleep)
     budget_s = _gcs_budget_s(rate_hz)
+    catchup_s = CATCHUP_BUDGET_PERIODS / rate_hz if catchup_budget_s is None else catchup_budget_s
     monitor = vehicle.overload
+    pending: deque = deque()  # frames received, not flown yet (oldest first)
     state = {"last_frame_wall": clock(), "frame": None, "commands": None, "reason": None,
-             "caught_up": 0, "bursts": 0, "idle": 0, "first": True, "loop": 0}
+             "caught_up": 0, "bursts": 0, "idle": 0, "first": True, "loop": 0, "backlog": 0}
 
     def one_loop():
+        start = clock()
         if throttle is not None:
             throttle(state["loop"])
         state["loop"] += 1
-        frames = []
+        fresh = False
         while (frame := link.receive_frame(0.0)) is not None:
-            frames.append(frame)
+            pending.append(frame)
+            fresh = True
         now = clock()
-        if not frames:
+        if fresh:
+            state["last_frame_wall"] = now
+        if not pending:
             wait = max(timeout_s, 60.0) if state["first"] else timeout_s
             if now - state["last_frame_wall"] > wait:
                 state["reason"] = "SITL stopped sending"
@@ -220,11 +240,16 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
                 link.send_commands(state["frame"].frame_no, state["frame"].t_us, state["commands"])
             return
         state["first"] = False
-        state["last_frame_wall"] = now
-        state["caught_up"] += len(frames) - 1
-        state["bursts"] += len(frames) > 1
-        newest = frames[-1]
-        state["commands"] = consume_frames(vehicle, frames)
+        state["backlog"] = max(state["backlog"], len(pending))
+        flown = 0
+        while pending:
+            newest = pending.popleft()
+            state["commands"] = consume_frames(vehicle, [newest])
+            flown += 1
+            if clock() - start > catchup_s:
+                break
+        state["caught_up"] += flown - 1
+        state["bursts"] += flown > 1
         state["frame"] = newest
         t_s = newest.t_us / 1e6
         link.send_commands(newest.frame_no, newest.t_us, state["commands"])
@@ -240,7 +265,9 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
             vehicle.event(*change)
             vehicle.telemetry.slowdown = SHED_TELEMETRY_SLOWDOWN if monitor.shedding else 1.0
     link.stats["caught_up_frames"] = state["caught_up"]  # frames flown in a loop after an older one (late loops)
-    link.stats["catch_up_loops"] = state["bursts"]  # loops that found more than one frame
+    link.stats["catch_up_loops"] = state["bursts"]  # loops that flew more than one frame
+    link.stats["max_backlog_frames"] = state["backlog"]  # the most frames queued at a loop's start
+    link.stats["unflown_frames"] = len(pending)  # received but not flown when the run ended
     link.stats["overloads"] = monitor.entries
     link.stats["loops_without_frame"] = state["idle"]
     link.stats["nonfinite_commands"] = vehicle.nonfinite_commands

@@ -99,7 +99,8 @@ def heartbeat(v) -> d.MAVLink_heartbeat_message:
 def sys_status(v) -> d.MAVLink_sys_status_message:
     """SYS_STATUS: sensors present / enabled / healthy from the estimator's health; load from the loop
     (mean compute time in 0.1 % of the period), errors_count1 its overruns and errors_count2 its missed
-    deadlines since the start (mod 2^16; autopilot.overload).
+    deadlines since the start (mod 2^16; autopilot.overload), errors_count3 the loops whose non-finite
+    commands were replaced by the last finite ones (autopilot.vehicle.Vehicle.loop).
 
     No geofence: its bit is neither present nor enabled but healthy, as ArduPilot sends it without a
     fence (MAVProxy announces "fence breach" when a fence bit turns unhealthy)."""
@@ -108,7 +109,8 @@ def sys_status(v) -> d.MAVLink_sys_status_message:
     loop = v.loop_summary()
     load = 0 if not math.isfinite(loop.compute_mean_s) else loop.compute_mean_s / v.fc.dt_s * 1000.0
     return d.MAVLink_sys_status_message(present, present, healthy, _i(load, 0, 65535), 0, -1, -1,
-                                        0, 0, loop.overruns & 0xFFFF, loop.missed & 0xFFFF, 0, 0)
+                                        0, 0, loop.overruns & 0xFFFF, loop.missed & 0xFFFF,
+                                        getattr(v, "nonfinite_commands", 0) & 0xFFFF, 0)
 
 
 def system_time(v) -> d.MAVLink_system_time_message:

@@ -64,14 +64,16 @@ def _on_time(frames):
 
 
 class BurstLink:
-    """Stand-in AutopilotLink: loop i receives ``bursts[i]`` frames (0: none), then the run stops."""
+    """Stand-in AutopilotLink: loop i receives ``bursts[i]`` frames (0: none), then ``tail`` loops none,
+    then the run stops."""
 
-    def __init__(self, frames, sizes, stop):
+    def __init__(self, frames, sizes, stop, tail=0):
         self.bursts, i = [], 0
         for n in sizes:
             self.bursts.append(frames[i:i + n])
             i += n
         assert i == len(frames)
+        self.bursts += [[] for _ in range(tail)]
         self.stop, self.loop, self.pos = stop, 0, 0
         self.sent = []
         self.stats = {}
@@ -117,7 +119,8 @@ def test_a_late_loop_flies_every_queued_frame_in_time_order_and_ends_where_on_ti
     stop = {"flag": False}
     sizes = _burst_sizes(len(frames))
     link = BurstLink(frames, sizes, stop)
-    reason = _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None)
+    reason = _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None,
+                            catchup_budget_s=math.inf)  # a loop flies all it has (the default budget: below)
     assert reason == "stopped by signal"  # the stand-in link's end
 
     frame_t = [f.t_us / 1e6 for f in frames]
@@ -142,6 +145,24 @@ def test_a_late_loop_flies_every_queued_frame_in_time_order_and_ends_where_on_ti
     assert list(first_answers) == newest
     for no, (t_us, c) in first_answers.items():
         assert t_us == frames[no].t_us and np.array_equal(c, ref_cmd[no]), no
+
+
+def test_a_long_backlog_is_flown_over_several_loops_each_answering_the_newest_it_flew(frames):
+    """With no catch-up budget every loop flies one frame: the backlog of the bursts waits for the next
+    loops (none dropped, order kept) and every loop answers the frame it flew."""
+    ref, ref_est, ref_cmd = _on_time(frames)
+    v = _vehicle()
+    stop = {"flag": False}
+    link = BurstLink(frames, _burst_sizes(len(frames)), stop, tail=len(frames))
+    _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None, catchup_budget_s=0.0)
+    first_answers = {}
+    for no, t_us, c in link.sent:
+        first_answers.setdefault(no, c)
+    assert list(first_answers) == list(range(len(frames)))  # every frame flown and answered, in order
+    assert all(np.array_equal(c, ref_cmd[no]) for no, c in first_answers.items())
+    assert link.stats["caught_up_frames"] == 0 and link.stats["unflown_frames"] == 0
+    assert link.stats["max_backlog_frames"] >= 12
+    assert np.array_equal(v.fc.last_estimate.euler_rad, ref_est[-1].euler_rad)
 
 
 def test_loop_delay_hook_delays_its_pattern_only():
@@ -200,6 +221,9 @@ def test_a_non_finite_command_is_never_sent_the_last_is_held_counted_announced_a
     assert v.fc.engaged and v.nonfinite_commands == 5
     assert "commands finite again after 5 loops" in [t for _, t in v.events]
     assert np.max(np.abs(after[0] - last)) < 0.01  # bumpless: re-engaged from the held commands
+    from autopilot.gcs.telemetry import sys_status
+
+    assert sys_status(v).errors_count3 == 5  # SYS_STATUS counts them for the ground station
 
 
 def test_a_non_finite_demand_holds_the_last_commands_instead_of_ending_the_flight(frames):
