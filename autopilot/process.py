@@ -14,7 +14,8 @@ Scheduling (:mod:`autopilot.executive`):
   (the rest waits for the next loop: after a long stall fresh commands go out every few periods while
   the backlog drains), and answers the newest it flew; a loop without a frame repeats the last commands
   and does not run the laws (they are discrete in the sensor time). Counted in the link statistics:
-  ``caught_up_frames``, ``catch_up_loops``, ``max_backlog_frames``, ``unflown_frames``,
+  ``caught_up_frames``, ``catch_up_loops``, ``max_backlog_frames``, ``unflown_frames``, ``merged_frames``
+  (beyond MAX_BACKLOG_FRAMES, 0.25 s, the oldest frames are merged: samples pushed, one filter step),
   ``loops_without_frame``, ``overloads`` (autopilot.overload) and ``nonfinite_commands``
   (:meth:`Vehicle.loop`'s guard).
   ``--test-loop-delay`` is a hidden TEST HOOK (:func:`loop_delay_hook`): it delays a fixed pattern of
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import time
@@ -200,10 +202,21 @@ newest flown and leaves the rest for the next loop: after a long stall the SITL 
 every few periods while the backlog drains, instead of none until all of it is flown."""
 
 
+MAX_BACKLOG_FRAMES = 25
+"""Frames (0.25 s at 100 Hz) the real-time loop keeps queued at most. When the flight code cannot keep
+up for longer (it costs more than a period per frame: the backlog would grow without bound, and the
+commands' delay with it), the frames beyond are merged deliberately: their samples are pushed in time
+order (the sensor monitors see every one, with its time stamp) but the filters step once, on the next
+frame flown, as before this catch-up existed; counted as ``merged_frames`` and announced (STATUSTEXT
+WARNING once per episode)."""
+
+
 def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz, *, throttle=None,
-                   clock=time.monotonic, sleep=time.sleep, catchup_budget_s: float | None = None) -> str:
+                   clock=time.monotonic, sleep=time.sleep, catchup_budget_s: float | None = None,
+                   max_backlog: int = MAX_BACKLOG_FRAMES) -> str:
     """``throttle``: the test hook of :func:`loop_delay_hook` (None in flight); ``clock``, ``sleep``: the
-    scheduler's (injectable for tests); ``catchup_budget_s``: default CATCHUP_BUDGET_PERIODS periods.
+    scheduler's (injectable for tests); ``catchup_budget_s``: default CATCHUP_BUDGET_PERIODS periods;
+    ``max_backlog``: :data:`MAX_BACKLOG_FRAMES`.
 
     Every frame received is flown, oldest first (:func:`consume_frames`); a loop flies at least one and
     goes on while frames are queued and its catch-up budget lasts, then answers the newest it flew."""
@@ -217,7 +230,8 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     monitor = vehicle.overload
     pending: deque = deque()  # frames received, not flown yet (oldest first)
     state = {"last_frame_wall": clock(), "frame": None, "commands": None, "reason": None,
-             "caught_up": 0, "bursts": 0, "idle": 0, "first": True, "loop": 0, "backlog": 0}
+             "caught_up": 0, "bursts": 0, "idle": 0, "first": True, "loop": 0, "backlog": 0, "merged": 0,
+             "merged_run_until": -math.inf}
 
     def one_loop():
         start = clock()
@@ -241,6 +255,16 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
             return
         state["first"] = False
         state["backlog"] = max(state["backlog"], len(pending))
+        if len(pending) > max_backlog:  # the flight code cannot keep up: merge the oldest (MAX_BACKLOG_FRAMES)
+            if state["merged_run_until"] < now:
+                vehicle.event(4, f"real time: {len(pending)} frames queued, merging")  # MAV_SEVERITY_WARNING
+            state["merged_run_until"] = now + 1.0
+            n = vehicle.fc.af.n
+            while len(pending) > max_backlog:
+                frame = pending.popleft()
+                relay_sitl_text(vehicle, frame)
+                vehicle.push(decode_frame(frame, n))
+                state["merged"] += 1
         flown = 0
         while pending:
             newest = pending.popleft()
@@ -268,6 +292,7 @@ def _realtime_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, ra
     link.stats["catch_up_loops"] = state["bursts"]  # loops that flew more than one frame
     link.stats["max_backlog_frames"] = state["backlog"]  # the most frames queued at a loop's start
     link.stats["unflown_frames"] = len(pending)  # received but not flown when the run ended
+    link.stats["merged_frames"] = state["merged"]  # pushed without a loop of their own (MAX_BACKLOG_FRAMES)
     link.stats["overloads"] = monitor.entries
     link.stats["loops_without_frame"] = state["idle"]
     link.stats["nonfinite_commands"] = vehicle.nonfinite_commands

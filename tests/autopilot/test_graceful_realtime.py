@@ -149,12 +149,13 @@ def test_a_late_loop_flies_every_queued_frame_in_time_order_and_ends_where_on_ti
 
 def test_a_long_backlog_is_flown_over_several_loops_each_answering_the_newest_it_flew(frames):
     """With no catch-up budget every loop flies one frame: the backlog of the bursts waits for the next
-    loops (none dropped, order kept) and every loop answers the frame it flew."""
+    loops (none dropped, order kept; no bound on it here) and every loop answers the frame it flew."""
     ref, ref_est, ref_cmd = _on_time(frames)
     v = _vehicle()
     stop = {"flag": False}
     link = BurstLink(frames, _burst_sizes(len(frames)), stop, tail=len(frames))
-    _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None, catchup_budget_s=0.0)
+    _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None, catchup_budget_s=0.0,
+                   max_backlog=10**9)
     first_answers = {}
     for no, t_us, c in link.sent:
         first_answers.setdefault(no, c)
@@ -163,6 +164,28 @@ def test_a_long_backlog_is_flown_over_several_loops_each_answering_the_newest_it
     assert link.stats["caught_up_frames"] == 0 and link.stats["unflown_frames"] == 0
     assert link.stats["max_backlog_frames"] >= 12
     assert np.array_equal(v.fc.last_estimate.euler_rad, ref_est[-1].euler_rad)
+
+
+def test_a_backlog_beyond_its_bound_is_merged_deliberately_counted_and_announced(frames):
+    """One frame flown per loop against 2.2 arriving: the queue would grow without bound; beyond
+    max_backlog the oldest are merged (samples pushed in order, no loop of their own)."""
+    v = _vehicle()
+    pushed = []
+    real_push = v.push
+    v.push = lambda s: pushed.extend(x.t_s for x in s if isinstance(x, ImuSample)) or real_push(s)
+    stop = {"flag": False}
+    link = BurstLink(frames, _burst_sizes(len(frames)), stop, tail=len(frames))
+    _realtime_loop(v, link, None, v.loop_stats, stop, None, 1e9, 100.0, sleep=lambda s: None, catchup_budget_s=0.0,
+                   max_backlog=8)
+    st = link.stats
+    assert st["merged_frames"] > 0 and st["unflown_frames"] == 0
+    flown = {no for no, _, _ in link.sent}
+    assert len(flown) + st["merged_frames"] == len(frames)  # every frame flown or merged, none lost
+    answered = list(dict.fromkeys(no for no, _, _ in link.sent))
+    assert answered == sorted(answered)  # in time order
+    assert pushed == sorted(pushed) and len(pushed) == AF.n * len(frames)  # every sample pushed, in order
+    assert st["max_backlog_frames"] <= 8 + 12  # bounded: the bound plus one burst
+    assert any(t.endswith("frames queued, merging") for _, t in v.events)
 
 
 def test_loop_delay_hook_delays_its_pattern_only():
@@ -175,6 +198,19 @@ def test_loop_delay_hook_delays_its_pattern_only():
     for bad in ("1.3", "x@1%10", "1.3@10%10", "0@1%10", "1.3@%10"):
         with pytest.raises(ValueError, match="test-loop-delay"):
             loop_delay_hook(bad, 100.0)
+
+
+def test_the_loop_delay_hook_is_hidden_and_refused_in_lockstep():
+    import argparse
+
+    from autopilot.process import add_arguments, run
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert "test-loop-delay" not in parser.format_help()  # a test hook, not a flight option
+    assert parser.parse_args(["--test-loop-delay", "1.3@2,5,8%10"]).test_loop_delay == "1.3@2,5,8%10"
+    with pytest.raises(ValueError, match="add --realtime"):
+        run(AF, realtime=False, loop_delay="1.3@2,5,8%10", gcs=())
 
 
 # ---------------------------------------------------------------------------- non-finite numbers
