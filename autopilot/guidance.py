@@ -5,14 +5,8 @@ Per loop of period dt (discretised exactly for the first-order parts):
 - yaw rate fed to the inner loop: the paper's washout (``yaw_feedback='washout'``)
   r_fed = T_D s / (T_D s + 1) r (x' = (r - x)/T_D, r_fed = r - x; exact: x += (1 - exp(-dt/T_D)) (r - x));
   or (``yaw_feedback='coordinated'``, the default) the yaw rate relative to that of a coordinated turn at the
-  commanded bank, r_fed = r - g sin(Phi_cmd) / V (the commanded, not the estimated, bank: the estimate
-  is off by 1-5 deg in turns and turbulence). Findings (hale10): with the washout the formation turns
-  the wrong way (xi_bank > 0 banks it right but yaws it left: differential lift and drag over the 215 m
-  span beat the common rudder; a 95 deg command ended at -151 deg), the washout lets the spiral diverge
-  (demo3: 10 deg of bank within 50 s of calm flight) and the integral bank loop adds no instability only
-  up to K ~ 0.004 1/s. With the coordinated reference and the committed laws (integral action on r,
-  sitl.design.weights.SHAPED_SENSITIVITY) the inner loop holds the yaw rate of a coordinated turn at
-  the commanded bank: hale10 turns 95 deg at up to 0.53 deg/s, demo3 in ~200 s;
+  commanded bank, r_fed = r - g sin(Phi_cmd) / V (the commanded bank, not the estimated one). Why the
+  default is not the paper's washout: docs/flight-code-notes.md;
 - bank: with a law designed with the main aircraft's bank as an output (``bank_held``: the controller's
   inputs include ``e_phi``), the inner loop holds Phi_main at Phi_cmd with every surface, and the
   left/right pitch difference turns the formation: xi_bank = K_P e_r + x_i, dx_i/dt = K_I e_r, e_r =
@@ -26,7 +20,9 @@ Per loop of period dt (discretised exactly for the first-order parts):
   from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
   theta_left,cmd = theta_cmd + xi_bank, theta_right,cmd = theta_cmd - xi_bank;
 - turn feed-forward: the airspeed reference rises by TURN_V_FF x (half span) x g sin(Phi_cmd) / V, the
-  speed the inner wing tip loses in a coordinated turn at the commanded bank;
+  speed the inner wing tip loses in a coordinated turn at the commanded bank; it comes back down no faster
+  than AIRSPD_DEC (m/s^2), so the slow airspeed loop does not undershoot the cruise speed at the end of a
+  turn (rises are not limited: a faster reference is the safe side);
 - altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
   k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
 - heading law: Phi_cmd = HDG_FF atan(r_ref V / g) + k wrap(Psi_cmd - Psi), the first term the turn
@@ -99,6 +95,7 @@ class OuterLoops:
         self.x_wash = 0.0
         self.xi_bank = 0.0
         self._psi_ref_prev: float | None = None
+        self._v_ref: float | None = None
 
     @classmethod
     def from_summary(cls, params, theta_trim_rad: float, half_span_m: float, summary: dict, law_inputs
@@ -118,6 +115,7 @@ class OuterLoops:
         self.x_wash = float(yaw_rate_rad_s)
         self.xi_bank = 0.0
         self._psi_ref_prev = None
+        self._v_ref = None
 
     def pitch_command(self, h_cmd_m: float, h_m: float) -> float:
         lim = self.p.si("PITCH_LIM")
@@ -167,4 +165,7 @@ class OuterLoops:
         # coordinated yaw rate of the commanded bank, r = g sin(Phi_cmd) / V
         r_coord = G * math.sin(bank_cmd) / v
         v_ref = airspeed_cmd + self.p["TURN_V_FF"] * self.half_span_m * abs(r_coord)
+        if self._v_ref is not None and self.p["AIRSPD_DEC"] > 0.0:
+            v_ref = max(v_ref, self._v_ref - self.p["AIRSPD_DEC"] * dt_s)  # decreases rate-limited only
+        self._v_ref = v_ref
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

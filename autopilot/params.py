@@ -88,6 +88,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "coordinated turn at the heading reference's rate, atan(r_ref V / g)"),
     ParamDef("TURN_V_FF", "-", 0.0, 2.0, 1.0, "turn feed-forward on the airspeed reference: + TURN_V_FF x half "
              "span x the coordinated yaw rate at the commanded bank (keeps the inner wing tip's airspeed)"),
+    ParamDef("AIRSPD_DEC", "m/s/s", 0.0, 10.0, 0.01, "largest rate at which the airspeed reference comes back "
+             "down (after a turn's feed-forward or a lower speed command); 0: no limit"),
     ParamDef("TURN_ACC", "deg/s/s", 0.0, 10.0, 0.1, "largest change of the heading reference's rate (its turn "
              "starts and stops in YAW_RATE_MAX / TURN_ACC seconds); 0: the rate jumps to the turn rate"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),
@@ -129,7 +131,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("MIS_ITEM_TIMEOUT", "s", 0.2, 30.0, 1.5, "mission upload: wait for an item before requesting it again"),
     ParamDef("MIS_ITEM_RETRIES", "-", 0, 20, 5, "mission upload: repeated requests before the upload is given up",
              True),
-    # flight modes and navigation (autopilot/modes.py, autopilot/navigation.py)
+    # flight modes and navigation (autopilot/modes/, autopilot/navigation.py)
     ParamDef("INITIAL_MODE", "-", 0, 15, 7, "mode engaged once the estimate is ready: 0 MANUAL, 5 FBWA, "
              "7 CRUISE, 10 AUTO, 11 RTL, 12 LOITER, 15 GUIDED (ArduPlane numbers)", True),
     ParamDef("LOITER_CCW", "-", 0, 1, 0, "loiter direction: 0 clockwise, 1 counter-clockwise "
