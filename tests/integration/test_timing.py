@@ -1,7 +1,8 @@
 """Loop rate of the autopilot on the wall clock: SITL and autopilot in real time at speedup 1, and a
 forced slow loop counted as an overrun with its missed deadlines.
 
-Bounds are what a loaded 2-core machine holds (deadline rate within 1 %, at most 5 % missed); the strict numbers (p99 period
+Bounds are what a loaded 2-core machine holds (deadline rate within 1 %, missed deadlines below the overload threshold
+SCHED_OVR_PCT); the strict numbers (p99 period
 error, jitter) are measured by ``mba bench autopilot``, not asserted here.
 """
 
@@ -42,8 +43,11 @@ def test_real_time_at_speedup_1_holds_the_loop_rate(tmp_path):
     # (skipped, not run late), so loops + missed over the elapsed time is the schedule's rate, within 1 %
     elapsed_s = loop["period_mean_s"] * loop["loops"]
     assert abs((loop["loops"] + loop["missed"]) / elapsed_s - 100.0) < 1.0, loop
-    # a loaded 2-core machine misses some deadlines (1.1 % seen in CI); a starved loop misses far more
-    assert loop["missed"] <= 0.05 * (loop["loops"] + loop["missed"]), loop
+    # a loaded 2-core machine misses some deadlines: 1.1 % seen in CI while a loop flew only the newest frame,
+    # 5-13 % at load 1.4-4 since it flies every queued frame (#16 item 3: a loop that finds two frames of the
+    # free-running SITL clock flies both); the bound is the vehicle's own overload threshold SCHED_OVR_PCT
+    # (20 %: beyond it the autopilot declares an overload), a starved loop misses far more
+    assert loop["missed"] <= 0.20 * (loop["loops"] + loop["missed"]), loop
     assert loop["loops"] >= 0.92 * 100 * 25  # about every 10 ms of the run (start-up aside)
     # the laws ran on the SITL's frames: two free-running 100 Hz clocks, so some loops find no new frame
     # (they repeat the last commands) and the next finds two (the older one is skipped); 11 % seen
