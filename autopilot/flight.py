@@ -67,7 +67,8 @@ def mix(trim: np.ndarray, names: list[str], law_u) -> np.ndarray:
     d = dict(zip(names, law_u))
     c = np.array(trim, dtype=float)
     n = c.size // CHANNELS_PER_AIRCRAFT
-    c[THRUST::CHANNELS_PER_AIRCRAFT] += thrust_side(n) * d.get("thrust_diff", 0.0)
+    if "thrust_diff" in d:  # a law with the differential-thrust input (off by default)
+        c[THRUST::CHANNELS_PER_AIRCRAFT] += thrust_side(n) * d["thrust_diff"]
     for k in range(n):
         c[control_index(k, ELEVATOR)] += d[f"elevator_{k + 1}"]
         c[control_index(k, FLAP_L)] -= 0.5 * d[f"aileron_{k + 1}"]
