@@ -190,16 +190,18 @@ class FlightCode:
                 self.commands = self.trim.copy()
             return self.commands  # nothing trustworthy to fly on: hold the last (trim) commands
         if demand.kind == "guidance":
-            theta_cmd = self.outer.pitch_command(demand.altitude_m, est.altitude_m)
+            theta_cmd = self.outer.pitch_command(demand.altitude_m, est.altitude_m, demand.airspeed_m_s,
+                                                 est.airspeed_m_s)
+            dh = demand.altitude_m - est.altitude_m
             bank_cmd = self.outer.bank_command(demand.heading_rad, est.heading_rad, est.airspeed_m_s, self.dt_s)
         elif demand.kind == "attitude":
-            theta_cmd, bank_cmd = float(demand.pitch_rad), float(demand.bank_rad)
+            theta_cmd, bank_cmd, dh = float(demand.pitch_rad), float(demand.bank_rad), 0.0
             self.outer.bank_command(est.heading_rad, est.heading_rad, est.airspeed_m_s)  # forget the reference
         else:
             raise ValueError(f"unknown demand kind {demand.kind!r}")
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
-                             airspeed_cmd=demand.airspeed_m_s)
+                             airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh)
         self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
         ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed,

@@ -23,8 +23,16 @@ Per loop of period dt (discretised exactly for the first-order parts):
   speed the inner wing tip loses in a coordinated turn at the commanded bank; it comes back down no faster
   than AIRSPD_DEC (m/s^2), so the slow airspeed loop does not undershoot the cruise speed at the end of a
   turn (rises are not limited: a faster reference is the safe side);
-- altitude law: theta_cmd = theta_trim + k_TH (H_cmd - H), |theta_cmd - theta_trim| <= PITCH_LIM, with
-  k_TH = PITCH_LIM / ALT_ERR_FULL (5 m of error commands the full 2 deg);
+- altitude law, energy-shared as TECS (Lambregts) in this cascade, where pitch and airspeed are inner-loop
+  references and thrust is the inner loop's: the specific energies in metres, dH = H_cmd - H and (V/g) dV
+  (dV = V_ref - V); pitch corrects their balance, theta_cmd = theta_trim + k_TH e_B / 2, e_B = (2 - w) dH
+  - w (V/g) dV (w = TECS_SPDWEIGHT: 0 the height alone, 1 both alike, 2 the speed alone), |theta_cmd -
+  theta_trim| <= PITCH_LIM, k_TH = PITCH_LIM / ALT_ERR_FULL; and the inner loop's airspeed reference rises
+  by TECS_THR_HGT (g/V) dH (within TECS_THR_VLIM), so that the thrust answers the total-energy error dH +
+  (V/g) dV rather than the speed error alone. Why: hale10's 30 N of spare thrust per engine sustain a
+  climb of only ~0.25 m/s, so a height error held by pitch alone is paid in airspeed, which the slow
+  thrust loop restores late: in turbulence the two swing against each other with a period of ~250 s
+  (docs/design-notes.md);
 - heading law: Phi_cmd = HDG_FF atan(r_ref V / g) + k wrap(Psi_cmd - Psi), the first term the turn
   feed-forward (r_ref: the rate of the slewed heading reference), k = HDG_K, capped by the controller's
   designed heading gain
@@ -117,10 +125,22 @@ class OuterLoops:
         self._psi_ref_prev = None
         self._v_ref = None
 
-    def pitch_command(self, h_cmd_m: float, h_m: float) -> float:
+    def pitch_command(self, h_cmd_m: float, h_m: float, airspeed_cmd_m_s: float | None = None,
+                      airspeed_m_s: float | None = None) -> float:
+        """Altitude law (rad): theta_trim + k_TH e_B / 2 within PITCH_LIM, e_B = (2 - w) dH - w (V/g) dV the
+        energy-balance error in metres (w = TECS_SPDWEIGHT; dH = H_cmd - H, m; dV = V_ref - V, m/s, V_ref the
+        last loop's airspeed reference, turn feed-forward included, or ``airspeed_cmd_m_s``). w = 0: the
+        height alone (dV unused)."""
         lim = self.p.si("PITCH_LIM")
         k_th = lim / self.p["ALT_ERR_FULL"]
-        return self.theta_trim + max(-lim, min(lim, k_th * (h_cmd_m - h_m)))
+        w = self.p["TECS_SPDWEIGHT"]
+        e_b = 2.0 * (h_cmd_m - h_m)
+        if w > 0.0 and airspeed_m_s is not None:
+            v_ref = self._v_ref if self._v_ref is not None else airspeed_cmd_m_s
+            if v_ref is not None:
+                v = max(airspeed_m_s, 1.0)
+                e_b = (2.0 - w) * (h_cmd_m - h_m) - w * (v / G) * (v_ref - airspeed_m_s)
+        return self.theta_trim + max(-lim, min(lim, 0.5 * k_th * e_b))
 
     def bank_command(self, psi_cmd_rad: float, psi_rad: float, airspeed_m_s: float, dt_s: float | None = None
                      ) -> float:
@@ -138,8 +158,10 @@ class OuterLoops:
         return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
-             bank_cmd: float, airspeed_cmd: float) -> OuterCommands:
-        """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references."""
+             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0) -> OuterCommands:
+        """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references.
+        ``altitude_error_m`` (H_cmd - H, m; 0 when no altitude is held) moves the airspeed reference the
+        inner loop sees by TECS_THR_HGT (g/V) dH (module docstring)."""
         v = max(airspeed_m_s, 1.0)
         a = 1.0 - math.exp(-dt_s / self.p["WASHOUT_TD"])
         self.x_wash += a * (yaw_rate - self.x_wash)
@@ -168,4 +190,8 @@ class OuterLoops:
         if self._v_ref is not None and self.p["AIRSPD_DEC"] > 0.0:
             v_ref = max(v_ref, self._v_ref - self.p["AIRSPD_DEC"] * dt_s)  # decreases rate-limited only
         self._v_ref = v_ref
+        k_e = self.p["TECS_THR_HGT"]
+        if k_e > 0.0:  # total-energy error as a speed: thrust answers a height error too
+            v_lim = self.p["TECS_THR_VLIM"]
+            v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * altitude_error_m / v))
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

@@ -80,6 +80,14 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),
+    ParamDef("TECS_SPDWEIGHT", "-", 0.0, 2.0, 0.0, "speed weight w of the pitch law (as ArduPilot's TECS): pitch "
+             "corrects the energy balance (2 - w) dH - w (V/g) dV over 2; 0: pitch holds height only, 1: height "
+             "and speed equally, 2: speed only"),
+    ParamDef("TECS_THR_HGT", "-", 0.0, 2.0, 0.0, "share of the height error the airspeed loop (thrust) answers: "
+             "the inner loop's airspeed reference rises by TECS_THR_HGT (g/V) dH, the total-energy error as a "
+             "speed, within TECS_THR_VLIM"),
+    ParamDef("TECS_THR_VLIM", "m/s", 0.0, 10.0, 1.0, "largest change of the airspeed reference from the height "
+             "error (TECS_THR_HGT)"),
     ParamDef("ALT_RATE_MAX", "m/s", 0.0, 20.0, 0.25, "largest climb or descent rate of the altitude reference: a "
              "new altitude target is approached along a ramp at this rate, within what the spare thrust sustains "
              "(hale10: about 0.34 m/s), so the climb does not trade the airspeed margin; 0: the target is a step"),
