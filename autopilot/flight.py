@@ -201,7 +201,8 @@ class FlightCode:
             raise ValueError(f"unknown demand kind {demand.kind!r}")
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
-                             airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh)
+                             airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh,
+                             climb_rate_m_s=-float(est.velocity_ned_m_s[2]))
         self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
         ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed,

@@ -24,12 +24,13 @@ Per loop of period dt (discretised exactly for the first-order parts):
   than AIRSPD_DEC (m/s^2), so the slow airspeed loop does not undershoot the cruise speed at the end of a
   turn (rises are not limited: a faster reference is the safe side);
 - altitude law, energy-shared as TECS (Lambregts) in this cascade, where pitch and airspeed are inner-loop
-  references and thrust is the inner loop's: the specific energies in metres, dH = H_cmd - H and (V/g) dV
-  (dV = V_ref - V); pitch corrects their balance, theta_cmd = theta_trim + k_TH e_B / 2, e_B = (2 - w) dH
-  - w (V/g) dV (w = TECS_SPDWEIGHT: 0 the height alone, 1 both alike, 2 the speed alone), |theta_cmd -
+  references and thrust is the inner loop's: the specific energies in metres, dH = H_cmd - H and dK = (V_ref^2 -
+  V^2) / 2g ~ (V/g) dV; pitch corrects their balance, theta_cmd = theta_trim + k_TH e_B / 2, e_B = (2 - w)
+  dH - w dK (w = TECS_SPDWEIGHT: 0 the height alone, 1 both alike, 2 the speed alone), |theta_cmd -
   theta_trim| <= PITCH_LIM, k_TH = PITCH_LIM / ALT_ERR_FULL; and the inner loop's airspeed reference rises
-  by TECS_THR_HGT (g/V) dH (within TECS_THR_VLIM), so that the thrust answers the total-energy error dH +
-  (V/g) dV rather than the speed error alone. Why: hale10's 30 N of spare thrust per engine sustain a
+  by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt) (within TECS_THR_VLIM; the climb-rate term damps the
+  energy loop, whose thrust integrates the airspeed error), so that the thrust answers the total-energy error dH + dK
+  rather than the speed error alone. Why: hale10's 30 N of spare thrust per engine sustain a
   climb of only ~0.25 m/s, so a height error held by pitch alone is paid in airspeed, which the slow
   thrust loop restores late: in turbulence the two swing against each other with a period of ~250 s
   (docs/design-notes.md);
@@ -127,19 +128,18 @@ class OuterLoops:
 
     def pitch_command(self, h_cmd_m: float, h_m: float, airspeed_cmd_m_s: float | None = None,
                       airspeed_m_s: float | None = None) -> float:
-        """Altitude law (rad): theta_trim + k_TH e_B / 2 within PITCH_LIM, e_B = (2 - w) dH - w (V/g) dV the
-        energy-balance error in metres (w = TECS_SPDWEIGHT; dH = H_cmd - H, m; dV = V_ref - V, m/s, V_ref the
-        last loop's airspeed reference, turn feed-forward included, or ``airspeed_cmd_m_s``). w = 0: the
-        height alone (dV unused)."""
+        """Altitude law (rad): theta_trim + k_TH e_B / 2 within PITCH_LIM, e_B = (2 - w) dH - w (V_ref^2 -
+        V^2) / 2g the energy-balance error in metres (w = TECS_SPDWEIGHT; dH = H_cmd - H, m; V the airspeed,
+        V_ref the last loop's airspeed reference, turn feed-forward included, or ``airspeed_cmd_m_s``, m/s).
+        w = 0: the height alone (the airspeed unused)."""
         lim = self.p.si("PITCH_LIM")
         k_th = lim / self.p["ALT_ERR_FULL"]
         w = self.p["TECS_SPDWEIGHT"]
         e_b = 2.0 * (h_cmd_m - h_m)
         if w > 0.0 and airspeed_m_s is not None:
             v_ref = self._v_ref if self._v_ref is not None else airspeed_cmd_m_s
-            if v_ref is not None:
-                v = max(airspeed_m_s, 1.0)
-                e_b = (2.0 - w) * (h_cmd_m - h_m) - w * (v / G) * (v_ref - airspeed_m_s)
+            if v_ref is not None:  # specific kinetic energy error (V_ref^2 - V^2) / 2g, m
+                e_b = (2.0 - w) * (h_cmd_m - h_m) - w * (v_ref * v_ref - airspeed_m_s * airspeed_m_s) / (2.0 * G)
         return self.theta_trim + max(-lim, min(lim, 0.5 * k_th * e_b))
 
     def bank_command(self, psi_cmd_rad: float, psi_rad: float, airspeed_m_s: float, dt_s: float | None = None
@@ -158,10 +158,12 @@ class OuterLoops:
         return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
-             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0) -> OuterCommands:
+             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0, climb_rate_m_s: float = 0.0
+             ) -> OuterCommands:
         """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references.
-        ``altitude_error_m`` (H_cmd - H, m; 0 when no altitude is held) moves the airspeed reference the
-        inner loop sees by TECS_THR_HGT (g/V) dH (module docstring)."""
+        ``altitude_error_m`` (H_cmd - H, m; 0 when no altitude is held) and ``climb_rate_m_s`` (dH/dt, m/s
+        up) move the airspeed reference the inner loop sees by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt)
+        (module docstring)."""
         v = max(airspeed_m_s, 1.0)
         a = 1.0 - math.exp(-dt_s / self.p["WASHOUT_TD"])
         self.x_wash += a * (yaw_rate - self.x_wash)
@@ -193,5 +195,6 @@ class OuterLoops:
         k_e = self.p["TECS_THR_HGT"]
         if k_e > 0.0:  # total-energy error as a speed: thrust answers a height error too
             v_lim = self.p["TECS_THR_VLIM"]
-            v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * altitude_error_m / v))
+            dh = altitude_error_m - self.p["TECS_THR_HDOT"] * climb_rate_m_s
+            v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)

@@ -63,6 +63,37 @@ def test_altitude_law_commands_the_full_two_degrees_at_five_metres():
     assert ol.pitch_command(900.0, 1000.0) == pytest.approx(0.05 - 2 * DEG)
 
 
+def test_energy_balance_pitch_law_leaves_a_total_energy_deficit_to_the_thrust():
+    """TECS_SPDWEIGHT 1: a height deficit dH with a speed deficit of the same specific energy ((V_ref^2 -
+    V^2) / 2 = g dH: a total-energy deficit, the thrust's to answer) commands the trim pitch; the height
+    deficit alone, or a speed surplus of that energy alone, commands half the height-only law's pitch up."""
+    v, g = 33.15, 9.80665
+    p = ParamStore()
+    p.set("TECS_SPDWEIGHT", 1.0)
+    ol = OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+    dh = 2.0
+    assert ol.pitch_command(1000.0 + dh, 1000.0, v, math.sqrt(v * v - 2 * g * dh)) == pytest.approx(0.05, abs=1e-12)
+    assert ol.pitch_command(1000.0 + dh, 1000.0, v, v) == pytest.approx(0.05 + 0.5 * 0.4 * dh * DEG)
+    assert ol.pitch_command(1000.0, 1000.0, v, math.sqrt(v * v + 2 * g * dh)) == pytest.approx(0.05 + 0.5 * 0.4 * dh * DEG)
+    p.set("TECS_SPDWEIGHT", 2.0)  # the speed alone: a height error commands nothing
+    assert ol.pitch_command(1000.0 + dh, 1000.0, v, v) == pytest.approx(0.05, abs=1e-12)
+    p.set("TECS_SPDWEIGHT", 0.0)  # the height alone, whatever the speed
+    assert ol.pitch_command(1000.0 + dh, 1000.0, v, v - 3.0) == ol.pitch_command(1000.0 + dh, 1000.0)
+
+
+def test_height_error_moves_the_airspeed_reference_by_its_energy_within_the_limit():
+    v, g = 33.15, 9.80665
+    p = ParamStore()
+    p.set("TECS_THR_HGT", 0.5)
+    p.set("TECS_THR_VLIM", 1.0)
+    ol = OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+    kw = dict(yaw_rate=0.0, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=0.0, airspeed_cmd=v)
+    assert ol.step(0.01, altitude_error_m=2.0, **kw).airspeed == pytest.approx(v + 0.5 * g * 2.0 / v, rel=1e-12)
+    assert ol.step(0.01, altitude_error_m=-50.0, **kw).airspeed == pytest.approx(v - 1.0, rel=1e-12)
+    p.set("TECS_THR_HGT", 0.0)
+    assert ol.step(0.01, altitude_error_m=-50.0, **kw).airspeed == v
+
+
 def test_heading_law_wraps_and_respects_the_yaw_rate_limit():
     ol = loops()
     p = ParamStore()
