@@ -179,11 +179,29 @@ def cruise_airspeed_m_s(params, design_airspeed_m_s: float) -> float:
     return float(v) if v > 0 else float(design_airspeed_m_s)
 
 
+def airframe_defaults_path(airframe_name: str) -> Path:
+    """``params/airframes/NAME.parm``: the airframe's own parameter defaults, applied over the built-in ones
+    (as ArduPilot SITL's ``Tools/autotest/default_params/<frame>.parm``); the file need not exist."""
+    from autopilot.interface.airframe import airframes_dir
+
+    return airframes_dir() / f"{airframe_name}.parm"
+
+
 class ParamStore:
     """Current values of every parameter (degrees at this edge), validated on every change."""
 
     def __init__(self):
         self.values = {p.name: float(p.default) for p in DEFINITIONS}
+
+    @classmethod
+    def for_airframe(cls, airframe_name: str) -> "ParamStore":
+        """The built-in defaults with the airframe's defaults file over them (:func:`airframe_defaults_path`;
+        a bad file is refused naming file, line and reason)."""
+        store = cls()
+        path = airframe_defaults_path(airframe_name)
+        if path.is_file():
+            store.load_parm(path)
+        return store
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]

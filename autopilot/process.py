@@ -106,9 +106,10 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
 
 
 def build_vehicle(af, *, controller_path=None, state_dir=None, params_file=None) -> Vehicle:
-    """The vehicle of ``af``: parameters from the state folder (checked, :func:`check_state_file`), then
+    """The vehicle of ``af``: the built-in parameter defaults, the airframe's defaults file over them
+    (:func:`autopilot.params.airframe_defaults_path`), then the state folder's (checked, :func:`check_state_file`), then
     ``params_file``; the controller file ``controller_path`` (default the airframe's)."""
-    params = ParamStore()
+    params = ParamStore.for_airframe(af.name)
     state = Path(state_dir) if state_dir else None
     if state is not None:
         state.mkdir(parents=True, exist_ok=True)

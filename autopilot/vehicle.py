@@ -70,7 +70,7 @@ class Vehicle:
                  state_dir: Path | None = None):
         from .gcs.telemetry import TelemetryScheduler
 
-        self.params = params or ParamStore()
+        self.params = params or ParamStore.for_airframe(af.name)
         self.fc = FlightCode(af, self.params, controller_path=controller_path)
         self.apm_compat = bool(self.params["GCS_APM_COMPAT"])
         self.mission = Mission(home_item=self.apm_compat)

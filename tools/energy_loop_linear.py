@@ -117,7 +117,10 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
         rows.append((t, H - h_cmd, V, u[it] + trim_u[4], bool(law.saturated[it]), dphi, psi, oc.airspeed, theta_cmd))
         if every_s and k % int(round(every_s / dt)) == 0:
             print(f"  t {t:6.1f}  dH {H - h_cmd:7.2f}  V {V:6.2f}  V_ref {oc.airspeed:6.2f}  T {u[it] + trim_u[4]:6.1f}  "
-                  f"theta_cmd {math.degrees(theta_cmd):5.2f}  dPhi {math.degrees(dphi):5.2f}  psi {math.degrees(psi):6.2f}")
+                  f"theta_cmd {math.degrees(theta_cmd):5.2f}  dPhi {math.degrees(dphi):5.2f}  psi {math.degrees(psi):6.2f}  "
+                  f"Phi_cmd {math.degrees(oc.bank_cmd):5.2f}  Phi {math.degrees(y[iy['phi']]):5.2f}  "
+                  f"r {math.degrees(y[iy['r']]):6.3f}  xi {math.degrees(oc.xi_bank):5.2f}  "
+                  f"rudder {math.degrees(u[law_names.index('rudder')]):6.1f}  limited {int(law.saturated.sum())}")
         x = A @ x + B @ u_in
         if not np.all(np.isfinite(x)) or abs(H - h_cmd) > 1e4:
             break
@@ -137,7 +140,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     af = load_airframe(a.airframe)
     Gd, cf, tr, law_names = closed_loop_parts(af, a.controller)
-    p = ParamStore()
+    p = ParamStore.for_airframe(af.name)
     for kv in a.set:
         name, value = kv.split("=")
         p.set(name, float(value))

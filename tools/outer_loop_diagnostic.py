@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     af = with_aero(load_airframe(a.airframe), a.aero) if a.aero else load_airframe(a.airframe)
     m = af.root_index
     sim = Simulator(af, seed=a.seed, scenario=turbulence_scenario(a.turbulence, 12.0) if a.turbulence else None)
-    p = ParamStore()
+    p = ParamStore.for_airframe(af.name)
     for kv in a.set:
         k, v = kv.split("=")
         p.set(k, float(v))

@@ -189,10 +189,10 @@ def _outer_probe(p):
     for err in (0.3, 0.01):
         ol = OuterLoops(p, 0.05, HALF_SPAN, yaw_feedback="washout", bank_kp=1.0)
         for k in range(60):  # the heading error steps down at k = 30 (the turn's airspeed feed-forward ends)
-            theta = ol.pitch_command(20002.0, 20000.0)
+            theta = ol.pitch_command(20002.0, 20000.0, 33.15, 33.0)
             bank = ol.bank_command((err if k < 30 else 0.0) + 0.0001 * k, 0.0, 33.15, 0.01)
             c = ol.step(0.01, yaw_rate=0.01, bank=0.0, airspeed_m_s=33.15, theta_cmd=theta, bank_cmd=bank,
-                        airspeed_cmd=33.15)
+                        airspeed_cmd=33.15, altitude_error_m=2.0, climb_rate_m_s=0.1)
             out.append(list(vars(c).values()))
     return np.array(out)
 
@@ -262,10 +262,12 @@ LIVE_CHANGES = {
     "AIRSPD_CRUISE": 30.0, "LOITER_RAD": 8000.0, "WP_RADIUS": 2000.0, "FS_GCS_TIMEOUT": 20.0,
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
-    "ALT_RATE_MAX": 0.0, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0}
+    "ALT_RATE_MAX": 0.0, "TECS_SPDWEIGHT": 1.0, "TECS_THR_HGT": 1.0, "TECS_THR_HDOT": 10.0, "TECS_THR_VLIM": 0.5, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0}
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
-          "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN"}
+          "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN", "TECS_SPDWEIGHT", "TECS_THR_HGT",
+          "TECS_THR_HDOT", "TECS_THR_VLIM"}
+_NEEDS_THR_HGT = {"TECS_THR_HDOT", "TECS_THR_VLIM"}  # act through TECS_THR_HGT (0 by default)
 
 
 def test_every_live_parameter_has_a_behaviour_probe():
@@ -285,8 +287,14 @@ def test_each_live_parameter_changes_behaviour(feed, name):
             return _rc_probe(p)
         return _mode_probe(p)
 
-    a, ta = probe(ParamStore())
-    p = ParamStore()
+    def base():
+        p = ParamStore()
+        if name in _NEEDS_THR_HGT:
+            p.set("TECS_THR_HGT", 1.0)
+        return p
+
+    a, ta = probe(base())
+    p = base()
     p.set(name, LIVE_CHANGES[name])
     b, tb = probe(p)
     assert not (np.array_equal(a, b) and ta == tb), f"{name} = {LIVE_CHANGES[name]} changed nothing"
