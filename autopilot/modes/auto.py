@@ -74,41 +74,41 @@ class Auto(Mode):
         ``last`` is accepted only as 0 or the last item (the mission runs to its end)."""
         mm = self.mm
         if not finite(first, last) or first != int(first) or last != int(last):
-            return mm._refuse(DENIED, "mission start: items must be integers")
+            return mm.refuse(DENIED, "mission start: items must be integers")
         first, last = int(first), int(last)
         if mm.mission is None or not getattr(mm.mission, "items", None):
-            return mm._refuse(DENIED, "mission start: no mission")
+            return mm.refuse(DENIED, "mission start: no mission")
         n = len(mm.mission.items)
         if not 0 <= first < n:
-            return mm._refuse(DENIED, f"mission start: no item {first}")
+            return mm.refuse(DENIED, f"mission start: no item {first}")
         if last not in (0, n - 1) and not (last >= n):
-            return mm._refuse(DENIED, "mission start: only the whole mission can run (last item 0)")
+            return mm.refuse(DENIED, "mission start: only the whole mission can run (last item 0)")
         why = self.why_not()
         if why is not None:
-            return mm._refuse(TEMP_REJECTED if "not ready" in why or "no position" in why else DENIED,
-                              f"mission start refused: {why}")
+            return mm.refuse(TEMP_REJECTED if "not ready" in why or "no position" in why else DENIED,
+                             f"mission start refused: {why}")
         self.jumps = {}
         self.set_mission_current(max(first, self.start_seq()))
         if mm.mode == AUTO:
             self.begin()
             mm.event(NOTICE, f"mission restarted at item {mm.current_seq}")
         else:
-            mm._enter(AUTO, "by the ground station")
+            mm.enter(AUTO, "by the ground station")
         return ACCEPTED, ""
 
     def set_current(self, seq: int) -> tuple[int, str]:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next item; in AUTO the leg restarts from here."""
         mm = self.mm
         if not finite(seq) or seq != int(seq):
-            return mm._refuse(DENIED, "set current: item must be an integer")
+            return mm.refuse(DENIED, "set current: item must be an integer")
         seq = int(seq)
         if mm.mission is None or not 0 <= seq < len(getattr(mm.mission, "items", ())):
-            return mm._refuse(DENIED, f"set current: no item {seq}")
+            return mm.refuse(DENIED, f"set current: no item {seq}")
         if seq < self.start_seq():
             seq = self.start_seq()  # item 0 is home: restart
             self.jumps = {}
         self.set_mission_current(seq)
-        if mm.mode == AUTO and mm._est is not None:
+        if mm.mode == AUTO and mm.estimate is not None:
             self.begin()
         mm.event(INFO, f"mission: current item {seq}")
         return ACCEPTED, ""
@@ -161,7 +161,7 @@ class Auto(Mode):
         mm = self.mm
         if mm.current_seq < self.start_seq():
             self.set_mission_current(self.start_seq())
-        est = mm._est
+        est = mm.estimate
         self.leg_start = (est.lat_rad, est.lon_rad)
         self.item_seq = None
 
@@ -187,8 +187,7 @@ class Auto(Mode):
     def advance(self, seq: int, reached: bool) -> None:
         mm = self.mm
         if reached:
-            mm.reached_seq = seq
-            mm._reached.append(seq)
+            mm.item_reached(seq)
         self.item_seq = None
         self.set_current_safe(seq + 1)
 
@@ -237,11 +236,12 @@ class Auto(Mode):
         if self.done or mm.current_seq >= len(items):
             mm.event(NOTICE, "mission complete")
             mm.enter_or_cruise(RTL, "mission complete")
-        elif mm._mode == AUTO:
+        elif mm.mode == AUTO:
             mm.enter_or_cruise(LOITER, "mission: no navigation item")
-        if mm._mode in (LOITER, RTL, GUIDED):
-            return mm._active.heading(est)
-        return mm._hdg if math.isfinite(mm._hdg) else est.heading_rad
+        if mm.mode in (LOITER, RTL, GUIDED):
+            return mm.active.heading(est)
+        hdg = mm.targets.heading_rad
+        return hdg if math.isfinite(hdg) else est.heading_rad
 
     def do_jump(self, it) -> None:
         seq = it.seq
@@ -262,12 +262,12 @@ class Auto(Mode):
         mm = self.mm
         speed = float(it.param2)
         if speed == -2.0:
-            mm._speed = None
+            mm.targets.airspeed_m_s = None
             mm.event(INFO, f"mission: airspeed {mm.speed_target_m_s:.2f} m/s (default)")
             return
         if speed == -1.0:
             return
-        est = mm._est
+        est = mm.estimate
         if int(it.param1) == 1 and est is not None and est.wind_valid:  # ground speed: less the tail wind
             w = est.wind_ned_m_s
             speed -= float(w[0] * math.cos(est.heading_rad) + w[1] * math.sin(est.heading_rad))
@@ -279,7 +279,7 @@ class Auto(Mode):
         """(done, heading) of the current navigation item."""
         mm = self.mm
         lat, lon, alt = self.target
-        mm._alt = alt
+        mm.targets.altitude_m = alt
         if self.circle is not None:
             c = self.circle
             heading = fly_circle(mm, est, c)
@@ -288,7 +288,7 @@ class Auto(Mode):
             if it.command == _LTURNS:
                 return c.swept >= 2.0 * math.pi * max(float(it.param1), 0.0), heading
             if it.command == _LTIME:
-                return mm._t - c.t0 >= max(float(it.param1), 0.0), heading
+                return mm.time_s - c.t0 >= max(float(it.param1), 0.0), heading
             return False, heading
         v, wind = mm.airspeed(est), mm.wind(est)
         look = mm.min_radius()

@@ -3,9 +3,11 @@
 A mode (ArduPlane's ``mode.h``) is entered, updated once per loop and exited; its ``update`` returns the
 :class:`autopilot.messages.Demand` the control laws hold, and it answers the ground station's requests
 that concern it (altitude, heading, airspeed changes; GUIDED its target point, AUTO the mission commands)
-with ``(MAV_RESULT, reason)``. Modes act on their :class:`ModeManager`
-(``mm``), which holds the targets every mode shares (altitude, heading, airspeed, the slewed heading
-command, home) and the helpers they use. Angles rad, lengths m, altitudes m above MSL, times s.
+with ``(MAV_RESULT, reason)``. Modes act on their :class:`ModeManager` (``mm``) through its public
+interface only: the targets every mode shares and their references (``mm.targets``,
+:class:`.targets.GuidanceTargets`), ``mm.estimate``, ``mm.ready``, ``mm.time_s``, home, the sticks, and the
+calls ``mm.refuse``, ``mm.enter``, ``mm.guidance``, ``mm.restart_slew``, ``mm.item_reached``. Angles rad,
+lengths m, altitudes m above MSL, times s.
 """
 
 from __future__ import annotations
@@ -60,10 +62,10 @@ class Mode:
         """Why the mode cannot be entered now (None: it can): a ready estimate, and for the navigation
         modes a position and home."""
         mm = self.mm
-        if not mm._ready or mm._est is None:
+        if not mm.ready or mm.estimate is None:
             return f"{self.name}: estimate not ready"
         if self.needs_position:
-            if not mm._est.position_valid:
+            if not mm.estimate.position_valid:
                 return f"{self.name}: no position estimate"
             if mm.home is None:
                 return f"{self.name}: no home"
@@ -81,13 +83,13 @@ class Mode:
 
     def change_altitude(self, alt_m: float) -> tuple[int, str]:
         """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: hold ``alt_m`` (m MSL)."""
-        return self.mm._refuse(DENIED, f"change altitude: not in {self.name} (CRUISE, LOITER, GUIDED, RTL)")
+        return self.mm.refuse(DENIED, f"change altitude: not in {self.name} (CRUISE, LOITER, GUIDED, RTL)")
 
     def change_heading(self, heading_rad: float, course: bool) -> tuple[int, str]:
         """GUIDED_CHANGE_HEADING: hold ``heading_rad`` (``course``: as ground course)."""
-        return self.mm._refuse(DENIED, f"change heading: not in {self.name} (CRUISE or GUIDED)")
+        return self.mm.refuse(DENIED, f"change heading: not in {self.name} (CRUISE or GUIDED)")
 
     def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
         """DO_CHANGE_SPEED: fly ``airspeed_m_s`` (m/s), kept across modes."""
-        self.mm._speed = float(airspeed_m_s)
+        self.mm.targets.airspeed_m_s = float(airspeed_m_s)
         return ACCEPTED, ""

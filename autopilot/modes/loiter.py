@@ -62,14 +62,14 @@ def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
     if c.approach:  # straight to the centre; the circle once it is reached, passed or a lap time is over
         dist, bearing = math.hypot(*centre), math.atan2(centre[1], centre[0])
         ahead = abs(wrap_pi(bearing - est.ground_course_rad)) < 0.5 * math.pi
-        c.approach_t0 = mm._t if c.approach_t0 is None else c.approach_t0
+        c.approach_t0 = mm.time_s if c.approach_t0 is None else c.approach_t0
         lap_s = 2.0 * math.pi * radius / max(v, 1.0)
-        if dist <= mm.p["WP_RADIUS"] or (c.approach_ahead and not ahead) or mm._t - c.approach_t0 > lap_s:
+        if dist <= mm.p["WP_RADIUS"] or (c.approach_ahead and not ahead) or mm.time_s - c.approach_t0 > lap_s:
             c.approach = False
             mm.event(INFO, "point reached: circling it")
         else:
             c.approach_ahead |= ahead
-            mm._alt = c.alt
+            mm.targets.altitude_m = c.alt
             mm.wp_dist_m, mm.target_bearing_rad, mm.xtrack_error_m = dist, nav.wrap_2pi(bearing), 0.0
             return nav.heading_for_course(bearing, v, wind)[0]
     course, err, _ = nav.loiter_course((0.0, 0.0), centre, radius, c.direction, look, 0.0)
@@ -78,13 +78,13 @@ def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
     h2, _ = nav.heading_for_course(course + 1e-3, v, wind)
     dpsi_dchi = wrap_pi(h2 - heading) / 1e-3
     lead = ff * dpsi_dchi * nav.heading_time_constant(mm.p, v)
-    mm._alt = c.alt
+    mm.targets.altitude_m = c.alt
     mm.wp_dist_m = math.hypot(*centre)
     mm.target_bearing_rad = nav.wrap_2pi(math.atan2(centre[1], centre[0]))
     mm.xtrack_error_m = err
     gamma = math.atan2(-centre[1], -centre[0])
     if not c.established and abs(err) <= max(mm.p["WP_RADIUS"], nav.ON_CIRCLE_FRACTION * radius):
-        c.established, c.t0, c.gamma = True, mm._t, gamma
+        c.established, c.t0, c.gamma = True, mm.time_s, gamma
     elif c.established:
         c.swept += c.direction * wrap_pi(gamma - c.gamma)
         c.gamma = gamma
@@ -96,7 +96,7 @@ def fly_circle(mm, est, c: Circle, arrival: str | None = None) -> float:
 
 def set_altitude(mm, alt_m: float, circle: Circle | None = None) -> tuple[int, str]:
     """Take the altitude target ``alt_m`` (m MSL; also the altitude of ``circle``)."""
-    mm._alt = float(alt_m)
+    mm.targets.altitude_m = float(alt_m)
     if circle is not None:
         circle.alt = float(alt_m)
     mm.event(INFO, f"altitude target {alt_m:.1f} m")
@@ -105,19 +105,21 @@ def set_altitude(mm, alt_m: float, circle: Circle | None = None) -> tuple[int, s
 
 def set_heading(mm, heading_rad: float, course: bool) -> tuple[int, str]:
     """Take the heading target ``heading_rad`` (``course``: as ground course); restart the slew when the
-    new target lies behind the heading command (:meth:`ModeManager._restart_slew`)."""
-    mm._hdg, mm._hdg_course = nav.wrap_2pi(float(heading_rad)), bool(course)
-    mm._restart_slew(mm._hdg)
-    mm.event(INFO, f"{'course' if course else 'heading'} target {math.degrees(mm._hdg):.1f} deg")
+    new target lies behind the heading reference (:meth:`ModeManager.restart_slew`)."""
+    tg = mm.targets
+    tg.heading_rad, tg.course = nav.wrap_2pi(float(heading_rad)), bool(course)
+    mm.restart_slew(tg.heading_rad)
+    mm.event(INFO, f"{'course' if course else 'heading'} target {math.degrees(tg.heading_rad):.1f} deg")
     return ACCEPTED, ""
 
 
 def hold_heading(mm, est, dt: float) -> Demand:
     """The guidance demand holding ``mm``'s heading target (as ground course: crabbed into the wind)."""
-    hdg = mm._hdg
-    if mm._hdg_course:
-        hdg = nav.heading_for_course(mm._hdg, mm.airspeed(est), mm.wind(est))[0]
-    mm.target_bearing_rad, mm.wp_dist_m, mm.xtrack_error_m = mm._hdg, 0.0, 0.0
+    tg = mm.targets
+    hdg = tg.heading_rad
+    if tg.course:
+        hdg = nav.heading_for_course(tg.heading_rad, mm.airspeed(est), mm.wind(est))[0]
+    mm.target_bearing_rad, mm.wp_dist_m, mm.xtrack_error_m = tg.heading_rad, 0.0, 0.0
     return mm.guidance(est, dt, hdg)
 
 
@@ -128,8 +130,8 @@ class Cruise(Mode):
     number = CRUISE
 
     def enter(self, est) -> None:
-        mm = self.mm
-        mm._alt, mm._hdg, mm._hdg_course = est.altitude_m, est.heading_rad, False
+        tg = self.mm.targets
+        tg.altitude_m, tg.heading_rad, tg.course = est.altitude_m, est.heading_rad, False
 
     def change_altitude(self, alt_m: float) -> tuple[int, str]:
         return set_altitude(self.mm, alt_m)
@@ -172,8 +174,8 @@ class Loiter(CircleMode):
 
     def enter(self, est) -> None:
         mm = self.mm
-        mm._alt = est.altitude_m
-        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm._alt)
+        mm.targets.altitude_m = est.altitude_m
+        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm.targets.altitude_m)
 
 
 class Rtl(CircleMode):
@@ -201,8 +203,8 @@ class Guided(CircleMode):
 
     def enter(self, est) -> None:
         mm = self.mm
-        mm._alt = est.altitude_m
-        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm._alt)
+        mm.targets.altitude_m = est.altitude_m
+        self.circle = new_circle(mm, est.lat_rad, est.lon_rad, mm.p["LOITER_RAD"], None, mm.targets.altitude_m)
 
     def exit(self) -> None:
         self.circle, self.heading_hold = None, False
@@ -216,14 +218,14 @@ class Guided(CircleMode):
         GUIDED): fly to (lat, lon) (rad) and circle it at ``alt_m`` (m MSL; None: the present altitude
         target) with ``radius_m`` (None or 0: LOITER_RAD; negative: counter-clockwise)."""
         mm = self.mm
-        if not mm._est.position_valid:
-            return mm._refuse(TEMP_REJECTED, "reposition refused: no position estimate")
-        alt = mm._alt if alt_m is None else float(alt_m)
+        if not mm.estimate.position_valid:
+            return mm.refuse(TEMP_REJECTED, "reposition refused: no position estimate")
+        alt = mm.targets.altitude_m if alt_m is None else float(alt_m)
         direction = None if not radius_m else (-1 if radius_m < 0 else 1)
-        mm._alt = alt
+        mm.targets.altitude_m = alt
         self.heading_hold = False
         self.circle = new_circle(mm, lat, lon, abs(radius_m or 0.0), direction, alt)
-        fly_to_then_circle(mm, mm._est, self.circle)
+        fly_to_then_circle(mm, mm.estimate, self.circle)
         mm.event(INFO, f"GUIDED: to {math.degrees(lat):.6f} {math.degrees(lon):.6f} {alt:.0f} m")
         return ACCEPTED, ""
 

@@ -5,8 +5,12 @@ once per loop by the active mode's ``update`` (one class per mode: :mod:`.sticks
 :mod:`.auto`). A ground-station command is checked here for what holds in every mode (finite, within the
 parameter limits) and handled by the mode it concerns (the active mode; GUIDED for a reposition, AUTO for
 the mission commands), which answers ``(MAV_RESULT, reason)``; events ``(severity, text)`` are queued for
-STATUSTEXT. The manager holds what the modes share: the altitude, heading and airspeed targets, the slewed
-heading command, home, the sticks (held in every mode), and the telemetry of the guidance.
+STATUSTEXT. The manager holds what the modes share and hands it to them through its public interface:
+the guidance targets and their references (``targets``, :class:`.targets.GuidanceTargets`), the last
+``estimate``, its readiness and loop time (``ready``, ``time_s``), home, the sticks (held in every mode),
+the telemetry of the guidance, and the calls a mode makes (``refuse``, ``enter``, ``restart_slew``,
+``guidance``, ``item_reached``). No mode touches a private attribute of the manager
+(tests/interface/test_layering.py checks it).
 
 Every heading the guidance modes command is slewed at the turn rate the heading law can fly (g tan(bank
 limit) / V, within YAW_RATE_MAX): a heading step becomes a turn at the largest rate, never a demand the
@@ -21,7 +25,6 @@ from __future__ import annotations
 import math
 
 from .. import navigation as nav
-from ..guidance import wrap_pi
 from ..messages import Demand, Estimate
 from ..params import cruise_airspeed_m_s
 from .auto import Auto
@@ -29,6 +32,7 @@ from .base import (ACCEPTED, AUTO, CRITICAL, CRUISE, DENIED, GUIDED, INFO, INITI
                    MODE_NAMES, NAV_MODES, NOTICE, RTL, TEMP_REJECTED, WARNING, Mode, finite)
 from .loiter import Cruise, Guided, Loiter, Rtl
 from .sticks import Fbwa, Initialising, Manual
+from .targets import GuidanceTargets
 
 
 class ModeManager:
@@ -64,13 +68,7 @@ class ModeManager:
         self._est: Estimate | None = None
         self._ready = False
         self._t = None
-        self._psi_cmd: float | None = None
-        self._psi_rate = 0.0  # rate of the heading reference (rad/s; nav.slew_heading's trapezoid)
-        self._alt = float("nan")
-        self._alt_ref: float | None = None  # the altitude reference ramping to _alt at ALT_RATE_MAX (m MSL)
-        self._hdg = float("nan")
-        self._hdg_course = False
-        self._speed: float | None = None
+        self.targets = GuidanceTargets()
         self._sticks = (0.0, 0.0, 0.0, 0.0)
         self._rc_last: float | None = None  # time of the last RC_CHANNELS_OVERRIDE (s), None: none active
         self._pos_bad_since: float | None = None
@@ -92,11 +90,34 @@ class ModeManager:
         """The active mode (ArduPlane custom_mode number)."""
         return self._active.number
 
-    _mode = mode
+    @property
+    def active(self) -> Mode:
+        """The active mode's object."""
+        return self._active
 
     @property
     def mode_name(self) -> str:
-        return MODE_NAMES[self._mode]
+        return MODE_NAMES[self.mode]
+
+    @property
+    def estimate(self) -> Estimate | None:
+        """The estimate of the last loop (None: none yet, or the last loop had none)."""
+        return self._est
+
+    @property
+    def ready(self) -> bool:
+        """The last loop's estimate was ready (FlightCode.ready)."""
+        return self._ready
+
+    @property
+    def time_s(self) -> float | None:
+        """The time of the last loop (s, the loop's clock; None: no loop yet)."""
+        return self._t
+
+    @property
+    def sticks(self) -> tuple[float, float, float, float]:
+        """The sticks (x pitch, y roll, z throttle, r yaw; -1..1, :meth:`manual_input`)."""
+        return self._sticks
 
     @property
     def failsafe(self) -> bool:
@@ -114,11 +135,14 @@ class ModeManager:
 
     @property
     def speed_target_m_s(self) -> float:
-        return self.cruise_airspeed_m_s if self._speed is None else self._speed
+        """The airspeed target, or the cruise airspeed without one (m/s)."""
+        v = self.targets.airspeed_m_s
+        return self.cruise_airspeed_m_s if v is None else v
 
     @property
     def altitude_target_m(self) -> float:
-        return self._alt
+        """The altitude target (m MSL; NaN: none yet)."""
+        return self.targets.altitude_m
 
     def pop_events(self) -> list[tuple[int, str]]:
         """Queued (MAV_SEVERITY, text) for STATUSTEXT, oldest first; the queue is emptied."""
@@ -138,9 +162,15 @@ class ModeManager:
         """A STATUSTEXT with exactly ``text`` is queued (the command layer then does not repeat a refusal)."""
         return any(t == text for _, t in self._events)
 
-    def _refuse(self, code: int, reason: str) -> tuple[int, str]:
+    def refuse(self, code: int, reason: str) -> tuple[int, str]:
+        """A refused command: ``reason`` queued as a WARNING; the answer ``(code, reason)`` (MAV_RESULT)."""
         self.event(WARNING, reason)
         return code, reason
+
+    def item_reached(self, seq: int) -> None:
+        """Mission item ``seq`` reached: ``reached_seq``, and queued for :meth:`pop_reached`."""
+        self.reached_seq = seq
+        self._reached.append(seq)
 
     # ------------------------------------------------------------------ mode changes
     def _possible(self, mode: int) -> str | None:
@@ -155,25 +185,27 @@ class ModeManager:
         try:
             mode = int(mode)
         except (TypeError, ValueError, OverflowError):
-            return False, self._refuse(DENIED, f"mode {mode!r} not a number")[1]
-        if mode == self._mode:
+            return False, self.refuse(DENIED, f"mode {mode!r} not a number")[1]
+        if mode == self.mode:
             return True, f"already in {MODE_NAMES[mode]}"
         why = self._possible(mode)
         if why is not None:
-            return False, self._refuse(DENIED, f"mode change refused: {why}")[1]
-        self._enter(mode, "by the ground station")
+            return False, self.refuse(DENIED, f"mode change refused: {why}")[1]
+        self.enter(mode, "by the ground station")
         return True, ""
 
-    def _enter(self, mode: int, why: str) -> None:
-        """Switch to ``mode`` (checked by the caller): leaving a stick mode takes the heading command and
-        the altitude target from the estimate; the new mode sets up its targets from the estimate."""
+    def enter(self, mode: int, why: str) -> None:
+        """Switch to ``mode`` (checked by the caller: :meth:`set_mode`, :meth:`enter_or_cruise` check it;
+        announced with ``why``): leaving a stick mode restarts the references (the heading reference from
+        the estimate's heading) and takes the altitude target from the estimate; the new mode sets up its
+        targets from the estimate."""
         est = self._est
         old = self._active
-        if not old.guidance or self._psi_cmd is None:
-            self._psi_cmd, self._psi_rate = (est.heading_rad if est is not None else None), 0.0
-            self._alt_ref = None
-        if est is not None and (not old.guidance or not math.isfinite(self._alt)):
-            self._alt = est.altitude_m
+        tg = self.targets
+        if not old.guidance or tg.heading_ref_rad is None:
+            tg.restart_references(est.heading_rad if est is not None else None)
+        if est is not None and (not old.guidance or not math.isfinite(tg.altitude_m)):
+            tg.altitude_m = est.altitude_m
         old.exit()
         self._active = new = self._modes[mode]
         if est is not None:
@@ -182,13 +214,13 @@ class ModeManager:
 
     def enter_or_cruise(self, mode: int, why: str) -> None:
         """Failsafe switch: ``mode`` if possible, else CRUISE (heading hold), else stay (announced)."""
-        if mode == self._mode:
+        if mode == self.mode:
             return
         if self._possible(mode) is None:
-            self._enter(mode, why)
+            self.enter(mode, why)
         elif self._possible(CRUISE) is None:
-            if self._mode != CRUISE:
-                self._enter(CRUISE, why + f"; {MODE_NAMES[mode]} impossible: {self._possible(mode)}")
+            if self.mode != CRUISE:
+                self.enter(CRUISE, why + f"; {MODE_NAMES[mode]} impossible: {self._possible(mode)}")
         else:
             self.event(CRITICAL, f"{why}: no mode possible, staying in {self.mode_name}")
 
@@ -197,7 +229,8 @@ class ModeManager:
         rel = self.p["RTL_ALT"]
         if rel >= 0 and self.home is not None:
             return self.home[2] + rel
-        return self._alt if math.isfinite(self._alt) else self._est.altitude_m
+        alt = self.targets.altitude_m
+        return alt if math.isfinite(alt) else self._est.altitude_m
 
     # ------------------------------------------------------------------ the loop
     def step(self, t_s: float, est: Estimate | None, ready: bool) -> Demand:
@@ -213,7 +246,7 @@ class ModeManager:
                              f"{est.altitude_m:.1f} m")
         if self._att_ok is None:
             self._att_ok, self._pos_ok = est.attitude_valid, est.position_valid
-        if self._mode == INITIALISING:
+        if self.mode == INITIALISING:
             if not self._ready:
                 self._att_ok, self._pos_ok = est.attitude_valid, est.position_valid
                 return Demand("trim")
@@ -227,10 +260,10 @@ class ModeManager:
         want = int(self.p["INITIAL_MODE"])
         why = self._possible(want) if want in MODE_NAMES else f"mode {want} not supported"
         if why is None:
-            self._enter(want, "initial mode")
+            self.enter(want, "initial mode")
         else:
             self.event(WARNING, f"INITIAL_MODE {want}: {why}; CRUISE instead")
-            self._enter(CRUISE, "initial mode")
+            self.enter(CRUISE, "initial mode")
 
     def _watch_estimate(self, est: Estimate) -> None:
         if est.attitude_valid != self._att_ok:
@@ -247,12 +280,13 @@ class ModeManager:
         if pos_valid != self._pos_ok:
             self._pos_ok = pos_valid
             if not pos_valid:
-                if self._mode in NAV_MODES:
+                if self.mode in NAV_MODES:
                     self.position_failsafe = True
-                    self._alt = self._alt if math.isfinite(self._alt) else est.altitude_m
-                    alt, psi = self._alt, est.heading_rad
-                    self._enter(CRUISE, "failsafe: position estimate lost, heading hold")
-                    self._alt, self._hdg = alt, psi
+                    tg = self.targets
+                    tg.altitude_m = tg.altitude_m if math.isfinite(tg.altitude_m) else est.altitude_m
+                    alt, psi = tg.altitude_m, est.heading_rad
+                    self.enter(CRUISE, "failsafe: position estimate lost, heading hold")
+                    tg.altitude_m, tg.heading_rad = alt, psi
                 else:
                     self.event(WARNING, "position estimate lost")
             else:
@@ -280,13 +314,13 @@ class ModeManager:
         if action == 0:
             self.event(CRITICAL, f"{why}: continuing in {self.mode_name}")
         elif action == 1:
-            if self._mode in (LOITER, RTL):
+            if self.mode in (LOITER, RTL):
                 self.event(CRITICAL, f"{why}: staying in {self.mode_name}")
             else:
                 self.event(CRITICAL, why)
                 self.enter_or_cruise(LOITER, why)
         else:
-            if self._mode == RTL:
+            if self.mode == RTL:
                 self.event(CRITICAL, f"{why}: staying in RTL")
             else:
                 self.event(CRITICAL, why)
@@ -310,47 +344,31 @@ class ModeManager:
         w = 0.0 if est is None else math.hypot(*self.wind(est))
         return nav.min_turn_radius(self.p, v, self.half_span_m, w)
 
-    def _restart_slew(self, heading_des: float) -> None:
-        """A new heading target that the slewed command would have to turn back to (it lies behind the
-        command as seen from the present heading: a reversal, or a target between the heading and a
-        command that leads the turn) restarts the slew from the present heading, at the formation's
-        present yaw rate when that turns toward the target (else 0), so the formation turns toward the
-        new target at once instead of first following the old command. A target beyond the command, on
-        the side it leads, keeps the command (a turn that goes on has no glitch)."""
+    def restart_slew(self, heading_des: float) -> None:
+        """A new heading target ``heading_des`` (rad) that the heading reference would have to turn back to
+        restarts the slew from the present heading, at the main (middle) aircraft's yaw rate when that turns
+        toward the target (:meth:`.targets.GuidanceTargets.restart_heading_ref`), so the formation turns
+        toward the new target at once instead of first following the old reference. Without an estimate:
+        nothing."""
         est = self._est
-        if self._psi_cmd is None or est is None:
+        if est is None:
             return
-        lead = wrap_pi(self._psi_cmd - est.heading_rad)
-        if lead * wrap_pi(heading_des - self._psi_cmd) < 0.0:
-            to_go = wrap_pi(heading_des - est.heading_rad)
-            rates = est.rates_body_rad_s
-            r = float(rates[(rates.shape[0] - 1) // 2, 2])  # the main (middle) aircraft's yaw rate
-            rate = nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m)
-            self._psi_cmd = est.heading_rad
-            self._psi_rate = max(-rate, min(rate, r)) if r * to_go > 0.0 else 0.0
+        rates = est.rates_body_rad_s
+        r = float(rates[(rates.shape[0] - 1) // 2, 2])
+        self.targets.restart_heading_ref(heading_des, est.heading_rad, r,
+                                         nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m))
 
     def guidance(self, est, dt: float, heading_des: float) -> Demand:
-        """Slew the heading command toward ``heading_des`` at the flyable turn rate; the guidance demand."""
-        if self._psi_cmd is None:
-            self._psi_cmd, self._psi_rate = est.heading_rad, 0.0
+        """The guidance demand of this loop (``dt`` s): the heading reference slewed toward ``heading_des``
+        (rad) at the flyable turn rate and TURN_ACC, the altitude reference ramped toward the target at
+        ALT_RATE_MAX (so a climb asks no more than the spare thrust sustains), the airspeed target."""
+        tg = self.targets
         rate = nav.turn_rate_max(self.p, self.airspeed(est), self.half_span_m)
-        self._psi_cmd, self._psi_rate = nav.slew_heading(self._psi_cmd, self._psi_rate, heading_des, rate,
-                                                         self.p.si("TURN_ACC"), dt)
-        self.nav_bearing_rad = self._psi_cmd
-        self.alt_error_m = self._alt - est.altitude_m
-        return Demand("guidance", altitude_m=self._ramp_altitude(est, dt), heading_rad=self._psi_cmd,
-                      airspeed_m_s=self.speed_target_m_s)
-
-    def _ramp_altitude(self, est, dt: float) -> float:
-        """The altitude reference (m MSL): from the present altitude (entering guidance) toward the target
-        at ALT_RATE_MAX (0: the target itself), so a climb asks no more than the spare thrust sustains."""
-        rate = self.p["ALT_RATE_MAX"]
-        if rate <= 0.0 or not math.isfinite(self._alt):
-            self._alt_ref = self._alt
-            return self._alt
-        ref = est.altitude_m if self._alt_ref is None or not math.isfinite(self._alt_ref) else self._alt_ref
-        self._alt_ref = ref + max(-rate * dt, min(rate * dt, self._alt - ref))
-        return self._alt_ref
+        psi = tg.slew_heading(heading_des, est.heading_rad, rate, self.p.si("TURN_ACC"), dt)
+        self.nav_bearing_rad = psi
+        self.alt_error_m = tg.altitude_m - est.altitude_m
+        return Demand("guidance", altitude_m=tg.ramp_altitude(est.altitude_m, self.p["ALT_RATE_MAX"], dt),
+                      heading_rad=psi, airspeed_m_s=self.speed_target_m_s)
 
     # ------------------------------------------------------------------ commands (to the mode they concern)
     def set_mission(self, mission) -> None:
@@ -370,27 +388,27 @@ class ModeManager:
         """DO_CHANGE_ALTITUDE / GUIDED_CHANGE_ALTITUDE: ``alt_m`` (m MSL) within NAV_ALT_MIN..NAV_ALT_MAX, to
         the active mode (CRUISE, LOITER, GUIDED and RTL take it)."""
         if not finite(alt_m):
-            return self._refuse(DENIED, "change altitude: not finite")
+            return self.refuse(DENIED, "change altitude: not finite")
         lo, hi = self.p["NAV_ALT_MIN"], self.p["NAV_ALT_MAX"]
         if not lo <= alt_m <= hi:
-            return self._refuse(DENIED, f"change altitude: {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
+            return self.refuse(DENIED, f"change altitude: {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
         return self._active.change_altitude(alt_m)
 
     def change_heading(self, heading_rad: float, course: bool = False) -> tuple[int, str]:
         """GUIDED_CHANGE_HEADING: ``heading_rad`` (``course``: as ground course, crab from the wind estimate)
         to the active mode (CRUISE holds it, GUIDED then holds it instead of its point)."""
         if not finite(heading_rad) or abs(heading_rad) > 4 * math.pi:
-            return self._refuse(DENIED, "change heading: not a finite angle")
+            return self.refuse(DENIED, "change heading: not a finite angle")
         return self._active.change_heading(heading_rad, course)
 
     def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
         """DO_CHANGE_SPEED (airspeed): within AIRSPD_CRUISE +- AIRSPD_DEV_MAX, to the active mode (all but
         MANUAL take it; kept across modes)."""
         if not finite(airspeed_m_s):
-            return self._refuse(DENIED, "change speed: not finite")
+            return self.refuse(DENIED, "change speed: not finite")
         v0, dv = self.cruise_airspeed_m_s, self.p["AIRSPD_DEV_MAX"]
         if not v0 - dv <= airspeed_m_s <= v0 + dv:
-            return self._refuse(DENIED, f"change speed: {airspeed_m_s:.2f} m/s outside {v0 - dv:.2f}..{v0 + dv:.2f}")
+            return self.refuse(DENIED, f"change speed: {airspeed_m_s:.2f} m/s outside {v0 - dv:.2f}..{v0 + dv:.2f}")
         return self._active.change_speed(airspeed_m_s)
 
     def reposition(self, lat_rad: float, lon_rad: float, alt_m: float | None = None,
@@ -400,19 +418,19 @@ class ModeManager:
         counter-clockwise; :meth:`.loiter.Guided.reposition`)."""
         keep_alt = alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m))
         if not finite(lat_rad, lon_rad) or not (keep_alt or finite(alt_m)):
-            return self._refuse(DENIED, "reposition: not finite")
+            return self.refuse(DENIED, "reposition: not finite")
         if radius_m is not None and (not finite(radius_m) or abs(radius_m) > 100000.0):
-            return self._refuse(DENIED, "reposition: radius not finite or beyond 100 km")
+            return self.refuse(DENIED, "reposition: radius not finite or beyond 100 km")
         if abs(lat_rad) > math.pi / 2 or abs(lon_rad) > math.pi:
-            return self._refuse(DENIED, "reposition: position out of range")
+            return self.refuse(DENIED, "reposition: position out of range")
         lo, hi = self.p["NAV_ALT_MIN"], self.p["NAV_ALT_MAX"]
         if not keep_alt and not lo <= alt_m <= hi:
-            return self._refuse(DENIED, f"reposition: altitude {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
-        if self._mode != GUIDED:
+            return self.refuse(DENIED, f"reposition: altitude {alt_m:.0f} m outside {lo:.0f}..{hi:.0f} m")
+        if self.mode != GUIDED:
             why = self._possible(GUIDED)
             if why is not None:
-                return self._refuse(TEMP_REJECTED, f"reposition refused: {why}")
-            self._enter(GUIDED, "reposition")
+                return self.refuse(TEMP_REJECTED, f"reposition refused: {why}")
+            self.enter(GUIDED, "reposition")
         return self._guided.reposition(float(lat_rad), float(lon_rad), None if keep_alt else float(alt_m), radius_m)
 
     # ------------------------------------------------------------------ the sticks (held in every mode)
@@ -438,7 +456,7 @@ class ModeManager:
                 sticks[axis], used = 0.0, True
                 continue
             if not 800 <= pwm_us[k] <= 2200:
-                return self._refuse(DENIED, f"RC override: channel {k + 1} at {pwm_us[k]} us outside 800..2200")
+                return self.refuse(DENIED, f"RC override: channel {k + 1} at {pwm_us[k]} us outside 800..2200")
             sticks[axis] = sign * max(-1.0, min(1.0, (float(pwm_us[k]) - 1500.0) / 500.0))
             used = True
         if not used:
@@ -462,8 +480,8 @@ class ModeManager:
         MANUAL_CONTROL throttle maps as (z - 500) / 500, an RC channel as (pwm - 1500) / 500), r yaw
         (right). Held until the next input (``t_s`` is accepted for the caller's convenience)."""
         if not finite(x, y, z, r):
-            return self._refuse(DENIED, "manual input: not finite")
+            return self.refuse(DENIED, "manual input: not finite")
         if max(abs(x), abs(y), abs(z), abs(r)) > 1.0:
-            return self._refuse(DENIED, "manual input: outside -1..1")
+            return self.refuse(DENIED, "manual input: outside -1..1")
         self._sticks = (float(x), float(y), float(z), float(r))
         return ACCEPTED, ""

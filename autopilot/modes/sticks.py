@@ -39,16 +39,16 @@ class Manual(Mode):
         return None if self.mm.law_names else "MANUAL: the law inputs are not known"
 
     def change_speed(self, airspeed_m_s: float) -> tuple[int, str]:
-        return self.mm._refuse(DENIED, f"change speed: not in {self.name}")
+        return self.mm.refuse(DENIED, f"change speed: not in {self.name}")
 
     def update(self, est, dt: float) -> Demand:
-        self.mm._psi_cmd = None
+        self.mm.targets.drop_heading_ref()
         return Demand("manual", manual=self.law_inputs())
 
     def law_inputs(self) -> tuple:
         """The law inputs (rad; thrust N) of the present sticks, in ``mm.law_names`` order."""
         mm = self.mm
-        x, y, z, r = mm._sticks
+        x, y, z, r = mm.sticks
         lo, hi = (mm.law_limits if mm.law_limits is not None else (None, None))
         out = []
         for i, name in enumerate(mm.law_names):
@@ -79,8 +79,8 @@ class Fbwa(Mode):
 
     def update(self, est, dt: float) -> Demand:
         mm = self.mm
-        mm._psi_cmd = None
-        x, y, z, _ = mm._sticks
+        mm.targets.drop_heading_ref()
+        x, y, z, _ = mm.sticks
         lim = mm.p.si("PITCH_LIM")
         bank = bank_limit(mm.p, mm.airspeed(est), mm.half_span_m)
         v = mm.speed_target_m_s + z * mm.p["AIRSPD_DEV_MAX"]

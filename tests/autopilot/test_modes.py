@@ -433,7 +433,7 @@ def test_a_reversed_heading_command_turns_the_new_way_at_once():
     r.run(11)
     assert r.mm.change_heading(math.radians(60.0))[0] == M.ACCEPTED
     r.run(40, until=lambda run: run.sim.psi > math.radians(20.0))
-    lead = nav.wrap_pi(r.mm._psi_cmd - r.sim.psi)
+    lead = nav.wrap_pi(r.mm.targets.heading_ref_rad - r.sim.psi)
     assert lead > math.radians(1.0)  # the command leads the turn: the case that used to lag
     assert r.mm.change_heading(math.radians(-60.0))[0] == M.ACCEPTED
     psi0 = r.sim.psi
@@ -446,9 +446,9 @@ def test_a_reversed_heading_command_turns_the_new_way_at_once():
     r2.run(11)
     r2.mm.change_heading(math.radians(60.0))
     r2.run(40, until=lambda run: run.sim.psi > math.radians(20.0))
-    before = r2.mm._psi_cmd
+    before = r2.mm.targets.heading_ref_rad
     r2.mm.change_heading(math.radians(90.0))
-    assert r2.mm._psi_cmd == before
+    assert r2.mm.targets.heading_ref_rad == before
 
 
 def test_one_class_per_mode_behind_the_manager():
@@ -482,12 +482,12 @@ def test_each_mode_answers_the_ground_station_requests_it_takes(mode, takes):
     r = Run(mission=mission, law_names=["aileron_1", "elevator_1", "rudder", "thrust"])
     r.run(11)
     assert r.mm.set_mode(mode, r.t)[0] is True and r.mm.mode == mode
-    before = (r.mm.altitude_target_m, r.mm._hdg, r.mm.speed_target_m_s)
+    before = (r.mm.altitude_target_m, r.mm.targets.heading_rad, r.mm.speed_target_m_s)
     got = {"altitude": r.mm.change_altitude(ALT0 + 20.0), "heading": r.mm.change_heading(1.0),
            "speed": r.mm.change_speed(r.mm.cruise_airspeed_m_s + 0.5)}
     assert {k for k, (code, _) in got.items() if code == M.ACCEPTED} == takes
     assert all(code == M.DENIED and M.MODE_NAMES[mode] in why for k, (code, why) in got.items() if k not in takes)
-    after = (r.mm.altitude_target_m, r.mm._hdg, r.mm.speed_target_m_s)
+    after = (r.mm.altitude_target_m, r.mm.targets.heading_rad, r.mm.speed_target_m_s)
     for i, k in enumerate(("altitude", "heading", "speed")):
         assert (after[i] != before[i]) == (k in takes)
 
@@ -522,10 +522,10 @@ def test_a_target_between_the_heading_and_a_leading_command_turns_back_at_once()
     r.mm.change_heading(math.radians(60.0))
     r.run(60, until=lambda run: run.sim.psi > math.radians(20.0))
     psi0 = r.sim.psi
-    assert nav.wrap_pi(r.mm._psi_cmd - psi0) > math.radians(1.0)
+    assert nav.wrap_pi(r.mm.targets.heading_ref_rad - psi0) > math.radians(1.0)
     target = psi0 + math.radians(0.5)
     assert r.mm.change_heading(target)[0] == M.ACCEPTED
-    assert r.mm._psi_cmd == r.mm._est.heading_rad  # from the present heading (the last estimate's)
+    assert r.mm.targets.heading_ref_rad == r.mm.estimate.heading_rad  # from the present heading (the last estimate's)
     beyond = []
     for _ in range(240):
         r.step()

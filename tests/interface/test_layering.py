@@ -215,3 +215,56 @@ def test_every_project_import_names_a_module_of_this_tree():
 ])
 def test_the_resolver_finds_stale_paths(source, stale):
     assert bool(unresolved(source, "tools.example")) == stale
+
+
+MANAGER_NAMES = ("mm",)
+"""The names the modes give their :class:`autopilot.modes.ModeManager` (``mm``, ``self.mm``)."""
+
+
+def _manager_root(node: ast.expr) -> bool:
+    """``node`` is the manager: the name ``mm`` or the attribute ``<anything>.mm``."""
+    return (isinstance(node, ast.Name) and node.id in MANAGER_NAMES) or \
+        (isinstance(node, ast.Attribute) and node.attr in MANAGER_NAMES)
+
+
+def private_manager_uses(source: str, module: str) -> list[str]:
+    """Every private attribute (a name starting with ``_``) reached through the manager in ``source``:
+    ``mm._x``, ``self.mm._x``, ``mm.targets._x``, ``getattr(mm, "_x")``, as 'module:line mm._x'."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_"):
+            chain, base = [node.attr], node.value
+            while not _manager_root(base) and isinstance(base, ast.Attribute):
+                chain.append(base.attr)
+                base = base.value
+            if _manager_root(base):
+                out.append(f"{module}:{node.lineno} mm.{'.'.join(reversed(chain))}")
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+              and node.func.id in ("getattr", "setattr", "hasattr", "delattr") and len(node.args) >= 2
+              and _manager_root(node.args[0]) and isinstance(node.args[1], ast.Constant)
+              and str(node.args[1].value).startswith("_")):
+            out.append(f"{module}:{node.lineno} {node.func.id}(mm, {node.args[1].value!r})")
+    return out
+
+
+def test_no_mode_touches_a_private_attribute_of_the_manager():
+    """The modes (every module of autopilot/modes/ but the manager's own) reach what they share through the
+    manager's public interface (``mm.targets``, ``mm.estimate``, ``mm.refuse`` ...), never its privates."""
+    paths = sorted(p for p in (ROOT / "autopilot" / "modes").glob("*.py") if p.name != "manager.py")
+    assert {p.name for p in paths} >= {"base.py", "sticks.py", "loiter.py", "auto.py"}
+    bad = [v for p in paths for v in private_manager_uses(p.read_text(), module_name(p))]
+    assert not bad, "modes touching the manager's privates:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("source, private", [
+    ("mm._alt = 1.0\n", True),
+    ("x = mm._est.heading_rad\n", True),
+    ("self.mm._refuse(1, 'no')\n", True),
+    ("mm.targets._alt_ref = None\n", True),  # a private of what the manager hands out
+    ("getattr(self.mm, '_t')\n", True),
+    ("mm.__dict__\n", True),
+    ("mm.targets.altitude_m = 1.0\nself.mm.refuse(1, 'no')\nx = mm.estimate.heading_rad\n", False),
+    ("self._circle = None\nself.circle._x\nmm.p['WP_RADIUS']\n", False),  # the mode's own privates
+])
+def test_the_private_access_checker(source, private):
+    assert bool(private_manager_uses(source, "autopilot.modes.example")) == private
