@@ -1,6 +1,6 @@
 """The guidance targets the flight modes share, and the references that lead the laws to them.
 
-ArduPlane keeps these in ``Plane`` (``target_altitude``, the nav controller's heading target); here they are
+ArduPlane keeps the like in ``Plane`` (``target_altitude``, ``guided_state.target_heading``); here they are
 one :class:`GuidanceTargets`, owned by the :class:`autopilot.modes.ModeManager` and handed to its modes as
 ``mm.targets``. The modes set the targets; the manager advances the references once per loop
 (:meth:`ModeManager.guidance`): the altitude reference ramps to the altitude target at ALT_RATE_MAX, the
@@ -27,8 +27,8 @@ class GuidanceTargets:
     ``airspeed_m_s`` the airspeed target (m/s; None: the cruise airspeed).
 
     References, advanced by the manager (read only here): ``altitude_ref_m`` (m MSL; None: the ramp starts
-    from the present altitude at the next loop), ``heading_ref_rad`` (the slewed heading command, rad in
-    [0, 2 pi); None: none, as in the stick modes) and its rate ``heading_ref_rate_rad_s``.
+    from the present altitude at the next loop), ``heading_ref_rad`` (the slewed heading command, rad; None:
+    none, as in the stick modes) and its rate ``heading_ref_rate_rad_s`` (rad/s).
     """
 
     __slots__ = ("altitude_m", "heading_rad", "course", "airspeed_m_s", "_alt_ref", "_psi_ref", "_psi_rate")
