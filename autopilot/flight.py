@@ -205,10 +205,7 @@ class FlightCode:
                              climb_rate_m_s=-float(est.velocity_ned_m_s[2]))
         self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
-        v_ref = oc.airspeed
-        if demand.kind == "attitude" and self.engaged:
-            v_ref = self._airspeed_yields(v_ref, est.airspeed_m_s)
-        ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": v_ref,
+        ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed,
                                      "phi": oc.bank_cmd}
         err = {k: ref[k] - y[k] for k in y}
         if not self.engaged:
@@ -218,20 +215,6 @@ class FlightCode:
             self.engaged = True
         self.commands = mix(self.trim, self.names, self.law.step(err))
         return self.commands
-
-    def _airspeed_yields(self, v_ref_m_s: float, airspeed_m_s: float) -> float:
-        """An attitude demand holds the attitude: while the law's thrust sits at the engine limit the airspeed
-        error pushes it towards (last loop), the airspeed reference follows the airspeed (m/s), so the error
-        the engine cannot answer does not grow in the law and move the pitch away from its command."""
-        if "thrust" not in self.names:
-            return v_ref_m_s
-        i = self.names.index("thrust")
-        if not self.law.saturated[i]:
-            return v_ref_m_s
-        at_max = self.law.last_output[i] >= self.law.u_max[i]
-        if (at_max and airspeed_m_s < v_ref_m_s) or (not at_max and airspeed_m_s > v_ref_m_s):
-            return float(airspeed_m_s)
-        return v_ref_m_s
 
     def commands_to_law(self, commands: np.ndarray) -> np.ndarray:
         """The law inputs (deviations from trim, in ``names`` order) that reproduce ``commands`` as far as

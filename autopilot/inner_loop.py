@@ -72,7 +72,6 @@ class InnerLoop:
         self.L = observer_gain(self.A, self.C, aw_r) if anti_windup == "observer" else None
         self.x = np.zeros(self.A.shape[0])
         self.saturated = np.zeros(n_u, dtype=bool)
-        self.last_output = np.zeros(n_u)
 
     @classmethod
     def from_file(cls, cf, u_min=None, u_max=None, **kw) -> "InnerLoop":
@@ -104,7 +103,6 @@ class InnerLoop:
         u = un * self.du
         u_sat = np.clip(u, self.u_min, self.u_max)
         self.saturated = u_sat != u
-        self.last_output = u_sat
         x_next = self.A @ self.x
         if self.saturated.any():
             du_n = u_sat / self.du - un
