@@ -291,7 +291,11 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
                "sitl_exit": flight["sitl_exit"], "autopilot_exit": flight["autopilot_exit"],
                "script_error": script_error, "autopilot": flight["autopilot"], "statustext": flight["statustext"][-50:],
                **departure_summary(run_dir / TRUTH_FILE, flight["statustext"])}
-    if report and (run_dir / TRUTH_FILE).is_file():
+    recorded = _truth_rows(run_dir / TRUTH_FILE)
+    if report and recorded == 0:
+        log(f"mba fly: nothing was flown (the truth log has no samples): no report; see {run_dir / 'sitl.log'} "
+            f"and {run_dir / 'autopilot.log'}")
+    if report and recorded:
         if scen_file:
             shutil.copyfile(scen_file, run_dir / "scenario.toml")
         as_flown = [dataclasses.replace(c, t_s=f.t_sent_s) for c, f in zip(sorted(commands, key=lambda c: c.t_s), flown)]
@@ -303,6 +307,19 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     with atomic_write(run_dir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=1, default=_jsonable)
     return summary
+
+
+def _truth_rows(path: Path) -> int:
+    """Samples in the truth log at ``path`` (0 when it is missing or empty)."""
+    if not path.is_file():
+        return 0
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return int(f["t_s"].shape[0]) if "t_s" in f else 0
+    except OSError:
+        return 0
 
 
 def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_file, scen_name, commands, mission,
