@@ -54,3 +54,35 @@ def test_readme_parameter_reference_is_the_generated_one():
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert reference_markdown() in readme, "regenerate the README table: python -m autopilot.params"
+
+
+def test_an_airframe_defaults_file_applies_over_the_built_in_defaults_and_the_state_file_over_it(tmp_path):
+    """params/airframes/NAME.parm (as ArduPilot SITL's default_params/<frame>.parm): the vehicle built for
+    hale10 reads its file (read back here from the file itself), an airframe without one the built-in defaults, and
+    the state folder's params.parm wins over both."""
+    from autopilot.interface.airframe import load_airframe
+    from autopilot.params import airframe_defaults_path
+    from autopilot.process import build_vehicle
+
+    path = airframe_defaults_path("hale10")
+    shipped = ParamStore().read_parm(path)
+    assert shipped, f"{path} sets nothing"
+    assert any(ParamStore()[k] != v for k, v in shipped.items())  # it changes something
+    hale = ParamStore.for_airframe("hale10")
+    assert all(hale[k] == v for k, v in shipped.items())
+    assert ParamStore.for_airframe("no_such_airframe").values == ParamStore().values  # no file: built-ins
+    name, value = next(iter(shipped.items()))
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "params.parm").write_text(f"{name} {BY_NAME[name].min}\n")
+    v = build_vehicle(load_airframe("hale10"), state_dir=state)
+    assert v.params[name] == BY_NAME[name].min
+    assert all(v.params[k] == x for k, x in shipped.items() if k != name)
+
+
+def test_a_bad_airframe_defaults_file_is_refused_with_file_and_line(tmp_path, monkeypatch):
+    (tmp_path / "airframes").mkdir()
+    (tmp_path / "airframes" / "x.parm").write_text("# comment\nTECS_SPDWEIGHT 7\n")
+    monkeypatch.setenv("MBA_PARAMS_DIR", str(tmp_path))
+    with pytest.raises(ParamError, match=r"x\.parm:2: .*TECS_SPDWEIGHT"):
+        ParamStore.for_airframe("x")
