@@ -1,14 +1,16 @@
-"""The outer lateral loops on the inner closed loop: the paper's bank loop (root locus, gain intervals,
-step and PI responses) and the heading loop with the PI bank gains (the flight code's cascade, linear)."""
+"""The outer lateral loops on the inner closed loop: the paper's bank loop (gain intervals, step and PI
+responses; its root locus is :mod:`sitl.design.paper_bank_loop`) and the heading loop with the PI bank
+gains (the flight code's cascade, autopilot.guidance.OuterLoops, linear, with its parameters' defaults)."""
 
 from __future__ import annotations
 
 import control as ct
 import numpy as np
 
+from autopilot.interface.frames import G0_M_S2 as G0
+from autopilot.params import BY_NAME
 from sitl.analysis.linearize import paper_state_names
 
-from . import outer_loops as ol
 from . import robustness as rb
 from .design_plant import order_controller
 
@@ -126,13 +128,13 @@ def _loop_with_bank_output(af, G, Gn, K, controls, outputs):
     return m, ct.series(Ka, Ga), fb, n_y
 
 
-def bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = ol.T_WASHOUT
+def bank_path(lm, af, G, Gn, D_u, D_e, K, controls, outputs, washout_s: float | None = BY_NAME["WASHOUT_TD"].default
                ) -> ct.StateSpace:
     """SISO inner closed loop from xi_bank (rad: theta_left,cmd = +xi, theta_right,cmd = -xi) to Phi_main,
-    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) as the autopilot flies it by
-    default (autopilot.guidance, ``yaw_feedback='washout'``; ``washout_s`` None: plain feedback, which is
-    also the path of ``yaw_feedback='coordinated'``, whose yaw reference g sin(Phi_cmd)/V is a
-    feedforward that does not change the loop's poles)."""
+    with the yaw-rate feedback through the washout T_D s / (T_D s + 1) (``washout_s`` = T_D, s; default
+    the flight code's WASHOUT_TD) as autopilot.guidance flies it with ``yaw_feedback='washout'``;
+    ``washout_s`` None: plain feedback, the path of the default ``yaw_feedback='coordinated'``, whose yaw
+    reference g sin(Phi_cmd)/V is a feedforward that does not change the loop's poles."""
     m, ol_sys, fb, n_y = _loop_with_bank_output(af, G, Gn, K, controls, outputs)
     if washout_s:
         # washout on r: out = r - x, x' = (r - x) / T_D
@@ -176,7 +178,7 @@ def heading_loop(paths: ct.StateSpace, kp: float, ki: float, k_psi: float, airsp
     coordinated-turn yaw reference r_ref = (g / V) Phi_cmd, and psi' = r (small angles)."""
     A, B, C, D = paths.A, paths.B, paths.C, paths.D
     n = A.shape[0]
-    c = ol.G / airspeed_m_s
+    c = G0 / airspeed_m_s
     # u = [xi, r_ref] = N z + m Phi + q psi_cmd,   z = [x, x_i, psi]
     N = np.zeros((2, n + 2))
     N[0, n], N[0, n + 1], N[1, n + 1] = 1.0, -kp * k_psi, -c * k_psi
@@ -197,8 +199,9 @@ def heading_loop(paths: ct.StateSpace, kp: float, ki: float, k_psi: float, airsp
     return ct.ss(a, b, cc, np.array([[0.0], [dq]]), inputs=["psi_cmd"], outputs=["psi", paths.output_labels[0]])
 
 
-HEADING_K_GRID = (ol.K_PHI_PSI, 0.1, 0.05, 0.02)
-"""Heading-law gains tried, largest first (paper 0.25): the first whose linear heading loop meets the
+HEADING_K_GRID = (BY_NAME["HDG_K"].default, 0.1, 0.05, 0.02)
+"""Heading-law gains tried, largest first (the flight code's HDG_K, 0.25 as the paper's; the flown gain is
+min(HDG_K, heading_k)): the first whose linear heading loop meets the
 criterion of :func:`heading_pi_by_response` is exported as ``heading_k`` with its PI bank gains."""
 
 
@@ -210,7 +213,7 @@ def heading_gain_search(paths: ct.StateSpace, airspeed_m_s: float, k_grid=HEADIN
     ``heading_k`` (the last gain tried and ``criterion_met`` False if none qualifies)."""
     row = {}
     for k in k_grid:
-        row = heading_pi_by_response(paths, k, airspeed_m_s, horizon_s=horizon_s if k < ol.K_PHI_PSI else 300.0)
+        row = heading_pi_by_response(paths, k, airspeed_m_s, horizon_s=horizon_s if k < HEADING_K_GRID[0] else 300.0)
         row["heading_k"] = float(k)
         if row["criterion_met"]:
             return row

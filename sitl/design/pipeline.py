@@ -53,8 +53,8 @@ from autopilot.interface import controller_file as ex
 from . import lqr as lq
 from . import margins as mg
 from . import normalise as nm
+from . import paper_bank_loop as pbl
 from . import heading as hd
-from . import outer_loops as ol
 from . import reduction as rd
 from . import robustness as rb
 from . import synthesis as sy
@@ -371,8 +371,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     G_loop = mg.actuated_plant(Gn, controls) if actuators else Gn
     g_bank = bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs, washout_s=None)
     g_bank_wo = bank_path(lm, af, G_loop, G_loop, D_u, D_e, K_red, controls, outputs)
-    g2 = ol.second_order_model(g_bank)
-    choice = ol.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
+    g2 = pbl.second_order_model(g_bank)
+    choice = pbl.choose_bank_gain(g2, png=out_dir / "root_locus_bank.png")
     k_stable = full_order_bank_limit(g_bank)
     k_stable_wo = full_order_bank_limit(g_bank_wo)
     bank = bank_gain_by_response(g_bank, k_max=k_stable)
@@ -474,7 +474,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         **({} if turn is None else {"yaw_kp": float(turn["yaw_kp"]), "yaw_ki": float(turn["yaw_ki"]),
                                     "yaw_ff": float(turn["yaw_ff"]), "turn_loop": turn}),
         "bank_gain_full_order_stable_max_washout": float(k_stable_wo),
-        "bank_gain_root_locus_order": int(g2.nstates), "bank_step_response": bank, "bank_gain_paper": ol.K_BANK,
+        "bank_gain_root_locus_order": int(g2.nstates), "bank_step_response": bank, "bank_gain_paper": pbl.K_BANK_PAPER,
         "bank_gain_criterion_met": bool(choice.criterion_met), "bank_gain_full_order_stable_max": float(k_stable), "discrete_spectral_radius": float(rho_d),
         "sample_time_s": 1.0 / dz.RATE_HZ, "plant_states": int(G.nstates), "inputs": controls,
         "trim_controls": [float(c) for c in lm.trim.controls], "control_names": list(model.control_names),

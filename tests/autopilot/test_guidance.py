@@ -103,7 +103,17 @@ def test_heading_law_wraps_and_respects_the_yaw_rate_limit():
     assert 9.80665 * math.tan(lim) / 33.15 <= r_max + 1e-12  # a coordinated turn at the limit bank
     assert ol.bank_command(10 * DEG, 0.0, 33.15) == pytest.approx(lim)
     assert ol.bank_command(179 * DEG, -179 * DEG, 33.15) == pytest.approx(-0.25 * 2 * DEG)  # the short way
+    assert ol.bank_command(-178 * DEG, 178 * DEG, 33.15) == pytest.approx(0.25 * 4 * DEG)
+    assert ol.bank_command(0.1, 0.0, 33.15) == pytest.approx(0.25 * 0.1)  # HDG_K within the limit
     assert wrap_pi(3 * math.pi) == pytest.approx(math.pi)
+    # the bound: BANK_LIM at 33.15 m/s (the coordinated turn at r_max would bank 2.155 deg), the
+    # coordinated-turn bank at r_max where that is lower; with the margin and BANK_LIM out of the way,
+    # the turn at YAW_RATE_MAX (0.64 deg/s) banks 2.163 deg
+    assert lim == pytest.approx(2.1 * DEG)
+    assert bank_limit(p, 30.0, HALF_SPAN) == pytest.approx(math.atan(r_max * 30.0 / 9.80665), rel=1e-12)
+    p.set("AIRSPD_MARGIN", 10.0)
+    p.set("BANK_LIM", 10.0)
+    assert math.degrees(bank_limit(p, 33.15, HALF_SPAN)) == pytest.approx(2.163, abs=1e-3)
 
 
 def test_pi_bank_loop_proportional_part_and_no_wind_up():

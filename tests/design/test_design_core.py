@@ -16,9 +16,10 @@ import pytest
 from slycot.exceptions import SlycotArithmeticError
 
 from autopilot.interface import controller_file as ex
+from autopilot.params import BY_NAME
 from sitl.design import discretise as dz
 from sitl.design import normalise as nm
-from sitl.design import outer_loops as ol
+from sitl.design import paper_bank_loop as pbl
 from sitl.design import reduction as rd
 from sitl.design import robustness as rb
 from sitl.design import synthesis as sy
@@ -340,8 +341,9 @@ def test_discretised_law_matches_continuous_below_a_tenth_of_the_sample_rate(squ
     c = dz.compare(K, dz.discretise(K, dt), f_max=2.0)
     assert c.magnitude_error < 0.01 and c.phase_error_deg < 3.0 and c.normwise_error < 0.01
     assert dz.compare(K, dz.discretise(K, dt)).normwise_error < 0.05
-    # a law with a flat response near a tenth of the sample rate (the washout) meets 1 % there
-    wash = ol.washout()
+    # a law with a flat response near a tenth of the sample rate (the washout T_D s / (T_D s + 1)) meets 1 % there
+    a = -1.0 / BY_NAME["WASHOUT_TD"].default
+    wash = ct.ss([[a]], [[1.0]], [[a]], [[1.0]])
     c = dz.compare(wash, dz.discretise(wash, dt))
     assert c.magnitude_error < 0.01 and c.phase_error_deg < 3.0
 
@@ -377,36 +379,14 @@ def test_export_round_trip_and_refusals(tmp_path, square_reduction, square_desig
         ex.load_controller(tmp_path / "nohash.npz", "abc123")
 
 
-# --- outer loops -----------------------------------------------------------------------------------
-
-def test_guidance_laws_and_bank_bound():
-    assert ol.pitch_command(105.0, 100.0) == pytest.approx(2 * DEG)
-    assert ol.pitch_command(102.5, 100.0) == pytest.approx(1 * DEG)
-    assert ol.pitch_command(0.0, 100.0) == pytest.approx(-2 * DEG)
-    assert ol.pitch_split(0.01, 0.002) == (0.012, 0.008)
-    assert ol.bank_command(0.1, 0.0) == pytest.approx(0.025)
-    assert ol.bank_command(math.radians(95), 0.0) == pytest.approx(ol.BANK_LIMIT)
-    assert ol.bank_command(math.radians(-178), math.radians(178)) == pytest.approx(0.25 * math.radians(4))
-    r_max = ol.coordinated_turn_rate(ol.BANK_LIMIT, ol.V_DESIGN)
-    assert r_max == pytest.approx(0.9 * 0.64 * DEG) and math.degrees(ol.BANK_LIMIT) == pytest.approx(1.946, abs=1e-3)
-    assert math.degrees(ol.coordinated_turn_bank(0.64 * DEG, 33.15)) == pytest.approx(2.163, abs=1e-3)
-    wash = ol.washout()
-    assert abs(ct.dcgain(wash)) < 1e-15 and wash.D[0, 0] == 1.0 and wash.poles()[0] == pytest.approx(-5.0)
-    loops = ol.discrete_outer_loops(0.01)
-    bank = loops["bank_loop"]
-    assert bank.dt == 0.01 and bank.input_labels == ["phi_cmd", "phi_5"]
-    # integrator: a constant bank error of 0.01 rad for 1 s gives xi_bank = K_bank * 0.01 * 1 s
-    t = np.arange(101) * 0.01
-    resp = ct.forced_response(bank, t, np.vstack([np.full_like(t, 0.01), np.zeros_like(t)]))
-    assert np.ravel(resp.outputs)[-1] == pytest.approx(2.0 * 0.01 * 1.0, rel=1e-2)
-
+# --- the paper's bank loop (the flown outer loops: tests/autopilot/test_guidance.py) -------------------
 
 def test_bank_gain_by_root_locus(tmp_path):
     full = ct.ss(ct.tf([1.5], [1.0, 2.0, 2.0])) * ct.ss(ct.tf([1.0], [0.05, 1.0])) * ct.ss(ct.tf([1.0], [0.02, 1.0]))
-    g2 = ol.second_order_model(full)
+    g2 = pbl.second_order_model(full)
     assert g2.nstates == 2 and ct.dcgain(g2) == pytest.approx(ct.dcgain(full), rel=1e-9)
     png = tmp_path / "rl.png"
-    choice = ol.choose_bank_gain(g2, png=png)
+    choice = pbl.choose_bank_gain(g2, png=png)
     assert choice.criterion_met and choice.min_damping >= 0.7 and choice.decay_rate > 0
     assert png.stat().st_size > 1000
     # the criterion: the next larger gain on the grid breaks the damping bound, all feasible ones are slower
