@@ -40,7 +40,7 @@ from autopilot.params import ParamStore
 from sitl.analysis.linearize import linearize
 from sitl.design import margins as mg
 from sitl.design.design_plant import DIFFERENTIAL_THRUST, _rename_output, control_map
-from sitl.models.wind import DrydenTurbulence, intensity  # noqa: F401  (intensity: for levels by name)
+from sitl.models.wind import DrydenTurbulence, WindField
 
 
 def closed_loop_parts(af, controller_path=None):
@@ -80,8 +80,9 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
     u_in = np.zeros(B.shape[1])
     m = af.root_index
     y_k = (np.arange(af.n) - m) * af.wing.span_m  # lateral offset of each CG from the root (m)
-    turb = DrydenTurbulence(turbulence, np.random.default_rng(seed), length_m=v0 * (duration_s + 60.0) + 4000.0) \
-        if turbulence > 0.0 else None
+    field = WindField(turbulence=DrydenTurbulence(turbulence, np.random.default_rng(seed),
+                                                  length_m=v0 * (duration_s + 60.0) + 4000.0),
+                      turbulence_windows=((t_on_s, math.inf),)) if turbulence > 0.0 else None
     law_in = [n.removeprefix("e_") for n in cf.K.input_labels]
     it = law_names.index("thrust")
     rows = []
@@ -89,11 +90,9 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
     h_prev = h0
     for k in range(int(round(duration_s / dt))):
         t = k * dt
-        if turb is not None and t >= t_on_s:
+        if field is not None:  # the CGs fly north through the frozen field at the trim airspeed
             pts = np.column_stack([np.full(af.n, v0 * t), y_k, np.zeros(af.n)])
-            w = np.zeros((af.n, 3))
-            turb._add(pts, None, w, None, 1.0, 0.0)
-            u_in[iw] = w[:, 2]
+            u_in[iw] = field.wind_ned(t, pts)[:, 2]
         y = C @ x + D @ u_in
         V, H, psi = v0 + y[iy["V"]], h0 + y[iy["H"]], y[iy["Psi"]]
         hdot = (H - h_prev) / dt if k else 0.0
