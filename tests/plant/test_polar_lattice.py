@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -56,18 +58,52 @@ def lift_coefficient(lat, alpha_rad, span_m=67.0, chord_m=1.0):
     return lift / (span_m * chord_m), drag / (span_m * chord_m), r
 
 
-def test_committed_table_is_what_neuralfoil_gives():
-    nf = pytest.importorskip("neuralfoil")
-    from pathlib import Path
+ROOT = Path(__file__).resolve().parents[2]
+TABLES = sorted(f.name for f in (ROOT / "params/polars").glob("*.csv"))
 
-    p = load_polar(POLAR)
-    root = Path(__file__).resolve().parents[2]
-    coords = np.array([[float(x) for x in line.split()] for line in
-                       (root / "params/airfoils/fx63137.dat").read_text().splitlines()[1:] if len(line.split()) == 2])
+
+def _coordinates(table: str) -> np.ndarray:
+    """The Selig coordinates the table was made from: the --airfoil of the command in its header."""
+    cmd = next(line for line in (ROOT / "params/polars" / table).read_text().splitlines()
+               if line.startswith("# command:"))
+    dat = ROOT / re.search(r"--airfoil (\S+)", cmd).group(1)
+    return np.array([[float(x) for x in line.split()] for line in dat.read_text().splitlines()[1:]
+                     if len(line.split()) == 2])
+
+
+def _thin_airfoil_zero_lift_angle(coords: np.ndarray) -> float:
+    """Inviscid thin-airfoil theory on the section's mean line (half-sum of the surfaces):
+    alpha_L0 = -(1/pi) int_0^pi dz_c/dx (cos theta - 1) dtheta, x = (1 - cos theta) / 2."""
+    i = int(np.argmin(coords[:, 0]))
+    upper, lower = coords[:i + 1][::-1], coords[i:]
+    th = np.linspace(0.0, math.pi, 4001)
+    x = 0.5 * (1.0 - np.cos(th))
+    zc = 0.5 * (np.interp(x, upper[:, 0], upper[:, 1]) + np.interp(x, lower[:, 0], lower[:, 1]))
+    dz_dx = np.gradient(zc, th)[1:-1] / (0.5 * np.sin(th[1:-1]))
+    return float(-np.trapezoid(dz_dx * (np.cos(th[1:-1]) - 1.0), th[1:-1]) / math.pi)
+
+
+@pytest.mark.parametrize("table", TABLES)
+def test_committed_table_is_what_neuralfoil_gives(table):
+    nf = pytest.importorskip("neuralfoil")
+    p = load_polar(table)
     alpha = np.degrees(p.alpha_rad[::8])
-    r = nf.get_aero_from_coordinates(coordinates=coords, alpha=alpha, Re=p.reynolds, n_crit=9.0, model_size="xlarge")
+    r = nf.get_aero_from_coordinates(coordinates=_coordinates(table), alpha=alpha, Re=p.reynolds, n_crit=9.0,
+                                     model_size="xlarge")
     np.testing.assert_allclose(p.cl[::8], r["CL"], atol=2e-6)
     np.testing.assert_allclose(p.cd[::8], r["CD"], rtol=1e-4)
+
+
+@pytest.mark.parametrize("table", TABLES)
+def test_zero_lift_angle_is_the_thin_airfoil_one_less_the_boundary_layer_decambering(table):
+    """Thin-airfoil theory on the committed coordinates (independent of NeuralFoil) gives the inviscid
+    zero-lift angle (SD7037 -3.26 deg, FX 63-137 -9.44 deg); the viscous polar's lies above it, by at most
+    2.5 deg (the boundary layer's decambering; seen 0.14 deg for the SD7037, 1.8-2.3 deg for the aft-loaded
+    FX 63-137)."""
+    p = load_polar(table)
+    a_thin = _thin_airfoil_zero_lift_angle(_coordinates(table))
+    assert a_thin < p.zero_lift_angle_rad < a_thin + math.radians(2.5), (math.degrees(a_thin),
+                                                                          math.degrees(p.zero_lift_angle_rad))
 
 
 def test_polar_figures_are_those_of_a_cambered_high_lift_section():
@@ -76,6 +112,23 @@ def test_polar_figures_are_those_of_a_cambered_high_lift_section():
     assert -9.0 < math.degrees(p.zero_lift_angle_rad) < -6.0
     assert 5.5 < p.lift_slope_per_rad < 7.5
     assert p.cm0 < -0.1
+
+
+def test_demo3_wing_figures_are_those_of_its_polar():
+    """demo3's [wing] zero-lift angle, c_l,max and cd0 (the lattice's own section and the linear model) are
+    read off its [airfoil] polar (the file says so); the design c_l sits in the polar's drag bucket, on the
+    linear part of the lift curve, well above the table's first row (the FX 63-137 it replaced trimmed at
+    -5.5 deg section angle, 0.5 deg above its first row, at 1.8 x its minimum drag)."""
+    af = load_airframe("demo3")
+    p = af.airfoil.polar()
+    assert af.wing.zero_lift_angle_deg == pytest.approx(math.degrees(p.zero_lift_angle_rad), abs=0.05)
+    assert af.wing.cl_max == pytest.approx(p.cl_max, abs=0.01)
+    cl = af.design_point.lift_coefficient
+    assert af.wing.cd0 == pytest.approx(p.drag_at_lift(cl), rel=0.01)
+    assert p.drag_at_lift(cl) < 1.1 * p.cd.min()
+    i = int(np.argmax(p.cl))
+    alpha_design = float(np.interp(cl, p.cl[:i + 1], p.alpha_rad[:i + 1]))
+    assert alpha_design > p.alpha_rad[0] + math.radians(2.5)
 
 
 @pytest.mark.parametrize("bad, reason", [
