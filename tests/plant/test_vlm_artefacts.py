@@ -118,9 +118,9 @@ def _formation_cm(aero, t):
 
 @pytest.mark.parametrize("name, aero", [
     ("hale10", "polar"), ("hale10", "linear"), ("demo3", "linear"),
-    pytest.param("demo3", "polar", marks=pytest.mark.xfail(strict=True, reason=(
-        "open: demo3 trims at alpha_e -5.5 deg near the bottom of its polar table, where the strip correction "
-        "is large; its C_m moves by 0.0045 between the default and the fine lattice"))),
+    # demo3 with its SD7037 section: dC_m 0.00036 (0.0045 with the FX 63-137, which trimmed it at alpha_e
+    # -5.5 deg near the bottom of its polar table, where the strip correction is large)
+    ("demo3", "polar"),
 ])
 @pytest.mark.slow
 def test_trimmed_pitching_moment_is_mesh_converged(name, aero):
