@@ -10,7 +10,7 @@ import pytest
 
 from autopilot.gcs import telemetry
 from autopilot.hal import decode
-from autopilot.interface.airframe import load_airframe, with_aero
+from autopilot.interface.airframe import load_airframe
 from autopilot.interface.atmosphere import density_kg_m3
 from autopilot.interface.channels import channel_names
 from autopilot.interface.mavlink import dialect
@@ -75,7 +75,7 @@ def test_gust_on_one_aircraft_raises_its_worst_margin_above_its_neighbours(gust_
     _, a, _ = gust_log
     worst = a["max_cl_over_clmax"]
     trim = worst[0]
-    assert np.all((trim > 0.1) & (trim < 0.5)), trim  # demo3 cruises at C_L 0.27, c_l,max 1.38
+    assert np.all((trim > 0.1) & (trim < 0.5)), trim  # demo3 cruises at C_L 0.27, c_l,max 1.33 (SD7037)
     peak = worst.max(axis=0)
     assert peak[0] > trim[0] + 0.15, (peak, trim)  # 2 m/s at 14 m/s: ~8 deg more angle of attack
     assert peak[0] > 1.5 * peak[1:].max(), peak
@@ -97,25 +97,21 @@ def test_mba_truth_carries_the_worst_strip(gust_log):
     assert back.stall_margin == pytest.approx(truth[0].stall_margin, rel=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open: with the 3-panel tailplane the trimmed demo3 aircraft carry joint shear, which the accelerometer "
-    "counts as lift: the estimate is 3.6-8.6 % off the truth's aerodynamic lift / (q S)"))
-def test_sensor_estimate_matches_the_truth_mean_cl_in_steady_flight():
-    """3 s of trimmed demo3 through the MAVLink wire and the HAL: the autopilot's c_l / c_l,max of every
-    aircraft (accelerometer, pitot, baro, temperature) against the truth's lift / (q S) / c_l,max,
-    computed from the truth's aerodynamic force (total load minus weight) and the CG dynamic pressure.
-    Sensor noise (pitot 0.1 m/s at 14 m/s: 1.4 % per sample in V^2) is low-passed over 0.5 s: within 2 %
-    (0.6 % seen); within 4 % of the wing strips' area-weighted mean c_l / c_l,max (1.8 % seen). On the linear
-    plant: on the polar plant demo3 trims at -6.7 deg body angle with 10 deg of elevator and the estimate is
-    2.5-6 % off (open)."""
-    AFL = with_aero(AF, "linear")
-    sim = Simulator(AFL, seed=5)
+@pytest.fixture(scope="module")
+def steady_flight():
+    """3 s of trimmed demo3 (the default, polar plant) through the MAVLink wire and the HAL: from 1.5 s on,
+    the autopilot's c_l / c_l,max of every aircraft (accelerometer, pitot, baro, temperature) beside the
+    truth's, computed from the truth's aerodynamic force (total applied load minus weight; thrust is along
+    body x) and the CG dynamic pressure, and the wing strips' area-weighted mean c_l / c_l,max."""
+    sim = Simulator(AF, seed=5)
     tx = dialect.MAVLink(None, srcSystem=1, srcComponent=158)
     rx = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
-    est = StallMarginEstimator(AFL)
-    S = AFL.wing.span_m * AFL.wing.chord_m
+    est = StallMarginEstimator(AF)
+    S = AF.wing.span_m * AF.wing.chord_m
+    cl_max = AF.airfoil.polar().cl_max
     sm = StallMargins(sim.lattice)
-    rel, mean_err = [], []
+    area = sim.lattice.strip_width[sm.wing_strips] * sim.lattice.strip_chord[sm.wing_strips]
+    rows = {"estimate": [], "truth": [], "truth_formation": [], "strips": []}
     for _ in range(300):
         for m in rx.parse_buffer(b"".join(m.pack(tx) for m in sensor_messages(tx, sim, sim.sample_sensors()))) or []:
             for s in decode(m, N):
@@ -124,18 +120,41 @@ def test_sensor_estimate_matches_the_truth_mean_cl_in_steady_flight():
         if sim.t_s >= 1.5:
             tr = sim.truth
             C = mb.body_attitudes(sim.formation, tr.q)
-            aero_z = tr.force_body_n[:, 2] - AFL.mass.mass_kg * sim.g_m_s2 * C[:, 2, 2]
-            rho = density_kg_m3(AFL.design_point.altitude_m - tr.q[2])
-            cl_truth = -aero_z / (0.5 * rho * tr.airspeed_m_s ** 2 * S)
-            rel.append(margin / (cl_truth / AFL.airfoil.polar().cl_max) - 1.0)
-            # the same against the area-weighted mean of the wing strips' c_l / c_l,max
+            aero_z = tr.force_body_n[:, 2] - AF.mass.mass_kg * sim.g_m_s2 * C[:, 2, 2]
+            q = 0.5 * density_kg_m3(AF.design_point.altitude_m - tr.q[2]) * tr.airspeed_m_s ** 2
+            rows["estimate"].append(margin)
+            rows["truth"].append(-aero_z / (q * S) / cl_max)
+            rows["truth_formation"].append(-aero_z.sum() / (q * S).sum() / cl_max)
             ratio = sm.ratio(tr.strip_cl)
-            area = sim.lattice.strip_width[sm.wing_strips] * sim.lattice.strip_chord[sm.wing_strips]
-            wmean = np.array([np.sum((ratio * area)[sm.owner == k]) / np.sum(area[sm.owner == k]) for k in range(N)])
-            mean_err.append(margin / wmean - 1.0)
+            rows["strips"].append([np.sum((ratio * area)[sm.owner == k]) / np.sum(area[sm.owner == k])
+                                   for k in range(N)])
         sim.step(sim.trim.controls)
-    rel, mean_err = np.abs(rel), np.abs(mean_err)
-    assert np.all(np.isfinite(rel))
+    return {k: np.asarray(v, float) for k, v in rows.items()}
+
+
+def test_sensor_estimate_matches_the_formation_mean_cl_in_steady_flight(steady_flight):
+    """The joint forces cancel over the formation, so the mean of the aircraft's estimates is the truth's
+    total aerodynamic lift / (N q S) / c_l,max: within 1 % (pitot noise 0.1 m/s at 14 m/s, 1.4 % per sample
+    in V^2, low-passed over 0.5 s; 0.4 % seen)."""
+    f = steady_flight
+    assert np.all(np.isfinite(f["estimate"]))
+    rel = np.abs(f["estimate"].mean(axis=1) / f["truth_formation"] - 1.0)
+    assert rel.max() < 0.01, rel.max()
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open (trim, not sensors): the trim leaves joint shear, which the accelerometers cannot tell from lift: "
+    "trimmed demo3 (SD7037) carries lift / weight - 1 = +2.4, -4.7, +2.4 % on AC1-3 (polar plant; linear "
+    "+3.2, -6.4, +3.2 %), and every accelerometer reads the common load factor, so the estimate is 1.8-5.7 % "
+    "off each aircraft's own lift / (q S), 3.7-5.0 % off its strips' mean (with the FX 63-137: 3.6-8.6 % on "
+    "the linear plant, 2.5-6 % on the polar one). Needs a trim without joint shear (each aircraft carrying its "
+    "own weight) or a joint-load sensor"))
+def test_sensor_estimate_matches_each_aircrafts_truth_cl_in_steady_flight(steady_flight):
+    """Each aircraft's estimate against its own truth lift / (q S) / c_l,max: within 2 %; and within 4 % of
+    its wing strips' area-weighted mean c_l / c_l,max (the tail's load is in the estimate, not in the strips)."""
+    f = steady_flight
+    rel = np.abs(f["estimate"] / f["truth"] - 1.0)
+    mean_err = np.abs(f["estimate"] / f["strips"] - 1.0)
     assert rel.max() < 0.02, rel.max(axis=0)
     assert mean_err.max() < 0.04, mean_err.max(axis=0)
 
