@@ -11,6 +11,10 @@ then almost fix the total lift), so both flaps of every aircraft are free and th
 underdetermined. It is solved by Gauss-Newton with a central-difference Jacobian and minimum-norm steps
 (limited to 20 deg, halved until the residual falls) from zero deflections at the alpha where lift balances weight: the trim closest to the undeflected
 formation. Tolerance: every acceleration below 1e-12 (g or rad/s^2); required weight residual 1e-8.
+At most 400 iterations (was 80): the nearly singular roll-joint direction makes the convergence slow
+and uneven (the backtracking accepts any decrease); demo3's nominal trim takes 59, its envelope points
+88-199 (V +1.198 m/s: largest acceleration still 0.11 after 80). A trim that converged within 80 is the
+same to the bit.
 """
 
 from __future__ import annotations
@@ -97,7 +101,7 @@ def _controls(n: int, elevator, flap_left, flap_right, thrust) -> np.ndarray:
 
 
 def trim(af: Airframe, model: FlightModel | None = None, altitude_m: float | None = None,
-         airspeed_m_s: float | None = None, tol: float = 1e-12, max_iter: int = 80) -> TrimResult:
+         airspeed_m_s: float | None = None, tol: float = 1e-12, max_iter: int = 400) -> TrimResult:
     """Trim the formation in straight level flight (defaults: the airframe's design point)."""
     model = model or FlightModel(af)
     n = af.n

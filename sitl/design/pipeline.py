@@ -436,11 +436,17 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         t = time.perf_counter()
         env_rows = en.envelope_margins(af, K_d, controls, outputs, mapper=mapper)
         times["8c envelope"] = time.perf_counter() - t
-        worst = min(env_rows, key=lambda r: r["disk_margin_input"])
+        # a case that does not trim has no figures (NaN): None in the summary (JSON), left out of the minima
+        env_rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
+                    for r in env_rows]
+        done = [r for r in env_rows if r.get("error") is None] or env_rows[:1]
+        worst = min(done, key=lambda r: r["disk_margin_input"])
+        untrimmed = [r["case"] for r in env_rows if r.get("error") is not None]
         log(f"envelope ({en.MARGIN_CASES_DOC}): {sum(r['stable'] for r in env_rows)} of {len(env_rows)} stable, "
             f"input disk margin >= {worst['disk_margin_input']:.3f} ({worst['case']}), output >= "
-            f"{min(r['disk_margin_output'] for r in env_rows):.3f}, nu-gap <= "
-            f"{max(r['nu_gap_pointwise'] for r in env_rows):.3f} (b {env_rows[0]['b_PK_nominal']:.3f})")
+            f"{min(r['disk_margin_output'] for r in done):.3f}, nu-gap <= "
+            f"{max(r['nu_gap_pointwise'] for r in done):.3f} (b {env_rows[0]['b_PK_nominal']:.3f})"
+            + (f"; not trimmed: {', '.join(untrimmed)}" if untrimmed else ""))
     dmi, dmo = lm_law.input, lm_law.output
     log(f"disk margins (sampled loop, actuators): input {dmi.alpha:.3f} at {dmi.frequency:.3g} rad/s "
         f"{dmi.worst_channels()}, unstructured {dmi.unstructured_alpha:.3f}, input sensitivity peak "

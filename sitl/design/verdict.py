@@ -78,7 +78,10 @@ def metrics(summary: dict) -> dict:
         "reduced_order": summary.get("reduced_order"),
         "discrete_spectral_radius": summary.get("discrete_spectral_radius"),
         "envelope_stable_fraction": (sum(bool(r.get("stable")) for r in env) / len(env)) if env else None,
-        "envelope_disk_margin_input_min": (min(float(r["disk_margin_input"]) for r in env) if env else None),
+        # over the cases that trimmed (one that did not has no figure, None, and is not stable above)
+        "envelope_disk_margin_input_min": (min((float(r["disk_margin_input"]) for r in env
+                                                if r.get("disk_margin_input") is not None), default=None)
+                                           if env else None),
         "s3_settle_s": s3.get("settle_s"),
         "s3_overshoot_deg": s3.get("overshoot_deg"),
         "s3_yaw_rate_deg_s": s3.get("yaw_rate_max_deg_s"),
