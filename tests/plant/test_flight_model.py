@@ -46,11 +46,16 @@ def test_trim_balances_forces_and_joint_moments(setup):
 
 
 def test_linearisation_is_insensitive_to_the_step(setup):
+    """The default step (1e-5) against one ten times smaller: within 1e-6 (seen 1.7e-7 hale10, 1.0e-7 demo3:
+    the strip iteration's noise floor). Ten times larger: within 1e-4, the central difference's h^2 truncation
+    error of the section polar's curvature (seen 3.7e-7 hale10, 1.05e-5 demo3, whose SD7037 trims where its
+    lift curve bends; the linear lattice 7.6e-9)."""
     af, model, t = setup
     a = linearize(af, model, t, rel_step=1e-5).full
-    b = linearize(af, model, t, rel_step=1e-4).full
-    for X, Y in ((a.A, b.A), (a.B, b.B), (a.C, b.C)):
-        assert np.linalg.norm(X - Y) <= 1e-5 * np.linalg.norm(X)
+    for step, bound in ((1e-6, 1e-6), (1e-4, 1e-4)):
+        b = linearize(af, model, t, rel_step=step).full
+        for X, Y in ((a.A, b.A), (a.B, b.B), (a.C, b.C)):
+            assert np.linalg.norm(X - Y) <= bound * np.linalg.norm(X), step
 
 
 def test_signal_names_match_the_paper_layout(setup):
