@@ -193,10 +193,12 @@ def test_both_engines_fly_a_case_to_a_bit_identical_truth_log(tmp_path):
 
 @pytest.mark.slow
 def test_both_engines_fly_a_perturbed_plant_to_the_same_departure(tmp_path):
-    """Linear aerodynamics and 5 % more mass on the plant only: demo3 departs before its laws engage (the
-    ground-station script of the processes engine never sees it ready: a result, not the row's error)."""
+    """Linear aerodynamics and the CG at 60 % chord on the plant only: demo3 departs before its laws engage
+    (the ground-station script of the processes engine never sees it ready: a result, not the row's error).
+    (With the FX 63-137 section, linear aerodynamics and 5 % more mass were enough: the two models' trims
+    were 7 deg apart; with the SD7037 they agree within 1.1 deg and that plant flies on.)"""
     spec = SPEC.replace("[engine]\nkind = \"inprocess\"\n", "") + \
-        '\n[[factor]]\nname = "mass"\nset = "airframe.mass.mass_kg"\nvalues = [1.05]\nmode = "scale"\n' \
+        '\n[[factor]]\nname = "cg"\nset = "airframe.mass.cg_chord_fraction"\nvalues = [0.6]\n' \
         '\n[[factor]]\nname = "aero"\nset = "aero"\nvalues = ["linear"]\n'
     _, rows, logs, _, _ = _fly_both(_write(tmp_path, spec))
     assert rows["inprocess"]["departed"] and rows["inprocess"]["departure_time_s"] < 10.0, rows["inprocess"]
