@@ -15,7 +15,8 @@ autopilot's interpreter lock):
 Printed per case: loop rate, period error (mean, p99, max: the actual period minus 10 ms), overruns,
 the 99th percentile of the time the vehicle (estimation, modes, laws) and the ground-station service
 took per loop (ms), the ground station's heartbeats sent, its largest heartbeat gap seen by the vehicle
-(s, against FS_GCS_TIMEOUT), commands answered, and whether the GCS failsafe fired.
+(s, against FS_GCS_TIMEOUT) and its own largest gap between sends (s: 1 s unless the machine starves it),
+commands answered, and whether the GCS failsafe fired.
 """
 
 from __future__ import annotations
@@ -70,7 +71,8 @@ def _ground_station(port: int, duration_s: float, conn) -> None:
     rx = d.MAVLink(None)
     rx.robust_parsing = True
     hb = d.MAVLink_heartbeat_message(d.MAV_TYPE_GCS, d.MAV_AUTOPILOT_INVALID, 0, 0, d.MAV_STATE_ACTIVE, 3)
-    out = {"heartbeats": 0, "commands": 0, "answered": 0, "latency_max_s": 0.0}
+    out = {"heartbeats": 0, "commands": 0, "answered": 0, "latency_max_s": 0.0, "hb_send_gap_max_s": 0.0}
+    last_hb = None
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((HOST, 0))
         s.settimeout(0.05)
@@ -84,6 +86,9 @@ def _ground_station(port: int, duration_s: float, conn) -> None:
             if now >= next_hb:
                 s.sendto(hb.pack(mav), (HOST, port))
                 out["heartbeats"] += 1
+                if last_hb is not None:  # this process's own lateness (a starved sender, not the vehicle)
+                    out["hb_send_gap_max_s"] = max(out["hb_send_gap_max_s"], now - last_hb)
+                last_hb = now
                 next_hb += 1.0
                 cmd = d.MAVLink_command_long_message(1, 1, d.MAV_CMD_REQUEST_MESSAGE, 0,
                                                      d.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
@@ -202,6 +207,7 @@ def flood_case(af, frames, rate: float, duration_s: float) -> dict:
             "gcs_ms_p99": round(float(np.percentile(spent["gcs"], 99)) * 1e3, 2),
             "gcs_ms_max": round(max(spent["gcs"]) * 1e3, 2),
             "hb_sent": g.get("heartbeats", 0), "hb_gap_max_s": round(gap["max"], 2),
+            "hb_send_gap_max_s": round(g.get("hb_send_gap_max_s", 0.0), 2),
             "cmds_answered": f"{g.get('answered', 0)}/{g.get('commands', 0)}",
             "datagrams_read": st["datagrams_in"], "budget_stops": st["budget_stops"], "capped": st["capped"],
             "gcs_failsafe": bool(vehicle.modes.gcs_failsafe or gap["max"] > timeout)}

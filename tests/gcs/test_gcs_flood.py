@@ -19,5 +19,8 @@ def test_a_flooding_peer_does_not_starve_the_loop_or_the_other_ground_station():
     assert row["datagrams_read"] > 1_000, row  # and reached the endpoint
     answered, sent = map(int, row["cmds_answered"].split("/"))
     assert sent >= 3 and answered == sent, row
-    assert not row["gcs_failsafe"] and row["hb_gap_max_s"] < 2.5, row
+    assert not row["gcs_failsafe"], row
+    # every heartbeat reached the vehicle within 1.5 s of being due: the gap the vehicle saw is bounded by
+    # the sender's own gap between sends (1 s, more when the loaded machine starves that process) + 1.5 s
+    assert 0.9 < row["hb_send_gap_max_s"] and row["hb_gap_max_s"] < row["hb_send_gap_max_s"] + 1.5, row
     assert row["rate_hz"] > 80.0, row  # 100 Hz nominal; loose for a loaded 2-core machine
