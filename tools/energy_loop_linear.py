@@ -39,22 +39,14 @@ from autopilot.interface.controller_file import controllers_dir, load_controller
 from autopilot.params import ParamStore
 from sitl.analysis.linearize import linearize
 from sitl.design import margins as mg
-from sitl.design.design_plant import DIFFERENTIAL_THRUST, _rename_output, control_map
+from sitl.design.design_plant import inner_loop_plant
 from sitl.models.wind import DrydenTurbulence, WindField
 
 
 def closed_loop_parts(af, controller_path=None):
     """(discrete actuated plant with outputs named as the law's plus H and Psi, controller file, trim)."""
     lm = linearize(af)
-    full = lm.full
-    M, names = control_map(af.n, list(full.input_labels), DIFFERENTIAL_THRUST)
-    st = list(full.state_labels)
-    m = af.root_index
-    extra = [f"Phi_{m + 1}", "H", f"Psi_{m + 1}"]
-    C = np.vstack([full.C] + [np.eye(1, full.nstates, st.index(s)) for s in extra])
-    D = np.vstack([full.D @ M, np.zeros((3, M.shape[1]))])
-    outs = [_rename_output(y, af) for y in full.output_labels] + ["phi", "H", "Psi"]
-    G = ct.ss(full.A, full.B @ M, C, D, states=st, inputs=names, outputs=outs)
+    G = inner_loop_plant(lm, af, bank_output=True, navigation=True)
     cf = load_controller(controller_path or controllers_dir() / f"{af.name}.npz", af.config_hash, af.name)
     law_names = [str(x) for x in cf.K.output_labels]
     Ga = mg.actuated_plant(G, law_names)

@@ -66,18 +66,21 @@ left/right pitch difference alone."""
 
 
 def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
-                     differential_thrust: bool = DIFFERENTIAL_THRUST) -> ct.StateSpace:
+                     differential_thrust: bool = DIFFERENTIAL_THRUST, navigation: bool = False) -> ct.StateSpace:
     """The design plant (physical units, named) from the reduced linear model: inputs the law's
     (:func:`law_input_names`) then the gusts ``w_gust_k``; ``bank_output``: with the main aircraft's bank
-    angle Phi_main as the last output ``phi`` (rad)."""
-    red = lm.reduced
+    angle Phi_main as the last output ``phi`` (rad). ``navigation``: from the full model instead, with its
+    navigation states, and the outputs ``H`` (m) and ``Psi`` (rad, the main aircraft's heading) last."""
+    red = lm.full if navigation else lm.reduced
     M, names = control_map(af.n, list(red.input_labels), differential_thrust)
     outs = [_rename_output(y, af) for y in red.output_labels]
     C, D = red.C, red.D @ M
-    if bank_output:
-        C = np.vstack([C, np.eye(1, red.nstates, list(red.state_labels).index(f"Phi_{af.root_index + 1}"))])
+    extra = ([(f"Phi_{af.root_index + 1}", "phi")] if bank_output else []) + \
+        ([("H", "H"), (f"Psi_{af.root_index + 1}", "Psi")] if navigation else [])
+    for state, out in extra:
+        C = np.vstack([C, np.eye(1, red.nstates, list(red.state_labels).index(state))])
         D = np.vstack([D, np.zeros((1, D.shape[1]))])
-        outs = outs + ["phi"]
+        outs = outs + [out]
     return ct.ss(red.A, red.B @ M, C, D, states=list(red.state_labels), inputs=names, outputs=outs,
                  name=f"{af.name}_inner")
 
