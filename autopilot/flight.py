@@ -8,7 +8,8 @@ Mixing (paper Eq. 19 and Sect. 3.2): elevator_k = trim + delta_e,k; flap_left,k 
 flap_right,k = trim + xi_k / 2 (xi_k = eta_right - eta_left); one common rudder and one common thrust
 change added to every aircraft's trim, and (if the law has it) a differential thrust thrust_diff added
 with the side s_k of :func:`autopilot.interface.channels.thrust_side` (-1 left, +1 right half). The law's inputs are limited to what the actuators can reach
-around trim, with anti-windup in the law.
+around trim, with anti-windup in the law; a rudder command beyond the rudder's travel is flown as
+differential thrust when RUDD_DT_K is set (:mod:`autopilot.allocation`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from autopilot.interface.channels import (CHANNELS_PER_AIRCRAFT, ELEVATOR, FLAP_
 from autopilot.interface.airframe import Airframe
 from autopilot.interface.controller_file import controllers_dir, load_controller
 
+from .allocation import YawAllocator
 from .estimation import Estimator
 from .guidance import OuterLoops
 from .inner_loop import InnerLoop
@@ -62,13 +64,15 @@ def law_limits(af: Airframe, names: list[str], trim: np.ndarray):
     return lo, hi
 
 
-def mix(trim: np.ndarray, names: list[str], law_u) -> np.ndarray:
-    """Physical commands (5 N,) from the law's inputs (deviations, named by ``names``) around ``trim``."""
+def mix(trim: np.ndarray, names: list[str], law_u, thrust_diff_n: float = 0.0) -> np.ndarray:
+    """Physical commands (5 N,) from the law's inputs (deviations, named by ``names``) around ``trim``;
+    ``thrust_diff_n``: a differential thrust (N, by side) besides the law's (the yaw allocation's)."""
     d = dict(zip(names, law_u))
     c = np.array(trim, dtype=float)
     n = c.size // CHANNELS_PER_AIRCRAFT
-    if "thrust_diff" in d:  # a law with the differential-thrust input (off by default)
-        c[THRUST::CHANNELS_PER_AIRCRAFT] += thrust_side(n) * d["thrust_diff"]
+    t_diff = d.get("thrust_diff", 0.0) + thrust_diff_n  # a law with the differential-thrust input (off by default)
+    if t_diff:
+        c[THRUST::CHANNELS_PER_AIRCRAFT] += thrust_side(n) * t_diff
     for k in range(n):
         c[control_index(k, ELEVATOR)] += d[f"elevator_{k + 1}"]
         c[control_index(k, FLAP_L)] -= 0.5 * d[f"aileron_{k + 1}"]
@@ -100,7 +104,9 @@ class FlightCode:
         if self.trim.size != CHANNELS_PER_AIRCRAFT * af.n or list(s.get("control_names", channel_names(af.n))) != channel_names(af.n):
             raise ValueError(f"{path}: its trim does not fit the {af.n} aircraft of {af.name}")
         self.names = [str(x) for x in self.controller.K.output_labels]
-        self.law = InnerLoop.from_file(self.controller, *law_limits(af, self.names, self.trim))
+        lo, hi = law_limits(af, self.names, self.trim)
+        self.law = InnerLoop.from_file(self.controller, lo, hi)
+        self.yaw_alloc = YawAllocator(af, self.p, self.names, self.trim, lo, hi)
         self.dt_s = self.law.dt_s
         rate_hz = self.p["SCHED_LOOP_RATE"]
         if abs(rate_hz * self.dt_s - 1.0) > 1e-9:
@@ -199,7 +205,7 @@ class FlightCode:
             self.outer.bank_command(est.heading_rad, est.heading_rad, est.airspeed_m_s)  # forget the reference
         else:
             raise ValueError(f"unknown demand kind {demand.kind!r}")
-        oc = self.outer.step(self.dt_s, yaw_rate=float(est.rates_body_rad_s[m, 2]), bank=float(est.euler_rad[m, 0]),
+        oc = self.outer.step(self.dt_s, yaw_rate=float(est.formation_yaw_rate_rad_s), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
                              airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh,
                              climb_rate_m_s=-float(est.velocity_ned_m_s[2]))
@@ -211,9 +217,16 @@ class FlightCode:
         if not self.engaged:
             u0 = self.commands_to_law(self.commands)
             self.law.engage(err, u0)
-            self.outer.reset(float(est.rates_body_rad_s[m, 2]))
+            self.outer.reset(float(est.formation_yaw_rate_rad_s))
+            self.yaw_alloc.reset()
             self.engaged = True
-        self.commands = mix(self.trim, self.names, self.law.step(err))
+        self.law.u_min, self.law.u_max = self.yaw_alloc.law_limits()
+        u, t_diff = self.yaw_alloc.split(self.law.step(err))
+        c = mix(self.trim, self.names, u, t_diff)
+        if t_diff:
+            eng = self.af.engine
+            c[THRUST::CHANNELS_PER_AIRCRAFT] = np.clip(c[THRUST::CHANNELS_PER_AIRCRAFT], eng.thrust_min_n, eng.thrust_max_n)
+        self.commands = c
         return self.commands
 
     def commands_to_law(self, commands: np.ndarray) -> np.ndarray:

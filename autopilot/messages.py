@@ -122,7 +122,9 @@ class Estimate:
     and wind); ``heading_source`` ("mag", "gps_course" or "gyro"); ``airspeed_source`` ("pitot",
     "gps_wind" = |v - wind| without pitot, or "none"); ``valid`` = attitude, velocity, position and
     altitude all valid. ``health`` maps "gyro", "accel", "mag", "baro", "airspeed", "gps", "encoder" to
-    their :class:`SensorHealth`.
+    their :class:`SensorHealth`. ``formation_yaw_rate_rad_s``: the formation's yaw rate (rad/s, main
+    aircraft's body z), the mean of every usable gyro's rate in the main aircraft's axes (the formation
+    yaws as one body), what the turn loop and the inner law's r channel fly on.
     """
 
     t_s: float
@@ -158,6 +160,7 @@ class Estimate:
     airspeed_source: str
     valid: bool
     health: Mapping[str, SensorHealth]
+    formation_yaw_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -77,6 +77,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("BANK_LIM", "deg", 0.1, 10.0, 2.1, "largest bank command (its coordinated turn, 0.62 deg/s at "
              "hale10's 33.15 m/s, also sets the heading reference's turn rate; both within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
+    ParamDef("RUDD_DT_K", "N/deg", 0.0, 100.0, 0.0, "yaw allocation: the rudder command beyond the rudder's "
+             "travel is flown as differential thrust, this many N (each side, +-) per degree beyond it (the "
+             "thrust difference of the same yaw moment; sitl.design.allocation); 0: off (autopilot.allocation)"),
+    ParamDef("RUDD_DT_MAX", "N", 0.0, 1000.0, 0.0, "largest differential thrust of the yaw allocation (each "
+             "side's change; within every side engine's room around trim); 0: off"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),

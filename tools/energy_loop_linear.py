@@ -31,6 +31,7 @@ import sys
 import control as ct
 import numpy as np
 
+from autopilot.allocation import YawAllocator
 from autopilot.flight import law_limits
 from autopilot.guidance import OuterLoops
 from autopilot.inner_loop import InnerLoop
@@ -46,10 +47,11 @@ from sitl.models.wind import DrydenTurbulence, WindField
 def closed_loop_parts(af, controller_path=None):
     """(discrete actuated plant with outputs named as the law's plus H and Psi, controller file, trim)."""
     lm = linearize(af)
-    G = inner_loop_plant(lm, af, bank_output=True, navigation=True)
     cf = load_controller(controller_path or controllers_dir() / f"{af.name}.npz", af.config_hash, af.name)
     law_names = [str(x) for x in cf.K.output_labels]
-    Ga = mg.actuated_plant(G, law_names)
+    # thrust_diff as a plant input (with the engines' lag) for the yaw allocation, when the law has none
+    G = inner_loop_plant(lm, af, bank_output=True, navigation=True, differential_thrust=True)
+    Ga = mg.actuated_plant(G, list(dict.fromkeys(law_names + ["thrust_diff"])))
     Gd = ct.sample_system(Ga, float(cf.K.dt), method="zoh")
     return Gd, cf, lm.trim, law_names
 
@@ -59,13 +61,16 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
     dt = float(cf.K.dt)
     s = cf.summary
     trim_u = np.asarray(s["trim_controls"], float)
-    law = InnerLoop.from_file(cf, *law_limits(af, law_names, trim_u))
+    lo, hi = law_limits(af, law_names, trim_u)
+    law = InnerLoop.from_file(cf, lo, hi)
+    alloc = YawAllocator(af, params, law_names, trim_u, lo, hi)
     outer = OuterLoops.from_summary(params, 0.0, af.n * af.wing.span_m / 2.0, s, cf.K.input_labels)
     v0, h0 = float(tr.airspeed_m_s), 0.0
     outs = list(Gd.output_labels)
     iy = {y: i for i, y in enumerate(outs)}
     ins = list(Gd.input_labels)
     iu = [ins.index(u) for u in law_names]
+    i_td = None if "thrust_diff" in law_names else ins.index("thrust_diff")
     iw = [ins.index(f"w_gust_{k + 1}") for k in range(af.n)]
     A, B, C, D = Gd.A, Gd.B, Gd.C, Gd.D
     x = np.zeros(A.shape[0])
@@ -102,8 +107,11 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
         if not engaged:
             law.engage(err, np.zeros(len(law_names)))
             engaged = True
-        u = law.step(err)
+        law.u_min, law.u_max = alloc.law_limits()
+        u, t_diff = alloc.split(law.step(err))
         u_in[iu] = u
+        if i_td is not None:
+            u_in[i_td] = t_diff
         dphi = max(abs(y[iy[n]]) for n in outs if n.startswith("dphi_"))
         rows.append((t, H - h_cmd, V, u[it] + trim_u[4], bool(law.saturated[it]), dphi, psi, oc.airspeed, theta_cmd))
         if every_s and k % int(round(every_s / dt)) == 0:
@@ -111,7 +119,8 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
                   f"theta_cmd {math.degrees(theta_cmd):5.2f}  dPhi {math.degrees(dphi):5.2f}  psi {math.degrees(psi):6.2f}  "
                   f"Phi_cmd {math.degrees(oc.bank_cmd):5.2f}  Phi {math.degrees(y[iy['phi']]):5.2f}  "
                   f"r {math.degrees(y[iy['r']]):6.3f}  xi {math.degrees(oc.xi_bank):5.2f}  "
-                  f"rudder {math.degrees(u[law_names.index('rudder')]):6.1f}  limited {int(law.saturated.sum())}")
+                  f"rudder {math.degrees(u[law_names.index('rudder')]):6.1f}  T_diff {t_diff:5.1f}  "
+                  f"limited {int(law.saturated.sum())}")
         x = A @ x + B @ u_in
         if not np.all(np.isfinite(x)) or abs(H - h_cmd) > 1e4:
             break

@@ -195,7 +195,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._check_finite()
         for m in self._mon.values():
             m.new[:] = False
-        return self._publish(t, omega)
+        return self._publish(t, omega, sub)
 
     # ------------------------------------------------------------------ sample intake
     def _row(self, k) -> int:
@@ -301,8 +301,19 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             self._nav.x, self._nav.P = np.zeros(9), np.eye(9)
             self._nav_ready = False
 
-    def _publish(self, t: float, omega: np.ndarray) -> Estimate:
+    def _formation_yaw_rate(self, omega: np.ndarray, sub: np.ndarray) -> float:
+        """The formation's yaw rate (rad/s, about the main aircraft's body z): the mean over the aircraft
+        with a usable gyro of A_k omega_k, their bias-corrected rates in the main aircraft's axes. The
+        joints are free in pitch and roll only, so the formation yaws as one body and the mean has
+        1/sqrt(N) of one gyro's noise; the main aircraft's own rate when no gyro is usable."""
+        use = ~sub
+        if not use.any():
+            return float(omega[self.root, 2])
+        return float(np.einsum("kj,kj->k", self._A[use, 2, :], omega[use]).mean())
+
+    def _publish(self, t: float, omega: np.ndarray, sub: np.ndarray | None = None) -> Estimate:
         C = self._C if self._att_ready else np.tile(np.eye(3), (self.n, 1, 1))
+        yaw_rate = self._formation_yaw_rate(omega, np.zeros(self.n, bool) if sub is None else sub)
         bias = np.empty((self.n, 3))
         bias[self.root] = self._b
         bias[self._child] = self._jb
@@ -351,6 +362,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             t_s=t,
             euler_rad=_ro(euler_321(C)),
             rates_body_rad_s=_ro(omega),
+            formation_yaw_rate_rad_s=yaw_rate if math.isfinite(yaw_rate) else 0.0,
             gyro_bias_rad_s=_ro(bias),
             position_ned_m=_ro(pos),
             velocity_ned_m_s=_ro(vel),

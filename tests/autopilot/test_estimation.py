@@ -211,6 +211,7 @@ class Run:
     finite: bool               # every output of every step finite
     step_s: np.ndarray         # (T,) wall time of the pushes and the step
     asymmetry: float = 0.0     # largest max|P - P^T| / max|P| of any filter covariance after any step
+    yaw_rate_err: np.ndarray | None = None  # (T, 2) rad/s: formation yaw rate, main aircraft's own r, minus truth r
 
 
 def _finite(e) -> bool:
@@ -237,7 +238,7 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float 
     suite = SensorSuite.from_airframe(af, seed)
     est = Estimator(af, rate_hz=1.0 / DT_S, origin=(HOME.lat_rad, HOME.lon_rad, HOME.alt_m))
     pending = sorted(faults, key=lambda f: f[0])
-    rec = {k: [] for k in ("e", "p", "v", "h", "a", "w", "b", "s")}
+    rec = {k: [] for k in ("e", "p", "v", "h", "a", "w", "b", "s", "r")}
     flags = {k: [] for k in FLAGS + ("heading_source", "airspeed_source") + HEALTH}
     finite = True
     asymmetry = 0.0
@@ -267,9 +268,11 @@ def run(name: str, duration_s: float, faults=(), seed: int = 7, skid_deg: float 
         rec["a"].append(e.airspeed_m_s - tr.airspeed_m_s[r])
         rec["w"].append(np.linalg.norm(e.wind_ned_m_s[:2] - WIND_NED_M_S[:2]))
         rec["b"].append(e.gyro_bias_rad_s)
+        r_true = tr.omega_body_rad_s[r, 2]
+        rec["r"].append((e.formation_yaw_rate_rad_s - r_true, e.rates_body_rad_s[r, 2] - r_true))
     arr = {k: np.array(v) for k, v in rec.items()}
     return Run(af, np.array([tr.t_s for tr in history]), arr["e"], arr["p"], arr["v"], arr["h"], arr["a"],
-               arr["w"], arr["b"], {k: np.array(v) for k, v in flags.items()}, finite, arr["s"], asymmetry)
+               arr["w"], arr["b"], {k: np.array(v) for k, v in flags.items()}, finite, arr["s"], asymmetry, arr["r"])
 
 
 def _asymmetry(est: Estimator) -> float:
@@ -365,6 +368,17 @@ def test_attitude_accuracy(nominal):
     assert err[..., 2].max() < 2.0 * DEG
     turn = _window(nominal, TURN_START_S, TURN_START_S + 2 * TURN_RAMP_S)
     assert np.abs(nominal.euler_err[turn][..., :2]).max() < 0.5 * DEG
+
+
+def test_formation_yaw_rate_averages_the_gyro_noise_of_every_aircraft(nominal):
+    """The formation yaws as one body (joints free in pitch and roll), so the mean of every aircraft's rate
+    rotated into the main aircraft's axes has about 1/sqrt(N) of one gyro's noise, and no bias of its own
+    (bounds 1.25/sqrt(N) of the main aircraft's own error, 0.01 deg/s of mean), level and in the turn."""
+    m = _window(nominal, CONVERGED_S)
+    err = nominal.yaw_rate_err[m]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    assert rms[0] < 1.25 / math.sqrt(nominal.af.n) * rms[1]
+    assert abs(err[:, 0].mean()) < 0.01 * DEG
 
 
 def test_attitude_accuracy_in_a_skid():

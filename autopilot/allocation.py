@@ -1,0 +1,91 @@
+"""Yaw allocation: the rudder command beyond the rudder's travel flown as differential thrust.
+
+The inner law commands one common rudder deflection delta_r (rad, deviation from trim). On hale10 the
+rudder is weak (20 deg of it yaws the formation at 0.036 deg/s^2) and in turbulence the law asks for more
+than its travel; saturated, the loop the law was designed for is broken and the formation wanders off its
+heading (docs/design-notes.md, "Yaw allocation"). Differential thrust gives the same yaw moment per newton
+at 1/RUDD_DT_K of a degree, so the part of the command beyond the travel is flown by it (a daisy chain, as
+ArduPlane's RUDD_DT_GAIN flies rudder as differential thrust on twins, but only beyond the travel, so that
+within it the designed loop is unchanged):
+
+    delta_r,phys = clip(delta_r, -lim, lim),   T_diff = clip(K (delta_r - delta_r,phys), -T_max, T_max)
+
+with K = RUDD_DT_K (N per rad here; N/deg in the parameter) the thrust difference of equal yaw moment,
+N_delta_r / N_T_diff (``sitl.design.allocation.rudder_thrust_equivalence`` from the linear model), and each
+engine's thrust T_k += s_k T_diff (s_k = -1 left half, +1 right half, 0 the middle aircraft of an odd
+formation: :func:`autopilot.interface.channels.thrust_side`). The law sees a rudder limit of lim + T_max / K
+(its anti-windup then knows the extended authority), and its common thrust gives way to the differential:
+its limits shrink by the last loop's |T_diff|, so that neither side's engine is asked beyond its range.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autopilot.interface.airframe import Airframe
+from autopilot.interface.channels import THRUST, CHANNELS_PER_AIRCRAFT, thrust_side
+
+
+def split_rudder(rudder_cmd_rad: float, rudder_lim_rad: float, k_n_per_rad: float, t_diff_max_n: float
+                 ) -> tuple[float, float]:
+    """(rudder deflection within +-``rudder_lim_rad`` (rad), differential thrust (N) for the rest)."""
+    phys = max(-rudder_lim_rad, min(rudder_lim_rad, rudder_cmd_rad))
+    if k_n_per_rad <= 0.0 or t_diff_max_n <= 0.0:
+        return phys, 0.0
+    return phys, max(-t_diff_max_n, min(t_diff_max_n, k_n_per_rad * (rudder_cmd_rad - phys)))
+
+
+class YawAllocator:
+    """The rudder/differential-thrust split of one airframe with its parameters (RUDD_DT_K, RUDD_DT_MAX:
+    read every loop, so a PARAM_SET takes effect at the next loop)."""
+
+    def __init__(self, af: Airframe, params, names: list[str], trim: np.ndarray, base_lo, base_hi):
+        self.p = params
+        self.names = list(names)
+        self.rudder_lim_rad = float(af.actuators.limit_rad)
+        self.side = thrust_side(af.n)
+        self.i_rudder = self.names.index("rudder") if "rudder" in self.names else None
+        self.i_thrust = self.names.index("thrust") if "thrust" in self.names else None
+        self.base_lo, self.base_hi = np.asarray(base_lo, float), np.asarray(base_hi, float)
+        thrust = np.asarray(trim, float)[THRUST::CHANNELS_PER_AIRCRAFT]
+        room = min(float(np.min(af.engine.thrust_max_n - thrust)), float(np.min(thrust - af.engine.thrust_min_n)))
+        self.t_room_n = max(room, 0.0)
+        self.t_diff_n = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return (self.i_rudder is not None and "thrust_diff" not in self.names and self.p["RUDD_DT_K"] > 0.0
+                and self.p["RUDD_DT_MAX"] > 0.0 and self.side.any())
+
+    def gains(self) -> tuple[float, float]:
+        """(K in N/rad, T_max in N): T_max within what every side engine can move both ways around trim."""
+        return self.p["RUDD_DT_K"] * 180.0 / math.pi, min(self.p["RUDD_DT_MAX"], self.t_room_n)
+
+    def law_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The law's bounds this loop: the rudder's extended by T_max / K, the common thrust's shrunk by
+        the last loop's |T_diff|."""
+        lo, hi = self.base_lo.copy(), self.base_hi.copy()
+        if not self.enabled:
+            return lo, hi
+        k, t_max = self.gains()
+        ext = t_max / k
+        lo[self.i_rudder], hi[self.i_rudder] = lo[self.i_rudder] - ext, hi[self.i_rudder] + ext
+        if self.i_thrust is not None:
+            a = abs(self.t_diff_n)
+            lo[self.i_thrust], hi[self.i_thrust] = min(lo[self.i_thrust] + a, 0.0), max(hi[self.i_thrust] - a, 0.0)
+        return lo, hi
+
+    def split(self, law_u) -> tuple[np.ndarray, float]:
+        """(law inputs with the rudder within its travel, differential thrust N) from the law's output."""
+        u = np.array(law_u, dtype=float)
+        if not self.enabled:
+            self.t_diff_n = 0.0
+            return u, 0.0
+        k, t_max = self.gains()
+        u[self.i_rudder], self.t_diff_n = split_rudder(float(u[self.i_rudder]), self.rudder_lim_rad, k, t_max)
+        return u, self.t_diff_n
+
+    def reset(self) -> None:
+        self.t_diff_n = 0.0
