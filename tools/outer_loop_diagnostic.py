@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from inner_loop_truth_flight import feed_truth, turbulence_scenario  # noqa: E402
 
 from autopilot import navigation as nav  # noqa: E402
+from autopilot.guidance import wrap_pi  # noqa: E402
 from autopilot.flight import FlightCode  # noqa: E402
 from autopilot.hal import decode  # noqa: E402
 from autopilot.interface import frames as fr  # noqa: E402
@@ -92,6 +93,7 @@ def main(argv=None) -> int:
     rud, thr = slice(RUDDER, None, CHANNELS_PER_AIRCRAFT), slice(THRUST, None, CHANNELS_PER_AIRCRAFT)
     stall = stall_model.for_simulator(sim)
     t_eng = psi_ref = psi0 = h0 = None
+    track = []  # (t from engagement s, heading change deg, r deg/s, Phi_main deg) of the main aircraft (truth)
     rate = 0.0
     every = max(1, int(round(a.every / sim.dt_s)))
     for i in range(int(round(a.duration / sim.dt_s))):
@@ -123,10 +125,14 @@ def main(argv=None) -> int:
             continue
         if t_eng is None:
             t_eng, h0 = sim.t_s, float(-sim.q[2])
-        if i % every or sim.t_s < a.t_from or psi0 is None:
+        if psi0 is None:
             continue
         e = fr.euler_321(mb.body_attitudes(sim.formation, sim.q))
         _, w = mb.body_velocities(sim.formation, sim.q, sim.u)
+        turn = math.degrees(wrap_pi(e[m, 2] - psi0))
+        track.append((sim.t_s - t_eng, turn, math.degrees(w[m, 2]), math.degrees(e[m, 0])))
+        if i % every or sim.t_s < a.t_from:
+            continue
         r_cmd = G0_M_S2 * math.tan(lo.bank_cmd) / max(est.airspeed_m_s, 1.0)
         clr = stall.worst(stall.ratio(sim.truth.strip_cl))[0]  # worst wing strip's c_l / c_l,max per aircraft
         d = math.degrees
@@ -138,6 +144,14 @@ def main(argv=None) -> int:
               f"dT {0.5 * (fc.commands[thr][-1] - fc.commands[thr][0]):6.1f}  theta {d(e[m, 1]):5.2f}  "
               f"c_l/c_l,max {clr.max():4.2f} (AC{int(np.argmax(clr)) + 1})  limited {int(fc.law.saturated.sum())}",
               flush=True)
+    if track and a.heading_step:
+        tt, turn, r, phi = (np.array(x) for x in zip(*track))
+        off = np.abs(turn - a.heading_step) > 2.0
+        settle = tt[np.flatnonzero(off)[-1] + 1] - 5.0 if off.any() and off.nonzero()[0][-1] + 1 < tt.size else None
+        over = (turn - a.heading_step).max() if a.heading_step > 0 else (a.heading_step - turn).max()
+        print(f"summary: within 2 deg of the step {settle if settle is None else round(settle, 1)} s after it; "
+              f"overshoot {max(over, 0.0):.2f} deg; largest |r| {np.abs(r).max():.3f} deg/s; largest |Phi_main| "
+              f"{np.abs(phi).max():.2f} deg")
     return 0
 
 
