@@ -14,8 +14,9 @@ with K = RUDD_DT_K (N per rad here; N/deg in the parameter) the thrust differenc
 N_delta_r / N_T_diff (``sitl.design.allocation.rudder_thrust_equivalence`` from the linear model), and each
 engine's thrust T_k += s_k T_diff (s_k = -1 left half, +1 right half, 0 the middle aircraft of an odd
 formation: :func:`autopilot.interface.channels.thrust_side`). The law sees a rudder limit of lim + T_max / K
-(its anti-windup then knows the extended authority), and its common thrust gives way to the differential:
-its limits shrink by the last loop's |T_diff|, so that neither side's engine is asked beyond its range.
+(its anti-windup then knows the extended authority). The common thrust keeps priority (the altitude and
+airspeed laws need it): the differential takes only the room the engines have left both ways around the
+common command this loop, T_max = min(RUDD_DT_MAX, T_max,eng - T_k, T_k - T_min,eng).
 """
 
 from __future__ import annotations
@@ -49,10 +50,17 @@ class YawAllocator:
         self.i_rudder = self.names.index("rudder") if "rudder" in self.names else None
         self.i_thrust = self.names.index("thrust") if "thrust" in self.names else None
         self.base_lo, self.base_hi = np.asarray(base_lo, float), np.asarray(base_hi, float)
-        thrust = np.asarray(trim, float)[THRUST::CHANNELS_PER_AIRCRAFT]
-        room = min(float(np.min(af.engine.thrust_max_n - thrust)), float(np.min(thrust - af.engine.thrust_min_n)))
-        self.t_room_n = max(room, 0.0)
+        self.thrust_trim_n = np.asarray(trim, float)[THRUST::CHANNELS_PER_AIRCRAFT][self.side != 0.0]
+        self.t_min_n, self.t_max_n = float(af.engine.thrust_min_n), float(af.engine.thrust_max_n)
+        self.t_room_n = self.room(0.0)
         self.t_diff_n = 0.0
+
+    def room(self, common_n: float) -> float:
+        """Differential thrust (N) every side engine can take both ways around trim + ``common_n``."""
+        if self.thrust_trim_n.size == 0:
+            return 0.0
+        t = self.thrust_trim_n + common_n
+        return max(0.0, min(float(np.min(self.t_max_n - t)), float(np.min(t - self.t_min_n))))
 
     @property
     def enabled(self) -> bool:
@@ -64,26 +72,25 @@ class YawAllocator:
         return self.p["RUDD_DT_K"] * 180.0 / math.pi, min(self.p["RUDD_DT_MAX"], self.t_room_n)
 
     def law_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """The law's bounds this loop: the rudder's extended by T_max / K, the common thrust's shrunk by
-        the last loop's |T_diff|."""
+        """The law's bounds: the rudder's extended by T_max / K (T_max at trim thrust)."""
         lo, hi = self.base_lo.copy(), self.base_hi.copy()
         if not self.enabled:
             return lo, hi
         k, t_max = self.gains()
         ext = t_max / k
         lo[self.i_rudder], hi[self.i_rudder] = lo[self.i_rudder] - ext, hi[self.i_rudder] + ext
-        if self.i_thrust is not None:
-            a = abs(self.t_diff_n)
-            lo[self.i_thrust], hi[self.i_thrust] = min(lo[self.i_thrust] + a, 0.0), max(hi[self.i_thrust] - a, 0.0)
         return lo, hi
 
     def split(self, law_u) -> tuple[np.ndarray, float]:
-        """(law inputs with the rudder within its travel, differential thrust N) from the law's output."""
+        """(law inputs with the rudder within its travel, differential thrust N) from the law's output; the
+        differential within the room the law's common thrust leaves this loop."""
         u = np.array(law_u, dtype=float)
         if not self.enabled:
             self.t_diff_n = 0.0
             return u, 0.0
         k, t_max = self.gains()
+        if self.i_thrust is not None:
+            t_max = min(t_max, self.room(float(u[self.i_thrust])))
         u[self.i_rudder], self.t_diff_n = split_rudder(float(u[self.i_rudder]), self.rudder_lim_rad, k, t_max)
         return u, self.t_diff_n
 

@@ -81,7 +81,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "travel is flown as differential thrust, this many N (each side, +-) per degree beyond it (the "
              "thrust difference of the same yaw moment; sitl.design.allocation); 0: off (autopilot.allocation)"),
     ParamDef("RUDD_DT_MAX", "N", 0.0, 1000.0, 0.0, "largest differential thrust of the yaw allocation (each "
-             "side's change; within every side engine's room around trim); 0: off"),
+             "side's change; within the room the common thrust leaves the engines, which keeps priority); 0: off"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),

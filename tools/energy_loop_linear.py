@@ -8,8 +8,10 @@ The plant is the linearised formation with its navigation states (``sitl.analysi
 paper's states plus x_N, y_E, H, Psi) in series with the actuator models (``sitl.design.margins.
 actuated_plant``), sampled by ZOH at the autopilot rate. Around it, sample by sample, the flight code's own
 pieces: :class:`autopilot.guidance.OuterLoops` (altitude, heading and turn laws, with the controller's
-design summary) and :class:`autopilot.inner_loop.InnerLoop` (the committed discrete law with the law
-limits of :func:`autopilot.flight.law_limits` and its anti-windup), fed with the truth (no estimator). The
+design summary), :class:`autopilot.inner_loop.InnerLoop` (the committed discrete law with the law
+limits of :func:`autopilot.flight.law_limits` and its anti-windup) and the yaw allocation
+(:class:`autopilot.allocation.YawAllocator`: the plant has the ``thrust_diff`` input, with the engines'
+lag), fed with the truth (no estimator). The
 linear outputs are deviations from trim; the outer loops see absolute airspeed and altitude (trim added).
 
 Turbulence: the SITL's frozen Dryden field (:class:`sitl.models.wind.DrydenTurbulence`, the same

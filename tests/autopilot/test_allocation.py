@@ -31,18 +31,21 @@ def _allocator(k_n_per_deg, t_max_n):
     return af, YawAllocator(af, p, ["rudder", "thrust"], trim, lo, hi), lo, hi
 
 
-def test_the_law_sees_the_extended_rudder_and_its_common_thrust_gives_way_to_the_differential():
+def test_the_law_sees_the_extended_rudder_and_the_differential_takes_the_room_the_common_thrust_leaves():
     af, al, lo, hi = _allocator(0.1, 1.0)  # 0.1 N/deg, at most 1 N
     assert af.engine.thrust_max_n - 1.0 >= 1.0 and 1.0 - af.engine.thrust_min_n >= 1.0
     k = 0.1 * 180.0 / math.pi
     lo1, hi1 = al.law_limits()
     assert hi1[0] == pytest.approx(hi[0] + 1.0 / k) and lo1[0] == pytest.approx(lo[0] - 1.0 / k)
-    assert (lo1[1], hi1[1]) == (lo[1], hi[1])
+    assert (lo1[1], hi1[1]) == (lo[1], hi[1])  # the common thrust keeps its limits
     lim = af.actuators.limit_rad
     u, t = al.split([lim + 0.5 / k, 0.3])
     assert u[0] == lim and t == pytest.approx(0.5) and u[1] == 0.3
-    lo2, hi2 = al.law_limits()
-    assert hi2[1] == pytest.approx(hi[1] - 0.5) and lo2[1] == pytest.approx(lo[1] + 0.5)
+    # common thrust at 1.0 + 0.8 N: 0.2 N of room left above it on every engine
+    u, t = al.split([lim + 0.5 / k, 0.8])
+    assert u[0] == lim and t == pytest.approx(min(af.engine.thrust_max_n - 1.8, 1.8 - af.engine.thrust_min_n))
+    u, t = al.split([-(lim + 0.5 / k), -1.0])  # at the engines' minimum: nothing left
+    assert u[0] == -lim and t == 0.0
 
 
 def test_the_differential_is_bounded_by_the_engines_room_around_trim_and_off_without_both_parameters():
