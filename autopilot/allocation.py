@@ -54,6 +54,7 @@ class YawAllocator:
         self.t_min_n, self.t_max_n = float(af.engine.thrust_min_n), float(af.engine.thrust_max_n)
         self.t_room_n = self.room(0.0)
         self.t_diff_n = 0.0
+        self._room_now_n = self.t_room_n  # the room the last loop's common thrust left (N)
 
     def room(self, common_n: float) -> float:
         """Differential thrust (N) every side engine can take both ways around trim + ``common_n``."""
@@ -72,12 +73,13 @@ class YawAllocator:
         return self.p["RUDD_DT_K"] * 180.0 / math.pi, min(self.p["RUDD_DT_MAX"], self.t_room_n)
 
     def law_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """The law's bounds: the rudder's extended by T_max / K (T_max at trim thrust)."""
+        """The law's bounds this loop: the rudder's extended by T_max / K, T_max within the room the last
+        loop's common thrust left (so the anti-windup sees a rudder at its travel when the engines have none)."""
         lo, hi = self.base_lo.copy(), self.base_hi.copy()
         if not self.enabled:
             return lo, hi
         k, t_max = self.gains()
-        ext = t_max / k
+        ext = min(t_max, self._room_now_n) / k
         lo[self.i_rudder], hi[self.i_rudder] = lo[self.i_rudder] - ext, hi[self.i_rudder] + ext
         return lo, hi
 
@@ -90,9 +92,11 @@ class YawAllocator:
             return u, 0.0
         k, t_max = self.gains()
         if self.i_thrust is not None:
-            t_max = min(t_max, self.room(float(u[self.i_thrust])))
+            self._room_now_n = self.room(float(u[self.i_thrust]))
+            t_max = min(t_max, self._room_now_n)
         u[self.i_rudder], self.t_diff_n = split_rudder(float(u[self.i_rudder]), self.rudder_lim_rad, k, t_max)
         return u, self.t_diff_n
 
     def reset(self) -> None:
         self.t_diff_n = 0.0
+        self._room_now_n = self.t_room_n

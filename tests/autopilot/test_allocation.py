@@ -46,6 +46,8 @@ def test_the_law_sees_the_extended_rudder_and_the_differential_takes_the_room_th
     assert u[0] == lim and t == pytest.approx(min(af.engine.thrust_max_n - 1.8, 1.8 - af.engine.thrust_min_n))
     u, t = al.split([-(lim + 0.5 / k), -1.0])  # at the engines' minimum: nothing left
     assert u[0] == -lim and t == 0.0
+    lo3, hi3 = al.law_limits()  # and the law's rudder is back at its travel until the engines have room
+    assert (lo3[0], hi3[0]) == (lo[0], hi[0])
 
 
 def test_the_differential_is_bounded_by_the_engines_room_around_trim_and_off_without_both_parameters():
