@@ -116,9 +116,6 @@ def _at(t_cmd_s: float, action):
     return hook
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "open (control-law issue): still short with the bank-holding law (not re-measured); the law before it "
-    "reached 3.04 deg of the 5 deg (bound 3.5) on the polar plant, thrust saturated"))
 def test_a_5_deg_pitch_command_is_followed():
     """Paper S1 through the flight modes: FBWA, PITCH_LIM 5 deg, full nose-up stick at 20 s."""
     log = []
