@@ -311,9 +311,9 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             return float(omega[self.root, 2])
         return float(np.einsum("kj,kj->k", self._A[use, 2, :], omega[use]).mean())
 
-    def _publish(self, t: float, omega: np.ndarray, sub: np.ndarray | None = None) -> Estimate:
+    def _publish(self, t: float, omega: np.ndarray, sub: np.ndarray) -> Estimate:
         C = self._C if self._att_ready else np.tile(np.eye(3), (self.n, 1, 1))
-        yaw_rate = self._formation_yaw_rate(omega, np.zeros(self.n, bool) if sub is None else sub)
+        yaw_rate = self._formation_yaw_rate(omega, sub)
         bias = np.empty((self.n, 3))
         bias[self.root] = self._b
         bias[self._child] = self._jb
