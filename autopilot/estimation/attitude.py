@@ -213,7 +213,7 @@ class AttitudeFilter:
         a = min(self._step_s / ACCEL_POWER_TAU_S, 1.0)
         n = self.n
         y, r_k, nis, H = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty((3, 6))
-        a_ned, use_a_ned = self._gps_acceleration(t)
+        a_ned, use_a_ned = self._gps_acceleration(t, self._accel_inertial_ned(t, C))
         _k_accel_innovation(C, self._gravity(), v_air, self._w_lp[self.root], self._vdot, MIN_AIRSPEED_M_S,
                             a_ned, use_a_ned,
                             self._A, self._accel, self._att.P, rows, a, r0, self._acc_power, y, r_k, nis, H)

@@ -121,6 +121,11 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._gps_v_ok = np.zeros((n, 3))  # its velocity (m/s, NED)
         self._gps_a = np.zeros((n, 3))  # low-passed derivative of the gated GPS velocities (m/s^2, NED)
         self._gps_a_n = np.zeros(n, dtype=int)  # fixes in that derivative since its last restart
+        # the accelerometers' inertial acceleration C f + g (NED, m/s^2) through the same filter as each
+        # receiver's derivative: its integral since that receiver's last gated fix, and the filtered value
+        self._acc_int = np.zeros((n, 3))
+        self._acc_int_s = np.zeros(n)
+        self._acc_lp = np.zeros((n, 3))
         self._enc = np.zeros(2 * J)
         # joint filters
         self._jq = np.tile([1.0, 0.0, 0.0, 0.0], (J, 1))

@@ -85,15 +85,32 @@ class NavigationFilter:
             _k_offsets(self._C, omega, self._child, self._parent, self._r_pj, self._r_cj, self.root, dp, dv)
         return dp, dv
 
-    def _gps_acceleration(self, t: float) -> tuple[np.ndarray, bool]:
-        """The inertial acceleration (NED, m/s^2) of the formation from the GPS velocities, and whether
-        there is one: the mean low-passed derivative of the usable receivers whose derivative has run for
-        GPS_ACCEL_SETTLE_S (their lever-arm accelerations, w' x r + w x (w x r), are mm/s^2 and left out)."""
+    def _gps_acceleration(self, t: float, a_acc: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The inertial acceleration (NED, m/s^2) of the formation, and whether there is one, from the
+        usable receivers whose derivative has run for GPS_ACCEL_SETTLE_S (their lever-arm accelerations,
+        w' x r + w x (w x r), are mm/s^2 and left out): complementary, a = a_acc + LP(a_gps) - LP(a_acc),
+        the GPS velocity's low-passed derivative for the slow part and ``a_acc`` (the accelerometers'
+        C f + g, NED) for the fast part, both through the same filter, so that the filter's lag (GPS_ACCEL_TAU_S)
+        cancels: the accelerometer innovation is then LP(C f + g) - LP(a_gps), the matched-filter
+        comparison of the two, as ArduPilot's DCM compares the accelerometers with the GPS over each fix."""
         rows = self._gps_usable(t) & (self._gps_a_n * self._gps_period_s >= GPS_ACCEL_SETTLE_S) \
             & (t - self._gps_t <= GPS_ACCEL_MAX_GAP_S)
         if not rows.any():
             return _ZERO3, False
-        return self._gps_a[rows].mean(axis=0), True
+        return a_acc + (self._gps_a[rows] - self._acc_lp[rows]).mean(axis=0), True
+
+    def _accel_inertial_ned(self, t: float, C: np.ndarray) -> np.ndarray:
+        """The inertial acceleration a = C f + g (NED, m/s^2) from the root's accelerometer (or the mean of
+        the usable ones, in the root's axes; gravity alone without any) with the root DCM ``C``."""
+        acc = self._mon["accel"]
+        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
+        if good[self.root]:
+            f = self._accel[self.root]
+        elif good.any():
+            f = np.einsum("kab,kb->a", self._A[good], self._accel[good]) / good.sum()
+        else:
+            f = -C.T @ np.array([0.0, 0.0, self._gravity()])
+        return C @ f + np.array([0.0, 0.0, self._gravity()])
 
     def _gps_usable(self, t: float) -> np.ndarray:
         m = self._mon["gps"]
@@ -117,15 +134,9 @@ class NavigationFilter:
             return
         nav = self._nav
         C = self._dcm_root()
-        acc = self._mon["accel"]
-        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
-        if good[self.root]:
-            f = self._accel[self.root]
-        elif good.any():
-            f = np.einsum("kab,kb->a", self._A[good], self._accel[good]) / good.sum()
-        else:
-            f = -C.T @ np.array([0.0, 0.0, self._gravity()])
-        a = C @ f + np.array([0.0, 0.0, self._gravity()])
+        a = self._accel_inertial_ned(t, C)
+        self._acc_int += a * dt  # closed by each receiver's next gated fix (_gps_differentiate)
+        self._acc_int_s += dt
         # filterpy's predict(u=a) with F = [[I, I dt, 0], [0, I, 0], [0, 0, I]], B = [I dt^2/2; I dt; 0],
         # Q = diag of the walks (_k_nav_predict)
         _k_nav_predict(nav.x, nav.P, a, dt, NAV_POSITION_WALK_M_SQRT_S ** 2 * dt, NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt,
@@ -194,19 +205,24 @@ class NavigationFilter:
 
     def _gps_differentiate(self, rows: np.ndarray) -> None:
         """Advance the velocity derivative of the receivers whose new fix passed its gate (a glitch that
-        fails it never reaches the accelerometer update): a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt;
-        a gap longer than GPS_ACCEL_MAX_GAP_S restarts it."""
+        fails it never reaches the accelerometer update): a_k' = (a_raw - a_k) / tau, a_raw = (v - v_prev) / dt,
+        and the accelerometers' C f + g averaged over the same interval through the same filter; a gap longer
+        than GPS_ACCEL_MAX_GAP_S restarts both."""
         for k in np.flatnonzero(rows):
             t, v = self._gps_fix_t[k], self._gps_v[k]
             dt = t - self._gps_t[k]
             if dt <= 0.0:
                 continue
             if dt <= GPS_ACCEL_MAX_GAP_S:
-                self._gps_a[k] += min(dt / GPS_ACCEL_TAU_S, 1.0) * ((v - self._gps_v_ok[k]) / dt - self._gps_a[k])
+                c = min(dt / GPS_ACCEL_TAU_S, 1.0)
+                self._gps_a[k] += c * ((v - self._gps_v_ok[k]) / dt - self._gps_a[k])
+                if self._acc_int_s[k] > 0.0:  # the accelerometers' mean over the same interval, same filter
+                    self._acc_lp[k] += c * (self._acc_int[k] / self._acc_int_s[k] - self._acc_lp[k])
                 self._gps_a_n[k] += 1
             else:
-                self._gps_a[k], self._gps_a_n[k] = 0.0, 0
+                self._gps_a[k], self._acc_lp[k], self._gps_a_n[k] = 0.0, 0.0, 0
             self._gps_t[k], self._gps_v_ok[k] = t, v
+            self._acc_int[k], self._acc_int_s[k] = 0.0, 0.0
 
     def _baro_update(self, t: float, dp) -> None:
         baro = self._mon["baro"]
