@@ -8,7 +8,11 @@ at 1/RUDD_DT_K of a degree, so the part of the command beyond the travel is flow
 ArduPlane's RUDD_DT_GAIN flies rudder as differential thrust on twins, but only beyond the travel, so that
 within it the designed loop is unchanged):
 
-    delta_r,phys = clip(delta_r, -lim, lim),   T_diff = clip(K (delta_r - delta_r,phys), -T_max, T_max)
+    a = clip(delta_r, -f lim, f lim),   T_diff = clip(K (delta_r - a), -T_max, T_max),
+    delta_r,phys = clip(delta_r - T_diff / K, -lim, lim)
+
+(f = RUDD_DT_TRAVEL: the share of the travel flown before the differential takes over; the rest of the
+travel comes after it, so the rudder keeps a reserve off its stop while the engines have room)
 
 with K = RUDD_DT_K (N per rad here; N/deg in the parameter) the thrust difference of equal yaw moment,
 N_delta_r / N_T_diff (``sitl.design.allocation.rudder_thrust_equivalence`` from the linear model), and each
@@ -29,18 +33,23 @@ from autopilot.interface.airframe import Airframe
 from autopilot.interface.channels import THRUST, CHANNELS_PER_AIRCRAFT, thrust_side
 
 
-def split_rudder(rudder_cmd_rad: float, rudder_lim_rad: float, k_n_per_rad: float, t_diff_max_n: float
-                 ) -> tuple[float, float]:
-    """(rudder deflection within +-``rudder_lim_rad`` (rad), differential thrust (N) for the rest)."""
-    phys = max(-rudder_lim_rad, min(rudder_lim_rad, rudder_cmd_rad))
+def split_rudder(rudder_cmd_rad: float, rudder_lim_rad: float, k_n_per_rad: float, t_diff_max_n: float,
+                 travel: float = 1.0) -> tuple[float, float]:
+    """(rudder deflection within +-``rudder_lim_rad`` (rad), differential thrust (N)): the rudder up to
+    ``travel`` x its limit, then the differential thrust up to ``t_diff_max_n``, then the rest of the rudder's
+    travel (a three-stage daisy chain; ``travel`` = 1: the thrust only beyond the whole travel)."""
+    first = max(0.0, min(1.0, travel)) * rudder_lim_rad
+    a = max(-first, min(first, rudder_cmd_rad))
     if k_n_per_rad <= 0.0 or t_diff_max_n <= 0.0:
-        return phys, 0.0
-    return phys, max(-t_diff_max_n, min(t_diff_max_n, k_n_per_rad * (rudder_cmd_rad - phys)))
+        return max(-rudder_lim_rad, min(rudder_lim_rad, rudder_cmd_rad)), 0.0
+    t = max(-t_diff_max_n, min(t_diff_max_n, k_n_per_rad * (rudder_cmd_rad - a)))
+    rest = rudder_cmd_rad - a - t / k_n_per_rad
+    return max(-rudder_lim_rad, min(rudder_lim_rad, a + rest)), t
 
 
 class YawAllocator:
-    """The rudder/differential-thrust split of one airframe with its parameters (RUDD_DT_K, RUDD_DT_MAX:
-    read every loop, so a PARAM_SET takes effect at the next loop)."""
+    """The rudder/differential-thrust split of one airframe with its parameters (RUDD_DT_K, RUDD_DT_MAX,
+    RUDD_DT_TRAVEL: read every loop, so a PARAM_SET takes effect at the next loop)."""
 
     def __init__(self, af: Airframe, params, names: list[str], trim: np.ndarray, base_lo, base_hi):
         self.p = params
@@ -94,7 +103,8 @@ class YawAllocator:
         if self.i_thrust is not None:
             self._room_now_n = self.room(float(u[self.i_thrust]))
             t_max = min(t_max, self._room_now_n)
-        u[self.i_rudder], self.t_diff_n = split_rudder(float(u[self.i_rudder]), self.rudder_lim_rad, k, t_max)
+        u[self.i_rudder], self.t_diff_n = split_rudder(float(u[self.i_rudder]), self.rudder_lim_rad, k, t_max,
+                                                       self.p["RUDD_DT_TRAVEL"])
         return u, self.t_diff_n
 
     def reset(self) -> None:

@@ -82,6 +82,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "thrust difference of the same yaw moment; sitl.design.allocation); 0: off (autopilot.allocation)"),
     ParamDef("RUDD_DT_MAX", "N", 0.0, 1000.0, 0.0, "largest differential thrust of the yaw allocation (each "
              "side's change; within the room the common thrust leaves the engines, which keeps priority); 0: off"),
+    ParamDef("RUDD_DT_TRAVEL", "-", 0.5, 1.0, 1.0, "share of the rudder's travel the yaw allocation flies before "
+             "the differential thrust takes over; the rest of the travel follows the differential's limit (a "
+             "reserve off the stop while the engines have room); 1: the differential only beyond the whole travel"),
     ParamDef("PITCH_LIM", "deg", 0.1, 10.0, 2.0, "largest pitch command about trim (altitude law, FBWA stick); "
              "hale10's 40 N of spare thrust per engine sustain only a 0.58 deg climb: beyond it pitch trades airspeed"),
     ParamDef("ALT_ERR_FULL", "m", 0.5, 100.0, 5.0, "altitude error that commands the full pitch limit"),

@@ -20,6 +20,22 @@ def test_within_the_travel_the_rudder_is_flown_alone_and_beyond_it_the_excess_be
     assert split_rudder(math.radians(30.0), lim, 0.0, 30.0) == (lim, 0.0)  # off: the rudder clipped, nothing else
 
 
+def test_with_a_travel_share_the_differential_comes_between_the_first_part_of_the_travel_and_the_rest():
+    """RUDD_DT_TRAVEL f: rudder to f lim, then the differential to its limit, then the rest of the rudder."""
+    lim, k, t_max, f = math.radians(20.0), 50.0, 3.0, 0.75
+    assert split_rudder(0.5 * f * lim, lim, k, t_max, f) == (0.5 * f * lim, 0.0)
+    r, t = split_rudder(f * lim + 1.0 / k, lim, k, t_max, f)  # 1 N of differential, rudder held at f lim
+    assert r == pytest.approx(f * lim) and t == pytest.approx(1.0)
+    r, t = split_rudder(-(f * lim + t_max / k + 0.01), lim, k, t_max, f)  # differential at its limit
+    assert t == -t_max and r == pytest.approx(-(f * lim + 0.01))
+    r, t = split_rudder(lim + t_max / k + 1.0, lim, k, t_max, f)
+    assert (r, t) == (lim, t_max)  # the whole authority used
+    for cmd in np.linspace(-(lim + t_max / k), lim + t_max / k, 41):  # the yaw moment is kept inside it
+        r, t = split_rudder(float(cmd), lim, k, t_max, f)
+        assert r + t / k == pytest.approx(float(cmd))
+    assert split_rudder(lim, lim, 0.0, t_max, f) == (lim, 0.0)  # off: the whole travel, nothing else
+
+
 def _allocator(k_n_per_deg, t_max_n):
     af = load_airframe("demo3")
     p = ParamStore()

@@ -370,6 +370,18 @@ def test_attitude_accuracy(nominal):
     assert np.abs(nominal.euler_err[turn][..., :2]).max() < 0.5 * DEG
 
 
+def test_roll_is_not_biased_by_the_turn_entry(nominal):
+    """While the turn's lateral acceleration builds up (the roll-in, 1 - cos over TURN_RAMP_S), the mean roll
+    error of the main aircraft stays below 0.1 deg. The accelerometers are corrected by the GPS velocity's
+    low-passed derivative; uncompensated, its lag tau (GPS_ACCEL_TAU_S, 2 s) reads tau V dr/dt short of the
+    centripetal acceleration (0.09 m/s^2 at the ramp's steepest, 0.5 deg of roll) and the roll estimate runs
+    low for the whole entry, which the bank hold then flies as extra bank."""
+    m = nominal.af.root_index
+    entry = _window(nominal, TURN_START_S + 0.25 * TURN_RAMP_S, TURN_START_S + TURN_RAMP_S)
+    bias = nominal.euler_err[entry][:, m, 0].mean()
+    assert abs(bias) < 0.1 * DEG, f"mean roll error {math.degrees(bias):.3f} deg in the turn entry"
+
+
 def test_formation_yaw_rate_averages_the_gyro_noise_of_every_aircraft(nominal):
     """The formation yaws as one body (joints free in pitch and roll), so the mean of every aircraft's rate
     rotated into the main aircraft's axes has about 1/sqrt(N) of one gyro's noise, and no bias of its own

@@ -248,14 +248,14 @@ def _rc_probe(p):
 
 def _alloc_probe(p):
     """The yaw allocation of demo3 (autopilot.allocation): the law's limits and the rudder/differential-
-    thrust split of rudder commands from inside the travel to well beyond it."""
+    thrust split of rudder commands from inside the travel (0.3 of 0.35 rad) to well beyond it."""
     af = load_airframe("demo3")
     names = ["rudder", "thrust"]
     trim = np.zeros(5 * af.n)
     trim[4::5] = 0.5 * (af.engine.thrust_min_n + af.engine.thrust_max_n)
     al = YawAllocator(af, p, names, trim, [-0.3, -1.0], [0.3, 1.0])
     rows = []
-    for d in np.linspace(-2.0, 2.0, 9):
+    for d in np.concatenate([np.linspace(-2.0, 2.0, 9), np.linspace(-0.3, 0.3, 5)]):  # beyond and inside
         lo, hi = al.law_limits()
         u, t_diff = al.split([d, 0.0])
         rows.append([*lo, *hi, *u, t_diff])
@@ -280,8 +280,8 @@ LIVE_CHANGES = {
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
     "ALT_RATE_MAX": 0.0, "TECS_SPDWEIGHT": 1.0, "TECS_THR_HGT": 1.0, "TECS_THR_HDOT": 10.0, "TECS_THR_VLIM": 0.5, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0,
-    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2}
-_ALLOC = {"RUDD_DT_K", "RUDD_DT_MAX"}  # both act only when both are set
+    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6}
+_ALLOC = {"RUDD_DT_K", "RUDD_DT_MAX", "RUDD_DT_TRAVEL"}  # act only when both K and MAX are set
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
           "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN", "TECS_SPDWEIGHT", "TECS_THR_HGT",
