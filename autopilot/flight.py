@@ -208,11 +208,11 @@ class FlightCode:
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.formation_yaw_rate_rad_s), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
                              airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh,
-                             climb_rate_m_s=-float(est.velocity_ned_m_s[2]))
+                             climb_rate_m_s=-float(est.velocity_ned_m_s[2]), shape_bank=demand.kind == "guidance")
         self.last_outer = oc
         y = self.outputs(est, oc.yaw_rate_washed)
         ref = {k: 0.0 for k in y} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right, "V": oc.airspeed,
-                                     "phi": oc.bank_cmd}
+                                     "phi": oc.bank_ref}
         err = {k: ref[k] - y[k] for k in y}
         if not self.engaged:
             u0 = self.commands_to_law(self.commands)

@@ -14,7 +14,11 @@ Per loop of period dt (discretised exactly for the first-order parts):
   plus the feed-forward K_F r_cmd (``yaw_ff``: the xi_bank that gives r_cmd in the steady turn),
   |xi_bank| <= XI_BANK_LIM with conditional integration. K_P, K_I come from the controller's design
   summary (``yaw_kp``, ``yaw_ki``; negative on hale10: a higher left wing, xi > 0, yaws the formation
-  left by its differential drag). The yaw rate fed to the inner loop is then r - r_cmd.
+  left by its differential drag). The yaw rate fed to the inner loop is then r - r_cmd. Under guidance
+  the law's bank reference is Phi_cmd through a first-order lag of BANK_REF_TAU (from the bank of
+  engagement; a stick command is passed at once): fed r - r_cmd, the law banks the formation by itself
+  while the yaw rate builds up (hale10: 1.27 rad of bank per rad/s of that error at 15 s, 0.8 deg in a turn
+  entry), so an unlagged reference adds to it and the bank, then the yaw rate, overshoots (docs/design-notes.md).
   Otherwise (a law without ``e_phi``, e.g. the paper-literal design readings) the paper's bank loop:
   xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main), the same limit; K_P, K_I
   from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
@@ -81,6 +85,8 @@ class OuterCommands:
     theta_cmd: float
     bank_cmd: float
     xi_bank: float
+    bank_ref: float = 0.0
+    """The inner law's bank reference (rad): bank_cmd through the lag BANK_REF_TAU (module docstring)."""
 
 
 class OuterLoops:
@@ -102,6 +108,7 @@ class OuterLoops:
         self.theta_trim = float(theta_trim_rad)
         self.half_span_m = float(half_span_m)
         self.x_wash = 0.0
+        self.phi_ref = None
         self.xi_bank = 0.0
         self._psi_ref_prev: float | None = None
         self._v_ref: float | None = None
@@ -122,6 +129,7 @@ class OuterLoops:
     def reset(self, yaw_rate_rad_s: float = 0.0) -> None:
         """Start without a transient: washout state at the present yaw rate, no differential pitch."""
         self.x_wash = float(yaw_rate_rad_s)
+        self.phi_ref = None
         self.xi_bank = 0.0
         self._psi_ref_prev = None
         self._v_ref = None
@@ -158,8 +166,8 @@ class OuterLoops:
         return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
-             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0, climb_rate_m_s: float = 0.0
-             ) -> OuterCommands:
+             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0, climb_rate_m_s: float = 0.0,
+             shape_bank: bool = True) -> OuterCommands:
         """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references.
         ``altitude_error_m`` (H_cmd - H, m; 0 when no altitude is held) and ``climb_rate_m_s`` (dH/dt, m/s
         up) move the airspeed reference the inner loop sees by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt)
@@ -197,4 +205,13 @@ class OuterLoops:
             v_lim = self.p["TECS_THR_VLIM"]
             dh = altitude_error_m - self.p["TECS_THR_HDOT"] * climb_rate_m_s
             v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))
-        return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi)
+        # the law's bank reference: Phi_cmd through a first-order lag of BANK_REF_TAU (exact), from the
+        # present bank at engagement; unshaped (the command itself) when ``shape_bank`` is False
+        tau = self.p["BANK_REF_TAU"]
+        if not shape_bank or tau <= 0.0:
+            self.phi_ref = bank_cmd
+        elif self.phi_ref is None:
+            self.phi_ref = bank
+        else:
+            self.phi_ref += (1.0 - math.exp(-dt_s / tau)) * (bank_cmd - self.phi_ref)
+        return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi, self.phi_ref)

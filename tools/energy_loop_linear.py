@@ -104,7 +104,7 @@ def fly(af, Gd, cf, tr, law_names, params, *, turbulence=0.0, seed=1, duration_s
         meas = {n: float(y[iy[n]]) for n in law_in}
         meas["r"] = oc.yaw_rate_washed
         ref = {n: 0.0 for n in law_in} | {"theta_left": oc.theta_left, "theta_right": oc.theta_right,
-                                           "V": oc.airspeed - v0, "phi": oc.bank_cmd}
+                                           "V": oc.airspeed - v0, "phi": oc.bank_ref}
         err = {n: ref[n] - meas[n] for n in law_in}
         if not engaged:
             law.engage(err, np.zeros(len(law_names)))

@@ -130,7 +130,7 @@ def fly_turn(paths: ct.StateSpace, outer, params, airspeed_m_s: float, half_span
         bank_cmd = outer.bank_command(psi_cmd, psi, airspeed_m_s, dt)
         oc = outer.step(dt, yaw_rate=r, bank=phi, airspeed_m_s=airspeed_m_s, theta_cmd=0.0, bank_cmd=bank_cmd,
                         airspeed_cmd=airspeed_m_s)
-        u = np.array([oc.xi_bank, r - oc.yaw_rate_washed, bank_cmd])
+        u = np.array([oc.xi_bank, r - oc.yaw_rate_washed, oc.bank_ref])
         y = C @ x + D @ u
         x = A @ x + B @ u
         psi += dt * y[1]

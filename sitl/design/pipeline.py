@@ -407,7 +407,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         from autopilot.params import ParamStore
 
         paths = hd.lateral_paths(Gn, K_d, D_e, controls, outputs, f"Phi_{af.root_index + 1}")
-        turn = hd.choose_turn_gains(paths, ParamStore(), af.design_point.airspeed_m_s, af.n * af.wing.span_m / 2.0)
+        # with the airframe's parameter defaults (params/airframes/NAME.parm), the outer loops it will fly
+        turn = hd.choose_turn_gains(paths, ParamStore.for_airframe(af.name), af.design_point.airspeed_m_s,
+                                    af.n * af.wing.span_m / 2.0)
         times["8a turn loop"] = time.perf_counter() - t
         log(f"turn loop: xi_bank = {turn['yaw_ff']:.3g} r_cmd + {turn['yaw_kp']:.3g} e_r + {turn['yaw_ki']:.3g} "
             f"int e_r, heading gain {turn['heading_k']:.3g} (limits {'met' if turn['criterion_met'] else 'NOT met'}): "

@@ -215,6 +215,32 @@ def test_turn_loop_of_a_bank_holding_law_feeds_forward_and_integrates_the_yaw_ra
     assert ol.xi_bank == held
 
 
+def test_the_bank_reference_lags_the_guidance_command_by_bank_ref_tau_and_never_a_stick_command():
+    """BANK_REF_TAU tau: under guidance the law's bank reference starts at the bank of engagement and
+    follows a step of the command as Phi_0 + (Phi_cmd - Phi_0) (1 - exp(-t / tau)); a stick command
+    (shape_bank False) is passed at once; tau = 0 is the command itself. The yaw-rate reference of the
+    turn loop stays the coordinated rate of the command, not of the lagged reference."""
+    p = ParamStore()
+    tau, v, phi0, phi = 30.0, 33.15, 0.5 * DEG, 2.1 * DEG
+    p.set("BANK_REF_TAU", tau)
+    ol = OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-10.0, yaw_ki=0.0, yaw_ff=-0.85)
+    kw = dict(airspeed_m_s=v, theta_cmd=0.05, airspeed_cmd=v)
+    r_cmd = 9.80665 * math.tan(phi) / v  # the coordinated turn at the command (not at the lagged reference)
+    c = ol.step(0.01, yaw_rate=r_cmd - 0.001, bank=phi0, bank_cmd=phi, **kw)
+    assert c.bank_ref == phi0 and c.bank_cmd == phi
+    for k in range(1, 6001):
+        c = ol.step(0.01, yaw_rate=r_cmd - 0.001, bank=phi0, bank_cmd=phi, **kw)
+        if k % 1000 == 0:
+            assert c.bank_ref == pytest.approx(phi0 + (phi - phi0) * (1.0 - math.exp(-0.01 * k / tau)), rel=1e-9)
+    assert c.yaw_rate_washed == pytest.approx(-0.001, rel=1e-9)
+    assert c.xi_bank == pytest.approx(-0.85 * r_cmd - 10.0 * 0.001, rel=1e-9)
+    c = ol.step(0.01, yaw_rate=0.0, bank=phi0, bank_cmd=-phi, shape_bank=False, **kw)
+    assert c.bank_ref == -phi
+    p.set("BANK_REF_TAU", 0.0)
+    c = ol.step(0.01, yaw_rate=0.0, bank=phi0, bank_cmd=phi, **kw)
+    assert c.bank_ref == phi
+
+
 def test_outer_loops_from_a_design_summary_hold_the_bank_only_for_a_law_with_a_bank_input():
     s = {"bank_kp": 0.02, "bank_ki": 0.001, "heading_k": 0.1, "yaw_kp": -5.0, "yaw_ki": -0.03, "yaw_ff": -0.8}
     held = OuterLoops.from_summary(ParamStore(), 0.05, HALF_SPAN, s, ["e_q_1", "e_phi"])
