@@ -12,7 +12,8 @@ Per loop of period dt (discretised exactly for the first-order parts):
   left/right pitch difference turns the formation: xi_bank = K_P e_r + x_i, dx_i/dt = K_I e_r, e_r =
   r_cmd - r, r_cmd = g tan(Phi_cmd) / V (the yaw rate of a coordinated turn at the commanded bank),
   plus the feed-forward K_F r_cmd (``yaw_ff``: the xi_bank that gives r_cmd in the steady turn),
-  |xi_bank| <= XI_BANK_LIM with conditional integration. K_P, K_I come from the controller's design
+  |xi_bank| <= XI_BANK_LIM with conditional integration, and only while |e_r| <= YAW_I_BAND (integral
+  separation: a turn entry or reversal does not wind it up). K_P, K_I come from the controller's design
   summary (``yaw_kp``, ``yaw_ki``; negative on hale10: a higher left wing, xi > 0, yaws the formation
   left by its differential drag). The yaw rate fed to the inner loop is then r - r_cmd. Under guidance
   the law's bank reference is Phi_cmd through a first-order lag of BANK_REF_TAU (from the bank of
@@ -188,6 +189,9 @@ class OuterLoops:
             ff = 0.0
         lim = self.p.si("XI_BANK_LIM")
         p_part = ff + kp * err
+        band = self.p.si("YAW_I_BAND")
+        if self.bank_held and band > 0.0 and abs(err) > band:
+            ki = 0.0  # integral separation: the turn loop's integrator only trims the steady turn
         x_new = max(-lim, min(lim, self.xi_bank + dt_s * ki * err))  # self.xi_bank: the integrator state
         if abs(p_part + x_new) > lim and abs(x_new) > abs(self.xi_bank):
             x_new = self.xi_bank  # conditional integration: no wind-up while the sum is limited

@@ -77,6 +77,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("BANK_LIM", "deg", 0.1, 10.0, 2.1, "largest bank command (its coordinated turn, 0.62 deg/s at "
              "hale10's 33.15 m/s, also sets the heading reference's turn rate; both within YAW_RATE_MAX)"),
     ParamDef("XI_BANK_LIM", "deg", 0.1, 10.0, 5.0, "largest differential pitch command xi_bank"),
+    ParamDef("YAW_I_BAND", "deg/s", 0.0, 5.0, 0.0, "integral separation of the turn loop (a law that holds the "
+             "bank): its integrator runs only while the yaw-rate error is within this band, so a turn entry or "
+             "reversal does not wind it up; 0: always"),
     ParamDef("BANK_REF_TAU", "s", 0.0, 200.0, 0.0, "time constant of the bank reference a law that holds the "
              "bank is given under guidance: Phi_cmd through a first-order lag (the law's own yaw-rate channel "
              "banks the formation in a turn entry; the sum then overshoots Phi_cmd); 0: Phi_cmd itself. Stick "

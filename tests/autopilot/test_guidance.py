@@ -241,6 +241,29 @@ def test_the_bank_reference_lags_the_guidance_command_by_bank_ref_tau_and_never_
     assert c.bank_ref == phi
 
 
+def test_the_turn_loop_integrates_only_within_yaw_i_band():
+    """YAW_I_BAND: beyond the band the integrator holds (xi = ff + kp e_r exactly), within it it integrates
+    ki e_r dt; 0: always. The proportional part and the feed-forward are the same either way."""
+    p = ParamStore()
+    v, phi = 33.15, 2.0 * DEG
+    r_cmd = 9.80665 * math.tan(phi) / v
+    p.set("YAW_I_BAND", 0.05)
+    band = 0.05 * DEG
+    kw = dict(bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=phi, airspeed_cmd=v)
+    ol = OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-1.0, yaw_ki=-0.1, yaw_ff=-0.85)
+    for _ in range(100):  # 2 x the band off the command: no integration
+        c = ol.step(0.01, yaw_rate=r_cmd - 2.0 * band, **kw)
+    assert ol.xi_bank == 0.0 and c.xi_bank == pytest.approx(-0.85 * r_cmd - 2.0 * band, rel=1e-12)
+    for k in range(1, 101):  # half the band off: integrates
+        c = ol.step(0.01, yaw_rate=r_cmd - 0.5 * band, **kw)
+    assert ol.xi_bank == pytest.approx(-0.1 * 0.5 * band * 1.0, rel=1e-9)
+    p.set("YAW_I_BAND", 0.0)
+    ol.reset()
+    for _ in range(100):
+        ol.step(0.01, yaw_rate=r_cmd - 2.0 * band, **kw)
+    assert ol.xi_bank == pytest.approx(-0.1 * 2.0 * band * 1.0, rel=1e-9)
+
+
 def test_outer_loops_from_a_design_summary_hold_the_bank_only_for_a_law_with_a_bank_input():
     s = {"bank_kp": 0.02, "bank_ki": 0.001, "heading_k": 0.1, "yaw_kp": -5.0, "yaw_ki": -0.03, "yaw_ff": -0.8}
     held = OuterLoops.from_summary(ParamStore(), 0.05, HALF_SPAN, s, ["e_q_1", "e_phi"])

@@ -186,9 +186,11 @@ def test_default_noise_figures_are_the_design_basis_sensors():
 # code's readiness. MIS_ITEM_* are applied by the parameter protocol (test above).
 
 def _outer_probe(p):
+    """The outer loops of a law without and with the bank held (turn loop) over heading steps."""
     out = []
-    for err in (0.3, 0.01):
-        ol = OuterLoops(p, 0.05, HALF_SPAN, yaw_feedback="washout", bank_kp=1.0)
+    for err, held in ((0.3, False), (0.01, False), (0.3, True)):
+        ol = (OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-10.0, yaw_ki=-0.1, yaw_ff=-0.85) if held
+              else OuterLoops(p, 0.05, HALF_SPAN, yaw_feedback="washout", bank_kp=1.0))
         for k in range(60):  # the heading error steps down at k = 30 (the turn's airspeed feed-forward ends)
             theta = ol.pitch_command(20002.0, 20000.0, 33.15, 33.0)
             bank = ol.bank_command((err if k < 30 else 0.0) + 0.0001 * k, 0.0, 33.15, 0.01)
@@ -280,12 +282,12 @@ LIVE_CHANGES = {
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
     "ALT_RATE_MAX": 0.0, "TECS_SPDWEIGHT": 1.0, "TECS_THR_HGT": 1.0, "TECS_THR_HDOT": 10.0, "TECS_THR_VLIM": 0.5, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0,
-    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6, "BANK_REF_TAU": 5.0}
+    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6, "BANK_REF_TAU": 5.0, "YAW_I_BAND": 0.01}
 _ALLOC = {"RUDD_DT_K", "RUDD_DT_MAX", "RUDD_DT_TRAVEL"}  # act only when both K and MAX are set
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
           "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN", "TECS_SPDWEIGHT", "TECS_THR_HGT",
-          "TECS_THR_HDOT", "TECS_THR_VLIM", "BANK_REF_TAU"}
+          "TECS_THR_HDOT", "TECS_THR_VLIM", "BANK_REF_TAU", "YAW_I_BAND"}
 _NEEDS_THR_HGT = {"TECS_THR_HDOT", "TECS_THR_VLIM"}  # act through TECS_THR_HGT (0 by default)
 
 
