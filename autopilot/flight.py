@@ -205,6 +205,8 @@ class FlightCode:
             self.outer.bank_command(est.heading_rad, est.heading_rad, est.airspeed_m_s)  # forget the reference
         else:
             raise ValueError(f"unknown demand kind {demand.kind!r}")
+        if not self.engaged:  # engaging: the outer loops start from the present state (bank reference included)
+            self.outer.reset(float(est.formation_yaw_rate_rad_s))
         oc = self.outer.step(self.dt_s, yaw_rate=float(est.formation_yaw_rate_rad_s), bank=float(est.euler_rad[m, 0]),
                              airspeed_m_s=est.airspeed_m_s, theta_cmd=theta_cmd, bank_cmd=bank_cmd,
                              airspeed_cmd=demand.airspeed_m_s, altitude_error_m=dh,
@@ -217,7 +219,6 @@ class FlightCode:
         if not self.engaged:
             u0 = self.commands_to_law(self.commands)
             self.law.engage(err, u0)
-            self.outer.reset(float(est.formation_yaw_rate_rad_s))
             self.yaw_alloc.reset()
             self.engaged = True
         self.law.u_min, self.law.u_max = self.yaw_alloc.law_limits()

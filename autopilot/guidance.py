@@ -16,10 +16,12 @@ Per loop of period dt (discretised exactly for the first-order parts):
   separation: a turn entry or reversal does not wind it up). K_P, K_I come from the controller's design
   summary (``yaw_kp``, ``yaw_ki``; negative on hale10: a higher left wing, xi > 0, yaws the formation
   left by its differential drag). The yaw rate fed to the inner loop is then r - r_cmd. Under guidance
-  the law's bank reference is Phi_cmd through a first-order lag of BANK_REF_TAU (from the bank of
-  engagement; a stick command is passed at once): fed r - r_cmd, the law banks the formation by itself
-  while the yaw rate builds up (hale10: 1.27 rad of bank per rad/s of that error at 15 s, 0.8 deg in a turn
-  entry), so an unlagged reference adds to it and the bank, then the yaw rate, overshoots (docs/design-notes.md).
+  the law's bank reference is Phi_cmd - Phi_ff + LP(Phi_ff), the heading law's turn feed-forward Phi_ff
+  through a first-order lag of BANK_REF_TAU (a 2-DOF prefilter: the heading feedback is never lagged, so
+  the heading hold in turbulence is unchanged; a stick command is passed at once): fed r - r_cmd, the law
+  banks the formation by itself while the yaw rate builds up (hale10: 1.27 rad of bank per rad/s of that
+  error at 15 s, 0.8 deg in a turn entry), so an unshaped reference adds to it and the bank, then the yaw
+  rate, overshoots (docs/design-notes.md).
   Otherwise (a law without ``e_phi``, e.g. the paper-literal design readings) the paper's bank loop:
   xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main), the same limit; K_P, K_I
   from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
@@ -87,7 +89,8 @@ class OuterCommands:
     bank_cmd: float
     xi_bank: float
     bank_ref: float = 0.0
-    """The inner law's bank reference (rad): bank_cmd through the lag BANK_REF_TAU (module docstring)."""
+    """The inner law's bank reference (rad): bank_cmd with its turn feed-forward lagged by BANK_REF_TAU
+    (module docstring)."""
 
 
 class OuterLoops:
@@ -109,7 +112,8 @@ class OuterLoops:
         self.theta_trim = float(theta_trim_rad)
         self.half_span_m = float(half_span_m)
         self.x_wash = 0.0
-        self.phi_ref = None
+        self.ff_lag: float | None = None
+        self.bank_ff, self.bank_lim = 0.0, math.inf
         self.xi_bank = 0.0
         self._psi_ref_prev: float | None = None
         self._v_ref: float | None = None
@@ -130,7 +134,7 @@ class OuterLoops:
     def reset(self, yaw_rate_rad_s: float = 0.0) -> None:
         """Start without a transient: washout state at the present yaw rate, no differential pitch."""
         self.x_wash = float(yaw_rate_rad_s)
-        self.phi_ref = None
+        self.ff_lag = None
         self.xi_bank = 0.0
         self._psi_ref_prev = None
         self._v_ref = None
@@ -164,6 +168,7 @@ class OuterLoops:
             r_ref = max(-r_max, min(r_max, wrap_pi(psi_cmd_rad - self._psi_ref_prev) / dt_s))
             ff = self.p["HDG_FF"] * math.atan(r_ref * max(airspeed_m_s, 1.0) / G)
         self._psi_ref_prev = psi_cmd_rad if dt_s else None
+        self.bank_ff, self.bank_lim = ff, lim  # for the bank reference's shaping (step)
         return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
@@ -209,13 +214,17 @@ class OuterLoops:
             v_lim = self.p["TECS_THR_VLIM"]
             dh = altitude_error_m - self.p["TECS_THR_HDOT"] * climb_rate_m_s
             v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))
-        # the law's bank reference: Phi_cmd through a first-order lag of BANK_REF_TAU (exact), from the
-        # present bank at engagement; unshaped (the command itself) when ``shape_bank`` is False
+        # the law's bank reference (2-DOF: only the command's turn feed-forward is shaped, the heading
+        # feedback never): Phi_ref = Phi_cmd - Phi_ff + LP(Phi_ff), LP a first-order lag of BANK_REF_TAU
+        # (exact), within the bank limit; Phi_cmd itself for a stick command or BANK_REF_TAU = 0
         tau = self.p["BANK_REF_TAU"]
         if not shape_bank or tau <= 0.0:
-            self.phi_ref = bank_cmd
-        elif self.phi_ref is None:
-            self.phi_ref = bank
+            self.ff_lag = None
+            bank_ref = bank_cmd
         else:
-            self.phi_ref += (1.0 - math.exp(-dt_s / tau)) * (bank_cmd - self.phi_ref)
-        return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi, self.phi_ref)
+            if self.ff_lag is None:
+                self.ff_lag = self.bank_ff
+            else:
+                self.ff_lag += (1.0 - math.exp(-dt_s / tau)) * (self.bank_ff - self.ff_lag)
+            bank_ref = max(-self.bank_lim, min(self.bank_lim, bank_cmd - self.bank_ff + self.ff_lag))
+        return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi, bank_ref)

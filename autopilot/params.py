@@ -80,10 +80,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     ParamDef("YAW_I_BAND", "deg/s", 0.0, 5.0, 0.0, "integral separation of the turn loop (a law that holds the "
              "bank): its integrator runs only while the yaw-rate error is within this band, so a turn entry or "
              "reversal does not wind it up; 0: always"),
-    ParamDef("BANK_REF_TAU", "s", 0.0, 200.0, 0.0, "time constant of the bank reference a law that holds the "
-             "bank is given under guidance: Phi_cmd through a first-order lag (the law's own yaw-rate channel "
-             "banks the formation in a turn entry; the sum then overshoots Phi_cmd); 0: Phi_cmd itself. Stick "
-             "(FBWA) bank commands are never lagged"),
+    ParamDef("BANK_REF_TAU", "s", 0.0, 200.0, 0.0, "time constant of the lag on the turn feed-forward in the bank "
+             "reference a law that holds the bank is given under guidance (Phi_cmd - Phi_ff + LP(Phi_ff); the "
+             "heading feedback is never lagged): the law's own yaw-rate channel banks the formation in a turn "
+             "entry, and the sum then overshoots Phi_cmd; 0: Phi_cmd itself. Stick (FBWA) bank commands are "
+             "never shaped"),
     ParamDef("RUDD_DT_K", "N/deg", 0.0, 100.0, 0.0, "yaw allocation: the rudder command beyond the rudder's "
              "travel is flown as differential thrust, this many N (each side, +-) per degree beyond it (the "
              "thrust difference of the same yaw moment; sitl.design.allocation); 0: off (autopilot.allocation)"),

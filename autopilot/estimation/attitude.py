@@ -155,6 +155,7 @@ class AttitudeFilter:
             m_l = np.einsum("ab,kbc,kc->ka", C0, self._A[mrows], self._mag[mrows])
             psi = float(_wrap(self._declination - np.arctan2(m_l[:, 1], m_l[:, 0]).mean()))
         self._set_q(dcm_to_quat(euler_to_dcm(phi, theta, psi)))
+        self._restart_gps_acceleration()
         self._att.x = np.zeros(6)
         yaw_std = math.radians(5.0) if mrows.any() else math.pi
         self._att.P = np.diag([math.radians(2.0) ** 2] * 2 + [yaw_std ** 2] + [GYRO_BIAS_INIT_STD_RAD_S ** 2] * 3)
@@ -213,7 +214,7 @@ class AttitudeFilter:
         a = min(self._step_s / ACCEL_POWER_TAU_S, 1.0)
         n = self.n
         y, r_k, nis, H = np.empty((n, 3)), np.empty(n), np.empty(n), np.empty((3, 6))
-        a_ned, use_a_ned = self._gps_acceleration(t, self._accel_inertial_ned(t, C))
+        a_ned, use_a_ned = self._gps_acceleration(t, self._accel_mean_inertial_ned(t, C, rows))
         _k_accel_innovation(C, self._gravity(), v_air, self._w_lp[self.root], self._vdot, MIN_AIRSPEED_M_S,
                             a_ned, use_a_ned,
                             self._A, self._accel, self._att.P, rows, a, r0, self._acc_power, y, r_k, nis, H)
@@ -264,6 +265,7 @@ class AttitudeFilter:
         if diverged:  # heading lost: re-initialise it from the magnetometers, keep tilt and biases
             phi, theta, psi = euler_321(C)
             self._set_q(dcm_to_quat(euler_to_dcm(phi, theta, psi - float(z[rows].mean()))))
+            self._restart_gps_acceleration()
             self._att.P[:3, :3] += C.T @ np.diag([0.0, 0.0, math.radians(5.0) ** 2]) @ C
             return
         if accept.any():

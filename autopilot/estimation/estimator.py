@@ -46,6 +46,8 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self.p = p = params if params is not None else ParamStore()
         self.n = n = af.n
         self.root = r = af.root_index
+        self._gps_rows = np.zeros(n, dtype=bool)  # the aircraft with a GPS receiver
+        self._gps_rows[[k - 1 for k in af.formation.gps_aircraft]] = True
         self.rate_hz = float(rate_hz)
         self._step_s = 1.0 / self.rate_hz
         self._origin_cfg = None if origin is None else tuple(float(v) for v in origin)

@@ -10,7 +10,7 @@ from numba import njit
 from autopilot.interface.atmosphere import R_AIR, altitude_from_pressure_m, density_kg_m3
 
 from .kinematics import _ZERO3, _filterpy_update, _k_ekf_update, _k_inv, _k_sym
-from .tuning import (BARO_OFFSET_INIT_STD_M, BARO_OFFSET_WALK_M_SQRT_S, GPS_ACCEL_MAX_GAP_S, GPS_ACCEL_SETTLE_S,
+from .tuning import (ACCEL_MODEL_STD_M_S2, BARO_OFFSET_INIT_STD_M, BARO_OFFSET_WALK_M_SQRT_S, GPS_ACCEL_MAX_GAP_S, GPS_ACCEL_SETTLE_S,
                      GPS_ACCEL_TAU_S, AIRSPEED_RATE_TAU_S, MIN_AIRSPEED_M_S, NAV_POSITION_WALK_M_SQRT_S,
                      NAV_VELOCITY_WALK_M_S_SQRT_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
                      WIND_INIT_STD_M_S, WIND_WALK_M_S_SQRT_S)
@@ -89,28 +89,37 @@ class NavigationFilter:
         """The inertial acceleration (NED, m/s^2) of the formation, and whether there is one, from the
         usable receivers whose derivative has run for GPS_ACCEL_SETTLE_S (their lever-arm accelerations,
         w' x r + w x (w x r), are mm/s^2 and left out): complementary, a = a_acc + LP(a_gps) - LP(a_acc),
-        the GPS velocity's low-passed derivative for the slow part and ``a_acc`` (the accelerometers'
-        C f + g, NED) for the fast part, both through the same filter, so that the filter's lag (GPS_ACCEL_TAU_S)
-        cancels: the accelerometer innovation is then LP(C f + g) - LP(a_gps), the matched-filter
-        comparison of the two, as ArduPilot's DCM compares the accelerometers with the GPS over each fix."""
+        the GPS velocity's low-passed derivative for the slow part and ``a_acc`` (the usable accelerometers'
+        mean C A_k f_k + g, NED: :meth:`_accel_mean_inertial_ned`) for the fast part, both through the same
+        filter, so that its lag (GPS_ACCEL_TAU_S) cancels: aircraft k's innovation is then A_k f_k - mean_j
+        A_j f_j - C^T (LP(a_acc) - LP(a_gps)), its departure from the others plus the matched-filter
+        comparison of the accelerometers with the GPS (as ArduPilot's DCM compares them over each fix); one
+        accelerometer's error enters the mean at 1/N, as it entered the weighted update before."""
         rows = self._gps_usable(t) & (self._gps_a_n * self._gps_period_s >= GPS_ACCEL_SETTLE_S) \
             & (t - self._gps_t <= GPS_ACCEL_MAX_GAP_S)
         if not rows.any():
             return _ZERO3, False
         return a_acc + (self._gps_a[rows] - self._acc_lp[rows]).mean(axis=0), True
 
-    def _accel_inertial_ned(self, t: float, C: np.ndarray) -> np.ndarray:
-        """The inertial acceleration a = C f + g (NED, m/s^2) from the root's accelerometer (or the mean of
-        the usable ones, in the root's axes; gravity alone without any) with the root DCM ``C``."""
+    def _accel_mean_inertial_ned(self, t: float, C: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The inertial acceleration a = C sum_k w_k A_k f_k / sum_k w_k + g (NED, m/s^2) of the accelerometers
+        ``rows`` (default: fresh, not frozen, not faulted, on the chain) with the root DCM ``C``, weighted as
+        the accelerometer update weights them, w_k = 1 / max(R0, <|y_k|^2> / 3) (the adaptive noise of the
+        last update), so that their fast part cancels in the update's weighted innovation; zero without any."""
         acc = self._mon["accel"]
-        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
-        if good[self.root]:
-            f = self._accel[self.root]
-        elif good.any():
-            f = np.einsum("kab,kb->a", self._A[good], self._accel[good]) / good.sum()
-        else:
-            f = -C.T @ np.array([0.0, 0.0, self._gravity()])
+        if rows is None:
+            rows = acc.fresh(t) & ~acc.frozen & ~acc.fault & self._ok
+        if not rows.any():
+            return np.zeros(3)
+        w = 1.0 / np.maximum(self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2, self._acc_power[rows])
+        f = np.einsum("k,kab,kb->a", w, self._A[rows], self._accel[rows]) / w.sum()
         return C @ f + np.array([0.0, 0.0, self._gravity()])
+
+    def _restart_gps_acceleration(self) -> None:
+        """Restart every receiver's derivative and its accelerometer twin together (an attitude or heading
+        re-initialisation: the filtered C f was built with the discarded attitude)."""
+        self._gps_a[:], self._acc_lp[:], self._gps_a_n[:] = 0.0, 0.0, 0
+        self._acc_int[:], self._acc_int_s[:] = 0.0, 0.0
 
     def _gps_usable(self, t: float) -> np.ndarray:
         m = self._mon["gps"]
@@ -134,9 +143,18 @@ class NavigationFilter:
             return
         nav = self._nav
         C = self._dcm_root()
-        a = self._accel_inertial_ned(t, C)
-        self._acc_int += a * dt  # closed by each receiver's next gated fix (_gps_differentiate)
-        self._acc_int_s += dt
+        acc = self._mon["accel"]
+        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
+        if good[self.root]:
+            f = self._accel[self.root]
+        elif good.any():
+            f = np.einsum("kab,kb->a", self._A[good], self._accel[good]) / good.sum()
+        else:
+            f = -C.T @ np.array([0.0, 0.0, self._gravity()])
+        a = C @ f + np.array([0.0, 0.0, self._gravity()])
+        rx = self._gps_rows  # the accelerometers' mean over each receiver's fix interval (_gps_differentiate)
+        self._acc_int[rx] += self._accel_mean_inertial_ned(t, C) * dt
+        self._acc_int_s[rx] += dt
         # filterpy's predict(u=a) with F = [[I, I dt, 0], [0, I, 0], [0, 0, I]], B = [I dt^2/2; I dt; 0],
         # Q = diag of the walks (_k_nav_predict)
         _k_nav_predict(nav.x, nav.P, a, dt, NAV_POSITION_WALK_M_SQRT_S ** 2 * dt, NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt,

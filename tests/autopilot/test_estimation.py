@@ -382,6 +382,23 @@ def test_roll_is_not_biased_by_the_turn_entry(nominal):
     assert abs(bias) < 0.1 * DEG, f"mean roll error {math.degrees(bias):.3f} deg in the turn entry"
 
 
+def test_a_biased_main_accelerometer_is_isolated_and_the_tilt_holds():
+    """A 3 m/s^2 bias step on the main aircraft's accelerometer (lateral, at 45 s): its own row is faulted,
+    no healthy row ever is, and the main aircraft's roll stays within 0.5 deg of the truth. The GPS
+    acceleration's fast part is the accelerometers' weighted mean (each at its update weight), so one
+    accelerometer cannot set every other row's innovation: taken from the main aircraft's alone, the nine
+    healthy rows were faulted within a second and the faulty one after two."""
+    af = load_airframe("hale10")
+    r = af.root_index
+    R = run("hale10", 60.0, [(45.0, "bias_step", "accel", r, np.array([0.0, 3.0, 0.0]))])
+    fault = np.asarray(R.flags[("accel", "fault")])
+    after = _window(R, 45.0)
+    assert fault[after][:, r].any()
+    healthy = np.arange(af.n) != r
+    assert not fault[after][:, healthy].any(), np.flatnonzero(fault[after][:, healthy].any(axis=0))
+    assert np.abs(R.euler_err[after][:, r, 0]).max() < 0.5 * DEG
+
+
 def test_formation_yaw_rate_averages_the_gyro_noise_of_every_aircraft(nominal):
     """The formation yaws as one body (joints free in pitch and roll), so the mean of every aircraft's rate
     rotated into the main aircraft's axes has about 1/sqrt(N) of one gyro's noise, and no bias of its own

@@ -215,29 +215,37 @@ def test_turn_loop_of_a_bank_holding_law_feeds_forward_and_integrates_the_yaw_ra
     assert ol.xi_bank == held
 
 
-def test_the_bank_reference_lags_the_guidance_command_by_bank_ref_tau_and_never_a_stick_command():
-    """BANK_REF_TAU tau: under guidance the law's bank reference starts at the bank of engagement and
-    follows a step of the command as Phi_0 + (Phi_cmd - Phi_0) (1 - exp(-t / tau)); a stick command
-    (shape_bank False) is passed at once; tau = 0 is the command itself. The yaw-rate reference of the
-    turn loop stays the coordinated rate of the command, not of the lagged reference."""
+def test_the_bank_reference_lags_only_the_turn_feed_forward_and_never_a_stick_command():
+    """BANK_REF_TAU tau: under guidance the law's bank reference is Phi_cmd - Phi_ff + LP(Phi_ff). With the
+    heading reference still, Phi_ff = 0 and the reference is the command itself, however large the heading
+    error (the heading feedback is never lagged); once the reference slews at a constant rate, Phi_ff steps to
+    HDG_FF atan(r V / g) and its share of the reference follows Phi_ff (1 - exp(-t / tau)); a stick command
+    (shape_bank False) is passed at once; tau = 0 is the command itself. The turn loop's yaw-rate reference
+    stays the coordinated rate of the command."""
     p = ParamStore()
-    tau, v, phi0, phi = 30.0, 33.15, 0.5 * DEG, 2.1 * DEG
+    tau, v, dt = 30.0, 33.15, 0.01
     p.set("BANK_REF_TAU", tau)
     ol = OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-10.0, yaw_ki=0.0, yaw_ff=-0.85)
     kw = dict(airspeed_m_s=v, theta_cmd=0.05, airspeed_cmd=v)
-    r_cmd = 9.80665 * math.tan(phi) / v  # the coordinated turn at the command (not at the lagged reference)
-    c = ol.step(0.01, yaw_rate=r_cmd - 0.001, bank=phi0, bank_cmd=phi, **kw)
-    assert c.bank_ref == phi0 and c.bank_cmd == phi
-    for k in range(1, 6001):
-        c = ol.step(0.01, yaw_rate=r_cmd - 0.001, bank=phi0, bank_cmd=phi, **kw)
+    for _ in range(100):  # reference still, 3 deg of heading error: Phi_ref = Phi_cmd
+        phi = ol.bank_command(0.0, -3.0 * DEG, v, dt)
+        c = ol.step(dt, yaw_rate=0.0, bank=0.0, bank_cmd=phi, **kw)
+        assert c.bank_ref == phi and phi == pytest.approx(p["HDG_K"] * 3.0 * DEG)
+    r_ref = 0.2 * DEG  # then the reference slews at 0.2 deg/s, the heading 3 deg behind it
+    ff = p["HDG_FF"] * math.atan(r_ref * v / 9.80665)
+    psi_cmd = 0.0
+    for k in range(1, 3001):
+        psi_cmd += r_ref * dt
+        phi = ol.bank_command(psi_cmd, psi_cmd - 3.0 * DEG, v, dt)
+        c = ol.step(dt, yaw_rate=0.0, bank=0.0, bank_cmd=phi, **kw)
+        assert phi == pytest.approx(ff + p["HDG_K"] * 3.0 * DEG, rel=1e-6)
         if k % 1000 == 0:
-            assert c.bank_ref == pytest.approx(phi0 + (phi - phi0) * (1.0 - math.exp(-0.01 * k / tau)), rel=1e-9)
-    assert c.yaw_rate_washed == pytest.approx(-0.001, rel=1e-9)
-    assert c.xi_bank == pytest.approx(-0.85 * r_cmd - 10.0 * 0.001, rel=1e-9)
-    c = ol.step(0.01, yaw_rate=0.0, bank=phi0, bank_cmd=-phi, shape_bank=False, **kw)
+            assert c.bank_ref == pytest.approx(phi - ff + ff * (1.0 - math.exp(-dt * k / tau)), rel=1e-6)
+    assert c.yaw_rate_washed == pytest.approx(-9.80665 * math.tan(phi) / v, rel=1e-9)  # r_cmd of Phi_cmd
+    c = ol.step(dt, yaw_rate=0.0, bank=0.0, bank_cmd=-phi, shape_bank=False, **kw)
     assert c.bank_ref == -phi
     p.set("BANK_REF_TAU", 0.0)
-    c = ol.step(0.01, yaw_rate=0.0, bank=phi0, bank_cmd=phi, **kw)
+    c = ol.step(dt, yaw_rate=0.0, bank=0.0, bank_cmd=phi, **kw)
     assert c.bank_ref == phi
 
 
