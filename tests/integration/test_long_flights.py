@@ -8,6 +8,7 @@ S5's level) and 0.3 m/s on demo3 (CASES). MIL-HDBK-1797's 1e-4 exceedance curve 
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -85,17 +86,21 @@ CASES = {"hale10": (0.5, dict(alt_m=32.0, heading_deg=3.0, bank_diff_deg=3.5, ai
 
 
 OPEN_TURBULENCE = {
-    "hale10": "heading wanders 10.4 deg (bound 3) at 0.5 m/s: its designed heading gain is 0.02 (paper 0.25)",
     "demo3": "altitude 22.3 m (bound 10) and heading 70 deg at 0.3 m/s on the polar plant",
 }
 
 
-@pytest.mark.parametrize("airframe", [
-    pytest.param(a, marks=pytest.mark.xfail(run=False, reason="open (control-law issue): failed again with the "
-                                            "bank-holding law (suite of d6c523d, 182 s hale10 / 125 s demo3 of CI time "
-                                            "for a known failure, so not run: tools/acceptance.py flies the 10-minute "
-                                            "turbulence cases with figures); the law before it: " + OPEN_TURBULENCE[a]))
-    for a in sorted(CASES)])
+def _turbulence_mark(a):
+    if a == "hale10":  # passes, but costs 3 of CI's 20 minutes: opt in
+        return pytest.mark.skipif(not os.environ.get("MBA_LONG_FLIGHTS"), reason=(
+            "180 s of CI time: set MBA_LONG_FLIGHTS=1 to fly it; passed on main 877be17 (session 10): altitude 18.5 m, "
+            "heading 1.10 deg, bank differences 1.26 deg, airspeed 1.01 m/s, attitude error 0.21 deg"))
+    return pytest.mark.xfail(run=False, reason="open (control-law issue): failed again with the bank-holding law "
+                             "(suite of d6c523d, 125 s of CI time for a known failure, so not run: tools/acceptance.py "
+                             "flies the 10-minute turbulence cases with figures); the law before it: " + OPEN_TURBULENCE[a])
+
+
+@pytest.mark.parametrize("airframe", [pytest.param(a, marks=_turbulence_mark(a)) for a in sorted(CASES)])
 def test_ten_minutes_of_turbulence_holding_altitude_and_heading(airframe):
     rms, bound = CASES[airframe]
     w = fly(airframe, 620.0, TURBULENCE.format(rms=rms))
