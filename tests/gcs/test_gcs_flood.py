@@ -22,7 +22,7 @@ def test_a_flooding_peer_does_not_starve_the_loop_or_the_other_ground_station():
     assert not row["gcs_failsafe"], row
     # the heartbeats kept arriving: the largest gap the vehicle saw stays below the failsafe timeout
     # (FS_GCS_TIMEOUT, 5 s). On an idle machine it is the sender's own 1 s; CI on a loaded machine saw 3.49 s
-    # (session 10: two heartbeats lost to the flood), so the tighter bound (send gap + 1.5 s) lives in
-    # `mba bench flood`, not here
+    # (session 10: two heartbeats lost to the flood), so the tighter figure (send gap + 1.5 s) is judged from
+    # `mba bench flood`'s hb_gap_max_s on a quiet machine, not here
     assert 0.9 < row["hb_send_gap_max_s"] and row["hb_gap_max_s"] < 5.0, row
     assert row["rate_hz"] > 80.0, row  # 100 Hz nominal; loose for a loaded 2-core machine
