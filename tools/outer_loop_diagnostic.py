@@ -69,6 +69,8 @@ def main(argv=None) -> int:
     ap.add_argument("--yaw-ff", type=float)
     ap.add_argument("--freeze-rudder", action="store_true")
     ap.add_argument("--differential-thrust", type=float, default=0.0, metavar="N_PER_DEG_S")
+    ap.add_argument("--estimate-errors", action="store_true",
+                    help="also print each aircraft's roll, pitch and yaw-rate estimate minus the truth (deg, deg/s)")
     a = ap.parse_args(argv)
 
     af = with_aero(load_airframe(a.airframe), a.aero) if a.aero else load_airframe(a.airframe)
@@ -144,6 +146,13 @@ def main(argv=None) -> int:
               f"dT {0.5 * (fc.commands[thr][-1] - fc.commands[thr][0]):6.1f}  theta {d(e[m, 1]):5.2f}  "
               f"c_l/c_l,max {clr.max():4.2f} (AC{int(np.argmax(clr)) + 1})  limited {int(fc.law.saturated.sum())}",
               flush=True)
+        if a.estimate_errors:
+            err = np.degrees(est.euler_rad - e)
+            err[:, 2] = np.degrees(np.angle(np.exp(1j * (est.euler_rad[:, 2] - e[:, 2]))))
+            er = np.degrees(est.rates_body_rad_s - w)
+            print("    estimate - truth: roll " + " ".join(f"{x:6.3f}" for x in err[:, 0]) + " | pitch "
+                  + " ".join(f"{x:6.3f}" for x in err[:, 1]) + " | yaw " + " ".join(f"{x:6.3f}" for x in err[:, 2])
+                  + " | r " + " ".join(f"{x:6.3f}" for x in er[:, 2]), flush=True)
     if track and a.heading_step:
         tt, turn, r, phi = (np.array(x) for x in zip(*track))
         off = np.abs(turn - a.heading_step) > 2.0

@@ -32,7 +32,7 @@ from . import robustness as rb
 REFERENCES = ("xi_bank", "r_ref", "phi_ref")
 YAW_KP_GRID = (2.0, 5.0, 10.0)
 """|K_P| of the turn loop tried (rad of xi_bank per rad/s of yaw-rate error); the sign is the plant's."""
-YAW_KI_GRID = (0.03, 0.1, 0.3)
+YAW_KI_GRID = (0.0, 0.03, 0.1, 0.3)
 """|K_I| of the turn loop tried (rad of xi_bank per rad of yaw-angle error)."""
 HEADING_K_GRID = (0.1, 0.25)
 """Heading gains tried (rad of bank per rad of heading error; the paper's 0.25, also HDG_K's default cap)."""
@@ -40,6 +40,19 @@ FF_SCALES = (0.7, 1.0, 1.3)
 """The feed-forward K_F is flown at these multiples of its model value: the nonlinear plant's steady turn
 needs another xi_bank than the linear model's (S3 on the full stack with K_I = 0 turned at 0.4 deg/s for
 the first 40 s where the linear model said 0.62), so a candidate is judged by its worst case over them."""
+
+
+BANK_BIAS_DEG = 0.1
+"""Bank-estimate error (deg) the turn loop must tolerate: in a turn the estimator's roll reads within about
+0.1 deg of the truth (demo3's S3: -0.07 deg on every aircraft). The law holds its estimate, so the formation
+flies b more bank than commanded and turns g b / V faster than the coordinated rate of the command; a turn
+loop that integrates that yaw-rate error holds a left/right pitch difference against it (a skid) instead of
+letting the heading law take the bank back. On demo3 a K_I that held 0.57 deg of xi_bank per 0.1 deg of bias
+on the linear loop wound up on the nonlinear plant until the formation spun (docs/design-notes.md)."""
+XI_HOLD_PER_BIAS = 2.0
+"""The steady |xi_bank| (deg) a candidate may hold per deg of bank-estimate bias, at the end of S3 flown for BIAS_DURATION_S."""
+BIAS_DURATION_S = 300.0
+"""S3 flown this long with the bias, so the turn loop's integrator has settled."""
 
 
 def lateral_paths(Gn: ct.StateSpace, K: ct.StateSpace, D_e: np.ndarray, controls: list[str],
@@ -101,13 +114,16 @@ class TurnResult:
         over = max(0.0, float(np.max(sign * (psi - tgt))))
         return {"settle_s": t_in, "overshoot_deg": over, "yaw_rate_max_deg_s": float(np.degrees(np.abs(self.r).max())),
                 "bank_max_deg": float(np.degrees(np.abs(self.phi).max())),
-                "xi_max_deg": float(np.degrees(np.abs(self.xi).max())), "final_deg": float(psi[-1])}
+                "xi_max_deg": float(np.degrees(np.abs(self.xi).max())), "final_deg": float(psi[-1]),
+                "xi_final_deg": float(np.degrees(abs(self.xi[-1])))}
 
 
 def fly_turn(paths: ct.StateSpace, outer, params, airspeed_m_s: float, half_span_m: float,
-             commands: tuple[tuple[float, float], ...], duration_s: float) -> TurnResult:
+             commands: tuple[tuple[float, float], ...], duration_s: float, bank_bias_rad: float = 0.0) -> TurnResult:
     """Fly heading ``commands`` ((time s, target rad), ...) from heading 0 on P(z) with the flight code's
-    outer loops ``outer`` and heading reference; returns the histories."""
+    outer loops ``outer`` and heading reference; returns the histories (the true bank). With
+    ``bank_bias_rad`` b the bank estimate reads Phi + b: the law holds Phi + b at its bank reference and
+    the outer loops read it."""
     from autopilot import navigation as nav
 
     A, B, C, D = paths.A, paths.B, paths.C, paths.D
@@ -128,9 +144,9 @@ def fly_turn(paths: ct.StateSpace, outer, params, airspeed_m_s: float, half_span
         psi_cmd, rate = nav.slew_heading(psi_cmd, rate, target, r_max, params.si("TURN_ACC"), dt)
         phi, r = y
         bank_cmd = outer.bank_command(psi_cmd, psi, airspeed_m_s, dt)
-        oc = outer.step(dt, yaw_rate=r, bank=phi, airspeed_m_s=airspeed_m_s, theta_cmd=0.0, bank_cmd=bank_cmd,
-                        airspeed_cmd=airspeed_m_s)
-        u = np.array([oc.xi_bank, r - oc.yaw_rate_washed, oc.bank_ref])
+        oc = outer.step(dt, yaw_rate=r, bank=phi + bank_bias_rad, airspeed_m_s=airspeed_m_s, theta_cmd=0.0,
+                        bank_cmd=bank_cmd, airspeed_cmd=airspeed_m_s)
+        u = np.array([oc.xi_bank, r - oc.yaw_rate_washed, oc.bank_ref - bank_bias_rad])
         y = C @ x + D @ u
         x = A @ x + B @ u
         psi += dt * y[1]
@@ -146,10 +162,11 @@ LIMITS = {"settle_s": 160.0, "overshoot_deg": 3.0}
 
 def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_span_m: float,
                       kp_grid=YAW_KP_GRID, ki_grid=YAW_KI_GRID, k_grid=HEADING_K_GRID) -> dict:
-    """The turn-loop and heading gains of the grids that fly S3 and the reversal within the limits with
-    the smallest S3 settling time (ties: the smaller gains); if none does (``criterion_met`` False), the
-    one with the smallest :func:`shortfall`. The turn-loop sign is that of the plant's DC gain r / xi_bank;
-    the feed-forward ``yaw_ff`` is the xi_bank of the steady turn."""
+    """The turn-loop and heading gains of the grids that fly S3 and the reversal within the limits, and S3
+    with the bank estimate biased by +-BANK_BIAS_DEG holding at most XI_HOLD_PER_BIAS x the bias of
+    xi_bank at its end (``bias``), with the smallest S3 settling time (ties: the smaller gains); if none
+    does (``criterion_met`` False), the one with the smallest :func:`shortfall`. The turn-loop sign is
+    that of the plant's DC gain r / xi_bank; the feed-forward ``yaw_ff`` is the xi_bank of the steady turn."""
     from autopilot.guidance import OuterLoops
 
     dc = np.real(paths(np.exp(1j * 1e-7 * paths.dt)))
@@ -159,7 +176,7 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     r_lim = math.degrees(params.si("YAW_RATE_MAX"))
     rows = []
     for kp, ki, hk in itertools.product(kp_grid, ki_grid, k_grid):
-        row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki, "heading_k": hk, "yaw_ff": ff}
+        row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki or 0.0, "heading_k": hk, "yaw_ff": ff}
         for name, (cmds, dur) in (("s3", S3), ("reversal", REVERSAL)):
             runs = []
             for scale in (FF_SCALES if name == "s3" else (1.0,)):
@@ -168,9 +185,17 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
                 runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, cmds, dur).metrics())
             # the worst case over the feed-forward errors, criterion by criterion
             row[name] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
-        row["criterion_met"] = all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
-                                   and row[c]["overshoot_deg"] <= LIMITS["overshoot_deg"]
-                                   and row[c]["yaw_rate_max_deg_s"] <= r_lim for c in ("s3", "reversal"))
+        runs = []
+        for b in (1.0, -1.0):
+            ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
+                            yaw_ki=sign * ki, yaw_ff=ff)
+            runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, S3[0], BIAS_DURATION_S,
+                                 bank_bias_rad=b * math.radians(BANK_BIAS_DEG)).metrics())
+        row["bias"] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
+        row["criterion_met"] = (all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
+                                    and row[c]["overshoot_deg"] <= LIMITS["overshoot_deg"]
+                                    and row[c]["yaw_rate_max_deg_s"] <= r_lim for c in ("s3", "reversal"))
+                                and row["bias"]["xi_final_deg"] <= XI_HOLD_PER_BIAS * BANK_BIAS_DEG)
         rows.append(row)
     for r in rows:
         r["cost"] = shortfall(r, r_lim)
@@ -178,6 +203,7 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     best = min(ok or rows, key=lambda r: (r["cost"], r["s3"]["settle_s"], abs(r["yaw_kp"]), abs(r["yaw_ki"])))
     table = [{k: r[k] for k in ("yaw_kp", "yaw_ki", "heading_k", "cost", "criterion_met")}
              | {f"{c}_{m}": r[c][m] for c in ("s3", "reversal") for m in ("settle_s", "overshoot_deg", "yaw_rate_max_deg_s", "xi_max_deg")}
+             | {"bias_xi_final_deg": r["bias"]["xi_final_deg"], "bias_settle_s": r["bias"]["settle_s"]}
              for r in rows]
     return _json_safe(best | {"r_xi_dc": float(dc[1, 0]), "phi_ref_dc": float(dc[0, 2]), "candidates": len(rows),
                               "meeting_limits": len(ok), "table": table})
@@ -195,8 +221,11 @@ def _json_safe(x):
 def shortfall(row: dict, yaw_rate_limit_deg_s: float) -> float:
     """How far a candidate misses the limits (0 when it meets them): S3 settling beyond 160 s per 10 s,
     overshoot beyond 3 deg per deg, yaw rate beyond the limit per 1 %, summed over S3 and the reversal
-    (whose settling is not limited)."""
+    (whose settling is not limited), and the xi_bank held against the bank-estimate bias beyond
+    XI_HOLD_PER_BIAS x BANK_BIAS_DEG per 0.1 deg."""
     cost = 0.0
+    if "bias" in row:
+        cost += max(0.0, row["bias"]["xi_final_deg"] - XI_HOLD_PER_BIAS * BANK_BIAS_DEG) / 0.1
     for case in ("s3", "reversal"):
         m = row[case]
         if case == "s3":
