@@ -201,7 +201,7 @@ class FlightCode:
             dh = demand.altitude_m - est.altitude_m
             bank_cmd = self.outer.bank_command(demand.heading_rad, est.heading_rad, est.airspeed_m_s, self.dt_s)
         elif demand.kind == "attitude":
-            theta_cmd, bank_cmd, dh = float(demand.pitch_rad), float(demand.bank_rad), 0.0
+            theta_cmd, bank_cmd, dh = float(demand.pitch_rad), float(demand.bank_rad), None  # no altitude held
             self.outer.bank_command(est.heading_rad, est.heading_rad, est.airspeed_m_s)  # forget the reference
         else:
             raise ValueError(f"unknown demand kind {demand.kind!r}")

@@ -172,12 +172,13 @@ class OuterLoops:
         return max(-lim, min(lim, ff + k * wrap_pi(psi_cmd_rad - psi_rad)))
 
     def step(self, dt_s: float, *, yaw_rate: float, bank: float, airspeed_m_s: float, theta_cmd: float,
-             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float = 0.0, climb_rate_m_s: float = 0.0,
-             shape_bank: bool = True) -> OuterCommands:
+             bank_cmd: float, airspeed_cmd: float, altitude_error_m: float | None = None,
+             climb_rate_m_s: float = 0.0, shape_bank: bool = True) -> OuterCommands:
         """One loop: washout and the xi_bank integrator advanced by ``dt_s``; the inner-loop references.
-        ``altitude_error_m`` (H_cmd - H, m; 0 when no altitude is held) and ``climb_rate_m_s`` (dH/dt, m/s
-        up) move the airspeed reference the inner loop sees by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt)
-        (module docstring)."""
+        ``altitude_error_m`` (H_cmd - H, m) and ``climb_rate_m_s`` (dH/dt, m/s up) move the airspeed
+        reference the inner loop sees by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt) (module docstring);
+        ``altitude_error_m`` None: no altitude is held (an attitude demand), and neither term acts (a climb
+        flown by pitch must not lower the airspeed reference through its climb rate)."""
         v = max(airspeed_m_s, 1.0)
         a = 1.0 - math.exp(-dt_s / self.p["WASHOUT_TD"])
         self.x_wash += a * (yaw_rate - self.x_wash)
@@ -210,7 +211,7 @@ class OuterLoops:
             v_ref = max(v_ref, self._v_ref - self.p["AIRSPD_DEC"] * dt_s)  # decreases rate-limited only
         self._v_ref = v_ref
         k_e = self.p["TECS_THR_HGT"]
-        if k_e > 0.0:  # total-energy error as a speed: thrust answers a height error too
+        if k_e > 0.0 and altitude_error_m is not None:  # total-energy error as a speed: thrust answers a height error too
             v_lim = self.p["TECS_THR_VLIM"]
             dh = altitude_error_m - self.p["TECS_THR_HDOT"] * climb_rate_m_s
             v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))

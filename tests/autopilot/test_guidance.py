@@ -94,6 +94,20 @@ def test_height_error_moves_the_airspeed_reference_by_its_energy_within_the_limi
     assert ol.step(0.01, altitude_error_m=-50.0, **kw).airspeed == v
 
 
+def test_a_climb_without_an_altitude_hold_leaves_the_airspeed_reference():
+    """An attitude demand (no altitude held: altitude_error_m None) climbing at 1 m/s: the total-energy term
+    is off, so the airspeed reference is the command; holding an altitude, the climb rate's damping lowers it
+    by TECS_THR_HGT (g/V) TECS_THR_HDOT dH/dt (S1 climbed at full thrust with the reference 2 m/s low)."""
+    v, g = 33.15, 9.80665
+    p = ParamStore()
+    for k, x in (("TECS_THR_HGT", 0.5), ("TECS_THR_HDOT", 2.0), ("TECS_THR_VLIM", 5.0)):
+        p.set(k, x)
+    kw = dict(yaw_rate=0.0, bank=0.0, airspeed_m_s=v, theta_cmd=0.05, bank_cmd=0.0, airspeed_cmd=v, climb_rate_m_s=1.0)
+    ol = OuterLoops(p, theta_trim_rad=0.05, half_span_m=HALF_SPAN)
+    assert ol.step(0.01, altitude_error_m=None, **kw).airspeed == v
+    assert ol.step(0.01, altitude_error_m=0.0, **kw).airspeed == pytest.approx(v - 0.5 * g * 2.0 / v, rel=1e-12)
+
+
 def test_heading_law_wraps_and_respects_the_yaw_rate_limit():
     ol = loops()
     p = ParamStore()
