@@ -94,6 +94,7 @@ def test_a_response_that_never_settles_has_no_settling_time():
     assert math.isnan(r["settling_time_s"]) or r["settling_time_s"] > 15.0
 
 
+@pytest.mark.slow
 def test_heading_step_reach_time_against_the_fixed_band():
     tau, tc, step = 30.0, 10.0, math.radians(95.0)
     t = time(400.0)

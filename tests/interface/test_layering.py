@@ -124,6 +124,7 @@ def test_the_checker_finds_broken_rules(module, source, broken):
     assert bool(violations(source, module)) == broken
 
 
+@pytest.mark.slow  # two interpreters started
 @pytest.mark.parametrize("entry, foreign", [
     ("autopilot.process", "sitl"),  # the flight code's process loads no module of the simulator
     ("sitl.executive.process", "autopilot."),  # the SITL process loads the contract only

@@ -71,7 +71,7 @@ def test_free_motion_conserves_momenta_and_energy(n):
     assert abs(E1 - E0) <= 1e-7 * E0
 
 
-@pytest.mark.parametrize("n", [3, 10])
+@pytest.mark.parametrize("n", [3, pytest.param(10, marks=pytest.mark.slow)])
 def test_internal_energy_conserved_with_gravity(n):
     """Uniform gravity: the CG falls with g and the internal energy (total minus CG energy) is constant.
 

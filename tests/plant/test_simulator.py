@@ -42,6 +42,7 @@ direction = "up"
 """
 
 
+@pytest.mark.slow  # ~10 s: compiles the separate (uncached) reference path
 def test_fused_step_equals_the_separate_rk4_and_truth_evaluation():
     """The compiled step with the truth at its end (_step_truth) against a reference put together from the
     separate pieces: the RK4 kernel, then the wind sampled by WindField in Python, the density, the stage,

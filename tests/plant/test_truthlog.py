@@ -100,6 +100,7 @@ def test_a_file_is_readable_while_written(flown, tmp_path):
     assert read_truth(path)["t_s"].shape == (3 * CHUNK + 7,)
 
 
+@pytest.mark.slow
 def test_kill_9_keeps_every_flushed_chunk(tmp_path):
     path = tmp_path / "killed.h5"
     writer = textwrap.dedent(f"""
