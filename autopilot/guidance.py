@@ -37,7 +37,7 @@ Per loop of period dt (discretised exactly for the first-order parts):
   theta_trim| <= PITCH_LIM, k_TH = PITCH_LIM / ALT_ERR_FULL; and the inner loop's airspeed reference rises
   by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt) (within TECS_THR_VLIM; the climb-rate term damps the
   energy loop, whose thrust integrates the airspeed error), so that the thrust answers the total-energy error dH + dK
-  rather than the speed error alone. Why: hale10's 30 N of spare thrust per engine sustain a
+  rather than the speed error alone; not under an attitude demand (FBWA, S1), which holds no altitude. Why: hale10's 30 N of spare thrust per engine sustain a
   climb of only ~0.25 m/s, so a height error held by pitch alone is paid in airspeed, which the slow
   thrust loop restores late: in turbulence the two swing against each other with a period of ~250 s
   (docs/design-notes.md);

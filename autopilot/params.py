@@ -103,7 +103,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "the inner loop's airspeed reference rises by TECS_THR_HGT (g/V) dH, the total-energy error as a "
              "speed, within TECS_THR_VLIM"),
     ParamDef("TECS_THR_HDOT", "s", 0.0, 100.0, 0.0, "damping of the height term TECS_THR_HGT: it answers the "
-             "height error ahead by this time at the present climb rate, dH - TECS_THR_HDOT dH/dt"),
+             "height error ahead by this time at the present climb rate, dH - TECS_THR_HDOT dH/dt (neither term acts "
+             "under an attitude demand, which holds no altitude)"),
     ParamDef("TECS_THR_VLIM", "m/s", 0.0, 10.0, 1.0, "largest change of the airspeed reference from the height "
              "error (TECS_THR_HGT)"),
     ParamDef("ALT_RATE_MAX", "m/s", 0.0, 20.0, 0.25, "largest climb or descent rate of the altitude reference: a "

@@ -44,15 +44,19 @@ the first 40 s where the linear model said 0.62), so a candidate is judged by it
 
 BANK_BIAS_DEG = 0.1
 """Bank-estimate error (deg) the turn loop must tolerate: in a turn the estimator's roll reads within about
-0.1 deg of the truth (demo3's S3: -0.07 deg on every aircraft). The law holds its estimate, so the formation
-flies b more bank than commanded and turns g b / V faster than the coordinated rate of the command; a turn
-loop that integrates that yaw-rate error holds a left/right pitch difference against it (a skid) instead of
-letting the heading law take the bank back. On demo3 a K_I that held 0.57 deg of xi_bank per 0.1 deg of bias
-on the linear loop wound up on the nonlinear plant until the formation spun (docs/design-notes.md)."""
+0.1 deg of the truth (demo3's S3: -0.07 deg on every aircraft). The law holds its estimate Phi + b (b: estimate
+minus truth), so the formation flies b less bank than commanded and turns g b / V slower than the
+coordinated rate of the command; a turn loop that integrates that yaw-rate error holds a left/right pitch
+difference against it (a skid) instead of letting the heading law take the bank back. On demo3 a K_I that held
+0.57 deg of xi_bank per 0.1 deg of bias on the linear loop wound up on the nonlinear plant until the formation
+spun (docs/design-notes.md)."""
 XI_HOLD_PER_BIAS = 2.0
-"""The steady |xi_bank| (deg) a candidate may hold per deg of bank-estimate bias, at the end of S3 flown for BIAS_DURATION_S."""
+"""The steady |xi_bank| (deg) a candidate may hold per deg of bank-estimate bias after S3 (``xi_hold_deg``)."""
 BIAS_DURATION_S = 300.0
-"""S3 flown this long with the bias, so the turn loop's integrator has settled."""
+"""S3 flown this long with the bias: a proportional turn loop (K_I = 0) has settled by then. With K_I != 0 the
+integrator settles as slowly as K_I is small, always at the same hold: after the turn r = r_cmd = 0, so
+Phi_cmd = 0, the true bank is -b and 0 = dc_r,phi (-b) + dc_r,xi xi, i.e. |xi| = |b dc_r,phi / dc_r,xi| (P(z)'s DC
+gains); the larger of that and the flown end value is the hold."""
 
 
 def lateral_paths(Gn: ct.StateSpace, K: ct.StateSpace, D_e: np.ndarray, controls: list[str],
@@ -164,7 +168,7 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
                       kp_grid=YAW_KP_GRID, ki_grid=YAW_KI_GRID, k_grid=HEADING_K_GRID) -> dict:
     """The turn-loop and heading gains of the grids that fly S3 and the reversal within the limits, and S3
     with the bank estimate biased by +-BANK_BIAS_DEG holding at most XI_HOLD_PER_BIAS x the bias of
-    xi_bank at its end (``bias``), with the smallest S3 settling time (ties: the smaller gains); if none
+    xi_bank after it (``bias``, ``xi_hold_deg``: BIAS_DURATION_S), with the smallest S3 settling time (ties: the smaller gains); if none
     does (``criterion_met`` False), the one with the smallest :func:`shortfall`. The turn-loop sign is
     that of the plant's DC gain r / xi_bank; the feed-forward ``yaw_ff`` is the xi_bank of the steady turn."""
     from autopilot.guidance import OuterLoops
@@ -174,6 +178,7 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     # feed-forward: in the steady turn r = dc_r,phi (V/g) r_cmd + dc_r,rref r_cmd + dc_r,xi xi = r_cmd
     ff = (1.0 - dc[1, 2] * airspeed_m_s / 9.80665 - dc[1, 1]) / dc[1, 0]
     r_lim = math.degrees(params.si("YAW_RATE_MAX"))
+    hold_integrating = BANK_BIAS_DEG * abs(dc[1, 2] / dc[1, 0])  # deg: an integrator's hold (BIAS_DURATION_S)
     rows = []
     for kp, ki, hk in itertools.product(kp_grid, ki_grid, k_grid):
         row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki or 0.0, "heading_k": hk, "yaw_ff": ff}
@@ -192,10 +197,11 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
             runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, S3[0], BIAS_DURATION_S,
                                  bank_bias_rad=b * math.radians(BANK_BIAS_DEG)).metrics())
         row["bias"] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
+        row["bias"]["xi_hold_deg"] = max(row["bias"]["xi_final_deg"], hold_integrating if ki else 0.0)
         row["criterion_met"] = (all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
                                     and row[c]["overshoot_deg"] <= LIMITS["overshoot_deg"]
                                     and row[c]["yaw_rate_max_deg_s"] <= r_lim for c in ("s3", "reversal"))
-                                and row["bias"]["xi_final_deg"] <= XI_HOLD_PER_BIAS * BANK_BIAS_DEG)
+                                and row["bias"]["xi_hold_deg"] <= XI_HOLD_PER_BIAS * BANK_BIAS_DEG)
         rows.append(row)
     for r in rows:
         r["cost"] = shortfall(r, r_lim)
@@ -203,7 +209,7 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     best = min(ok or rows, key=lambda r: (r["cost"], r["s3"]["settle_s"], abs(r["yaw_kp"]), abs(r["yaw_ki"])))
     table = [{k: r[k] for k in ("yaw_kp", "yaw_ki", "heading_k", "cost", "criterion_met")}
              | {f"{c}_{m}": r[c][m] for c in ("s3", "reversal") for m in ("settle_s", "overshoot_deg", "yaw_rate_max_deg_s", "xi_max_deg")}
-             | {"bias_xi_final_deg": r["bias"]["xi_final_deg"], "bias_settle_s": r["bias"]["settle_s"]}
+             | {"bias_xi_hold_deg": r["bias"]["xi_hold_deg"], "bias_settle_s": r["bias"]["settle_s"]}
              for r in rows]
     return _json_safe(best | {"r_xi_dc": float(dc[1, 0]), "phi_ref_dc": float(dc[0, 2]), "candidates": len(rows),
                               "meeting_limits": len(ok), "table": table})
@@ -225,7 +231,7 @@ def shortfall(row: dict, yaw_rate_limit_deg_s: float) -> float:
     XI_HOLD_PER_BIAS x BANK_BIAS_DEG per 0.1 deg."""
     cost = 0.0
     if "bias" in row:
-        cost += max(0.0, row["bias"]["xi_final_deg"] - XI_HOLD_PER_BIAS * BANK_BIAS_DEG) / 0.1
+        cost += max(0.0, row["bias"]["xi_hold_deg"] - XI_HOLD_PER_BIAS * BANK_BIAS_DEG) / 0.1
     for case in ("s3", "reversal"):
         m = row[case]
         if case == "s3":

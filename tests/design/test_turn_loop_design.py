@@ -65,15 +65,16 @@ def test_a_proportional_turn_loop_lets_the_heading_law_take_the_bias(c):
 @pytest.mark.slow
 def test_the_choice_rejects_an_integrator_that_skids_against_the_bias():
     """c = 0.05: an integrator holds g b / (V c) = 1.4 deg of xi_bank per 0.1 deg of bias, beyond
-    XI_HOLD_PER_BIAS; the proportional loop holds 0.011 deg and is chosen although its S3 settles later
-    under the bias. c = 2: the integrator's hold (0.035 deg) is allowed, and the two compete on S3 alone."""
+    XI_HOLD_PER_BIAS; the proportional loop holds K_P g b / (V (1 + c K_P)) = 0.13 deg and is chosen although
+    its S3 settles later under the bias. c = 2: the integrator's hold (0.035 deg) is allowed, and the two
+    compete on S3 alone."""
     p = ParamStore()
     weak = hd.choose_turn_gains(toy_paths(0.05), p, V, HALF_SPAN, kp_grid=(2.0,), ki_grid=(0.0, 0.3),
                                 k_grid=(0.25,))
     rows = {r["yaw_ki"]: r for r in weak["table"]}
-    assert rows[0.3]["bias_xi_final_deg"] > hd.XI_HOLD_PER_BIAS * hd.BANK_BIAS_DEG
-    assert rows[0.0]["bias_xi_final_deg"] <= hd.XI_HOLD_PER_BIAS * hd.BANK_BIAS_DEG
+    assert rows[0.3]["bias_xi_hold_deg"] == pytest.approx(G * hd.BANK_BIAS_DEG / (V * 0.05), rel=0.05)  # settling: above it at 300 s
+    assert rows[0.0]["bias_xi_hold_deg"] == pytest.approx(2.0 * G * hd.BANK_BIAS_DEG / (V * 1.1), rel=0.02)
     assert weak["yaw_ki"] == 0.0
     strong = hd.choose_turn_gains(toy_paths(2.0), p, V, HALF_SPAN, kp_grid=(2.0,), ki_grid=(0.0, 0.3),
                                   k_grid=(0.25,))
-    assert all(r["bias_xi_final_deg"] <= hd.XI_HOLD_PER_BIAS * hd.BANK_BIAS_DEG for r in strong["table"])
+    assert all(r["bias_xi_hold_deg"] <= hd.XI_HOLD_PER_BIAS * hd.BANK_BIAS_DEG for r in strong["table"])
