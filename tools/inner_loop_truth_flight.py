@@ -24,7 +24,8 @@ engagement), ``--heading-step DEG`` (guidance demand 5 s after engagement) and `
 (on at 12 s); ``--truth-feedback`` replaces the estimate by the truth (attitudes, rates, airspeed,
 altitude, heading) to separate estimator problems from law problems. Prints the worst altitude, bank
 difference, airspeed and heading deviations, the worst roll/pitch estimate error of any aircraft
-(``att_est_err_deg``), the pitch-step metrics and the largest heading rate.
+(``att_est_err_deg``), the pitch-step metrics (the main aircraft's; ``settle_all_s``: every aircraft within 5 %
+of the step around its final value, as the acceptance's S1) and the largest heading rate.
 """
 
 from __future__ import annotations
@@ -225,7 +226,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
     af = load_airframe(airframe)
     m = af.root_index
     sim = Simulator(af, seed=seed, scenario=turbulence_scenario(turbulence, 12.0) if turbulence else None)
-    p = ParamStore()
+    p = ParamStore.for_airframe(af.name)  # the airframe's parameter defaults, as the autopilot flies
 
     fc = FlightCode(af, p, controller_path=controller)
     if truth_feedback:
@@ -261,7 +262,7 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
                if heading_step_deg is None else 0.0, "phi_deg": abs(math.degrees(e[m, 0])),
                "att_est_err_deg": math.degrees(float(np.abs(fc.last_estimate.euler_rad[:, :2] - e[:, :2]).max()))}
         worst = {k: max(worst[k], v) for k, v in dev.items()}
-        rows.append((sim.t_s, e[m, 1] - fc.theta_trim, e[m, 2]))
+        rows.append((sim.t_s, e[m, 1] - fc.theta_trim, e[m, 2], *e[:, 1]))
         if every and i % int(round(every / sim.dt_s)) == 0:
             log(f"t {sim.t_s:6.1f} s  " + "  ".join(f"{k} {v:7.2f}" for k, v in dev.items()))
         if dphi > math.radians(45.0) or not np.all(np.isfinite(sim.q)):
@@ -278,6 +279,10 @@ def fly_flight_code(airframe: str = "hale10", duration: float = 100.0, turbulenc
                        "rise_s": float(t[np.argmax(y >= 0.9 * fin)] - t[np.argmax(y >= 0.1 * fin)]),
                        "settle_s": float(t[np.nonzero(band)[0][-1]]) if band.any() else 0.0,
                        "overshoot_pct": float(100.0 * (y.max() - fin) / fin)}
+        # every aircraft within 5 % of the step around its final value (the acceptance's S1 band)
+        th = a[:, 3:]
+        off = np.abs(th - th[t >= t[-1] - 10.0].mean(axis=0)) > 0.05 * math.radians(pitch_step_deg)
+        out["step"]["settle_all_s"] = float(t[np.nonzero(off.any(axis=1))[0][-1]]) if off.any() else 0.0
     if heading_step_deg is not None and h.size > 3:
         psi = np.unwrap(h[:, 2])
         out["heading"] = {"change_deg": math.degrees(psi[-1] - psi[0]),
