@@ -37,8 +37,8 @@ Per loop of period dt (discretised exactly for the first-order parts):
   theta_trim| <= PITCH_LIM, k_TH = PITCH_LIM / ALT_ERR_FULL; and the inner loop's airspeed reference rises
   by TECS_THR_HGT (g/V) (dH - TECS_THR_HDOT dH/dt) (within TECS_THR_VLIM; the climb-rate term damps the
   energy loop, whose thrust integrates the airspeed error), so that the thrust answers the total-energy error dH + dK
-  rather than the speed error alone; not under an attitude demand (FBWA, S1), which holds no altitude. Why: hale10's 30 N of spare thrust per engine sustain a
-  climb of only ~0.25 m/s, so a height error held by pitch alone is paid in airspeed, which the slow
+  rather than the speed error alone; not under an attitude demand (FBWA, S1), which holds no altitude.
+  Why: hale10's 30 N of spare thrust per engine sustain a climb of only ~0.25 m/s, so a height error held by pitch alone is paid in airspeed, which the slow
   thrust loop restores late: in turbulence the two swing against each other with a period of ~250 s
   (docs/design-notes.md);
 - heading law: Phi_cmd = HDG_FF atan(r_ref V / g) + k wrap(Psi_cmd - Psi), the first term the turn
@@ -211,7 +211,7 @@ class OuterLoops:
             v_ref = max(v_ref, self._v_ref - self.p["AIRSPD_DEC"] * dt_s)  # decreases rate-limited only
         self._v_ref = v_ref
         k_e = self.p["TECS_THR_HGT"]
-        if k_e > 0.0 and altitude_error_m is not None:  # total-energy error as a speed: thrust answers a height error too
+        if k_e > 0.0 and altitude_error_m is not None:  # total-energy error as a speed (thrust answers height)
             v_lim = self.p["TECS_THR_VLIM"]
             dh = altitude_error_m - self.p["TECS_THR_HDOT"] * climb_rate_m_s
             v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))

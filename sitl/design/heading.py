@@ -168,8 +168,8 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
                       kp_grid=YAW_KP_GRID, ki_grid=YAW_KI_GRID, k_grid=HEADING_K_GRID) -> dict:
     """The turn-loop and heading gains of the grids that fly S3 and the reversal within the limits, and S3
     with the bank estimate biased by +-BANK_BIAS_DEG holding at most XI_HOLD_PER_BIAS x the bias of
-    xi_bank after it (``bias``, ``xi_hold_deg``: BIAS_DURATION_S), with the smallest S3 settling time (ties: the smaller gains); if none
-    does (``criterion_met`` False), the one with the smallest :func:`shortfall`. The turn-loop sign is
+    xi_bank after it (``bias``, ``xi_hold_deg``: BIAS_DURATION_S), with the smallest S3 settling time
+    (ties: the smaller gains); if none does (``criterion_met`` False), the one with the smallest :func:`shortfall`. The turn-loop sign is
     that of the plant's DC gain r / xi_bank; the feed-forward ``yaw_ff`` is the xi_bank of the steady turn."""
     from autopilot.guidance import OuterLoops
 
@@ -182,20 +182,18 @@ def choose_turn_gains(paths: ct.StateSpace, params, airspeed_m_s: float, half_sp
     rows = []
     for kp, ki, hk in itertools.product(kp_grid, ki_grid, k_grid):
         row = {"yaw_kp": sign * kp, "yaw_ki": sign * ki or 0.0, "heading_k": hk, "yaw_ff": ff}
+        def outer(scale=1.0):
+            return OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
+                              yaw_ki=sign * ki, yaw_ff=scale * ff)
+
         for name, (cmds, dur) in (("s3", S3), ("reversal", REVERSAL)):
             runs = []
             for scale in (FF_SCALES if name == "s3" else (1.0,)):
-                ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
-                                yaw_ki=sign * ki, yaw_ff=scale * ff)
-                runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, cmds, dur).metrics())
+                runs.append(fly_turn(paths, outer(scale), params, airspeed_m_s, half_span_m, cmds, dur).metrics())
             # the worst case over the feed-forward errors, criterion by criterion
             row[name] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
-        runs = []
-        for b in (1.0, -1.0):
-            ol = OuterLoops(params, 0.0, half_span_m, heading_k=hk, bank_held=True, yaw_kp=sign * kp,
-                            yaw_ki=sign * ki, yaw_ff=ff)
-            runs.append(fly_turn(paths, ol, params, airspeed_m_s, half_span_m, S3[0], BIAS_DURATION_S,
-                                 bank_bias_rad=b * math.radians(BANK_BIAS_DEG)).metrics())
+        runs = [fly_turn(paths, outer(), params, airspeed_m_s, half_span_m, S3[0], BIAS_DURATION_S,
+                         bank_bias_rad=b * math.radians(BANK_BIAS_DEG)).metrics() for b in (1.0, -1.0)]
         row["bias"] = {k: (min if k == "final_deg" else max)(m[k] for m in runs) for k in runs[0]}
         row["bias"]["xi_hold_deg"] = max(row["bias"]["xi_final_deg"], hold_integrating if ki else 0.0)
         row["criterion_met"] = (all(row[c]["settle_s"] <= (LIMITS["settle_s"] if c == "s3" else math.inf)
