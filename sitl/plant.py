@@ -136,6 +136,30 @@ def _rk4_plant(mb_args, vlm_args, q, u, q1d, u1d, d1, d2, w1, rho, g, dt, theta1
 
 
 # --------------------------------------------------------------------------- the Python composition
+def aft_panels(lattice) -> tuple[np.ndarray, np.ndarray]:
+    """(mask (n,), arm (N,) m): the panels of every aircraft's tail and the tail arm of every aircraft.
+
+    A panel is aft when it lies behind its aircraft's foremost panel by more than half of the aircraft's
+    panel spread along body x, and that spread exceeds twice its largest strip chord (an aircraft without
+    a tail has no aft panels, arm 0). The arm is the mean body-x distance from the other panels to the
+    aft ones: a vertical gust front reaches the tail arm / V after the wing (the design's gust front)."""
+    x = lattice.mid[:, 0]
+    owner = lattice.owner
+    aft = np.zeros(x.size, dtype=bool)
+    arm = np.zeros(lattice.n_owners)
+    for k in range(lattice.n_owners):
+        sel = owner == k
+        xk = x[sel]
+        chord = float(lattice.strip_chord[lattice.strip_owner == k].max())
+        spread = float(xk.max() - xk.min())
+        if spread <= 2.0 * chord:
+            continue
+        a = (xk.max() - xk) > 0.5 * spread
+        aft[np.flatnonzero(sel)[a]] = True
+        arm[k] = float(xk[~a].mean() - xk[a].mean())
+    return aft, arm
+
+
 class FlightModel:
     """Nonlinear formation model of an airframe (loads and accelerations for given controls and wind)."""
 
@@ -147,14 +171,18 @@ class FlightModel:
         self.n = af.n
         self.control_names = channel_names(af.n)
         self._panel_owner = self.aero.lattice.owner
+        self.panel_aft, self.tail_arm_m = aft_panels(self.aero.lattice)
 
     # ------------------------------------------------------------------ loads and accelerations
-    def wind_body_from_vertical(self, q, wind_d_m_s) -> np.ndarray:
-        """Per-panel body-axis wind (n,3) of a vertical (NED down) wind per aircraft, (N,) m/s."""
+    def wind_body_from_vertical(self, q, wind_d_m_s, tail_d_m_s=None) -> np.ndarray:
+        """Per-panel body-axis wind (n,3) of a vertical (NED down) wind per aircraft, (N,) m/s; with
+        ``tail_d_m_s`` (N,) m/s, the aft panels (:attr:`panel_aft`: the tail) take that wind instead."""
         C = mb.body_attitudes(self.formation, q)
-        w = np.asarray(wind_d_m_s, float)
+        w = np.asarray(wind_d_m_s, float)[self._panel_owner]
+        if tail_d_m_s is not None:
+            w = np.where(self.panel_aft, np.asarray(tail_d_m_s, float)[self._panel_owner], w)
         # body components of [0, 0, w] = w * (third row of C)
-        return (C[:, 2, :] * w[:, None])[self._panel_owner]
+        return C[:, 2, :][self._panel_owner] * w[:, None]
 
     def loads(self, q, u, controls, wind_body_panels=None, rho_kg_m3: float | None = None):
         """(force_body (N,3) N, torque_body (N,3) N m, aerodynamic result) of all applied loads."""
@@ -195,10 +223,13 @@ class FlightModel:
         eul = fr.euler_321(fr.quat_to_dcm(np.asarray(q[3:7], float)))
         return np.concatenate([q[0:3], eul, q[7:], u])
 
-    def euler_state_derivative(self, x, controls, wind_d_m_s=None) -> np.ndarray:
-        """dx/dt of the Euler state for controls (5 N,) and vertical wind per aircraft (N,) m/s."""
+    def euler_state_derivative(self, x, controls, wind_d_m_s=None, tail_d_m_s=None) -> np.ndarray:
+        """dx/dt of the Euler state for controls (5 N,) and vertical wind per aircraft (N,) m/s (on the
+        tail, :attr:`panel_aft`, ``tail_d_m_s`` (N,) m/s instead when given)."""
         q, u = self.q_u_from_euler_state(x)
-        wind = None if wind_d_m_s is None else self.wind_body_from_vertical(q, wind_d_m_s)
+        if wind_d_m_s is None and tail_d_m_s is not None:
+            wind_d_m_s = np.zeros(self.n)
+        wind = None if wind_d_m_s is None else self.wind_body_from_vertical(q, wind_d_m_s, tail_d_m_s)
         ud = self.accelerations(q, u, controls, wind)
         phi, theta = x[3], x[4]
         p, qq, r = u[3], u[4], u[5]

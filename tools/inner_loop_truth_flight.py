@@ -40,7 +40,7 @@ from autopilot.flight import law_limits, mix
 from autopilot.inner_loop import InnerLoop
 from autopilot.interface import controller_file as ex
 from autopilot.interface import frames as fr
-from autopilot.interface.airframe import load_airframe
+from autopilot.interface.airframe import load_airframe, with_aero
 from sitl.executive.scenario import Event, Scenario
 from sitl.executive.simulator import Simulator
 from sitl.models import multibody as mb
@@ -97,6 +97,7 @@ def fly(airframe: str = "hale10", duration: float = 60.0, step_deg: float = 0.0,
 
         scen = load_scenario(scenario, n, channel_names(n))
         t_event = min(ev.t_s for ev in scen.events)
+        af_sim = with_aero(af_sim, scen.aero)  # the scenario's aerodynamic model, as mba fly flies it
     else:
         scen = turbulence_scenario(turbulence, turbulence_at) if turbulence else None
         t_event = None

@@ -176,6 +176,18 @@ def linearize(af: Airframe, model: FlightModel | None = None, trim_result: TrimR
     return LinearModel(tr, full, reduced, A, B, T)
 
 
+def tail_wind_columns(model: FlightModel, lm: LinearModel, rel_step: float = 1e-5) -> np.ndarray:
+    """B of the vertical wind on every aircraft's tail alone (:attr:`sitl.plant.FlightModel.panel_aft`),
+    (n_paper_states + 4, N) in the paper's states: the part of ``wind_d_k``'s column that a gust front
+    brings tail arm / V later than the wing (sitl.design.design_plant.with_gust_front)."""
+    tr, n = lm.trim, model.n
+    x0 = model.euler_state_from_q_u(tr.q, tr.u)
+    c0 = tr.controls.copy()
+    Bt = _jacobian(lambda w: model.euler_state_derivative(x0, c0, np.zeros(n), w), np.zeros(n),
+                   np.full(n, rel_step * 10.0))
+    return lm.transform @ Bt
+
+
 def eigen_summary(eigs: np.ndarray, tol: float = 1e-9) -> dict:
     """Counts of real and complex eigenvalues and of unstable ones (complex pairs counted once)."""
     real = eigs[np.abs(eigs.imag) <= tol]

@@ -85,6 +85,53 @@ def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
                  name=f"{af.name}_inner")
 
 
+GUST_FRONT = True
+"""The design plant's gusts ``w_gust_k`` are fronts, as the SITL flies them (sitl.models.wind.TravellingGust):
+the wing meets the gust first and the tail tail-arm / V later (hale10: 8.46 m, 0.255 s), not a uniform wind
+on the whole aircraft (:func:`with_gust_front`)."""
+
+
+def with_gust_front(G: ct.StateSpace, b_tail: np.ndarray, delay_s: np.ndarray) -> ct.StateSpace:
+    """G with every gust ``w_gust_k`` a front: the tail's share ``b_tail[:, k]`` of its column (the tail's
+    vertical wind alone, sitl.analysis.linearize.tail_wind_columns, over G's states) arrives ``delay_s[k]``
+    after the wing's, through a first-order Pade delay exp(-s tau) ~ (1 - s tau / 2) / (1 + s tau / 2) =
+    -1 + 2 / (1 + s tau / 2). With the Pade state x_k (x_k' = -(2 / tau) x_k + (4 / tau) w_k, tail wind
+    x_k - w_k): x' = A x + (B_w - 2 b_tail) w_k + b_tail x_k. An aircraft without a tail (delay 0) keeps
+    its column. States ``front_k`` appended."""
+    ins = list(G.input_labels)
+    A, B = G.A, G.B.copy()
+    rows, cols, new_states = [], [], []
+    for k in range(b_tail.shape[1]):
+        tau = float(delay_s[k])
+        if tau <= 0.0:
+            continue
+        j = ins.index(f"w_gust_{k + 1}")
+        B[:, j] -= 2.0 * b_tail[:, k]
+        rows.append((k, j, tau))
+        new_states.append(f"front_{k + 1}")
+    nx, nf = A.shape[0], len(rows)
+    An = np.zeros((nx + nf, nx + nf))
+    An[:nx, :nx] = A
+    Bn = np.vstack([B, np.zeros((nf, B.shape[1]))])
+    for i, (k, j, tau) in enumerate(rows):
+        An[:nx, nx + i] = b_tail[:, k]
+        An[nx + i, nx + i] = -2.0 / tau
+        Bn[nx + i, j] = 4.0 / tau
+    Cn = np.hstack([G.C, np.zeros((G.noutputs, nf))])
+    return ct.ss(An, Bn, Cn, G.D, states=list(G.state_labels) + new_states, inputs=ins,
+                 outputs=list(G.output_labels), name=G.name)
+
+
+def front_plant(G: ct.StateSpace, lm, model, af: Airframe) -> ct.StateSpace:
+    """:func:`with_gust_front` of the design plant G (reduced states, physical units) of ``lm``: the tail
+    columns from the nonlinear model, the delays tail arm / design airspeed."""
+    from sitl.analysis.linearize import tail_wind_columns
+
+    k = G.nstates
+    b_tail = tail_wind_columns(model, lm)[:k]
+    return with_gust_front(G, b_tail, model.tail_arm_m / af.design_point.airspeed_m_s)
+
+
 def pack_ss(sys: ct.StateSpace) -> dict:
     """Picklable form of a named state-space system."""
     return {"A": sys.A, "B": sys.B, "C": sys.C, "D": sys.D, "inputs": list(sys.input_labels),

@@ -61,8 +61,8 @@ from . import synthesis as sy
 from . import uncertainty as un
 from . import verdict as vd
 from . import weights as wt
-from .design_plant import (DIFFERENTIAL_THRUST, control_map, inner_loop_plant, law_input_names, order_controller,
-                           pack_ss, relabel, unpack_ss)
+from .design_plant import (DIFFERENTIAL_THRUST, GUST_FRONT, control_map, front_plant, inner_loop_plant,
+                           law_input_names, order_controller, pack_ss, relabel, unpack_ss)
 from .lateral_loops import bank_gain_by_response, bank_path, full_order_bank_limit, heading_gain_search, lateral_paths
 from .report_plots import design_plots, margin_plot
 
@@ -208,7 +208,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                actuators: bool = True, input_weight: wt.ParamTable | None = None,
                control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
                gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False,
-               differential_thrust: bool = DIFFERENTIAL_THRUST, mapper=map, log=print) -> dict:
+               differential_thrust: bool = DIFFERENTIAL_THRUST, gust_front: bool = GUST_FRONT, mapper=map,
+               log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
@@ -227,7 +228,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     GTOL otherwise); ``envelope``: also stage 8c, the law's stability, disk margins and nu-gap at re-trimmed
     operating points and perturbed airframes (sitl.design.envelope; summary ``envelope``); ``mapper``: runs
     the independent tasks of stages 3 and 8c (builtin ``map`` semantics; ``mba design --scheduler`` passes
-    a Dask cluster's); ``differential_thrust``: the law has the input thrust_diff (:data:`DIFFERENTIAL_THRUST`)."""
+    a Dask cluster's); ``differential_thrust``: the law has the input thrust_diff (:data:`DIFFERENTIAL_THRUST`);
+    ``gust_front``: the synthesis plant's gusts are fronts, the tail meeting them tail arm / V after the wing
+    (sitl.design.design_plant.with_gust_front; False: a uniform vertical wind on the aircraft)."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
     out_dir = Path(out_dir)
@@ -280,7 +283,10 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     W_S = wt.sensitivity_weights(outputs, params=sensitivity, a_reading=a_reading)
     W_u = wt.design_control_weights(controls, a_reading, boost=control_boost)
     in_rules = (wt.INPUT_WEIGHT if input_weight is None else input_weight) if a_reading == "margin" else ()
-    G_design = mg.actuated_plant(Gn, controls) if actuators else Gn
+    # the gusts the synthesis sees: fronts (the tail after the wing) as the SITL flies them, or uniform
+    Gn_gust = nm.normalise(front_plant(G, lm, model, af), nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)[0] \
+        if gust_front else Gn
+    G_design = mg.actuated_plant(Gn_gust, controls) if actuators else Gn_gust
     design_disturbances = list(disturbances)
     if in_rules:
         G_design = sy.with_input_disturbance(G_design, controls, wt.input_weights(controls, in_rules))
@@ -301,7 +307,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                     repr(sensitivity or (wt.reading_table(a_reading) if a_reading in wt.TABLE_READINGS else None)),
                     wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN, actuators, repr(in_rules),
                     repr(control_boost if control_boost is not None else wt.CONTROL_BOOST), gamma_start, gtol, w_dm,
-                    wt.DISK_MARGIN_INPUT_SCALE, differential_thrust)
+                    wt.DISK_MARGIN_INPUT_SCALE, differential_thrust, gust_front)
     syn = cache.get(key)
     if syn is None:
         gp = sy.generalized_plant(G_design, W_S, W_u, W_A, controls, design_disturbances, rates, surfaces,
@@ -473,7 +479,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "threshold": {"value": 0.1, "applied_to": "SI entries of A and B (not normalised)"},
         "range_of_interest": RANGE_OF_INTEREST,
         "design_choices": dict(DESIGN_CHOICES, a_reading=READING_CHOICES[a_reading]
-                               + ("; rules overridden by the caller" if sensitivity is not None else "")),
+                               + ("; rules overridden by the caller" if sensitivity is not None else ""),
+                               gusts="fronts: the tail meets a gust tail arm / V after the wing (first-order Pade)"
+                               if gust_front else "uniform vertical wind on the whole aircraft"),
         "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
                       "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),
@@ -506,7 +514,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "stage_times_s": None,
         "envelope": env_rows,
     }
-    design_plots(out_dir, G_loop, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
+    G_plot = mg.actuated_plant(Gn_gust, controls) if actuators else Gn_gust  # its gust response: the fronts
+    design_plots(out_dir, G_plot, K_red, W_S, W_u, unc, bound.weight, red, cl_poles, controls, outputs, af)
     margin_plot(out_dir, lm_law, lqr_rec, af)
     times["report"] = time.perf_counter() - t
     if export:
