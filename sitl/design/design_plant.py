@@ -85,10 +85,14 @@ def inner_loop_plant(lm, af: Airframe, bank_output: bool = BANK_OUTPUT,
                  name=f"{af.name}_inner")
 
 
-GUST_FRONT = True
-"""The design plant's gusts ``w_gust_k`` are fronts, as the SITL flies them (sitl.models.wind.TravellingGust):
-the wing meets the gust first and the tail tail-arm / V later (hale10: 8.46 m, 0.255 s), not a uniform wind
-on the whole aircraft (:func:`with_gust_front`)."""
+GUST_FRONT = False
+"""Whether the synthesis plant's gusts ``w_gust_k`` are fronts, as the SITL flies them
+(sitl.models.wind.TravellingGust): the wing meets the gust first and the tail tail-arm / V later (hale10:
+8.46 m, 0.255 s; demo3 0.80 m, 0.057 s), instead of a uniform wind on the whole aircraft
+(:func:`with_gust_front`), for an airframe without its own choice in sitl.design.weights.AIRFRAME_TUNING
+(hale10 designs with fronts). Off for the others: demo3's law designed with them flew the turn loop's S3
+into a 4.6 deg/s spin on the linear loop (its gusts were not better either; docs/design-notes.md, "The root
+gust")."""
 
 
 def with_gust_front(G: ct.StateSpace, b_tail: np.ndarray, delay_s: np.ndarray) -> ct.StateSpace:

@@ -208,8 +208,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                actuators: bool = True, input_weight: wt.ParamTable | None = None,
                control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
                gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False,
-               differential_thrust: bool = DIFFERENTIAL_THRUST, gust_front: bool = GUST_FRONT, mapper=map,
-               log=print) -> dict:
+               differential_thrust: bool = DIFFERENTIAL_THRUST, gust_front: bool | None = None,
+               main_elevator_weight: float | None = None, mapper=map, log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
@@ -230,9 +230,15 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     the independent tasks of stages 3 and 8c (builtin ``map`` semantics; ``mba design --scheduler`` passes
     a Dask cluster's); ``differential_thrust``: the law has the input thrust_diff (:data:`DIFFERENTIAL_THRUST`);
     ``gust_front``: the synthesis plant's gusts are fronts, the tail meeting them tail arm / V after the wing
-    (sitl.design.design_plant.with_gust_front; False: a uniform vertical wind on the aircraft)."""
+    (sitl.design.design_plant.with_gust_front; False: a uniform vertical wind on the aircraft);
+    ``main_elevator_weight``: the factor on the main aircraft's elevator weight; None (both): the airframe's
+    choice in weights.AIRFRAME_TUNING (else GUST_FRONT and 1)."""
     if gamma_factor is not None and gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1 (or None for the optimum), got {gamma_factor}")
+    if gust_front is None:
+        gust_front = bool(wt.airframe_tuning(af.name, "gust_front", GUST_FRONT))
+    if main_elevator_weight is None:
+        main_elevator_weight = float(wt.airframe_tuning(af.name, "main_elevator_weight", 1.0))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cache = Cache(out_dir / "cache")
@@ -281,7 +287,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
 
     # 2. weights
     W_S = wt.sensitivity_weights(outputs, params=sensitivity, a_reading=a_reading)
-    W_u = wt.design_control_weights(controls, a_reading, boost=control_boost)
+    main_elevator = (f"elevator_{af.root_index + 1}", main_elevator_weight)
+    W_u = wt.design_control_weights(controls, a_reading, boost=control_boost,
+                                    scale=(main_elevator,) if main_elevator_weight != 1.0 else ())
     in_rules = (wt.INPUT_WEIGHT if input_weight is None else input_weight) if a_reading == "margin" else ()
     # the gusts the synthesis sees: fronts (the tail after the wing) as the SITL flies them, or uniform
     Gn_gust = nm.normalise(front_plant(G, lm, model, af), nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)[0] \
@@ -307,7 +315,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                     repr(sensitivity or (wt.reading_table(a_reading) if a_reading in wt.TABLE_READINGS else None)),
                     wt.THRUST_BANDWIDTH, wt.THRUST_WEIGHT_GAIN, actuators, repr(in_rules),
                     repr(control_boost if control_boost is not None else wt.CONTROL_BOOST), gamma_start, gtol, w_dm,
-                    wt.DISK_MARGIN_INPUT_SCALE, differential_thrust, gust_front)
+                    wt.DISK_MARGIN_INPUT_SCALE, differential_thrust, gust_front, main_elevator_weight)
     syn = cache.get(key)
     if syn is None:
         gp = sy.generalized_plant(G_design, W_S, W_u, W_A, controls, design_disturbances, rates, surfaces,
@@ -481,7 +489,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         "design_choices": dict(DESIGN_CHOICES, a_reading=READING_CHOICES[a_reading]
                                + ("; rules overridden by the caller" if sensitivity is not None else ""),
                                gusts="fronts: the tail meets a gust tail arm / V after the wing (first-order Pade)"
-                               if gust_front else "uniform vertical wind on the whole aircraft"),
+                               if gust_front else "uniform vertical wind on the whole aircraft",
+                               main_elevator_weight=f"W_u of elevator_{af.root_index + 1} x {main_elevator_weight:g}"),
         "slow_pole": {"value": float(cl_poles.real.max()), "weight_spectral_factor_zero": _weight_slow_zero(),
                       "explanation": SLOW_POLE_NOTE},
         "bank_gain": float(bank["gain"]), "bank_gain_root_locus": float(choice.gain),

@@ -256,16 +256,41 @@ def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thru
     return diagonal(ws, name="W_u")
 
 
+AIRFRAME_TUNING: dict[str, dict[str, float | bool]] = {
+    "hale10": {"main_elevator_weight": 3.0, "gust_front": True},
+}
+"""Per-airframe design choices of the pipeline (sitl.design.pipeline.run_design's defaults for that airframe;
+an airframe not listed takes main_elevator_weight 1 and design_plant.GUST_FRONT):
+
+* ``main_elevator_weight``: factor on the main aircraft's elevator weight in the 'margin' reading (the
+  pipeline passes ``scale=((f"elevator_{m}", factor),)``). The main aircraft's pitch is the law's pitch
+  reference (theta_left), so a gust on it drew the whole pitch correction from its own elevator: hale10's S2
+  gust on AC5 asked for -44 deg of elevator_5 (its travel from trim: -16.5 deg), and the saturated law let
+  the bank differences reach 8.1-8.5 deg (5.6 deg with unlimited surfaces). Weighted 3x, the law spreads the
+  correction over the neighbours' surfaces: 5.4 deg with truth feedback, the other gusts and the disk margins
+  unchanged. demo3's root gust saturates nothing (it is not what limits its 11 deg) and its tips got worse
+  with it (docs/design-notes.md, "The root gust");
+* ``gust_front``: the gusts of the synthesis plant are fronts (design_plant.with_gust_front)."""
+
+
+def airframe_tuning(name: str, key: str, default):
+    """The airframe's design choice ``key`` from :data:`AIRFRAME_TUNING`, else ``default``."""
+    return AIRFRAME_TUNING.get(name, {}).get(key, default)
+
+
 def design_control_weights(controls: Sequence[str], a_reading: str,
-                           boost: Sequence[tuple[str, tuple[float, float]]] | None = None) -> ct.StateSpace:
+                           boost: Sequence[tuple[str, tuple[float, float]]] | None = None,
+                           scale: Sequence[tuple[str, float]] = ()) -> ct.StateSpace:
     """W_u of the pipeline: Eq. 28 on every channel; in the table readings the thrust channel is
     Eq. 28 at :data:`THRUST_BANDWIDTH` times :data:`THRUST_WEIGHT_GAIN`; in 'margin' the channels
-    matching ``boost`` (default :data:`CONTROL_BOOST`) are multiplied by (s + b w0)/(s + w0)."""
+    matching ``boost`` (default :data:`CONTROL_BOOST`) are multiplied by (s + b w0)/(s + w0) and those
+    matching ``scale`` rules ``(regex, factor)`` by the factor."""
     if a_reading not in TABLE_READINGS:
         return control_weights(controls)
     W = control_weights(controls, thrust_bandwidth=THRUST_BANDWIDTH, thrust_gain=THRUST_WEIGHT_GAIN)
     rules = (CONTROL_BOOST if boost is None else boost) if a_reading == "margin" else ()
-    if not rules:
+    scale = tuple(scale) if a_reading == "margin" else ()
+    if not rules and not scale:
         return W
     parts = []
     for i, u in enumerate(controls):
@@ -274,6 +299,9 @@ def design_control_weights(controls: Sequence[str], a_reading: str,
         for pattern, (b, w0) in rules:
             if re.fullmatch(pattern, u):
                 w = ct.series(ct.ss(ct.tf([1.0, b * w0], [1.0, w0])), w)
+        for pattern, factor in scale:
+            if re.fullmatch(pattern, u):
+                w = ct.ss(w.A, w.B, factor * w.C, factor * w.D)
         parts.append(ct.ss(w.A, w.B, w.C, w.D, inputs=[u], outputs=[f"zu_{u}"],
                            states=[f"wu_{u}_x{k}" for k in range(w.nstates)]))
     return diagonal(parts, name="W_u")

@@ -110,7 +110,8 @@ def _design(args) -> int:
                              gamma_factor=args.gamma_factor, progress=not args.json, export=not args.no_export,
                              export_dir=Path(args.export_dir) if args.export_dir else None,
                              envelope=args.envelope or bool(args.workers or args.scheduler),
-                             differential_thrust=args.differential_thrust, gust_front=not args.uniform_gusts,
+                             differential_thrust=args.differential_thrust,
+                             gust_front=None if args.gusts is None else args.gusts == "front",
                              mapper=mapper,
                              log=(lambda s: None) if args.json else print)
     if args.json:
@@ -207,9 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--differential-thrust", action="store_true",
                     help="a differential-thrust law input (thrust_diff, N by side) beside the paper's 22 "
                          "(sitl.design.pipeline.DIFFERENTIAL_THRUST)")
-    ds.add_argument("--uniform-gusts", action="store_true",
-                    help="synthesise against a uniform vertical wind per aircraft instead of gust fronts (the tail "
-                         "meeting a gust tail arm / V after the wing; sitl.design.design_plant.GUST_FRONT)")
+    ds.add_argument("--gusts", choices=("front", "uniform"),
+                    help="the synthesis plant's gusts: fronts (the tail meets a gust tail arm / V after the wing) or a "
+                         "uniform vertical wind per aircraft (default: the airframe's choice, "
+                         "sitl.design.weights.AIRFRAME_TUNING; hale10 front, others uniform)")
     dwhere = ds.add_mutually_exclusive_group()
     dwhere.add_argument("--workers", type=at.int_at_least(1), help="spread the uncertainty sampling and the envelope "
                                                               "checks over a local Dask cluster of N workers")

@@ -157,6 +157,22 @@ def test_shaped_reading_holds_the_shape_and_slows_the_airspeed():
     assert np.diag(hf) == pytest.approx([10.0, 100.0], rel=1e-2)
 
 
+def test_control_weight_scale_multiplies_only_its_channel():
+    """The 'margin' reading's scale rules (the main aircraft's elevator, weights.AIRFRAME_TUNING) multiply
+    that channel's Eq. 28 weight by the factor at every frequency and leave the others as they were."""
+    controls = ["elevator_1", "elevator_2", "thrust"]
+    plain = wt.design_control_weights(controls, "margin")
+    scaled = wt.design_control_weights(controls, "margin", scale=(("elevator_2", 3.0),))
+    w = [1e-3, 0.3, 3.0, 30.0, 1e4]
+    a, b = np.abs(rb.freqresp(plain, w)), np.abs(rb.freqresp(scaled, w))
+    assert b[:, 1, 1] == pytest.approx(3.0 * a[:, 1, 1], rel=1e-9)
+    for i in (0, 2):
+        assert b[:, i, i] == pytest.approx(a[:, i, i], rel=1e-9)
+    # the readings of the paper's table ignore it (they have no scale rules)
+    assert np.abs(rb.freqresp(wt.design_control_weights(controls, "inverse", scale=(("elevator_2", 3.0),)),
+                              w)) == pytest.approx(np.abs(rb.freqresp(wt.control_weights(controls), w)))
+
+
 def test_bank_pi_search_on_a_known_loop():
     """On G = 2/(s + 1) the PI loop is stable for every positive gain; the search picks a pair from the grid
     that meets its own criterion, and the paper's integral limit is the top of the grid."""
