@@ -89,10 +89,13 @@ GUST_FRONT = False
 """Whether the synthesis plant's gusts ``w_gust_k`` are fronts, as the SITL flies them
 (sitl.models.wind.TravellingGust): the wing meets the gust first and the tail tail-arm / V later (hale10:
 8.46 m, 0.255 s; demo3 0.80 m, 0.057 s), instead of a uniform wind on the whole aircraft
-(:func:`with_gust_front`), for an airframe without its own choice in sitl.design.weights.AIRFRAME_TUNING
-(hale10 designs with fronts). Off for the others: demo3's law designed with them flew the turn loop's S3
-into a 4.6 deg/s spin on the linear loop (its gusts were not better either; docs/design-notes.md, "The root
-gust")."""
+(:func:`with_gust_front`), for an airframe without its own choice in sitl.design.weights.AIRFRAME_TUNING.
+Off: the front model matches the nonlinear plant's gust response (tests/design/test_gust_front.py) where the
+uniform wind does not, but the laws designed with it flew worse. hale10's (with the main elevator x3) took
+the root gust to 5.63 deg on the full stack (uniform: 5.95) yet departed in 1.5 m/s rms turbulence on 3 of 3
+flights (98.8-229.9 s) where the uniform-gust laws departed on 1 of 3 (307.9 s); demo3's flew the turn loop's
+S3 into a 4.6 deg/s spin on the linear loop (docs/design-notes.md, "The root gust"). ``mba design --gusts
+front`` designs with it."""
 
 
 def with_gust_front(G: ct.StateSpace, b_tail: np.ndarray, delay_s: np.ndarray) -> ct.StateSpace:

@@ -257,7 +257,7 @@ def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thru
 
 
 AIRFRAME_TUNING: dict[str, dict[str, float | bool]] = {
-    "hale10": {"main_elevator_weight": 3.0, "gust_front": True},
+    "hale10": {"main_elevator_weight": 3.0},
 }
 """Per-airframe design choices of the pipeline (sitl.design.pipeline.run_design's defaults for that airframe;
 an airframe not listed takes main_elevator_weight 1 and design_plant.GUST_FRONT):
@@ -267,10 +267,11 @@ an airframe not listed takes main_elevator_weight 1 and design_plant.GUST_FRONT)
   reference (theta_left), so a gust on it drew the whole pitch correction from its own elevator: hale10's S2
   gust on AC5 asked for -44 deg of elevator_5 (its travel from trim: -16.5 deg), and the saturated law let
   the bank differences reach 8.1-8.5 deg (5.6 deg with unlimited surfaces). Weighted 3x, the law spreads the
-  correction over the neighbours' surfaces: 5.4 deg with truth feedback, the other gusts and the disk margins
-  unchanged. demo3's root gust saturates nothing (it is not what limits its 11 deg) and its tips got worse
-  with it (docs/design-notes.md, "The root gust");
-* ``gust_front``: the gusts of the synthesis plant are fronts (design_plant.with_gust_front)."""
+  correction over the neighbours' surfaces: 5.7 deg with truth feedback (5.95 on the full stack), the other
+  gusts and the disk margins unchanged. demo3's root gust saturates nothing (it is not what limits its 11 deg)
+  and its tips got worse with it (docs/design-notes.md, "The root gust");
+* ``gust_front``: the gusts of the synthesis plant are fronts (design_plant.with_gust_front); no airframe
+  takes them by default (design_plant.GUST_FRONT says why)."""
 
 
 def airframe_tuning(name: str, key: str, default):

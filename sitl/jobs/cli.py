@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--gusts", choices=("front", "uniform"),
                     help="the synthesis plant's gusts: fronts (the tail meets a gust tail arm / V after the wing) or a "
                          "uniform vertical wind per aircraft (default: the airframe's choice, "
-                         "sitl.design.weights.AIRFRAME_TUNING; hale10 front, others uniform)")
+                         "sitl.design.weights.AIRFRAME_TUNING: uniform)")
     dwhere = ds.add_mutually_exclusive_group()
     dwhere.add_argument("--workers", type=at.int_at_least(1), help="spread the uncertainty sampling and the envelope "
                                                               "checks over a local Dask cluster of N workers")
