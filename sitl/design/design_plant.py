@@ -93,7 +93,8 @@ GUST_FRONT = False
 Off: the front model matches the nonlinear plant's gust response (tests/design/test_gust_front.py) where the
 uniform wind does not, but the laws designed with it flew worse. hale10's (with the main elevator x3) took
 the root gust to 5.63 deg on the full stack (uniform: 5.95) yet departed in 1.5 m/s rms turbulence on 3 of 3
-flights (98.8-229.9 s) where the uniform-gust laws departed on 1 of 3 (307.9 s); demo3's flew the turn loop's
+flights (98.8-229.9 s), where session 11's law departed on 1 of the same 3 (307.9 s) and the uniform-gust law
+with the same weight on 2 (254.0, 324.8 s); demo3's flew the turn loop's
 S3 into a 4.6 deg/s spin on the linear loop (docs/design-notes.md, "The root gust"). ``mba design --gusts
 front`` designs with it."""
 
@@ -107,7 +108,7 @@ def with_gust_front(G: ct.StateSpace, b_tail: np.ndarray, delay_s: np.ndarray) -
     its column. States ``front_k`` appended."""
     ins = list(G.input_labels)
     A, B = G.A, G.B.copy()
-    rows, cols, new_states = [], [], []
+    rows, new_states = [], []
     for k in range(b_tail.shape[1]):
         tau = float(delay_s[k])
         if tau <= 0.0:
