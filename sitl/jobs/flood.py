@@ -149,7 +149,7 @@ def flood_case(af, frames, rate: float, duration_s: float) -> dict:
     budget = BUDGET_FRACTION / 100.0
     k = {"i": 0}
     t0 = time.monotonic()
-    gap = {"last": None, "max": 0.0}
+    gap = {"go": 0.0, "max": 0.0}
     spent = {"vehicle": [], "gcs": []}
 
     def loop():
@@ -163,8 +163,8 @@ def flood_case(af, frames, rate: float, duration_s: float) -> dict:
         spent["gcs"].append(time.perf_counter() - c1)
         k["i"] += 1
         hb = server.links.last_gcs_heartbeat_s.get(GCS_SYSID)
-        if hb is not None:
-            gap["max"] = max(gap["max"], t - hb)
+        if hb is not None:  # the gap since the last heartbeat, or since "go" (the station waited for it)
+            gap["max"] = max(gap["max"], t - max(hb, gap["go"]))
 
     try:
         gcs.start()
@@ -179,7 +179,7 @@ def flood_case(af, frames, rate: float, duration_s: float) -> dict:
             time.sleep(0.5)  # the flooder's interpreter starting (no synchronisation needed: a benchmark)
         sched = RealTimeScheduler(100.0)
         spent = {"vehicle": [], "gcs": []}
-        gap["max"] = 0.0
+        gap["max"], gap["go"] = 0.0, time.monotonic() - t0
         gcs_here.send("go")
         t_start = time.monotonic()
         while time.monotonic() - t_start < duration_s:

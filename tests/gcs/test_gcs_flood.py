@@ -20,9 +20,9 @@ def test_a_flooding_peer_does_not_starve_the_loop_or_the_other_ground_station():
     answered, sent = map(int, row["cmds_answered"].split("/"))
     assert sent >= 3 and answered == sent, row
     assert not row["gcs_failsafe"], row
-    # the heartbeats kept arriving: the largest gap the vehicle saw stays below the failsafe timeout
-    # (FS_GCS_TIMEOUT, 5 s). On an idle machine it is the sender's own 1 s; CI on a loaded machine saw 3.49 s
-    # (session 10: two heartbeats lost to the flood), so the tighter figure (send gap + 1.5 s) is judged from
-    # `mba bench flood`'s hb_gap_max_s on a quiet machine, not here
-    assert 0.9 < row["hb_send_gap_max_s"] and row["hb_gap_max_s"] < 5.0, row
+    # the heartbeats kept arriving: the largest gap the vehicle saw is the sender's own largest gap between
+    # sends (1 s on an idle machine, more when the sender is starved) plus a margin for a starved vehicle
+    # loop; a heartbeat lost to the flood adds a whole second. (CI's 3.49 s of session 10 was the bench
+    # counting from the station's first heartbeat across the flooder's start-up, fixed in session 13.)
+    assert 0.9 < row["hb_send_gap_max_s"] and row["hb_gap_max_s"] < row["hb_send_gap_max_s"] + 0.9, row
     assert row["rate_hz"] > 80.0, row  # 100 Hz nominal; loose for a loaded 2-core machine
