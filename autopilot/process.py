@@ -158,24 +158,34 @@ def check_state_file(path: Path) -> None:
                          "(delete it to start from the defaults)")
 
 
+LOCKSTEP_GCS_DATAGRAMS = 32
+"""Datagrams read per ground-station socket per lockstep loop (no wall-clock budget in lockstep: what a
+loop takes in does not depend on the machine's speed, so a ground station's command lands on the same
+frame on a loaded machine as on an idle one; a flooding peer only slows the simulation)."""
+
+
 def _lockstep_loop(vehicle, link, server, stats, stop, duration_s, timeout_s, rate_hz) -> str:
+    """Lockstep: every frame answered in turn; ground-station input taken before each frame's loop (so a
+    command sent while the SITL was held, :class:`sitl.executive.process.ControlChannel`, acts in the held
+    frame's loop), telemetry sent after it."""
     clock = LockstepClock(rate_hz, stats)
-    budget_s = _gcs_budget_s(rate_hz)
     first = True
     last = time.monotonic()
     while not stop["flag"]:
-        frame = link.receive_frame(0.2)  # short waits: a stop signal is seen within 0.2 s
+        frame = link.receive_frame(0.05)  # short waits: a stop signal is seen within 0.05 s
         if frame is None:
             if time.monotonic() - last > (max(timeout_s, 60.0) if first else timeout_s):
                 return "SITL stopped sending"
-            if server is not None:
-                server.service(vehicle.t_s, budget_s)  # ground stations are answered while the SITL is paused
+            if server is not None:  # ground stations are answered while the SITL is paused (or held)
+                server.service(vehicle.t_s, max_datagrams=LOCKSTEP_GCS_DATAGRAMS)
             continue
         last = time.monotonic()
         first = False
+        if server is not None:  # what arrived since the last frame, before this frame's loop
+            server.intake(vehicle.t_s, max_datagrams=LOCKSTEP_GCS_DATAGRAMS)
         t_s = answer_frame(vehicle, link, clock, frame)
         if server is not None:
-            server.service(t_s, budget_s)
+            server.outflow(t_s)
         if duration_s is not None and t_s >= duration_s:
             return "duration reached"
     return "stopped by signal"

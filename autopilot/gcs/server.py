@@ -95,13 +95,27 @@ class GroundStationServer:
     def describe(self) -> list[str]:
         return [f"{spec} (bound {self.links.address(i)[1]})" for i, spec in enumerate(self.links.specs)]
 
-    def service(self, t_s: float, budget_s: float | None = None) -> None:
-        """Read and answer what is pending (within ``budget_s`` s of wall time; None: no budget), then send
-        what is due at vehicle time ``t_s`` (s)."""
-        v = self.v
+    def service(self, t_s: float, budget_s: float | None = None, max_datagrams: int | None = None) -> None:
+        """:meth:`intake`, then :meth:`outflow` at vehicle time ``t_s`` (s)."""
+        self.intake(t_s, budget_s, max_datagrams)
+        self.outflow(t_s)
+
+    def intake(self, t_s: float, budget_s: float | None = None, max_datagrams: int | None = None) -> None:
+        """Read and answer what is pending at vehicle time ``t_s`` (s): within ``budget_s`` s of wall time
+        (the real-time loop), or with no budget (None) every datagram read, at most ``max_datagrams`` per
+        socket (None: the endpoints' default), as lockstep does so that what it takes in one loop does not
+        depend on the machine's speed."""
         deadline = None if budget_s is None else time.perf_counter() + budget_s
         if not self._backlog:
-            self._backlog.extend(self.links.poll(t_s, budget_s=None if budget_s is None else budget_s / 2))
+            if budget_s is None:
+                self._backlog.extend(self.links.poll(t_s, **({} if max_datagrams is None else
+                                                              {"max_datagrams": max_datagrams})))
+            else:
+                self._backlog.extend(self.links.poll(t_s, budget_s=budget_s / 2))
+        self._answer(t_s, deadline)
+
+    def _answer(self, t_s: float, deadline: float | None) -> None:
+        v = self.v
         while self._backlog and (deadline is None or time.perf_counter() < deadline):
             rx = self._backlog.popleft()
             msg = rx.msg
@@ -141,6 +155,11 @@ class GroundStationServer:
         while len(self._backlog) > BACKLOG:
             self._backlog.popleft()
             self.handled["backlog_dropped"] += 1
+
+    def outflow(self, t_s: float) -> None:
+        """Send what is due at vehicle time ``t_s`` (s): protocol retries, mission items reached, STATUSTEXTs
+        and telemetry."""
+        v = self.v
         for r in self.params.tick(t_s) + self.missions.tick(t_s):
             self.links.send(r)
         for seq in v.pop_reached():

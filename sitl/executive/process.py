@@ -33,6 +33,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import select
 import signal
 import socket
 import sys
@@ -182,7 +183,14 @@ def _attitude_and_flow_angles(C, v, wind_ned):
 
 
 class ControlChannel:
-    """MBA_SIM_EVENT receiver on 127.0.0.1 (faults injected at a simulation time)."""
+    """MBA_SIM_EVENT receiver on 127.0.0.1: faults injected at a simulation time, and lockstep holds.
+
+    A hold (MBA_SIM_EVENT_TYPE_HOLD at ``start_time_usec``) is a breakpoint: :meth:`due_hold` tells the run
+    loop when the frame at or after its time is next, the loop acknowledges it to the sender (the same
+    event sent back, stamped with the held frame's time) and waits in :meth:`wait_release` until an
+    MBA_SIM_EVENT_TYPE_RELEASE arrives. A ground station that sends a command while the SITL is held thus
+    has it taken by the autopilot before that frame's loop, whatever the wall-clock timing (``mba fly``
+    flies its scenario commands so in lockstep). A release while nothing is held is refused (counted)."""
 
     def __init__(self, port: int, n_aircraft: int, root: int, token: int = 0):
         self.token = token
@@ -196,18 +204,29 @@ class ControlChannel:
         self.n = n_aircraft
         self.root = root
         self.rejected = 0
+        self.holds: list[tuple[float, tuple]] = []
+        """Pending holds: (simulation time s, sender address), in time order."""
+        self._pending: list[Event] = []  # events that arrived while held
+        self._released = False
 
     @property
     def port(self) -> int:
         return self.sock.getsockname()[1]
 
     def poll(self) -> list[Event]:
-        events = []
+        """The fault events received since the last call (holds are registered, not returned)."""
+        self._drain()
+        events, self._pending = self._pending, []
+        return events
+
+    def _drain(self) -> None:
         while True:
             try:
-                data = self.sock.recv(65535)
-            except BlockingIOError:
-                return events
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # an ICMP error of an earlier acknowledgement: nothing to read
+                continue
             try:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:  # malformed datagram: counted, never fatal
@@ -216,12 +235,50 @@ class ControlChannel:
             for m in msgs:
                 if self.token and m.get_type() == "MBA_SIM_EVENT" and m.link_token != self.token:
                     self.forged += 1
-                    continue
-                ev = self._event(m)
-                if ev is None:
-                    self.rejected += 1
+                elif m.get_type() == "MBA_SIM_EVENT" and m.event == dialect.MBA_SIM_EVENT_TYPE_HOLD:
+                    self.holds.append((m.start_time_usec / 1e6, addr))
+                    self.holds.sort(key=lambda h: h[0])
+                elif m.get_type() == "MBA_SIM_EVENT" and m.event == dialect.MBA_SIM_EVENT_TYPE_RELEASE:
+                    self._released = True
                 else:
-                    events.append(ev)
+                    ev = self._event(m)
+                    if ev is None:
+                        self.rejected += 1
+                    else:
+                        self._pending.append(ev)
+
+    def due_hold(self, t_s: float) -> bool:
+        """True if a hold is due at the frame of time ``t_s`` (s): the earliest hold at or before it is then
+        acknowledged to its sender (MBA_SIM_EVENT_TYPE_HOLD stamped ``t_s``) and removed (several due at
+        once are held one after the other at the same frame)."""
+        self._drain()
+        if self._released:  # a release with nothing held: refused
+            self._released = False
+            self.rejected += 1
+        if not self.holds or self.holds[0][0] > t_s + 1e-9:
+            return False
+        _, addr = self.holds.pop(0)
+        ack = self.mav.mba_sim_event_encode(int(round(t_s * 1e6)), dialect.MBA_SIM_EVENT_TYPE_HOLD, 0, 0,
+                                            [0.0] * 4, self.token).pack(self.mav)
+        try:
+            self.sock.sendto(ack, addr)
+        except OSError:
+            pass
+        return True
+
+    def wait_release(self, timeout_s: float, stop=lambda: False) -> bool:
+        """Block until a release arrives (True), ``timeout_s`` s pass or ``stop()`` (False)."""
+        deadline = time.monotonic() + timeout_s
+        while not stop():
+            self._drain()
+            if self._released:
+                self._released = False
+                return True
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            select.select([self.sock], [], [], min(left, 0.2))
+        return False
 
     def _event(self, m) -> Event | None:
         if m.get_type() != "MBA_SIM_EVENT":
@@ -320,6 +377,12 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     try:
         frame = 0
         while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
+            released = True
+            while released and lockstep and control is not None and control.due_hold(sim.t_s):
+                released = control.wait_release(timeout_s, lambda: stop["flag"])
+            if not released:
+                reason = f"held at {sim.t_s:.2f} s for {timeout_s:g} s without a release"
+                break
             for ev in control.poll() if control is not None else ():
                 sim._events.append(ev)
                 sim._events.sort(key=lambda e: e.t_s)

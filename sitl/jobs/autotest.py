@@ -275,9 +275,10 @@ class GroundStation:
         self.conn.mav.manual_control_send(self.target_system, int(round(pitch * 1000)), int(round(roll * 1000)),
                                           int(round(500 + throttle * 500)), int(round(yaw * 1000)), 0)
 
-    def pitch_step(self, pitch_deg: float, side: str = "both") -> None:
+    def pitch_step(self, pitch_deg: float, side: str = "both", wait: bool = True) -> None:
         """Paper scenario S1: both pitch commands ``pitch_deg`` above trim, in FBWA (attitude mode) with the
-        pitch stick; PITCH_LIM is raised first if it is below the step."""
+        pitch stick; PITCH_LIM is raised first if it is below the step. ``wait`` False: the mode change's
+        acknowledgement only, not its heartbeat (the stick follows at once; a lockstep hold)."""
         if side != "both":
             raise ValueError("only a pitch step on both sides can be commanded (FBWA's pitch stick)")
         lim = self.get_parameter("PITCH_LIM")
@@ -285,7 +286,10 @@ class GroundStation:
             lim = abs(pitch_deg)
             if abs(self.set_parameter("PITCH_LIM", lim) - lim) > 1e-4:
                 raise CommandRefused(f"PITCH_LIM {lim} refused; last STATUSTEXT: {self.statustexts[-1:] or '-'}")
-        self.change_mode("FBWA")
+        if wait:
+            self.change_mode("FBWA")
+        else:
+            self.run_cmd(d.MAV_CMD_DO_SET_MODE, d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES["FBWA"])
         self.manual_control(pitch=-pitch_deg / lim)
 
     # ------------------------------------------------------------------ parameters

@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -40,6 +41,7 @@ from autopilot.interface.airframe import airframes_dir, load_airframe
 from autopilot.interface.atomic import atomic_write
 from autopilot.interface.channels import channel_names
 from autopilot.interface.link_key import write_link_key
+from sitl.jobs.holds import SitlHolds
 
 TRUTH_FILE = "truth.h5"
 """The truth log of a run folder (streamed HDF5, :mod:`sitl.executive.truthlog`; readable while flying)."""
@@ -203,6 +205,8 @@ class FlightProcesses:
         if realtime:  # --speedup X: the SITL paces, the autopilot answers every frame on the frame's clock
             self.ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
         self.gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration_s))
+        self.holds = None if realtime or speedup else SitlHolds(p_ctl, self.link_token)
+        """Lockstep breakpoints on the SITL's control port (:mod:`sitl.jobs.holds`); None in real time."""
         self.sitl = self.autopilot = None
         self.sitl_exit = self.autopilot_exit = None
         self.autopilot_stats: dict = {}
@@ -227,6 +231,8 @@ class FlightProcesses:
             out, self.autopilot_exit = _stop_and_read(self.autopilot)
             self.autopilot_stats = _last_json(out)
             self.gcs.close()
+            if self.holds is not None:
+                self.holds.close()
             shutil.rmtree(self._key_dir, ignore_errors=True)
             for f in self._logs.values():
                 f.close()
@@ -344,7 +350,7 @@ def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_fi
                 progress.note(f"mba fly: vehicle ready at {fp.gcs.sim_time_s:.1f} s (armed, in its initial mode)")
                 if mission:
                     flown += _fly_mission(fp.gcs, mission, progress.command)
-                flown += _fly_commands(fp.gcs, commands, progress.command)
+                flown += _fly_commands(fp.gcs, commands, progress.command, holds=fp.holds)
             except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is kept
                 script_error = str(exc)
                 progress.note(f"mba fly: script: {exc}")
@@ -406,27 +412,42 @@ def _last_json(text: str) -> dict:
     return {}
 
 
-def _fly_commands(gcs, commands, done=lambda text: None) -> list[FlownCommand]:
+def _fly_commands(gcs, commands, done=lambda text: None, holds=None) -> list[FlownCommand]:
     """Each scenario command (sitl.jobs.report.Command, SI) at its simulated time; relative heading and altitude
-    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready).
-    ``done(text)`` is told each command as flown."""
+    changes add to the target in force (at first: the heading and altitude the vehicle holds when ready, or
+    in lockstep when the first command is flown). ``done(text)`` is told each command as flown.
+
+    ``holds`` (:class:`sitl.jobs.holds.SitlHolds`, lockstep): the SITL is held at each command's time while
+    it is sent, so that the command acts in the loop of the first frame at or after that time on every run
+    (the same seed gives the same truth log on an idle or a loaded machine); without, the command is sent
+    when telemetry shows its time and lands a few frames later, depending on the wall-clock timing."""
     out = []
-    hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()
-    for c in sorted(commands, key=lambda c: c.t_s):
-        gcs.wait(f"simulated time {c.t_s:g} s", lambda g, t=c.t_s: g.sim_time_s >= t, timeout_s=c.t_s + 60.0)
-        t_sent = gcs.sim_time_s
-        if c.type == "heading":
-            hdg = (hdg + c.value if c.relative else c.value) % (2 * math.pi)
-            gcs.change_heading(math.degrees(hdg))
-        elif c.type == "altitude":
-            alt = alt + c.value if c.relative else c.value
-            gcs.change_altitude(alt)
-        elif c.type == "speed":
-            gcs.change_speed(c.value)
-        elif c.type == "pitch_step":
-            gcs.pitch_step(math.degrees(c.value), side=c.side)
-        else:
-            raise ValueError(f"unknown command type {c.type!r}")
+    commands = sorted(commands, key=lambda c: c.t_s)
+    if holds is not None:
+        for c in commands:
+            holds.request(c.t_s)
+    hdg = alt = None
+    for c in commands:
+        with holds.held(c.t_s, gcs) if holds is not None else contextlib.nullcontext() as held:
+            if holds is None:
+                gcs.wait(f"simulated time {c.t_s:g} s", lambda g, t=c.t_s: g.sim_time_s >= t, timeout_s=c.t_s + 60.0)
+            if hdg is None:
+                hdg, alt = math.radians(gcs.heading_deg()), gcs.altitude_m()
+            t_sent = gcs.sim_time_s if held is None else held
+            if c.type == "heading":
+                hdg = (hdg + c.value if c.relative else c.value) % (2 * math.pi)
+                gcs.change_heading(math.degrees(hdg))
+            elif c.type == "altitude":
+                alt = alt + c.value if c.relative else c.value
+                gcs.change_altitude(alt)
+            elif c.type == "speed":
+                gcs.change_speed(c.value)
+            elif c.type == "pitch_step":  # the mode change is seen in a heartbeat, after the release
+                gcs.pitch_step(math.degrees(c.value), side=c.side, wait=holds is None)
+            else:
+                raise ValueError(f"unknown command type {c.type!r}")
+        if c.type == "pitch_step" and holds is not None:
+            gcs.wait_mode("FBWA")
         out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, gcs.sim_time_s, "ACCEPTED"))
         done(f"{c.describe()}: sent at {t_sent:.1f} s, accepted at {gcs.sim_time_s:.1f} s")
     return out

@@ -41,6 +41,12 @@
       <entry value="9" name="MBA_SIM_EVENT_TYPE_ACTUATOR_FREE">
         <description>The control channel follows its commands again. No parameters.</description>
       </entry>
+      <entry value="10" name="MBA_SIM_EVENT_TYPE_HOLD">
+        <description>Lockstep breakpoint: the SITL stops before the frame at start_time_usec (the first frame at or after it) and sends this event back to the sender, start_time_usec the held frame's time, until MBA_SIM_EVENT_TYPE_RELEASE. What a ground station sends while the SITL is held reaches the autopilot's flight code before that frame's loop, whatever the wall-clock timing. Ignored in real time. No parameters.</description>
+      </entry>
+      <entry value="11" name="MBA_SIM_EVENT_TYPE_RELEASE">
+        <description>End a hold (MBA_SIM_EVENT_TYPE_HOLD): the SITL goes on with the held frame. No parameters.</description>
+      </entry>
     </enum>
     <enum name="MBA_SENSOR_ID">
       <description>Sensor of one aircraft, numbered as sitl.models.sensors.SENSORS.</description>

@@ -379,8 +379,12 @@ MBA_SIM_EVENT_TYPE_ACTUATOR_STUCK = 8
 enums["MBA_SIM_EVENT_TYPE"][8] = EnumEntry("MBA_SIM_EVENT_TYPE_ACTUATOR_STUCK", """The control channel stays at params[0] (rad for surfaces, N for thrust); NaN holds its current position.""")
 MBA_SIM_EVENT_TYPE_ACTUATOR_FREE = 9
 enums["MBA_SIM_EVENT_TYPE"][9] = EnumEntry("MBA_SIM_EVENT_TYPE_ACTUATOR_FREE", """The control channel follows its commands again. No parameters.""")
-MBA_SIM_EVENT_TYPE_ENUM_END = 10
-enums["MBA_SIM_EVENT_TYPE"][10] = EnumEntry("MBA_SIM_EVENT_TYPE_ENUM_END", """""")
+MBA_SIM_EVENT_TYPE_HOLD = 10
+enums["MBA_SIM_EVENT_TYPE"][10] = EnumEntry("MBA_SIM_EVENT_TYPE_HOLD", """Lockstep breakpoint: the SITL stops before the frame at start_time_usec (the first frame at or after it) and sends this event back to the sender, start_time_usec the held frame's time, until MBA_SIM_EVENT_TYPE_RELEASE. What a ground station sends while the SITL is held reaches the autopilot's flight code before that frame's loop, whatever the wall-clock timing. Ignored in real time. No parameters.""")
+MBA_SIM_EVENT_TYPE_RELEASE = 11
+enums["MBA_SIM_EVENT_TYPE"][11] = EnumEntry("MBA_SIM_EVENT_TYPE_RELEASE", """End a hold (MBA_SIM_EVENT_TYPE_HOLD): the SITL goes on with the held frame. No parameters.""")
+MBA_SIM_EVENT_TYPE_ENUM_END = 12
+enums["MBA_SIM_EVENT_TYPE"][12] = EnumEntry("MBA_SIM_EVENT_TYPE_ENUM_END", """""")
 
 # MBA_SENSOR_ID
 enums["MBA_SENSOR_ID"] = Enum()
