@@ -448,8 +448,9 @@ def _fly_commands(gcs, commands, done=lambda text: None, holds=None) -> list[Flo
                 raise ValueError(f"unknown command type {c.type!r}")
         if c.type == "pitch_step" and holds is not None:
             gcs.wait_mode("FBWA")
-        out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, gcs.sim_time_s, "ACCEPTED"))
-        done(f"{c.describe()}: sent at {t_sent:.1f} s, accepted at {gcs.sim_time_s:.1f} s")
+        t_ack = max(gcs.sim_time_s, t_sent)  # held: telemetry last showed a frame before the held one
+        out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, t_ack, "ACCEPTED"))
+        done(f"{c.describe()}: sent at {t_sent:.1f} s, accepted at {t_ack:.1f} s")
     return out
 
 
