@@ -36,8 +36,10 @@ REQUEST_AUTOPILOT_CAPABILITIES param1 1: AUTOPILOT_VERSION
 (520)
 PREFLIGHT_STORAGE (245)        param1 0 load parameters from the state folder, 1 save, 2 defaults
 DO_ORBIT (34)                  param1 radius (m; negative counter-clockwise, 0 or NaN LOITER_RAD),
-                               x/y centre (NaN or 0/0 as COMMAND_INT: the present position), z
-                               altitude (NaN: keep): GUIDED, circle the centre
+                               x/y centre (NaN, or INT32_MAX as COMMAND_INT: the present position),
+                               z altitude (NaN: keep; in GLOBAL_RELATIVE_ALT a z out of range above
+                               home but in range as MSL is MSL, announced: MAVSDK's do_orbit):
+                               GUIDED, circle the centre
 =============================  ===============================================================
 
 Position targets (no COMMAND_ACK exists for them: each one refused gets a STATUSTEXT saying why, and
@@ -130,7 +132,7 @@ class CommandHandler:
             params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
             cmd = CommandArgs(msg.command, params, msg.frame, True)
             retry = True
-        key = (msg.get_srcSystem(), msg.get_srcComponent(), kind, msg.command, tuple(params))
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), kind, msg.command, cmd.frame, tuple(params))
         return self._run(msg, cmd, key=key, is_retry=retry)
 
     def _run(self, msg, cmd, key, is_retry: bool = False) -> list:
@@ -301,7 +303,27 @@ class CommandHandler:
         """DO_ORBIT: GUIDED, circle the centre (x/y; NaN, or INT32_MAX in a COMMAND_INT: the present
         position) at |param1| (NaN or 0: LOITER_RAD; the sign the direction, negative counter-clockwise;
         a radius below the flyable one is enlarged to it, announced) at z (NaN: keep). param2 (speed),
-        param3 (yaw behaviour) and param4 (orbits: circled until the next command) are not used."""
+        param3 (yaw behaviour) and param4 (orbits: circled until the next command) are not used.
+
+        The altitude's frame (:meth:`_orbit_altitude`): a COMMAND_LONG's param7 is MSL (common.xml labels
+        DO_ORBIT's param7 "Center point altitude (MSL)"); a COMMAND_INT's z is read in its frame, as for
+        every other command here, with one exception for MAVSDK: in GLOBAL_RELATIVE_ALT(_INT) a z that
+        is out of NAV_ALT_MIN..NAV_ALT_MAX as an altitude above home but within it as MSL is taken as
+        MSL, and a STATUSTEXT says so.
+
+        Why: MAVSDK's ``Action.do_orbit(..., absolute_altitude_m)`` sends COMMAND_INT with its default
+        frame GLOBAL_RELATIVE_ALT and the MSL altitude in z (mavlink/MAVSDK
+        src/mavsdk/plugins/action/action_impl.cpp, src/mavsdk/core/mavlink_command_sender.h). It is
+        written for PX4, which ignores a COMMAND_INT's frame (z copied to param7,
+        src/modules/mavlink/mavlink_receiver.cpp) and, for a fixed wing, loiters at param7 as MSL
+        (src/modules/navigator/navigator_main.cpp). ArduPlane does not implement DO_ORBIT (its
+        COMMAND_INT handler answers UNSUPPORTED) and honours the frame of the commands it does take
+        (DO_REPOSITION: relative plus home). Taking PX4's reading outright would misread a client that
+        sends a correct relative altitude (20 km too low at this vehicle's airborne home); honouring the
+        frame alone refuses MAVSDK (its 20 km MSL read as 40 km). The exception changes nothing for a
+        correct relative z (it is in range, so honoured) and only rescues a value that would otherwise
+        be refused. Its limit: an MSL altitude that is also a valid altitude above home (here below
+        NAV_ALT_MAX - home, about 10 km) is read as relative; no HALE orbit asks for that."""
         radius = p[0] if math.isfinite(p[0]) else 0.0
         if abs(radius) > 100000.0:
             raise Refusal(d.MAV_RESULT_DENIED, f"orbit radius {radius:.0f} m beyond 100 km")
@@ -316,9 +338,28 @@ class CommandHandler:
             lat, lon = (p[4] / 1e7, p[5] / 1e7) if c.is_int else (p[4], p[5])
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise Refusal(d.MAV_RESULT_DENIED, f"orbit centre {lat}, {lon} deg out of range")
-        frame = c.frame if c.is_int else d.MAV_FRAME_GLOBAL
-        alt = self._altitude(p[6], frame, v) if math.isfinite(p[6]) else float("nan")
+        alt, note = self._orbit_altitude(v, c, p[6])
         self._apply(v.modes.reposition(math.radians(lat), math.radians(lon), alt, radius or None))
+        return [v.statustext(d.MAV_SEVERITY_NOTICE, note)] if note else []
+
+    def _orbit_altitude(self, v, c, z: float) -> tuple[float, str]:
+        """DO_ORBIT's altitude (m MSL; NaN: keep) and the STATUSTEXT announcing an MSL reading of a
+        relative-frame z ("" if none); see :meth:`_orbit`. Refused (DENIED) when out of range either way."""
+        if not math.isfinite(z):
+            return float("nan"), ""
+        frame = c.frame if c.is_int else d.MAV_FRAME_GLOBAL
+        if frame not in (d.MAV_FRAME_GLOBAL_RELATIVE_ALT, d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return self._altitude(z, frame, v), ""
+        if v.modes.home is None:
+            raise Refusal(d.MAV_RESULT_TEMPORARILY_REJECTED, "no home yet for a relative altitude")
+        rel = z + v.modes.home[2]
+        lo, hi = v.modes.p["NAV_ALT_MIN"], v.modes.p["NAV_ALT_MAX"]
+        if lo <= rel <= hi:
+            return rel, ""
+        if lo <= z <= hi:
+            return z, f"orbit: z {z:.0f} m taken as MSL (not above home)"
+        # one STATUSTEXT (within its 50 characters), queued by the mode manager as its refusals are
+        self._apply(v.modes.refuse(d.MAV_RESULT_DENIED, f"orbit: z {z:.0f} m outside {lo:.0f}..{hi:.0f} as MSL or rel"))
 
     def _rtl(self, v, c, p):
         self._apply(v.modes.set_mode(11, v.t_s))

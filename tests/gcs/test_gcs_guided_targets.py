@@ -149,6 +149,54 @@ def test_do_orbit_enlarges_a_small_radius_and_announces_it(vehicle):
     assert out[0].result == d.MAV_RESULT_DENIED and len(texts(out, v)) == 1
 
 
+def orbit_int(frame, z, lat_rad, lon_rad, radius=100.0):
+    """DO_ORBIT as MAVSDK's Action.do_orbit sends it: COMMAND_INT, radius, speed, yaw behaviour, param4
+    unset (NaN), the centre in 1e7 degrees, z."""
+    return from_gcs(d.MAVLink_command_int_message(1, 1, frame, d.MAV_CMD_DO_ORBIT, 0, 0, radius, 10.0, 0.0,
+                                                  math.nan, round(math.degrees(lat_rad) * 1e7),
+                                                  round(math.degrees(lon_rad) * 1e7), z))
+
+
+def test_do_orbit_mavsdk_msl_altitude_in_the_relative_frame(vehicle):
+    """MAVSDK's do_orbit: frame GLOBAL_RELATIVE_ALT (3) with the MSL altitude in z (home 20 km MSL: as
+    relative 40 km, out of NAV_ALT_MIN..MAX): taken as MSL, announced, GUIDED orbiting there. A correct
+    relative z is still relative; a z out of range either way is refused with one STATUSTEXT, the vehicle
+    unchanged."""
+    v, h = vehicle, CommandHandler(vehicle)
+    assert v.modes.home[2] == ALT0
+    lat, lon = nav.offset_latlon(LAT0, LON0, 2000.0, 0.0, ALT0)
+    # out of range both ways (35 km MSL; 55 km relative), in either relative frame: refused, nothing changes
+    for frame in (d.MAV_FRAME_GLOBAL_RELATIVE_ALT, d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        out = h.handle(orbit_int(frame, 35000.0, lat, lon))
+        assert out[0].get_type() == "COMMAND_ACK" and out[0].result == d.MAV_RESULT_DENIED
+        said = texts(out, v)
+        assert len(said) == 1 and "35000" in said[0] and "MSL or rel" in said[0], said
+        assert v.modes.mode == M.CRUISE and v.modes.altitude_target_m == ALT0
+    out = h.handle(orbit_int(d.MAV_FRAME_GLOBAL_RELATIVE_ALT, -25000.0, lat, lon))  # -25 km MSL, -5 km relative
+    assert out[0].result == d.MAV_RESULT_DENIED and len(texts(out, v)) == 1 and v.modes.mode == M.CRUISE
+    # MAVSDK's exact sequence: accepted, GUIDED, the centre and the MSL altitude, announced
+    out = h.handle(orbit_int(d.MAV_FRAME_GLOBAL_RELATIVE_ALT, ALT0 - 0.2, lat, lon))
+    assert out[0].get_type() == "COMMAND_ACK" and out[0].result == d.MAV_RESULT_ACCEPTED
+    said = texts(out, v)
+    assert any("taken as MSL" in t for t in said), said
+    assert v.modes.mode == M.GUIDED
+    c = v.modes._guided.circle
+    assert nav.ned_offset_m(LAT0, LON0, c.lat, c.lon, ALT0) == pytest.approx((2000.0, 0.0), abs=0.5)
+    assert v.modes.altitude_target_m == pytest.approx(ALT0 - 0.2, abs=1e-3)
+    # a correct relative altitude (QGC's way): +500 m above home, honoured as relative, no MSL notice
+    out = h.handle(orbit_int(d.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 500.0, lat, lon, radius=6000.0))
+    assert out[0].result == d.MAV_RESULT_ACCEPTED
+    assert not any("MSL" in t for t in texts(out, v))
+    assert v.modes.altitude_target_m == pytest.approx(ALT0 + 500.0)
+    # MSL frames are read as MSL: 21 km accepted, 35 km refused, the target unchanged
+    out = h.handle(orbit_int(d.MAV_FRAME_GLOBAL_INT, 21000.0, lat, lon, radius=6000.0))
+    assert out[0].result == d.MAV_RESULT_ACCEPTED and v.modes.altitude_target_m == pytest.approx(21000.0)
+    v.modes.pop_events()
+    out = h.handle(orbit_int(d.MAV_FRAME_GLOBAL, 35000.0, lat, lon, radius=6000.0))
+    assert out[0].result == d.MAV_RESULT_DENIED and len(texts(out, v)) == 1
+    assert v.modes.mode == M.GUIDED and v.modes.altitude_target_m == pytest.approx(21000.0)
+
+
 @pytest.mark.parametrize("command, params", [
     (d.MAV_CMD_DO_SET_MODE, (1, 3)),                      # refused by the mode manager
     (d.MAV_CMD_DO_CHANGE_ALTITUDE, (1e5, 0)),             # refused by the command layer
