@@ -18,15 +18,25 @@ MISSION = ROOT / "params" / "missions" / "square_20km.waypoints"
 
 
 @contextlib.contextmanager
-def flight_with_gcs_port(out: Path):
+def flight_with_gcs_port(out: Path, speedup: float = 1.0):
     """Yield (scripted ground station, UDP port on 127.0.0.1 the autopilot also sends to) once the
-    vehicle is armed and its estimate ready; both processes are stopped on exit."""
+    vehicle is armed and its estimate ready; both processes are stopped on exit. ``speedup``: the SITL's
+    pace (1: real time). Below 1 on a machine that cannot fly hale10 at real time: paced at x1 the
+    autopilot then misses frames, and the formation departs within a manoeuvre (session 13, a 2-core
+    machine shared with other flights: lockstep ran at 0.6x; x1 answered 2109 of 2459 frames and departed
+    4.5 s after a 30 deg heading change; x0.5 answered all 4000 and passed)."""
     port, = free_udp_ports(1)
-    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=1.0, wait=False,
+    with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=speedup, wait=False,
                          extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:
         fp.gcs.wait_heartbeat(120.0)
         fp.gcs.wait_ready(120.0)
         yield fp.gcs, port
+
+
+def add_speedup_option(parser) -> None:
+    """``--speedup X`` (default 1: real time) for :func:`flight_with_gcs_port`."""
+    parser.add_argument("--speedup", type=float, default=1.0,
+                        help="SITL pace, a multiple of real time (default 1; 0.5 on a machine that cannot keep up)")
 
 
 class Checks:

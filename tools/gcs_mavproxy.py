@@ -38,7 +38,7 @@ import threading
 import time
 from pathlib import Path
 
-from gcs_check import MISSION, Checks, flight_with_gcs_port
+from gcs_check import MISSION, Checks, add_speedup_option, flight_with_gcs_port
 
 from autopilot.mission import Mission
 from autopilot.params import DEFINITIONS
@@ -50,12 +50,13 @@ def main() -> int:
     beside = Path(sys.executable).parent / "mavproxy.py"  # installed into this interpreter's environment
     p.add_argument("--mavproxy", default=str(beside) if beside.is_file() else shutil.which("mavproxy.py") or "mavproxy.py")
     p.add_argument("--out", help="run folder (default: a temporary one)")
+    add_speedup_option(p)
     args = p.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavproxy-"))
     n_params = len(DEFINITIONS)
     want = Mission.read_wpl(MISSION).items
     checks, lines = Checks(), []
-    with flight_with_gcs_port(out) as (g, port):
+    with flight_with_gcs_port(out, args.speedup) as (g, port):
         mp = subprocess.Popen([args.mavproxy, f"--master=udpin:127.0.0.1:{port}",
                                "--default-modules=mode,param,wp,cmdlong,rc,fence", f"--state-basedir={out / 'mavproxy'}"],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

@@ -36,7 +36,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gcs_check import MISSION, Checks, flight_with_gcs_port
+from gcs_check import MISSION, Checks, add_speedup_option, flight_with_gcs_port
 
 
 def main() -> int:
@@ -48,10 +48,11 @@ def main() -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", help="run folder (default: a temporary one)")
+    add_speedup_option(p)
     args = p.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavsdk-"))
     checks = Checks()
-    with flight_with_gcs_port(out) as (g, port):
+    with flight_with_gcs_port(out, args.speedup) as (g, port):
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = sdk.first_autopilot(30.0)
