@@ -20,7 +20,8 @@ Checks:
 8. Param ``get_param_int('FS_GCS_ACTION')`` equals the vehicle's (INT32, float-cast), ``set_param_int``
    changes it;
 9. Telemetry ``altitude().altitude_amsl_m`` within 5 m of GLOBAL_POSITION_INT (the ALTITUDE message);
-10. Action ``do_orbit`` (radius 100 m, 2 km ahead): GUIDED (15), the radius enlarged and announced;
+10. Action ``do_orbit`` (radius 100 m, 2 km ahead, the present MSL altitude): GUIDED (15), the radius
+    enlarged and announced, the altitude (sent in frame GLOBAL_RELATIVE_ALT) taken as MSL and announced;
 11. Action ``goto_location``: GUIDED, flying toward the point;
 12. CRUISE (by the scripted station): MAVSDK's flight mode UNKNOWN (its Telemetry has no CRUISE).
 
@@ -125,7 +126,9 @@ def main() -> int:
             act.do_orbit(100.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, alt)
             g.wait_mode("GUIDED", timeout_s=30.0)
             g.wait("radius announced", lambda _: any("below" in t for t in g.statustexts[start:]), 10.0)
-            return "GUIDED, radius enlarged (announced)"
+            g.wait("z taken as MSL (announced)", lambda _: any("taken as MSL" in t for t in g.statustexts[start:]),
+                   10.0)
+            return f"GUIDED, radius enlarged, z {alt:.0f} m (frame 3) taken as MSL (both announced)"
 
         def goto():
             lat, lon, alt = ahead(20000.0)

@@ -32,6 +32,8 @@ DO_SET_MISSION_CURRENT (224)   param1 item
 SET_MESSAGE_INTERVAL (511)     param1 message id, param2 interval us (-1 off, 0 default)
 GET_MESSAGE_INTERVAL (510)     param1 message id: answered by MESSAGE_INTERVAL
 REQUEST_MESSAGE (512)          param1 message id: sent once
+GET_HOME_POSITION (410)        HOME_POSITION sent once (deprecated for REQUEST_MESSAGE 242; MAVProxy
+                               sends it at connection and at each mode change)
 REQUEST_AUTOPILOT_CAPABILITIES param1 1: AUTOPILOT_VERSION
 (520)
 PREFLIGHT_STORAGE (245)        param1 0 load parameters from the state folder, 1 save, 2 defaults
@@ -407,6 +409,9 @@ class CommandHandler:
             raise Refusal(d.MAV_RESULT_TEMPORARILY_REJECTED, "no data for that message yet")
         return out
 
+    def _get_home(self, v, c, p):
+        return self._request_message(v, c, [float(d.MAVLINK_MSG_ID_HOME_POSITION)] + p[1:])
+
     def _capabilities(self, v, c, p):
         return [v.autopilot_version()]
 
@@ -465,5 +470,6 @@ _HANDLERS = {
     d.MAV_CMD_GET_MESSAGE_INTERVAL: CommandHandler._get_interval,
     d.MAV_CMD_REQUEST_MESSAGE: CommandHandler._request_message,
     d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandHandler._capabilities,
+    d.MAV_CMD_GET_HOME_POSITION: CommandHandler._get_home,
     d.MAV_CMD_PREFLIGHT_STORAGE: CommandHandler._storage,
 }

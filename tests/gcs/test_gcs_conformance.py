@@ -139,6 +139,21 @@ def test_guided_targets_orbit_heading_mission_and_rtl(flight):
     assert any("loiter radius 50 m below" in t for t in texts), texts
     circle = f.vehicle.modes._guided.circle
     assert circle.radius == 50.0 and circle.direction == 1
+    # MAVSDK's do_orbit exactly: frame GLOBAL_RELATIVE_ALT (3), speed 10, yaw behaviour 3, z the MSL
+    # altitude: taken as MSL (announced), not 2x it; a z out of range either way refused, nothing changes
+    msl = gcs.altitude_m() + 20.0
+    start = len(gcs.statustexts)
+    gcs.run_cmd_int(d.MAV_CMD_DO_ORBIT, 100.0, 10.0, 3.0, math.nan, round(lat * 1e7), round(lon * 1e7), msl,
+                    frame=d.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+    texts = _statustexts_after(gcs, start)
+    assert any("taken as MSL" in t for t in texts), texts
+    assert f.vehicle.modes.altitude_target_m == pytest.approx(msl, abs=0.01)
+    start = len(gcs.statustexts)
+    gcs.run_cmd_int(d.MAV_CMD_DO_ORBIT, 100.0, 10.0, 3.0, math.nan, round(lat * 1e7), round(lon * 1e7), 35000.0,
+                    frame=d.MAV_FRAME_GLOBAL_RELATIVE_ALT, want_result=d.MAV_RESULT_DENIED)
+    texts = _statustexts_after(gcs, start)
+    assert len(texts) == 1 and "MSL or rel" in texts[0], texts
+    assert f.vehicle.modes.altitude_target_m == pytest.approx(msl, abs=0.01)
     # QGC "Go to location": DO_REPOSITION (COMMAND_INT): GUIDED flies toward it (NAV_CONTROLLER_OUTPUT)
     lat2, lon2 = pos.lat / 1e7 - 0.05, pos.lon / 1e7
     gcs.reposition(lat2, lon2, math.nan)

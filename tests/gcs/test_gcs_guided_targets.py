@@ -197,6 +197,17 @@ def test_do_orbit_mavsdk_msl_altitude_in_the_relative_frame(vehicle):
     assert v.modes.mode == M.GUIDED and v.modes.altitude_target_m == pytest.approx(21000.0)
 
 
+def test_get_home_position_answered_with_home_position(vehicle):
+    """MAVProxy sends MAV_CMD_GET_HOME_POSITION (410) at connection and at every mode change: ACCEPTED and
+    HOME_POSITION, no STATUSTEXT (it was refused as unsupported, one STATUSTEXT on its console each time)."""
+    v, h = vehicle, CommandHandler(vehicle)
+    out = h.handle(from_gcs(d.MAVLink_command_long_message(1, 1, d.MAV_CMD_GET_HOME_POSITION, 0, 0, 0, 0, 0, 0, 0,
+                                                           0)))
+    assert out[0].get_type() == "COMMAND_ACK" and out[0].result == d.MAV_RESULT_ACCEPTED
+    home = [m for m in out if m.get_type() == "HOME_POSITION"]
+    assert len(home) == 1 and home[0].altitude == round(ALT0 * 1e3) and not texts(out, v)
+
+
 @pytest.mark.parametrize("command, params", [
     (d.MAV_CMD_DO_SET_MODE, (1, 3)),                      # refused by the mode manager
     (d.MAV_CMD_DO_CHANGE_ALTITUDE, (1e5, 0)),             # refused by the command layer
