@@ -24,7 +24,10 @@ def flight_with_gcs_port(out: Path, speedup: float = 1.0):
     pace (1: real time). Below 1 on a machine that cannot fly hale10 at real time: paced at x1 the
     autopilot then misses frames, and the formation departs within a manoeuvre (session 13, a 2-core
     machine shared with other flights: lockstep ran at 0.6x; x1 answered 2109 of 2459 frames and departed
-    4.5 s after a 30 deg heading change; x0.5 answered all 4000 and passed)."""
+    4.5 s after a 30 deg heading change; x0.5 answered all 4000 and passed). The paced SITL does not wait
+    for the autopilot: on a cold numba cache (a fresh checkout or interpreter) the autopilot compiles
+    for minutes, answers no frame, the formation departs and wait_ready fails; a first short flight
+    (``mba fly --airframe hale10 --duration 5``) with the same interpreter warms the cache."""
     port, = free_udp_ports(1)
     with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=speedup, wait=False,
                          extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:

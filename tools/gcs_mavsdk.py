@@ -25,8 +25,16 @@ Checks:
 11. Action ``goto_location``: GUIDED, flying toward the point;
 12. CRUISE (by the scripted station): MAVSDK's flight mode UNKNOWN (its Telemetry has no CRUISE).
 
-Checks 8-12 are new with issue 17 and have not been run here (MAVSDK is not installed on this machine);
-the same sequences are replayed with pymavlink in tests/gcs/test_gcs_conformance.py.
+Checks 8-12 are new with issue 17; the same sequences are replayed with pymavlink in
+tests/gcs/test_gcs_conformance.py. Run with the real client on 2026-12-21 (session 13, MAVSDK 4.1.0 in a
+venv of its own with this project installed editable, hale10 with the hale10 law, ``--speedup 0.5`` on a
+loaded 2-core machine that could not fly hale10 at real time): all 12 PASS. ``do_orbit`` passes since
+session 13: MAVSDK sends the MSL altitude in frame GLOBAL_RELATIVE_ALT, which the vehicle now takes as MSL
+when it is valid only so, and announces (autopilot/gcs/commands.py, CommandHandler._orbit); on the code
+before that change this check failed (refused: "altitude 40000 m outside 0..30000 m").
+
+Usage there: python3 -m venv VENV && VENV/bin/pip install "mavsdk>=4" && VENV/bin/pip install -e .;
+VENV/bin/python tools/gcs_mavsdk.py --speedup 0.5
 """
 
 from __future__ import annotations
