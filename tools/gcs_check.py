@@ -26,8 +26,12 @@ def flight_with_gcs_port(out: Path, speedup: float = 1.0):
     machine shared with other flights: lockstep ran at 0.6x; x1 answered 2109 of 2459 frames and departed
     4.5 s after a 30 deg heading change; x0.5 answered all 4000 and passed). The paced SITL does not wait
     for the autopilot: on a cold numba cache (a fresh checkout or interpreter) the autopilot compiles
-    for minutes, answers no frame, the formation departs and wait_ready fails; a first short flight
-    (``mba fly --airframe hale10 --duration 5``) with the same interpreter warms the cache."""
+    for minutes, answers no frame, the formation departs and wait_ready fails (session 13: twice, silent
+    after 0.0 s and after 0.85 s). So a 25 s lockstep flight (the SITL waits for the autopilot; past the
+    estimate's readiness at 18 s) runs first and warms the cache (``out/warm-up``; 15-40 s of wall time
+    once warm, on a loaded machine)."""
+    with FlightProcesses("hale10", out / "warm-up", 25.0, truth_log=False, wait=True):
+        pass
     port, = free_udp_ports(1)
     with FlightProcesses("hale10", out / "flight", 900.0, truth_log=False, speedup=speedup, wait=False,
                          extra_autopilot_args=("--gcs", f"udpout:127.0.0.1:{port}")) as fp:

@@ -25,7 +25,7 @@ Checks:
 Checks 6-9 are new with issue 17; the same sequences are replayed with pymavlink in
 tests/gcs/test_gcs_conformance.py. Run with the real client on 2026-12-21 (session 13, MAVProxy 1.8.75 in
 a venv of its own with this project installed editable, hale10 with the hale10 law): all 9 PASS with
-``--speedup 0.5`` (parameters 1.08 s after "online system"). The first run, at x1, never saw the vehicle
+``--speedup 0.5`` (parameters 1.13 s after "online system"). The first run, at x1, never saw the vehicle
 ready: the autopilot, on its interpreter's first use, was silent after 0.87 s (compiling; see
 gcs_check.flight_with_gcs_port) and the formation departed; paced flights at x1 on that loaded 2-core
 machine then missed frames and departed after a manoeuvre, which ``--speedup`` is for. That run also showed "cmd 410 refused" on MAVProxy's console at connection and each
