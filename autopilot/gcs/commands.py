@@ -324,8 +324,12 @@ class CommandHandler:
         sends a correct relative altitude (20 km too low at this vehicle's airborne home); honouring the
         frame alone refuses MAVSDK (its 20 km MSL read as 40 km). The exception changes nothing for a
         correct relative z (it is in range, so honoured) and only rescues a value that would otherwise
-        be refused. Its limit: an MSL altitude that is also a valid altitude above home (here below
-        NAV_ALT_MAX - home, about 10 km) is read as relative; no HALE orbit asks for that."""
+        be refused. Its limit: an MSL altitude that is also a valid altitude above home is read as
+        relative. At hale10's 20 km home that is an MSL z below 10 km (NAV_ALT_MAX - home), which no
+        orbit of it asks for; at demo3's low home (about 150 m) every MSL z MAVSDK would send is also a
+        valid relative one and is flown a home altitude too high, unannounced: pass MAVSDK the altitude
+        above home there. A client that sends the altitude above home in frame 3 is read right at any
+        home."""
         radius = p[0] if math.isfinite(p[0]) else 0.0
         if abs(radius) > 100000.0:
             raise Refusal(d.MAV_RESULT_DENIED, f"orbit radius {radius:.0f} m beyond 100 km")

@@ -139,21 +139,25 @@ def test_guided_targets_orbit_heading_mission_and_rtl(flight):
     assert any("loiter radius 50 m below" in t for t in texts), texts
     circle = f.vehicle.modes._guided.circle
     assert circle.radius == 50.0 and circle.direction == 1
-    # MAVSDK's do_orbit exactly: frame GLOBAL_RELATIVE_ALT (3), speed 10, yaw behaviour 3, z the MSL
-    # altitude: taken as MSL (announced), not 2x it; a z out of range either way refused, nothing changes
-    msl = gcs.altitude_m() + 20.0
+    # DO_ORBIT in frame GLOBAL_RELATIVE_ALT (3) as MAVSDK's do_orbit shapes it (speed 10, yaw behaviour 3)
+    # with a correct altitude above home: honoured as relative, no MSL notice; a z out of range either way
+    # (35 km) refused with one STATUSTEXT, nothing changes. MAVSDK's own z, the MSL altitude, is also a
+    # valid relative one at demo3's low home (read as relative, the documented limit): its MSL reading is
+    # tested at a 20 km home (tests/gcs/test_gcs_guided_targets.py) and with the real client on hale10.
+    home = f.vehicle.modes.home[2]
+    rel = gcs.altitude_m() - home + 20.0
     start = len(gcs.statustexts)
-    gcs.run_cmd_int(d.MAV_CMD_DO_ORBIT, 100.0, 10.0, 3.0, math.nan, round(lat * 1e7), round(lon * 1e7), msl,
+    gcs.run_cmd_int(d.MAV_CMD_DO_ORBIT, 100.0, 10.0, 3.0, math.nan, round(lat * 1e7), round(lon * 1e7), rel,
                     frame=d.MAV_FRAME_GLOBAL_RELATIVE_ALT)
     texts = _statustexts_after(gcs, start)
-    assert any("taken as MSL" in t for t in texts), texts
-    assert f.vehicle.modes.altitude_target_m == pytest.approx(msl, abs=0.01)
+    assert not any("taken as MSL" in t for t in texts), texts
+    assert f.vehicle.modes.altitude_target_m == pytest.approx(home + rel, abs=0.01)
     start = len(gcs.statustexts)
     gcs.run_cmd_int(d.MAV_CMD_DO_ORBIT, 100.0, 10.0, 3.0, math.nan, round(lat * 1e7), round(lon * 1e7), 35000.0,
                     frame=d.MAV_FRAME_GLOBAL_RELATIVE_ALT, want_result=d.MAV_RESULT_DENIED)
     texts = _statustexts_after(gcs, start)
     assert len(texts) == 1 and "MSL or rel" in texts[0], texts
-    assert f.vehicle.modes.altitude_target_m == pytest.approx(msl, abs=0.01)
+    assert f.vehicle.modes.altitude_target_m == pytest.approx(home + rel, abs=0.01)
     # QGC "Go to location": DO_REPOSITION (COMMAND_INT): GUIDED flies toward it (NAV_CONTROLLER_OUTPUT)
     lat2, lon2 = pos.lat / 1e7 - 0.05, pos.lon / 1e7
     gcs.reposition(lat2, lon2, math.nan)
