@@ -307,9 +307,10 @@ class CommandHandler:
         a radius below the flyable one is enlarged to it, announced) at z (NaN: keep). param2 (speed),
         param3 (yaw behaviour) and param4 (orbits: circled until the next command) are not used.
 
-        The altitude's frame (:meth:`_orbit_altitude`): a COMMAND_LONG's param7 is MSL (common.xml labels
-        DO_ORBIT's param7 "Center point altitude (MSL)"); a COMMAND_INT's z is read in its frame, as for
-        every other command here, with one exception for MAVSDK: in GLOBAL_RELATIVE_ALT(_INT) a z that
+        The altitude's frame (:meth:`_orbit_altitude`): a COMMAND_LONG's param7 is MSL and a COMMAND_INT's
+        z is read in its frame, as common.xml labels DO_ORBIT's param7 ("Center point altitude (MSL) (if
+        no MAV_FRAME specified) / Z coordinate according to MAV_FRAME") and as for every other command
+        here, with one exception for MAVSDK: in GLOBAL_RELATIVE_ALT(_INT) a z that
         is out of NAV_ALT_MIN..NAV_ALT_MAX as an altitude above home but within it as MSL is taken as
         MSL, and a STATUSTEXT says so.
 
