@@ -22,8 +22,17 @@ Checks:
    releases it;
 9. ``mode RTL``: RTL (11).
 
-Checks 6-9 are new with issue 17 and have not been run here (MAVProxy is not installed on this machine);
-the same sequences are replayed with pymavlink in tests/gcs/test_gcs_conformance.py.
+Checks 6-9 are new with issue 17; the same sequences are replayed with pymavlink in
+tests/gcs/test_gcs_conformance.py. Run with the real client on 2026-12-21 (session 13, MAVProxy 1.8.75 in
+a venv of its own with this project installed editable, hale10 with the hale10 law): all 9 PASS with
+``--speedup 0.5`` (parameters 1.13 s after "online system"). The first run, at x1, never saw the vehicle
+ready: the autopilot, on its interpreter's first use, was silent after 0.87 s (compiling; see
+gcs_check.flight_with_gcs_port) and the formation departed; paced flights at x1 on that loaded 2-core
+machine then missed frames and departed after a manoeuvre, which ``--speedup`` is for. That run also showed "cmd 410 refused" on MAVProxy's console at connection and each
+mode change (MAV_CMD_GET_HOME_POSITION), since answered with HOME_POSITION.
+
+Usage there: python3 -m venv VENV && VENV/bin/pip install MAVProxy && VENV/bin/pip install -e .;
+VENV/bin/python tools/gcs_mavproxy.py --mavproxy VENV/bin/mavproxy.py --speedup 0.5
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ import threading
 import time
 from pathlib import Path
 
-from gcs_check import MISSION, Checks, flight_with_gcs_port
+from gcs_check import MISSION, Checks, add_speedup_option, flight_with_gcs_port
 
 from autopilot.mission import Mission
 from autopilot.params import DEFINITIONS
@@ -50,12 +59,13 @@ def main() -> int:
     beside = Path(sys.executable).parent / "mavproxy.py"  # installed into this interpreter's environment
     p.add_argument("--mavproxy", default=str(beside) if beside.is_file() else shutil.which("mavproxy.py") or "mavproxy.py")
     p.add_argument("--out", help="run folder (default: a temporary one)")
+    add_speedup_option(p)
     args = p.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavproxy-"))
     n_params = len(DEFINITIONS)
     want = Mission.read_wpl(MISSION).items
     checks, lines = Checks(), []
-    with flight_with_gcs_port(out) as (g, port):
+    with flight_with_gcs_port(out, args.speedup) as (g, port):
         mp = subprocess.Popen([args.mavproxy, f"--master=udpin:127.0.0.1:{port}",
                                "--default-modules=mode,param,wp,cmdlong,rc,fence", f"--state-basedir={out / 'mavproxy'}"],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

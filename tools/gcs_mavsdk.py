@@ -20,12 +20,21 @@ Checks:
 8. Param ``get_param_int('FS_GCS_ACTION')`` equals the vehicle's (INT32, float-cast), ``set_param_int``
    changes it;
 9. Telemetry ``altitude().altitude_amsl_m`` within 5 m of GLOBAL_POSITION_INT (the ALTITUDE message);
-10. Action ``do_orbit`` (radius 100 m, 2 km ahead): GUIDED (15), the radius enlarged and announced;
+10. Action ``do_orbit`` (radius 100 m, 2 km ahead, the present MSL altitude): GUIDED (15), the radius
+    enlarged and announced, the altitude (sent in frame GLOBAL_RELATIVE_ALT) taken as MSL and announced;
 11. Action ``goto_location``: GUIDED, flying toward the point;
 12. CRUISE (by the scripted station): MAVSDK's flight mode UNKNOWN (its Telemetry has no CRUISE).
 
-Checks 8-12 are new with issue 17 and have not been run here (MAVSDK is not installed on this machine);
-the same sequences are replayed with pymavlink in tests/gcs/test_gcs_conformance.py.
+Checks 8-12 are new with issue 17; the same sequences are replayed with pymavlink in
+tests/gcs/test_gcs_conformance.py. Run with the real client on 2026-12-21 (session 13, MAVSDK 4.1.0 in a
+venv of its own with this project installed editable, hale10 with the hale10 law, ``--speedup 0.5`` on a
+loaded 2-core machine that could not fly hale10 at real time): all 12 PASS. ``do_orbit`` passes since
+session 13: MAVSDK sends the MSL altitude in frame GLOBAL_RELATIVE_ALT, which the vehicle now takes as MSL
+when it is valid only so, and announces (autopilot/gcs/commands.py, CommandHandler._orbit); on the code
+before that change this check failed (refused: "altitude 40000 m outside 0..30000 m").
+
+Usage there: python3 -m venv VENV && VENV/bin/pip install "mavsdk>=4" && VENV/bin/pip install -e .;
+VENV/bin/python tools/gcs_mavsdk.py --speedup 0.5
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gcs_check import MISSION, Checks, flight_with_gcs_port
+from gcs_check import MISSION, Checks, add_speedup_option, flight_with_gcs_port
 
 
 def main() -> int:
@@ -48,10 +57,11 @@ def main() -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", help="run folder (default: a temporary one)")
+    add_speedup_option(p)
     args = p.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="mba-mavsdk-"))
     checks = Checks()
-    with flight_with_gcs_port(out) as (g, port):
+    with flight_with_gcs_port(out, args.speedup) as (g, port):
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = sdk.first_autopilot(30.0)
@@ -124,7 +134,9 @@ def main() -> int:
             act.do_orbit(100.0, 10.0, OrbitYawBehavior.HOLD_FRONT_TANGENT_TO_CIRCLE, lat, lon, alt)
             g.wait_mode("GUIDED", timeout_s=30.0)
             g.wait("radius announced", lambda _: any("below" in t for t in g.statustexts[start:]), 10.0)
-            return "GUIDED, radius enlarged (announced)"
+            g.wait("z taken as MSL (announced)", lambda _: any("taken as MSL" in t for t in g.statustexts[start:]),
+                   10.0)
+            return f"GUIDED, radius enlarged, z {alt:.0f} m (frame 3) taken as MSL (both announced)"
 
         def goto():
             lat, lon, alt = ahead(20000.0)
