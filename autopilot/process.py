@@ -45,6 +45,7 @@ from pathlib import Path
 
 from autopilot.interface.airframe import load_airframe
 from autopilot.interface.link import HOST, AutopilotLink
+from autopilot.interface.resources import peak_rss_mib
 
 from .executive import LockstepClock, RealTimeScheduler
 from .hal import decode_frame
@@ -93,7 +94,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
             if stop["flag"]:
                 reason = "stopped by signal"
             result = {"reason": reason, "loop": stats.summary().as_dict(), "link": dict(link.stats),
-                      "engaged": fc.engaged, "mode": int(vehicle.modes.mode)}
+                      "engaged": fc.engaged, "mode": int(vehicle.modes.mode), "peak_rss_mib": round(peak_rss_mib(), 1)}
             if server is not None:
                 result["gcs"] = server.stats()
     finally:
@@ -101,7 +102,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
             signal.signal(s, h)
         if server is not None:
             server.close()
-    log(f"mba autopilot: {reason}; {json.dumps(result['loop'])}")
+    log(f"mba autopilot: {reason}; {json.dumps(result['loop'])}; peak RSS {result.get('peak_rss_mib', 0.0):.1f} MiB")
     return result
 
 

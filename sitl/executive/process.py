@@ -47,6 +47,7 @@ from autopilot.interface.channels import CHANNELS_PER_AIRCRAFT, channel_names, c
 from autopilot.interface.frames import G0_M_S2, dcm_to_quat
 from autopilot.interface.link import HOST, LinkTimeout, SitlLink
 from autopilot.interface.mavlink import dialect
+from autopilot.interface.resources import peak_rss_mib
 from sitl.executive import departure
 from sitl.executive.scenario import MAX_STUCK_DEG, Event, Scenario, bias_fault
 from sitl.executive.simulator import Simulator
@@ -442,8 +443,9 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     if log_path:
         truth_log.close()
         stats["log"] = str(log_path)
+    stats["peak_rss_mib"] = round(peak_rss_mib(), 1)
     log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {json.dumps(stats['link'])}; "
-        f"control {json.dumps({'rejected': rejected, 'forged': forged})}")
+        f"control {json.dumps({'rejected': rejected, 'forged': forged})}; peak RSS {stats['peak_rss_mib']:.1f} MiB")
     return stats
 
 

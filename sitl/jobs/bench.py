@@ -395,13 +395,25 @@ def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: i
                 t0 = time.perf_counter()
                 g.run_cmd(d.MAV_CMD_GET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE)
                 lat.append(time.perf_counter() - t0)
+        rss = {"autopilot": fp.autopilot_stats.get("peak_rss_mib", float("nan")),
+               "SITL": _logged_peak_rss_mib(Path(tmp) / "sitl.log")}
     lat_ms = np.asarray(lat) * 1e3
     return [{"case": f"closed loop, lockstep, 2 processes + GCS, {sim_s:g} s simulated", "value": round(speed, 2),
              "unit": "x real time", "target": ">= 20"},
             {"case": f"GCS command latency p50 ({commands} COMMAND_LONG)", "value": round(float(np.median(lat_ms)), 2),
              "unit": "ms", "target": "-"},
             {"case": "GCS command latency p99", "value": round(float(np.percentile(lat_ms, 99)), 2), "unit": "ms",
-             "target": "-"}]
+             "target": "-"}] + [
+            {"case": f"peak memory of the {who} process (RSS)", "value": mib, "unit": "MiB", "target": "-"}
+            for who, mib in rss.items()]
+
+
+def _logged_peak_rss_mib(path: Path) -> float:
+    """The peak RSS (MiB) that ``mba sitl``'s last line in ``path`` reports (NaN if none)."""
+    import re
+
+    found = re.findall(r"peak RSS ([0-9.]+) MiB", path.read_text(errors="replace")) if path.is_file() else []
+    return float(found[-1]) if found else float("nan")
 
 
 def bench_design(airframe: str = "hale10") -> list[dict]:
