@@ -1,4 +1,4 @@
-"""Root attitude filter: a multiplicative error-state EKF (filterpy) of the main aircraft's attitude and gyro
+"""Root attitude filter: a multiplicative error-state EKF of the main aircraft's attitude and gyro
 bias, propagated by its gyro; every aircraft's accelerometer (corrected for the inertial acceleration) and
 magnetometer fused through the joint chain; without magnetometers the heading from the GPS course of the air
 velocity (docs/estimator-notes.md, "Root attitude filter")."""
@@ -13,7 +13,7 @@ from numba import njit
 from autopilot.interface.atmosphere import gravity_m_s2
 from autopilot.interface.frames import dcm_to_quat, euler_321, euler_to_dcm, quat_to_dcm
 
-from .kinematics import _E3, _filterpy_update, _k_ekf_update, _k_inv, _k_rot_predict, _qexp1, _qmul1, _wrap
+from .kinematics import _E3, _k_ekf_update, _k_inv, _k_rot_predict, _qexp1, _qmul1, _wrap
 from .tuning import (ACCEL_MODEL_STD_M_S2, ACCEL_POWER_TAU_S, FAULT_HOLD_S, GYRO_BIAS_INIT_STD_RAD_S,
                      MAG_INIT_WAIT_S, MIN_AIRSPEED_M_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
                      SUBSTITUTE_RATE_STD_RAD_S)
@@ -296,7 +296,7 @@ class AttitudeFilter:
         y = -v_b[1]
         if y ** 2 / (H @ self._att.P @ H.T + R)[0, 0] > self._gate_1dof and self._heading_known:
             return
-        if not _filterpy_update(self._att, np.array([y]), H, lambda x: H @ x, R):
+        if not _k_ekf_update(self._att.x, self._att.P, H, R, np.array([y]) - H @ self._att.x):
             self._att.x = np.zeros(6)
             return
         self._inject()

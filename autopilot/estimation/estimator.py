@@ -7,7 +7,6 @@ import math
 from typing import Callable
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from autopilot.interface.airframe import Airframe, formation_mass_geometry
 from autopilot.interface.atmosphere import G0, R_AIR, altitude_from_pressure_m, density_kg_m3
@@ -17,7 +16,7 @@ from ..messages import (AirspeedSample, BaroSample, EncoderSample, Estimate, Gps
 from ..params import ParamStore
 from .attitude import AttitudeFilter
 from .joints import JointFilters
-from .kinematics import WGS84_A_M, WGS84_E2, _ro
+from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian, _ro
 from .monitor import _Monitor, gate_value
 from .navigation import NavigationFilter
 from .tuning import (ALTITUDE_VALID_STD_M, ATTITUDE_VALID_STD_RAD, ENCODER_NOISE_FACTOR, HEADING_VALID_STD_RAD,
@@ -138,9 +137,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._blame_t = np.full(n, -np.inf)
         self._r_ref: np.ndarray | None = None
         # root attitude filter
-        att = ExtendedKalmanFilter(dim_x=6, dim_z=3)
-        att.x = np.zeros(6)
-        self._att = att
+        self._att = _Gaussian(6)
         self._set_q(np.array([1.0, 0.0, 0.0, 0.0]))
         self._b = np.zeros(3)
         self._att_ready = False
@@ -154,9 +151,7 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._mag_t = -np.inf
         self._course_t = -np.inf
         # navigation filter
-        nav = ExtendedKalmanFilter(dim_x=9, dim_z=6)
-        nav.x = np.zeros(9)
-        self._nav = nav
+        self._nav = _Gaussian(9)
         self._nav_ready = False
         self._sideslip_t = -np.inf
         self._C = np.tile(np.eye(3), (n, 1, 1))

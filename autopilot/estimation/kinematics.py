@@ -6,10 +6,7 @@ cached) that the filters share. The rotation conversions and gravity are the con
 from __future__ import annotations
 
 import math
-from typing import Callable
-
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numba import njit
 
 
@@ -43,20 +40,14 @@ def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _filterpy_update(kf: ExtendedKalmanFilter, z, H, hx: Callable, R) -> bool:
-    """kf.update(z, H, hx, R) that never raises: a singular innovation covariance (LinAlgError) or a
-    non-finite result leaves the filter as it was and returns False."""
-    x, P = kf.x, kf.P
-    try:
-        kf.update(z, lambda _: H, hx, R)
-    except (np.linalg.LinAlgError, ValueError):
-        kf.x, kf.P = x, P
-        return False
-    if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
-        kf.x, kf.P = x, P
-        return False
-    kf.P = _sym(kf.P)
-    return True
+class _Gaussian:
+    """State ``x`` (n,) and covariance ``P`` (n, n) of one EKF (its arithmetic: the compiled kernels)."""
+
+    __slots__ = ("x", "P")
+
+    def __init__(self, n: int):
+        self.x = np.zeros(n)
+        self.P = np.eye(n)
 
 
 def _sym(P: np.ndarray) -> np.ndarray:
@@ -175,7 +166,7 @@ def _k_inv(S, Si):
 
 @njit(cache=True, error_model="numpy")
 def _k_ekf_update(x, P, H, R, y):
-    """filterpy's ExtendedKalmanFilter.update with the residual y = z - h(x) given, in place:
+    """The EKF update with the residual y = z - h(x) given, in place (filterpy's update, Joseph form):
     S = H P H^T + R, K = P H^T S^-1, x += K y, P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
     Returns False and leaves x, P untouched when S is singular or the result is not finite."""
     n, m = P.shape[0], H.shape[0]

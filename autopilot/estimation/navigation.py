@@ -1,4 +1,4 @@
-"""Navigation filter: an EKF (filterpy) of the root CG's position and velocity (NED), the horizontal wind and
+"""Navigation filter: an EKF of the root CG's position and velocity (NED), the horizontal wind and
 the baro altitude offset, driven by the accelerometers; GPS, baro, pitot and synthetic sideslip of every
 aircraft reduced to the root by the joint-chain kinematics (docs/estimator-notes.md, "Navigation filter")."""
 
@@ -9,7 +9,7 @@ from numba import njit
 
 from autopilot.interface.atmosphere import R_AIR, altitude_from_pressure_m, density_kg_m3
 
-from .kinematics import _ZERO3, _filterpy_update, _k_ekf_update, _k_inv, _k_sym
+from .kinematics import _ZERO3, _k_ekf_update, _k_inv, _k_sym
 from .tuning import (ACCEL_MODEL_STD_M_S2, BARO_OFFSET_INIT_STD_M, BARO_OFFSET_WALK_M_SQRT_S, GPS_ACCEL_MAX_GAP_S, GPS_ACCEL_SETTLE_S,
                      GPS_ACCEL_TAU_S, AIRSPEED_RATE_TAU_S, MIN_AIRSPEED_M_S, NAV_POSITION_WALK_M_SQRT_S,
                      NAV_VELOCITY_WALK_M_S_SQRT_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
@@ -217,9 +217,8 @@ class NavigationFilter:
         if accept.any():
             gps.used |= accept
             self._gps_differentiate(accept)
-            if not _filterpy_update(nav, z[accept].mean(axis=0), self._H_gps, lambda x: self._H_gps @ x,
-                                    R1 / accept.sum()):
-                gps.fail(accept)
+            self._nav_update(z[accept].mean(axis=0) - self._H_gps @ nav.x, self._H_gps, R1 / accept.sum(), gps,
+                             accept)
 
     def _gps_differentiate(self, rows: np.ndarray) -> None:
         """Advance the velocity derivative of the receivers whose new fix passed its gate (a glitch that
