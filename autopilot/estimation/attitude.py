@@ -109,7 +109,7 @@ class AttitudeFilter:
     def _rates(self, t: float):
         """Bias-corrected body rates (N,3); rows without a usable gyro take a neighbour's, rotated."""
         m = self._mon["gyro"]
-        ok = m.fresh(t) & ~m.frozen
+        ok = m.live(t)
         m.used[:] = ok
         bias = np.empty((self.n, 3))
         bias[self.root] = self._b
@@ -141,12 +141,12 @@ class AttitudeFilter:
         """Tilt from the root accelerometer, heading from the mean tilt-compensated field of all aircraft."""
         ok = self._ok
         acc = self._mon["accel"]
-        if not (acc.fresh(t) & ~acc.frozen)[self.root]:
+        if not acc.live(t)[self.root]:
             return
         f = self._accel[self.root]
         phi, theta = math.atan2(-f[1], -f[2]), math.atan2(f[0], math.hypot(f[1], f[2]))
         mag = self._mon["mag"]
-        mrows = mag.fresh(t) & ~mag.frozen & ok
+        mrows = mag.live(t) & ok
         if not mrows.any() and t - self._t_start < MAG_INIT_WAIT_S:
             return
         C0 = euler_to_dcm(phi, theta, 0.0)
@@ -176,7 +176,7 @@ class AttitudeFilter:
             self._vdot = 0.0
         self._accel_update(t, ok)
         mag = self._mon["mag"]
-        if (mag.fresh(t) & ~mag.frozen & ~mag.fault & ok).any():
+        if (mag.usable(t) & ok).any():
             self._mag_update(t, ok)
         else:
             self._course_update(t)

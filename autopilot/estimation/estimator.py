@@ -7,22 +7,78 @@ import math
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from autopilot.interface.airframe import Airframe, formation_mass_geometry
 from autopilot.interface.atmosphere import G0, R_AIR, altitude_from_pressure_m, density_kg_m3
-from autopilot.interface.frames import euler_321
 
 from ..messages import (AirspeedSample, BaroSample, EncoderSample, Estimate, GpsSample, ImuSample, Sample)
 from ..params import ParamStore
 from .attitude import AttitudeFilter
 from .joints import JointFilters
-from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian, _ro
+from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian
 from .monitor import _Monitor, gate_value
 from .navigation import NavigationFilter
 from .tuning import (ALTITUDE_VALID_STD_M, ATTITUDE_VALID_STD_RAD, ENCODER_NOISE_FACTOR, HEADING_VALID_STD_RAD,
                      JOINT_BIAS_WALK_FACTOR, POSITION_VALID_STD_M, RATE_LOWPASS_TAU_S, ROOT_BIAS_WALK_FACTOR,
                      SOURCE_HOLD_S, VELOCITY_VALID_STD_M_S, WIND_VALID_STD_M_S)
 
+
+@njit(cache=True, error_model="numpy")
+def _k_publish(C, A, omega, sub, b, jb, child, root, P, x, Pd, out, std):
+    """The estimate's arrays in one buffer, non-finite entries 0: out = [euler_321(C_k) (N,3), omega (N,3),
+    gyro biases (N,3) (the root's b, the children's jb), x[0:6] (position m, velocity m/s), wind (x_6,
+    x_7, 0) m/s, std, Pd[0:8]]; std = attitude std (rad) sqrt|P_00|, sqrt|P_11|, sqrt|(C_r P C_r^T)_22|.
+    Returns the formation yaw rate (rad/s: mean of (A_k omega_k)_z over the aircraft not in ``sub``, else
+    the root's omega_z), the root's yaw (rad) and whether C and x are finite."""
+    n = C.shape[0]
+    finite = True
+    for k in range(n):
+        for a in range(3):
+            for c in range(3):
+                finite = finite and math.isfinite(C[k, a, c])
+        s20 = C[k, 2, 0]
+        if s20 > 1.0:
+            s20 = 1.0
+        elif s20 < -1.0:
+            s20 = -1.0
+        out[3 * k] = math.atan2(C[k, 2, 1], C[k, 2, 2])
+        out[3 * k + 1] = -math.asin(s20)
+        out[3 * k + 2] = math.atan2(C[k, 1, 0], C[k, 0, 0])
+    heading = out[3 * root + 2]
+    total, used = 0.0, 0
+    for k in range(n):
+        if not sub[k]:
+            total += A[k, 2, 0] * omega[k, 0] + A[k, 2, 1] * omega[k, 1] + A[k, 2, 2] * omega[k, 2]
+            used += 1
+    yaw_rate = total / used if used else omega[root, 2]
+    for k in range(n):
+        for i in range(3):
+            out[3 * n + 3 * k + i] = omega[k, i]
+    for i in range(3):
+        out[6 * n + 3 * root + i] = b[i]
+    for j in range(child.shape[0]):
+        for i in range(3):
+            out[6 * n + 3 * child[j] + i] = jb[j, i]
+    yaw_var = 0.0
+    for i in range(3):
+        for j in range(3):
+            yaw_var += C[root, 2, i] * P[i, j] * C[root, 2, j]
+    std[0], std[1], std[2] = math.sqrt(abs(P[0, 0])), math.sqrt(abs(P[1, 1])), math.sqrt(abs(yaw_var))
+    base = 9 * n
+    for i in range(9):
+        finite = finite and math.isfinite(x[i])
+    for i in range(6):
+        out[base + i] = x[i]
+    out[base + 6], out[base + 7], out[base + 8] = x[6], x[7], 0.0
+    for i in range(3):
+        out[base + 9 + i] = std[i]
+    for i in range(8):
+        out[base + 12 + i] = Pd[i]
+    for i in range(out.shape[0]):
+        if not math.isfinite(out[i]):
+            out[i] = 0.0
+    return yaw_rate, heading, finite
 
 class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
     """Attitude of every aircraft and navigation of the formation from typed sensor samples.
@@ -156,6 +212,9 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         self._sideslip_t = -np.inf
         self._C = np.tile(np.eye(3), (n, 1, 1))
         self._A = np.tile(np.eye(3), (n, 1, 1))
+        self._eye_n = np.tile(np.eye(3), (n, 1, 1))  # the published attitude before the filter has one
+        self._zero9 = np.zeros(9)  # ... and the navigation state and std before navigation
+        self._pd_unknown = np.full(9, 1e6)
 
     def push(self, sample: Sample) -> None:
         """Accept one typed sample (messages module); non-finite values count as missing."""
@@ -212,9 +271,9 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         for value, store, mon, sigma in ((s.gyro_rad_s, self._gyro, self._mon_gyro, self._sg),
                                          (s.accel_m_s2, self._accel, self._mon_accel, self._sa),
                                          (s.mag_gauss, self._mag, self._mon_mag, self._sm)):
-            if value is not None:
-                v = tuple(map(float, value))
-                if len(v) == 3 and isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2]):
+            if value is not None and len(value) == 3:
+                v = (float(value[0]), float(value[1]), float(value[2]))
+                if isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2]):
                     store[k] = v
                     mon.observe(k, s.t_s, v, sigma)
 
@@ -303,44 +362,27 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             self._nav.x, self._nav.P = np.zeros(9), np.eye(9)
             self._nav_ready = False
 
-    def _formation_yaw_rate(self, omega: np.ndarray, sub: np.ndarray) -> float:
-        """The formation's yaw rate (rad/s, about the main aircraft's body z): the mean over the aircraft
-        with a usable gyro of A_k omega_k, their bias-corrected rates in the main aircraft's axes. The
-        joints are free in pitch and roll only, so the formation yaws as one body and the mean has
-        1/sqrt(N) of one gyro's noise; the main aircraft's own rate when no gyro is usable."""
-        use = ~sub
-        if not use.any():
-            return float(omega[self.root, 2])
-        return float(np.einsum("kj,kj->k", self._A[use, 2, :], omega[use]).mean())
-
     def _publish(self, t: float, omega: np.ndarray, sub: np.ndarray) -> Estimate:
-        C = self._C if self._att_ready else np.tile(np.eye(3), (self.n, 1, 1))
-        yaw_rate = self._formation_yaw_rate(omega, sub)
-        bias = np.empty((self.n, 3))
-        bias[self.root] = self._b
-        bias[self._child] = self._jb
-        Cr = C[self.root]
-        Pa = self._att.P[:3, :3]
-        yaw_var = float((Cr @ Pa @ Cr.T)[2, 2])
-        att_std = np.sqrt(np.abs([Pa[0, 0], Pa[1, 1], yaw_var]))
-        att_valid = self._att_ready and max(att_std[0], att_std[1]) < ATTITUDE_VALID_STD_RAD
-        heading_valid = att_valid and self._heading_known and att_std[2] < HEADING_VALID_STD_RAD
-        heading = float(euler_321(Cr)[2])
+        C = self._C if self._att_ready else self._eye_n
+        nav_ok = self._nav_ready
+        x = self._nav.x if nav_ok else self._zero9
+        Pd = np.sqrt(np.abs(np.diag(self._nav.P))) if nav_ok else self._pd_unknown
+        out, std = np.empty(9 * self.n + 20), np.empty(3)
+        yaw_rate, heading, finite_cx = _k_publish(C, self._A, omega, sub, self._b, self._jb, self._child, self.root,
+                                                  self._att.P, x, Pd, out, std)
+        out.flags.writeable = False
+        att_valid = self._att_ready and max(std[0], std[1]) < ATTITUDE_VALID_STD_RAD
+        heading_valid = att_valid and self._heading_known and std[2] < HEADING_VALID_STD_RAD
         t_mag, t_course = t - self._mag_t, t - self._course_t
         heading_source = "mag" if t_mag < SOURCE_HOLD_S else "gps_course" if t_course < SOURCE_HOLD_S else "gyro"
 
-        nav_ok = self._nav_ready
-        x = self._nav.x if nav_ok else np.zeros(9)
-        Pd = np.sqrt(np.abs(np.diag(self._nav.P))) if nav_ok else np.full(9, 1e6)
         gps_ok = self._gps_usable(t).any()
-        air_ok = (self._mon["airspeed"].fresh(t) & ~self._mon["airspeed"].frozen & ~self._mon["airspeed"].fault).any()
-        baro_ok = (self._mon["baro"].fresh(t) & ~self._mon["baro"].frozen & ~self._mon["baro"].fault).any()
+        air_ok = self._mon["airspeed"].usable(t).any()
+        baro_ok = self._mon["baro"].usable(t).any()
         origin = self._origin if self._origin is not None else (0.0, 0.0, 0.0)
-        pos, vel = x[0:3], x[3:6]
-        wind = np.array([x[6], x[7], 0.0])
         if nav_ok:
-            airspeed = float(np.linalg.norm(vel - wind))
-            altitude = origin[2] - pos[2]
+            airspeed = math.sqrt((x[3] - x[6]) ** 2 + (x[4] - x[7]) ** 2 + x[5] ** 2)
+            altitude = origin[2] - x[2]
         else:
             V = self._pitot_airspeeds()
             fresh = self._mon["airspeed"].fresh(t) & np.isfinite(V)
@@ -356,33 +398,34 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         lat, lon = origin[0], origin[1]
         if self._origin is not None:
             north, east = self._meters_per_rad()
-            lat, lon = origin[0] + pos[0] / north, origin[1] + pos[1] / east
+            lat, lon = origin[0] + x[0] / north, origin[1] + x[1] / east
         values = [heading, airspeed, altitude, lat, lon]
-        finite = all(map(math.isfinite, values)) and np.all(np.isfinite(C)) and np.all(np.isfinite(x))
+        finite = all(map(math.isfinite, values)) and finite_cx
         clean = [v if math.isfinite(v) else 0.0 for v in values]
+        n3, b = 3 * self.n, 9 * self.n
         return Estimate(
             t_s=t,
-            euler_rad=_ro(euler_321(C)),
-            rates_body_rad_s=_ro(omega),
+            euler_rad=out[:n3].reshape(-1, 3),
+            rates_body_rad_s=out[n3:2 * n3].reshape(-1, 3),
             formation_yaw_rate_rad_s=yaw_rate if math.isfinite(yaw_rate) else 0.0,
-            gyro_bias_rad_s=_ro(bias),
-            position_ned_m=_ro(pos),
-            velocity_ned_m_s=_ro(vel),
+            gyro_bias_rad_s=out[2 * n3:b].reshape(-1, 3),
+            position_ned_m=out[b:b + 3],
+            velocity_ned_m_s=out[b + 3:b + 6],
             lat_rad=clean[3],
             lon_rad=clean[4],
             altitude_m=clean[2],
             heading_rad=clean[0],
-            ground_course_rad=float(math.atan2(vel[1], vel[0])) if finite else 0.0,
-            ground_speed_m_s=float(math.hypot(vel[0], vel[1])) if finite else 0.0,
+            ground_course_rad=math.atan2(x[4], x[3]) if finite else 0.0,
+            ground_speed_m_s=math.hypot(x[3], x[4]) if finite else 0.0,
             airspeed_m_s=clean[1],
-            wind_ned_m_s=_ro(wind),
+            wind_ned_m_s=out[b + 6:b + 9],
             origin_lat_rad=origin[0],
             origin_lon_rad=origin[1],
             origin_alt_m=origin[2],
-            attitude_std_rad=_ro(att_std),
-            position_std_m=_ro(Pd[0:3]),
-            velocity_std_m_s=_ro(Pd[3:6]),
-            wind_std_m_s=_ro(Pd[6:8]),
+            attitude_std_rad=out[b + 9:b + 12],
+            position_std_m=out[b + 12:b + 15],
+            velocity_std_m_s=out[b + 15:b + 18],
+            wind_std_m_s=out[b + 18:b + 20],
             attitude_valid=bool(att_valid and finite),
             heading_valid=bool(heading_valid and finite),
             velocity_valid=bool(velocity_valid and finite),

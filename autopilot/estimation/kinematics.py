@@ -56,16 +56,6 @@ def _sym(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
-def _ro(a) -> np.ndarray:
-    """Read-only, NaN-free copy of an array."""
-    out = np.array(a)
-    # (a sum is non-finite when an element is, or on overflow; nan_to_num leaves finite values alone)
-    if out.dtype.kind == "f" and not math.isfinite(out.sum()):
-        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
-    out.flags.writeable = False
-    return out
-
-
 # --------------------------------------------------------------------------- compiled kernels (generic)
 # The per-step arithmetic of the filters, written out for the small fixed sizes (numba, cached): the
 # same equations as the numpy / filterpy formulation they replace (round-off aside), without the

@@ -105,6 +105,7 @@ class _Monitor:
         self.reset_t = np.full(n, -np.inf)
         self.failed_updates = 0
         self._fresh_t, self._fresh_v = None, None
+        self._frozen_v = None
 
     def observe(self, row: int, t_s: float, value: tuple, sigma: float) -> None:
         """Record a sample (tuple of floats); a repeat if every component moved by < FLAT_FRACTION sigma."""
@@ -118,12 +119,12 @@ class _Monitor:
                     break
         if flat:
             self.flat[row] += 1
-        else:
+        elif self.flat[row]:
             self.flat[row] = 0
         self.prev[row] = value
         self.last_t[row] = t_s
         self.new[row] = True
-        self._fresh_t = None
+        self._fresh_t = self._frozen_v = None
 
     def fresh(self, t_s: float) -> np.ndarray:
         """Rows with a sample within stale_s of t_s (cached until the next sample or another t_s; the
@@ -133,13 +134,30 @@ class _Monitor:
             self._fresh_t = t_s
         return self._fresh_v
 
+    def _thawed(self) -> np.ndarray:
+        """~frozen, cached with it until the next sample (shared: never modify)."""
+        if self._frozen_v is None:
+            self._frozen_v = self.flat >= self.frozen_samples
+            self._thawed_v = ~self._frozen_v
+        return self._thawed_v
+
     @property
     def frozen(self) -> np.ndarray:
-        return self.flat >= self.frozen_samples
+        """Rows whose last ``frozen_samples`` samples repeated (cached until the next sample; shared)."""
+        self._thawed()
+        return self._frozen_v
+
+    def live(self, t_s: float) -> np.ndarray:
+        """Rows fresh and not frozen (a new array)."""
+        return self.fresh(t_s) & self._thawed()
+
+    def usable(self, t_s: float) -> np.ndarray:
+        """Rows fresh, not frozen and not faulted (a new array)."""
+        return self.fresh(t_s) & self._thawed() & ~self.fault
 
     def candidates(self, t_s: float) -> np.ndarray:
         """Rows with a new, fresh, not frozen sample (faulted rows included, to let them recover)."""
-        return self.new & self.fresh(t_s) & ~self.frozen
+        return self.new & self.fresh(t_s) & self._thawed()
 
     def gate(self, rows: np.ndarray, nis: np.ndarray, per_row: bool = False, t_s: float = 0.0):
         """Test the NIS of ``rows``; returns (rows to fuse, divergence). Divergence: every candidate has

@@ -72,6 +72,25 @@ def _k_offsets(C, omega, child, parent, r_pj, r_cj, root, dp, dv):
 
 
 
+@njit(cache=True, error_model="numpy")
+def _k_accel_mean(A, f, rows, r0, acc_power, C, out):
+    """out = C sum_k w_k A_k f_k / sum_k w_k (m/s^2, NED) over ``rows``, w_k = 1 / max(r0, acc_power_k);
+    False (out untouched) without any row."""
+    s, m, w_sum = np.zeros(3), np.zeros(3), 0.0
+    for k in range(A.shape[0]):
+        if rows[k]:
+            w = 1.0 / max(r0, acc_power[k])
+            w_sum += w
+            for a in range(3):
+                s[a] += w * (A[k, a, 0] * f[k, 0] + A[k, a, 1] * f[k, 1] + A[k, a, 2] * f[k, 2])
+    if w_sum == 0.0:
+        return False
+    for a in range(3):
+        m[a] = s[a] / w_sum
+    for a in range(3):
+        out[a] = C[a, 0] * m[0] + C[a, 1] * m[1] + C[a, 2] * m[2]
+    return True
+
 class NavigationFilter:
     """The navigation filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
     estimator's: ``_nav``, ``_nav_ready``, set up by its ``reset``)."""
@@ -108,12 +127,11 @@ class NavigationFilter:
         last update), so that their fast part cancels in the update's weighted innovation; zero without any."""
         acc = self._mon["accel"]
         if rows is None:
-            rows = acc.fresh(t) & ~acc.frozen & ~acc.fault & self._ok
-        if not rows.any():
-            return np.zeros(3)
-        w = 1.0 / np.maximum(self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2, self._acc_power[rows])
-        f = np.einsum("k,kab,kb->a", w, self._A[rows], self._accel[rows]) / w.sum()
-        return C @ f + np.array([0.0, 0.0, self._gravity()])
+            rows = acc.usable(t) & self._ok
+        a = np.zeros(3)
+        if _k_accel_mean(self._A, self._accel, rows, self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2, self._acc_power, C, a):
+            a[2] += self._gravity()
+        return a
 
     def _restart_gps_acceleration(self) -> None:
         """Restart every receiver's derivative and its accelerometer twin together (an attitude or heading
@@ -123,7 +141,7 @@ class NavigationFilter:
 
     def _gps_usable(self, t: float) -> np.ndarray:
         m = self._mon["gps"]
-        return m.fresh(t) & ~m.frozen & ~m.fault
+        return m.usable(t)
 
     def _pitot_airspeeds(self) -> np.ndarray:
         """True airspeed (N,) m/s of every pitot: V = sign(q) sqrt(2 |q| / rho)."""
@@ -144,7 +162,7 @@ class NavigationFilter:
         nav = self._nav
         C = self._dcm_root()
         acc = self._mon["accel"]
-        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
+        good = acc.usable(t)
         if good[self.root]:
             f = self._accel[self.root]
         elif good.any():
@@ -163,7 +181,7 @@ class NavigationFilter:
         self._baro_update(t, dp)
         self._airspeed_update(t, dv)
         air = self._mon["airspeed"]
-        if not (air.fresh(t) & ~air.frozen & ~air.fault).any() and self._gps_usable(t).any():
+        if not air.usable(t).any() and self._gps_usable(t).any():
             x = nav.x  # no pitot: Vdot from the GPS-aided |v - w| (its high-frequency part is accelerometer)
             self._track_airspeed_rate(t, float(np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])))
         if self._mon["mag"].used.any() or t - self._mag_t < SOURCE_HOLD_S:
@@ -172,7 +190,7 @@ class NavigationFilter:
     def _nav_init(self, t: float, dp, dv) -> None:
         """Start from the GPS fixes (reduced to the root), wind from pitot and heading, baro offset."""
         gps = self._mon["gps"]
-        rows = gps.fresh(t) & ~gps.frozen
+        rows = gps.live(t)
         if not rows.any():
             return
         p = (self._gps_p[rows] - dp[rows]).mean(axis=0)
