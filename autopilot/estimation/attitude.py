@@ -13,7 +13,7 @@ from numba import njit
 from autopilot.interface.atmosphere import gravity_m_s2
 from autopilot.interface.frames import dcm_to_quat, euler_321, euler_to_dcm, quat_to_dcm
 
-from .kinematics import _E3, _k_ekf_update, _k_inv, _k_rot_predict, _qexp1, _qmul1, _wrap
+from .kinematics import _E3, _k_ekf_update, _k_inv, _k_qmul, _k_rot_predict, _wrap
 from .tuning import (ACCEL_MODEL_STD_M_S2, ACCEL_POWER_TAU_S, FAULT_HOLD_S, GYRO_BIAS_INIT_STD_RAD_S,
                      MAG_INIT_WAIT_S, MIN_AIRSPEED_M_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
                      SUBSTITUTE_RATE_STD_RAD_S)
@@ -102,6 +102,51 @@ def _k_mag_innovation(C, A, m, P3, declination, sm2, rows, z, Hk, r_k, nis):
 
 
 
+@njit(cache=True, error_model="numpy")
+def _k_rotate_root(q, v):
+    """(q (x) exp(v)) normalised and its DCM, as new arrays (v: rotation vector, rad; exp(v) = (cos a/2,
+    sin(a/2) v / a), a = |v|; the DCM as quat_to_dcm)."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    e = np.array([math.cos(0.5 * a), s * v[0], s * v[1], s * v[2]])
+    p = np.empty(4)
+    _k_qmul(q, e, p)
+    n = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3])
+    for i in range(4):
+        p[i] = p[i] / n
+    a, b, c, d = p[0], p[1], p[2], p[3]
+    C = np.empty((3, 3))
+    C[0, 0] = a * a + b * b - c * c - d * d
+    C[0, 1] = 2.0 * (b * c - a * d)
+    C[0, 2] = 2.0 * (b * d + a * c)
+    C[1, 0] = 2.0 * (b * c + a * d)
+    C[1, 1] = a * a - b * b + c * c - d * d
+    C[1, 2] = 2.0 * (c * d - a * b)
+    C[2, 0] = 2.0 * (b * d - a * c)
+    C[2, 1] = 2.0 * (c * d + a * b)
+    C[2, 2] = a * a - b * b - c * c + d * d
+    return p, C
+
+
+@njit(cache=True, error_model="numpy")
+def _k_child_bias_shift(jb, A, child, db):
+    """jb_j += A_c^T db for every joint j (child c): the children's biases follow a root bias change."""
+    for j in range(child.shape[0]):
+        c = child[j]
+        for a in range(3):
+            jb[j, a] += A[c, 0, a] * db[0] + A[c, 1, a] * db[1] + A[c, 2, a] * db[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_gyro_beyond(b, P, jb, jP, child, root, limit, out):
+    """out_k = |b_k| - 2 sqrt|var_k| > limit (rad/s): var_r = tr P_bb, a child's tr jP_bb + var_r."""
+    var_r = P[3, 3] + P[4, 4] + P[5, 5]
+    out[root] = math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2) - 2.0 * math.sqrt(abs(var_r)) > limit
+    for j in range(child.shape[0]):
+        var = (jP[j, 3, 3] + jP[j, 4, 4] + jP[j, 5, 5]) + var_r
+        norm = math.sqrt(jb[j, 0] ** 2 + jb[j, 1] ** 2 + jb[j, 2] ** 2)
+        out[child[j]] = norm - 2.0 * math.sqrt(abs(var)) > limit
+
 class AttitudeFilter:
     """The root attitude filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
     estimator's: ``_q``, ``_b``, ``_att``, set up by its ``reset``)."""
@@ -166,7 +211,7 @@ class AttitudeFilter:
     def _attitude_step(self, t: float, dt: float, omega: np.ndarray, sub: np.ndarray) -> None:
         att, r = self._att, self.root
         w = omega[r]
-        self._set_q(_qmul1(self._q, _qexp1(w * dt)))
+        self._q, self._Cr = _k_rotate_root(self._q, w * dt)
         q_att = self._sg ** 2 * self._dt_imu * dt + (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2 * float(sub[r])
         # filterpy's predict with F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
         # state x is zero between updates (reset by every injection), so F x = 0 stays.
@@ -182,21 +227,17 @@ class AttitudeFilter:
             self._course_update(t)
         # A gyro is faulty when its bias is beyond the limit with confidence (2 sigma of the error norm;
         # a child's absolute bias carries the root's uncertainty too).
-        bias, var = np.empty((self.n, 3)), np.empty(self.n)
-        bias[r], var[r] = self._b, np.trace(att.P[3:, 3:])
-        bias[self._child] = self._jb
-        var[self._child] = np.trace(self._jP[:, 3:, 3:], axis1=1, axis2=2) + var[r]
-        beyond = np.linalg.norm(bias, axis=1) - 2.0 * np.sqrt(np.abs(var)) > self._bias_limit
+        beyond = np.empty(self.n, dtype=np.bool_)
+        _k_gyro_beyond(self._b, att.P, self._jb, self._jP, self._child, r, self._bias_limit, beyond)
         self._mon["gyro"].fault = beyond | (t - self._blame_t < FAULT_HOLD_S)
 
     def _inject(self) -> None:
         """Move the error state into the nominal quaternion and bias; reset it to zero. The children's
         biases are estimated relative to the root's (joint filters), so they move with it: b_c += A_c^T db."""
         dx = self._att.x
-        self._set_q(_qmul1(self._q, _qexp1(dx[:3])))
+        self._q, self._Cr = _k_rotate_root(self._q, dx[:3])
         self._b = self._b + dx[3:]
-        if self._joints:
-            self._jb += np.einsum("jba,b->ja", self._A[self._child], dx[3:])
+        _k_child_bias_shift(self._jb, self._A, self._child, dx[3:])
         self._att.x = np.zeros(6)
 
     def _accel_update(self, t: float, ok: np.ndarray) -> None:

@@ -1,11 +1,12 @@
-"""Small kinematics of the estimator (docs/conventions.md): quaternion products and exponentials (scalar
-first), angle wrapping, covariance helpers, and the compiled kernels of the generic EKF arithmetic (numba,
-cached) that the filters share. The rotation conversions and gravity are the contract's
+"""Small kinematics of the estimator (docs/conventions.md): angle wrapping, the filters' state holder,
+covariance helpers, and the compiled kernels of the quaternion and generic EKF arithmetic (numba, cached)
+that the filters share. The rotation conversions and gravity are the contract's
 (:mod:`autopilot.interface.frames`, :func:`autopilot.interface.atmosphere.gravity_m_s2`)."""
 
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from numba import njit
 
@@ -19,22 +20,6 @@ _ZERO3.flags.writeable = False
 
 
 # --------------------------------------------------------------------------- small kinematics
-def _qmul1(a, b):
-    """Hamilton product of two quaternions (4,) with float arithmetic (the root's, every step)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
-def _qexp1(v):
-    """Quaternion (4,) of one rotation vector (3,) rad."""
-    x, y, z = v
-    a = math.sqrt(x * x + y * y + z * z)
-    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
-    return (math.cos(0.5 * a), s * x, s * y, s * z)
-
-
 def _wrap(a):
     """Angle(s) wrapped to [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
