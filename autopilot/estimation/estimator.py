@@ -17,7 +17,7 @@ from ..params import ParamStore
 from .attitude import AttitudeFilter
 from .joints import JointFilters
 from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian
-from .monitor import _Monitor, gate_value
+from .monitor import _Monitor, gate_value, health
 from .navigation import NavigationFilter
 from .tuning import (ALTITUDE_VALID_STD_M, ATTITUDE_VALID_STD_RAD, ENCODER_NOISE_FACTOR, HEADING_VALID_STD_RAD,
                      JOINT_BIAS_WALK_FACTOR, POSITION_VALID_STD_M, RATE_LOWPASS_TAU_S, ROOT_BIAS_WALK_FACTOR,
@@ -437,5 +437,5 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             heading_source=heading_source,
             airspeed_source=airspeed_source,
             valid=bool(finite and att_valid and velocity_valid and position_valid and altitude_valid),
-            health={name: m.health(t) for name, m in self._mon.items()},
+            health=health(self._mon, t),
         )

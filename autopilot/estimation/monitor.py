@@ -184,13 +184,17 @@ class _Monitor:
         self.reject[rows] = self.limit
         self.passes[rows] = 0
 
-    def health(self, t_s: float) -> SensorHealth:
-        # one read-only copy per dtype; the fields are views of it (read-only too, and they cannot be
-        # made writeable)
-        b = np.array((self.fresh(t_s), self.frozen, self.fault, self.used))
-        f = np.array((self.test_ratio, self.nis))
+
+def health(monitors: dict, t_s: float) -> dict:
+    """{name: SensorHealth at ``t_s``} of the monitors: one read-only copy per row count and dtype of all
+    their arrays, the fields views of it (read-only too, and they cannot be made writeable)."""
+    out = {}
+    for rows in {m.rows for m in monitors.values()}:
+        group = [(name, m) for name, m in monitors.items() if m.rows == rows]
+        b = np.array([a for _, m in group for a in (m.fresh(t_s), m.frozen, m.fault, m.used)])
+        f = np.array([a for _, m in group for a in (m.test_ratio, m.nis)])
         b.flags.writeable = False
         f.flags.writeable = False
-        return SensorHealth(b[0], b[1], b[2], b[3], f[0], f[1])
-
-
+        for i, (name, _) in enumerate(group):
+            out[name] = SensorHealth(b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3], f[2 * i], f[2 * i + 1])
+    return {name: out[name] for name in monitors}

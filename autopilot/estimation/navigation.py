@@ -4,6 +4,8 @@ aircraft reduced to the root by the joint-chain kinematics (docs/estimator-notes
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -91,6 +93,20 @@ def _k_accel_mean(A, f, rows, r0, acc_power, C, out):
         out[a] = C[a, 0] * m[0] + C[a, 1] * m[1] + C[a, 2] * m[2]
     return True
 
+@njit(cache=True, error_model="numpy")
+def _k_pitot(p, T, q, rho_std, V):
+    """V_k = sign(q_k) sqrt(2 |q_k| / rho_k) (m/s), rho_k = p_k / (R T_k) (kg/m^3) from the aircraft's own
+    static pressure p (Pa) and temperature T (K), else ``rho_std``; returns whether any row took rho_std."""
+    std = False
+    for k in range(q.shape[0]):
+        if p[k] > 0.0 and T[k] > 0.0:
+            rho = p[k] / (R_AIR * T[k])
+        else:
+            rho, std = rho_std, True
+        s = 1.0 if q[k] > 0.0 else -1.0 if q[k] < 0.0 else 0.0 if q[k] == 0.0 else q[k]
+        V[k] = s * math.sqrt(2.0 * abs(q[k]) / rho)
+    return std
+
 class NavigationFilter:
     """The navigation filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
     estimator's: ``_nav``, ``_nav_ready``, set up by its ``reset``)."""
@@ -144,13 +160,11 @@ class NavigationFilter:
         return m.usable(t)
 
     def _pitot_airspeeds(self) -> np.ndarray:
-        """True airspeed (N,) m/s of every pitot: V = sign(q) sqrt(2 |q| / rho)."""
-        p, T = self._pressure, self._temperature
-        own = (p > 0.0) & (T > 0.0)
-        rho = np.where(own, p / (R_AIR * np.where(own, T, 1.0)), 1.0)
-        if not own.all():
-            rho[~own] = density_kg_m3(self._altitude_guess())
-        return np.sign(self._diff) * np.sqrt(2.0 * np.abs(self._diff) / rho)
+        """True airspeed (N,) m/s of every pitot: V = sign(q) sqrt(2 |q| / rho) (_k_pitot)."""
+        V = np.empty(self.n)
+        if _k_pitot(self._pressure, self._temperature, self._diff, math.nan, V):
+            _k_pitot(self._pressure, self._temperature, self._diff, float(density_kg_m3(self._altitude_guess())), V)
+        return V
 
     def _nav_step(self, t: float, dt: float, omega: np.ndarray) -> None:
         if not self._att_ready:
