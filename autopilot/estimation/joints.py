@@ -18,15 +18,18 @@ from .tuning import (FAULT_HOLD_S, FAULT_WINDOW_S, GYRO_BIAS_INIT_STD_RAD_S, JOI
 
 
 @njit(cache=True, error_model="numpy")
-def _k_joint_predict(jq, jP, wc, wp, dt, q_att, q_bias):
-    """Joint filters: R <- exp(-[w_p dt x]) R exp([w_c dt x]) and P = F P F^T + Q (every joint)."""
+def _k_joint_predict(jq, jP, omega, sub, child, parent, dt, q_gyro, q_sub, q_bias):
+    """Joint filters: R <- exp(-[w_p dt x]) R exp([w_c dt x]) and P = F P F^T + Q (every joint), the
+    attitude noise q_gyro, plus q_sub where either aircraft's rate is a substitute (``sub``)."""
     e1, e2, t = np.empty(4), np.empty(4), np.empty(4)
     for j in range(jq.shape[0]):
-        _k_qexp(-wp[j, 0] * dt, -wp[j, 1] * dt, -wp[j, 2] * dt, e1)
-        _k_qexp(wc[j, 0] * dt, wc[j, 1] * dt, wc[j, 2] * dt, e2)
+        c, p = child[j], parent[j]
+        _k_qexp(-omega[p, 0] * dt, -omega[p, 1] * dt, -omega[p, 2] * dt, e1)
+        _k_qexp(omega[c, 0] * dt, omega[c, 1] * dt, omega[c, 2] * dt, e2)
         _k_qmul(e1, jq[j], t)
         _k_qmul(t, e2, jq[j])
-        _k_rot_predict(jP[j], wc[j], dt, q_att[j], q_bias)
+        q_att = q_gyro + (1.0 if (sub[c] or sub[p]) else 0.0) * q_sub
+        _k_rot_predict(jP[j], omega[c], dt, q_att, q_bias)
 
 
 @njit(cache=True, error_model="numpy")
@@ -115,6 +118,36 @@ def _k_chain(jq, jready, order, slot, parent, root, A, ok):
 
 
 
+@njit(cache=True, error_model="numpy")
+def _k_relative_biases(jb, A, child, b, r):
+    """r_j = b_c - A_c^T b_r (rad/s): each child's bias relative to the root's."""
+    for j in range(child.shape[0]):
+        c = child[j]
+        for a in range(3):
+            r[j, a] = jb[j, a] - (A[c, 0, a] * b[0] + A[c, 1, a] * b[1] + A[c, 2, a] * b[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _k_root_shift(A, child, r, r_ref, s):
+    """shift_j = A_c (r_j - r_ref,j) (rad/s, root axes), s = their median per axis (out); returns |s| and
+    the number of joints with |shift_j - s| < |s| / 2."""
+    J = child.shape[0]
+    shift = np.empty((J, 3))
+    for j in range(J):
+        c = child[j]
+        d0, d1, d2 = r[j, 0] - r_ref[j, 0], r[j, 1] - r_ref[j, 1], r[j, 2] - r_ref[j, 2]
+        for a in range(3):
+            shift[j, a] = A[c, a, 0] * d0 + A[c, a, 1] * d1 + A[c, a, 2] * d2
+    for a in range(3):
+        s[a] = np.median(shift[:, a].copy())
+    size = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+    agree = 0
+    for j in range(J):
+        e = math.sqrt((shift[j, 0] - s[0]) ** 2 + (shift[j, 1] - s[1]) ** 2 + (shift[j, 2] - s[2]) ** 2)
+        if e < 0.5 * size:
+            agree += 1
+    return size, agree
+
 class JointFilters:
     """The joint filters' steps of :class:`autopilot.estimation.Estimator` (their state is the
     estimator's: ``_jq``, ``_jb``, ``_jP``, ``_jready``, set up by its ``reset``)."""
@@ -127,8 +160,8 @@ class JointFilters:
         c, p = self._child, self._parent
         ready = self._jready
         if ready.any():
-            q_att = 2.0 * self._sg ** 2 * self._dt_imu * dt + (sub[c] | sub[p]) * (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2
-            _k_joint_predict(self._jq, self._jP, omega[c], omega[p], dt, q_att, self._sbw_joint ** 2 * dt)
+            _k_joint_predict(self._jq, self._jP, omega, sub, c, p, dt, 2.0 * self._sg ** 2 * self._dt_imu * dt,
+                             (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2, self._sbw_joint ** 2 * dt)
         m = self._mon["encoder"]
         blamed = t - self._blame_t < FAULT_HOLD_S
         m.fault = (t - m.reset_t < FAULT_HOLD_S) & ~blamed[c] & ~blamed[p]
@@ -183,18 +216,16 @@ class JointFilters:
         J = self._joints
         if J < 2 or not (self._jready.all() and self._att_ready):
             return
-        Ac = self._A[self._child]
-        r = self._jb - np.einsum("jba,b->ja", Ac, self._b)
+        r = np.empty((J, 3))
+        _k_relative_biases(self._jb, self._A, self._child, self._b, r)
         if self._r_ref is None or t - self._att_t0 < ROOT_SHIFT_WARMUP_S:  # biases still converging
             self._r_ref = r
             return
-        shift = np.einsum("jab,jb->ja", Ac, r - self._r_ref)
-        s = np.median(shift, axis=0)
-        size = float(np.linalg.norm(s))
-        agree = np.linalg.norm(shift - s, axis=1) < 0.5 * size
-        if size > ROOT_SHIFT_RAD_S and agree.sum() >= max(2, math.ceil(2 * J / 3)):
+        s = np.empty(3)
+        size, agree = _k_root_shift(self._A, self._child, r, self._r_ref, s)
+        if size > ROOT_SHIFT_RAD_S and agree >= max(2, math.ceil(2 * J / 3)):
             self._b = self._b - s
-            self._jb -= np.einsum("jba,b->ja", Ac, s)
+            self._jb -= np.einsum("jba,b->ja", self._A[self._child], s)
             P = self._att.P
             P[:3, :3] += (size * FAULT_WINDOW_S) ** 2 * _E3
             P[3:, :] = P[:, 3:] = 0.0
