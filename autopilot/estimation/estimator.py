@@ -366,11 +366,12 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
         C = self._C if self._att_ready else self._eye_n
         nav_ok = self._nav_ready
         x = self._nav.x if nav_ok else self._zero9
-        Pd = np.sqrt(np.abs(np.diag(self._nav.P))) if nav_ok else self._pd_unknown
+        pd = np.sqrt(np.abs(np.diag(self._nav.P))) if nav_ok else self._pd_unknown
         out, std = np.empty(9 * self.n + 20), np.empty(3)
         yaw_rate, heading, finite_cx = _k_publish(C, self._A, omega, sub, self._b, self._jb, self._child, self.root,
-                                                  self._att.P, x, Pd, out, std)
+                                                  self._att.P, x, pd, out, std)
         out.flags.writeable = False
+        x, Pd, std = x.tolist(), pd.tolist(), std.tolist()  # Python floats for the scalar logic below
         att_valid = self._att_ready and max(std[0], std[1]) < ATTITUDE_VALID_STD_RAD
         heading_valid = att_valid and self._heading_known and std[2] < HEADING_VALID_STD_RAD
         t_mag, t_course = t - self._mag_t, t - self._course_t

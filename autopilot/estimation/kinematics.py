@@ -182,3 +182,13 @@ def _k_rot_predict(P, w, dt, q_att, q_bias):
     P[:, :] = Pn
     _k_sym(P)
 
+
+@njit(cache=True, error_model="numpy")
+def _k_quad(h, P):
+    """h^T P h of a vector h (m,) and the leading m x m block of P: the H P H^T of a one-row H."""
+    v = 0.0
+    for i in range(h.shape[0]):
+        for j in range(h.shape[0]):
+            v += h[i] * P[i, j] * h[j]
+    return v
+

@@ -11,7 +11,7 @@ from numba import njit
 
 from autopilot.interface.atmosphere import R_AIR, altitude_from_pressure_m, density_kg_m3
 
-from .kinematics import _ZERO3, _k_ekf_update, _k_inv, _k_sym
+from .kinematics import _ZERO3, _k_ekf_update, _k_inv, _k_quad, _k_sym
 from .tuning import (ACCEL_MODEL_STD_M_S2, BARO_OFFSET_INIT_STD_M, BARO_OFFSET_WALK_M_SQRT_S, GPS_ACCEL_MAX_GAP_S, GPS_ACCEL_SETTLE_S,
                      GPS_ACCEL_TAU_S, AIRSPEED_RATE_TAU_S, MIN_AIRSPEED_M_S, NAV_POSITION_WALK_M_SQRT_S,
                      NAV_VELOCITY_WALK_M_S_SQRT_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
@@ -106,6 +106,22 @@ def _k_pitot(p, T, q, rho_std, V):
         s = 1.0 if q[k] > 0.0 else -1.0 if q[k] < 0.0 else 0.0 if q[k] == 0.0 else q[k]
         V[k] = s * math.sqrt(2.0 * abs(q[k]) / rho)
     return std
+
+@njit(cache=True, error_model="numpy")
+def _k_airspeed_innovation(x, dv, P, sv2, root, V, V_hat, h, nis):
+    """V_hat_k = |v + dv_k - (w_N, w_E, 0)| (m/s) of every aircraft, h = [0, 0, 0, u, -u_N, -u_E, 0] with u
+    the root's unit air velocity, NIS_k = (V_k - V_hat_k)^2 / (h^T P h + sv2); returns the root's V_hat."""
+    u0 = u1 = u2 = 0.0
+    for k in range(dv.shape[0]):
+        a0, a1, a2 = x[3] + dv[k, 0] - x[6], x[4] + dv[k, 1] - x[7], x[5] + dv[k, 2]
+        V_hat[k] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        if k == root:
+            u0, u1, u2 = a0 / V_hat[k], a1 / V_hat[k], a2 / V_hat[k]
+    h[3], h[4], h[5], h[6], h[7] = u0, u1, u2, -u0, -u1
+    S = _k_quad(h, P) + sv2
+    for k in range(dv.shape[0]):
+        nis[k] = (V[k] - V_hat[k]) ** 2 / S
+    return V_hat[root]
 
 class NavigationFilter:
     """The navigation filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
@@ -289,7 +305,7 @@ class NavigationFilter:
         H = np.zeros((1, 9))
         H[0, 2], H[0, 8] = -1.0, 1.0
         h = self._origin[2] - nav.x[2] + nav.x[8]
-        S = (H @ nav.P @ H.T)[0, 0] + self._sh ** 2
+        S = _k_quad(H[0], nav.P) + self._sh ** 2
         accept, diverged = baro.gate(rows, (z - h) ** 2 / S)
         if diverged:  # baro offset lost: re-open it
             nav.x[8] += float((z[rows] - h).mean())
@@ -309,23 +325,17 @@ class NavigationFilter:
         if not rows.any():
             return
         nav = self._nav
-        x = nav.x
-        w3 = np.array([x[6], x[7], 0.0])
-        v_air = x[3:6] + dv - w3
-        V_hat = np.linalg.norm(v_air, axis=1)
-        Vr = V_hat[self.root]
+        # v_air,k = v + dv_k - (w_N, w_E, 0), V_hat,k = |v_air,k|, H = [0, u, -u_N, -u_E, 0] with u the root's
+        # v_air / V_hat, S = H P H^T + sv^2, NIS_k = (V_k - V_hat,k)^2 / S (_k_airspeed_innovation)
+        V_hat, H, nis = np.empty(self.n), np.zeros((1, 9)), np.empty(self.n)
+        Vr = _k_airspeed_innovation(nav.x, dv, nav.P, self._sv ** 2, self.root, V, V_hat, H[0], nis)
         if Vr < MIN_AIRSPEED_M_S:
             return
-        u = v_air[self.root] / Vr
         usable = rows & ~air.fault
         if usable.any():  # the root's (else the mean) pitot airspeed feeds Vdot of the accelerometer model
             v_src = V[self.root] if usable[self.root] else (V - (V_hat - Vr))[usable].mean()
             self._track_airspeed_rate(t, float(v_src))
-        H = np.zeros((1, 9))
-        H[0, 3:6] = u
-        H[0, 6:8] = -u[:2]
-        S = (H @ nav.P @ H.T)[0, 0] + self._sv ** 2
-        accept, diverged = air.gate(rows, (V - V_hat) ** 2 / S)
+        accept, diverged = air.gate(rows, nis)
         if diverged:  # wind lost: re-open it
             nav.P[6:8, :] = 0.0
             nav.P[:, 6:8] = 0.0
@@ -334,9 +344,7 @@ class NavigationFilter:
         if accept.any():
             air.used |= accept
             z = float((V - (V_hat - Vr))[accept].mean())
-            x = nav.x
-            self._nav_update(np.array([z]) - np.array([np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])]), H,
-                             np.array([[self._sv ** 2 / accept.sum()]]), air, accept)
+            self._nav_update(np.array([z - Vr]), H, np.array([[self._sv ** 2 / accept.sum()]]), air, accept)
 
     def _track_airspeed_rate(self, t: float, v_m_s: float) -> None:
         """Dirty derivative Vdot = (V - V_lp) / tau, V_lp the first-order low pass of the airspeed V."""
@@ -362,10 +370,10 @@ class NavigationFilter:
         H = np.zeros((1, 9))
         H[0, 3:6] = e_y
         H[0, 6:8] = -e_y[:2]
-        yaw_var = float((C @ self._att.P[:3, :3] @ C.T)[2, 2])
+        yaw_var = _k_quad(C[2], self._att.P)  # (C P_att C^T)_22
         R = np.array([[V ** 2 * (SIDESLIP_STD_RAD ** 2 + yaw_var)]])
         y = -float(e_y @ v_air)
-        if y ** 2 / ((H @ nav.P @ H.T)[0, 0] + R[0, 0]) > self._gate_1dof:
+        if y ** 2 / (_k_quad(H[0], nav.P) + R[0, 0]) > self._gate_1dof:
             return
         self._nav_update(np.array([0.0]) - H @ nav.x, H, R, None, None)
 
