@@ -147,6 +147,45 @@ def _k_gyro_beyond(b, P, jb, jP, child, root, limit, out):
         norm = math.sqrt(jb[j, 0] ** 2 + jb[j, 1] ** 2 + jb[j, 2] ** 2)
         out[child[j]] = norm - 2.0 * math.sqrt(abs(var)) > limit
 
+@njit(cache=True, error_model="numpy")
+def _k_rates(gyro, b, jb, child, root, ok, A, omega):
+    """omega_k = gyro_k - bias_k (rad/s; the root's bias b, the children's jb); a row not ``ok`` takes the
+    nearest ok row's (the lower on a tie), rotated: A_k^T A_j omega_j; all zero without any ok row."""
+    n = gyro.shape[0]
+    for i in range(3):
+        omega[root, i] = gyro[root, i] - b[i]
+    for j in range(child.shape[0]):
+        for i in range(3):
+            omega[child[j], i] = gyro[child[j], i] - jb[j, i]
+    if not ok.any():
+        omega[:, :] = 0.0
+        return
+    for k in range(n):
+        if ok[k]:
+            continue
+        best, jn = n + 1, -1
+        for j in range(n):
+            if ok[j] and abs(j - k) < best:
+                best, jn = abs(j - k), j
+        M = A[k].T @ A[jn]
+        omega[k, :] = M @ omega[jn]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_weighted_mean(y, r, rows, z):
+    """z = sum_k y_k / r_k / sum_k 1 / r_k over ``rows`` (out); returns sum_k 1 / r_k."""
+    w_sum = 0.0
+    z[:] = 0.0
+    for k in range(y.shape[0]):
+        if rows[k]:
+            w = 1.0 / r[k]
+            w_sum += w
+            for i in range(3):
+                z[i] += w * y[k, i]
+    for i in range(3):
+        z[i] /= w_sum
+    return w_sum
+
 class AttitudeFilter:
     """The root attitude filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
     estimator's: ``_q``, ``_b``, ``_att``, set up by its ``reset``)."""
@@ -156,20 +195,9 @@ class AttitudeFilter:
         m = self._mon["gyro"]
         ok = m.live(t)
         m.used[:] = ok
-        bias = np.empty((self.n, 3))
-        bias[self.root] = self._b
-        bias[self._child] = self._jb
-        omega = self._gyro - bias
-        sub = ~ok
-        if sub.any() and ok.any():
-            good = np.flatnonzero(ok)
-            for k in np.flatnonzero(sub):
-                j = good[np.argmin(np.abs(good - k))]
-                omega[k] = self._A[k].T @ self._A[j] @ omega[j]
-        elif not ok.any():
-            omega[:] = 0.0
-        return omega, sub
-
+        omega = np.empty((self.n, 3))
+        _k_rates(self._gyro, self._b, self._jb, self._child, self.root, ok, self._A, omega)
+        return omega, ~ok
 
     def _set_q(self, q) -> None:
         """Set the root quaternion (normalised) and its DCM."""
@@ -265,9 +293,9 @@ class AttitudeFilter:
             return
         if accept.any():
             acc.used |= accept
-            w = 1.0 / r_k[accept]
-            z = (w[:, None] * y[accept]).sum(axis=0) / w.sum()
-            if self._att_update(z, H, _E3 / w.sum(), acc, accept):
+            z = np.empty(3)
+            w_sum = _k_weighted_mean(y, r_k, accept, z)
+            if self._att_update(z, H, _E3 / w_sum, acc, accept):
                 self._inject()
 
     def _att_update(self, z, H, R, mon: "_Monitor", rows: np.ndarray) -> bool:

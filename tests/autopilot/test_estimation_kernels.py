@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from autopilot.estimation.attitude import _k_child_bias_shift, _k_gyro_beyond, _k_rotate_root
+from autopilot.estimation.attitude import (_k_child_bias_shift, _k_gyro_beyond, _k_rates, _k_rotate_root,
+                                          _k_weighted_mean)
 from autopilot.estimation.estimator import _k_publish
-from autopilot.estimation.kinematics import _k_ekf_update
+from autopilot.estimation.kinematics import _k_ekf_update, _k_quad
 from autopilot.estimation.navigation import _k_accel_mean, _k_pitot
 from autopilot.interface.atmosphere import R_AIR
 
@@ -134,3 +135,35 @@ def test_published_arrays():
     tail = out[9 * n:]
     assert tail[1] == 0.0 and tail[8] == 0.0 and np.array_equal(tail[[0, 2, 3, 4, 5, 6, 7]], x[[0, 2, 3, 4, 5, 6, 7]])
     assert np.array_equal(tail[9:12], std) and np.array_equal(tail[12:20], Pd[:8])
+
+
+def test_rates_with_substitutes():
+    """omega = gyro - bias; a row without a usable gyro takes the nearest usable row's rate (the lower on
+    a tie) in its own axes, A_k^T A_j omega_j; all zero when no gyro is usable."""
+    n, root = 7, 3
+    child = np.array([0, 1, 2, 4, 5, 6])
+    gyro, b, jb, A = RNG.normal(size=(n, 3)), RNG.normal(size=3), RNG.normal(size=(6, 3)), _dcms(n)
+    ok = np.array([False, True, False, True, False, True, False])
+    omega = np.empty((n, 3))
+    _k_rates(gyro, b, jb, child, root, ok, A, omega)
+    bias = np.empty((n, 3))
+    bias[root], bias[child] = b, jb
+    ref = gyro - bias
+    for k, j in ((0, 1), (2, 1), (4, 3), (6, 5)):
+        ref[k] = A[k].T @ A[j] @ (gyro[j] - bias[j])
+    np.testing.assert_allclose(omega, ref, rtol=1e-13, atol=1e-14)
+    _k_rates(gyro, b, jb, child, root, np.zeros(n, dtype=bool), A, omega)
+    assert not omega.any()
+
+
+def test_weighted_mean_and_quadratic_form():
+    y, r = RNG.normal(size=(6, 3)), RNG.uniform(0.5, 2.0, 6)
+    rows = np.array([True, False, True, True, False, True])
+    z = np.empty(3)
+    w_sum = _k_weighted_mean(y, r, rows, z)
+    w = 1.0 / r[rows]
+    np.testing.assert_allclose(z, (w[:, None] * y[rows]).sum(axis=0) / w.sum(), rtol=1e-14)
+    assert w_sum == pytest.approx(w.sum(), rel=1e-15)
+    P, h = _spd(9), RNG.normal(size=9)
+    assert _k_quad(h, P) == pytest.approx(h @ P @ h, rel=1e-12)
+    assert _k_quad(h[:3], P) == pytest.approx(h[:3] @ P[:3, :3] @ h[:3], rel=1e-12)
