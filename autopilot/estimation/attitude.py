@@ -241,7 +241,7 @@ class AttitudeFilter:
         w = omega[r]
         self._q, self._Cr = _k_rotate_root(self._q, w * dt)
         q_att = self._sg ** 2 * self._dt_imu * dt + (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2 * float(sub[r])
-        # filterpy's predict with F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
+        # EKF predict P = F P F^T + Q, F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
         # state x is zero between updates (reset by every injection), so F x = 0 stays.
         _k_rot_predict(att.P, w, dt, q_att, self._sbw_root ** 2 * dt)
         ok = self._ok
@@ -299,7 +299,7 @@ class AttitudeFilter:
                 self._inject()
 
     def _att_update(self, z, H, R, mon: "_Monitor", rows: np.ndarray) -> bool:
-        """filterpy's EKF update of the root attitude filter with h(x) = H x (x = 0 between updates, so
+        """The EKF update of the root attitude filter with h(x) = H x (x = 0 between updates, so
         the residual is z), written out (_k_ekf_update). An update that cannot be computed (singular
         innovation covariance, non-finite result) is skipped and faults the rows that fed it."""
         if _k_ekf_update(self._att.x, self._att.P, H, R, z - H @ self._att.x):

@@ -43,7 +43,7 @@ def _sym(P: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- compiled kernels (generic)
 # The per-step arithmetic of the filters, written out for the small fixed sizes (numba, cached): the
-# same equations as the numpy / filterpy formulation they replace (round-off aside), without the
+# same equations as the numpy / filterpy formulation they replaced (round-off aside), without the
 # per-call overhead of many small numpy operations.
 @njit(cache=True, inline="always", error_model="numpy")
 def _k_qexp(vx, vy, vz, out):

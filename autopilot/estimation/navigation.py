@@ -203,8 +203,8 @@ class NavigationFilter:
         rx = self._gps_rows  # the accelerometers' mean over each receiver's fix interval (_gps_differentiate)
         self._acc_int[rx] += self._accel_mean_inertial_ned(t, C) * dt
         self._acc_int_s[rx] += dt
-        # filterpy's predict(u=a) with F = [[I, I dt, 0], [0, I, 0], [0, 0, I]], B = [I dt^2/2; I dt; 0],
-        # Q = diag of the walks (_k_nav_predict)
+        # EKF predict x = F x + B a, P = F P F^T + Q, F = [[I, I dt, 0], [0, I, 0], [0, 0, I]],
+        # B = [I dt^2/2; I dt; 0], Q = diag of the walks (_k_nav_predict)
         _k_nav_predict(nav.x, nav.P, a, dt, NAV_POSITION_WALK_M_SQRT_S ** 2 * dt, NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt,
                        WIND_WALK_M_S_SQRT_S ** 2 * dt, BARO_OFFSET_WALK_M_SQRT_S ** 2 * dt)
         self._gps_update(t, dp, dv)
@@ -378,7 +378,7 @@ class NavigationFilter:
         self._nav_update(np.array([0.0]) - H @ nav.x, H, R, None, None)
 
     def _nav_update(self, y, H, R, mon: "_Monitor | None", rows) -> bool:
-        """filterpy's EKF update of the navigation filter with the residual y = z - h(x) given, written
+        """The EKF update of the navigation filter with the residual y = z - h(x) given, written
         out for the hot path (_k_ekf_update, same equations, Joseph form). An update that cannot be
         computed is skipped and faults the rows that fed it."""
         if _k_ekf_update(self._nav.x, self._nav.P, H, R, y):
