@@ -16,7 +16,7 @@ from ..messages import (AirspeedSample, BaroSample, EncoderSample, Estimate, Gps
 from ..params import ParamStore
 from .attitude import AttitudeFilter
 from .joints import JointFilters
-from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian
+from .kinematics import WGS84_A_M, WGS84_E2, _Gaussian, _k_sum
 from .monitor import _Monitor, gate_value, health
 from .navigation import NavigationFilter
 from .tuning import (ALTITUDE_VALID_STD_M, ATTITUDE_VALID_STD_RAD, ENCODER_NOISE_FACTOR, HEADING_VALID_STD_RAD,
@@ -347,18 +347,18 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
     def _check_finite(self) -> None:
         """Re-initialise any filter whose state or covariance is no longer finite (a sum is non-finite
         exactly when an element is, short of overflow)."""
-        if not math.isfinite(self._jq.sum() + self._jb.sum() + self._jP.sum()):
+        if not math.isfinite(_k_sum(self._jq) + _k_sum(self._jb) + _k_sum(self._jP)):
             self._jq = np.tile([1.0, 0.0, 0.0, 0.0], (self._joints, 1))
             self._jb[:] = 0.0
             self._jP[:] = 0.0
             self._jready[:] = False
             self._att_ready = False
-        if not math.isfinite(self._q.sum() + self._b.sum() + self._att.P.sum()):
+        if not math.isfinite(_k_sum(self._q) + _k_sum(self._b) + _k_sum(self._att.P)):
             self._set_q(np.array([1.0, 0.0, 0.0, 0.0]))
             self._b = np.zeros(3)
             self._att.x, self._att.P = np.zeros(6), np.eye(6)
             self._att_ready = False
-        if not math.isfinite(self._nav.x.sum() + self._nav.P.sum()):
+        if not math.isfinite(_k_sum(self._nav.x) + _k_sum(self._nav.P)):
             self._nav.x, self._nav.P = np.zeros(9), np.eye(9)
             self._nav_ready = False
 

@@ -192,3 +192,12 @@ def _k_quad(h, P):
             v += h[i] * P[i, j] * h[j]
     return v
 
+
+@njit(cache=True, error_model="numpy")
+def _k_sum(a):
+    """Sum of every element of an array (in order)."""
+    s = 0.0
+    for v in a.flat:
+        s += v
+    return s
+

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from autopilot.estimation.attitude import (_k_child_bias_shift, _k_gyro_beyond, _k_rates, _k_rotate_root,
                                           _k_weighted_mean)
 from autopilot.estimation.estimator import _k_publish
-from autopilot.estimation.kinematics import _k_ekf_update, _k_quad
+from autopilot.estimation.kinematics import _k_ekf_update, _k_quad, _k_sum
 from autopilot.estimation.navigation import _k_accel_mean, _k_pitot
 from autopilot.interface.atmosphere import R_AIR
 
@@ -167,3 +167,4 @@ def test_weighted_mean_and_quadratic_form():
     P, h = _spd(9), RNG.normal(size=9)
     assert _k_quad(h, P) == pytest.approx(h @ P @ h, rel=1e-12)
     assert _k_quad(h[:3], P) == pytest.approx(h[:3] @ P[:3, :3] @ h[:3], rel=1e-12)
+    assert _k_sum(P) == pytest.approx(P.sum(), rel=1e-13) and _k_sum(np.array([1e308, 1e308])) == math.inf
