@@ -101,7 +101,6 @@ def _k_mag_innovation(C, A, m, P3, declination, sm2, rows, z, Hk, r_k, nis):
         nis[k] = z[k] ** 2 / (v + r_k[k])
 
 
-
 @njit(cache=True, error_model="numpy")
 def _k_rotate_root(q, v):
     """(q (x) exp(v)) normalised and its DCM, as new arrays (v: rotation vector, rad; exp(v) = (cos a/2,
@@ -147,6 +146,7 @@ def _k_gyro_beyond(b, P, jb, jP, child, root, limit, out):
         norm = math.sqrt(jb[j, 0] ** 2 + jb[j, 1] ** 2 + jb[j, 2] ** 2)
         out[child[j]] = norm - 2.0 * math.sqrt(abs(var)) > limit
 
+
 @njit(cache=True, error_model="numpy")
 def _k_rates(gyro, b, jb, child, root, ok, A, omega):
     """omega_k = gyro_k - bias_k (rad/s; the root's bias b, the children's jb); a row not ``ok`` takes the
@@ -185,6 +185,7 @@ def _k_weighted_mean(y, r, rows, z):
     for i in range(3):
         z[i] /= w_sum
     return w_sum
+
 
 class AttitudeFilter:
     """The root attitude filter's steps of :class:`autopilot.estimation.Estimator` (its state is the

@@ -80,6 +80,7 @@ def _k_publish(C, A, omega, sub, b, jb, child, root, P, x, Pd, out, std):
             out[i] = 0.0
     return yaw_rate, heading, finite
 
+
 class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
     """Attitude of every aircraft and navigation of the formation from typed sensor samples.
 
@@ -363,6 +364,9 @@ class Estimator(JointFilters, AttitudeFilter, NavigationFilter):
             self._nav_ready = False
 
     def _publish(self, t: float, omega: np.ndarray, sub: np.ndarray) -> Estimate:
+        """The estimate at ``t`` (s); the arrays from _k_publish. The formation yaw rate is the mean over the
+        aircraft with a usable gyro of (A_k omega_k)_z: the joints are free in pitch and roll only, so the
+        formation yaws as one body and the mean has 1/sqrt(N) of one gyro's noise."""
         C = self._C if self._att_ready else self._eye_n
         nav_ok = self._nav_ready
         x = self._nav.x if nav_ok else self._zero9

@@ -117,7 +117,6 @@ def _k_chain(jq, jready, order, slot, parent, root, A, ok):
         ok[k] = ok[p] and jready[j]
 
 
-
 @njit(cache=True, error_model="numpy")
 def _k_relative_biases(jb, A, child, b, r):
     """r_j = b_c - A_c^T b_r (rad/s): each child's bias relative to the root's."""
@@ -147,6 +146,7 @@ def _k_root_shift(A, child, r, r_ref, s):
         if e < 0.5 * size:
             agree += 1
     return size, agree
+
 
 class JointFilters:
     """The joint filters' steps of :class:`autopilot.estimation.Estimator` (their state is the

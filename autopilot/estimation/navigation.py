@@ -73,7 +73,6 @@ def _k_offsets(C, omega, child, parent, r_pj, r_cj, root, dp, dv):
             dp[k, a], dv[k, a] = sp[a], sv[a]
 
 
-
 @njit(cache=True, error_model="numpy")
 def _k_accel_mean(A, f, rows, r0, acc_power, C, out):
     """out = C sum_k w_k A_k f_k / sum_k w_k (m/s^2, NED) over ``rows``, w_k = 1 / max(r0, acc_power_k);
@@ -93,6 +92,7 @@ def _k_accel_mean(A, f, rows, r0, acc_power, C, out):
         out[a] = C[a, 0] * m[0] + C[a, 1] * m[1] + C[a, 2] * m[2]
     return True
 
+
 @njit(cache=True, error_model="numpy")
 def _k_pitot(p, T, q, rho_std, V):
     """V_k = sign(q_k) sqrt(2 |q_k| / rho_k) (m/s), rho_k = p_k / (R T_k) (kg/m^3) from the aircraft's own
@@ -106,6 +106,7 @@ def _k_pitot(p, T, q, rho_std, V):
         s = 1.0 if q[k] > 0.0 else -1.0 if q[k] < 0.0 else 0.0 if q[k] == 0.0 else q[k]
         V[k] = s * math.sqrt(2.0 * abs(q[k]) / rho)
     return std
+
 
 @njit(cache=True, error_model="numpy")
 def _k_airspeed_innovation(x, dv, P, sv2, root, V, V_hat, h, nis):
@@ -122,6 +123,7 @@ def _k_airspeed_innovation(x, dv, P, sv2, root, V, V_hat, h, nis):
     for k in range(dv.shape[0]):
         nis[k] = (V[k] - V_hat[k]) ** 2 / S
     return V_hat[root]
+
 
 class NavigationFilter:
     """The navigation filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
