@@ -1,4 +1,4 @@
-"""Root attitude filter: a multiplicative error-state EKF (filterpy) of the main aircraft's attitude and gyro
+"""Root attitude filter: a multiplicative error-state EKF of the main aircraft's attitude and gyro
 bias, propagated by its gyro; every aircraft's accelerometer (corrected for the inertial acceleration) and
 magnetometer fused through the joint chain; without magnetometers the heading from the GPS course of the air
 velocity (docs/estimator-notes.md, "Root attitude filter")."""
@@ -13,7 +13,7 @@ from numba import njit
 from autopilot.interface.atmosphere import gravity_m_s2
 from autopilot.interface.frames import dcm_to_quat, euler_321, euler_to_dcm, quat_to_dcm
 
-from .kinematics import _E3, _filterpy_update, _k_ekf_update, _k_inv, _k_rot_predict, _qexp1, _qmul1, _wrap
+from .kinematics import _E3, _k_ekf_update, _k_inv, _k_qmul, _k_rot_predict, _wrap
 from .tuning import (ACCEL_MODEL_STD_M_S2, ACCEL_POWER_TAU_S, FAULT_HOLD_S, GYRO_BIAS_INIT_STD_RAD_S,
                      MAG_INIT_WAIT_S, MIN_AIRSPEED_M_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
                      SUBSTITUTE_RATE_STD_RAD_S)
@@ -101,6 +101,91 @@ def _k_mag_innovation(C, A, m, P3, declination, sm2, rows, z, Hk, r_k, nis):
         nis[k] = z[k] ** 2 / (v + r_k[k])
 
 
+@njit(cache=True, error_model="numpy")
+def _k_rotate_root(q, v):
+    """(q (x) exp(v)) normalised and its DCM, as new arrays (v: rotation vector, rad; exp(v) = (cos a/2,
+    sin(a/2) v / a), a = |v|; the DCM as quat_to_dcm)."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    e = np.array([math.cos(0.5 * a), s * v[0], s * v[1], s * v[2]])
+    p = np.empty(4)
+    _k_qmul(q, e, p)
+    n = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3])
+    for i in range(4):
+        p[i] = p[i] / n
+    a, b, c, d = p[0], p[1], p[2], p[3]
+    C = np.empty((3, 3))
+    C[0, 0] = a * a + b * b - c * c - d * d
+    C[0, 1] = 2.0 * (b * c - a * d)
+    C[0, 2] = 2.0 * (b * d + a * c)
+    C[1, 0] = 2.0 * (b * c + a * d)
+    C[1, 1] = a * a - b * b + c * c - d * d
+    C[1, 2] = 2.0 * (c * d - a * b)
+    C[2, 0] = 2.0 * (b * d - a * c)
+    C[2, 1] = 2.0 * (c * d + a * b)
+    C[2, 2] = a * a - b * b - c * c + d * d
+    return p, C
+
+
+@njit(cache=True, error_model="numpy")
+def _k_child_bias_shift(jb, A, child, db):
+    """jb_j += A_c^T db for every joint j (child c): the children's biases follow a root bias change."""
+    for j in range(child.shape[0]):
+        c = child[j]
+        for a in range(3):
+            jb[j, a] += A[c, 0, a] * db[0] + A[c, 1, a] * db[1] + A[c, 2, a] * db[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_gyro_beyond(b, P, jb, jP, child, root, limit, out):
+    """out_k = |b_k| - 2 sqrt|var_k| > limit (rad/s): var_r = tr P_bb, a child's tr jP_bb + var_r."""
+    var_r = P[3, 3] + P[4, 4] + P[5, 5]
+    out[root] = math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2) - 2.0 * math.sqrt(abs(var_r)) > limit
+    for j in range(child.shape[0]):
+        var = (jP[j, 3, 3] + jP[j, 4, 4] + jP[j, 5, 5]) + var_r
+        norm = math.sqrt(jb[j, 0] ** 2 + jb[j, 1] ** 2 + jb[j, 2] ** 2)
+        out[child[j]] = norm - 2.0 * math.sqrt(abs(var)) > limit
+
+
+@njit(cache=True, error_model="numpy")
+def _k_rates(gyro, b, jb, child, root, ok, A, omega):
+    """omega_k = gyro_k - bias_k (rad/s; the root's bias b, the children's jb); a row not ``ok`` takes the
+    nearest ok row's (the lower on a tie), rotated: A_k^T A_j omega_j; all zero without any ok row."""
+    n = gyro.shape[0]
+    for i in range(3):
+        omega[root, i] = gyro[root, i] - b[i]
+    for j in range(child.shape[0]):
+        for i in range(3):
+            omega[child[j], i] = gyro[child[j], i] - jb[j, i]
+    if not ok.any():
+        omega[:, :] = 0.0
+        return
+    for k in range(n):
+        if ok[k]:
+            continue
+        best, jn = n + 1, -1
+        for j in range(n):
+            if ok[j] and abs(j - k) < best:
+                best, jn = abs(j - k), j
+        M = A[k].T @ A[jn]
+        omega[k, :] = M @ omega[jn]
+
+
+@njit(cache=True, error_model="numpy")
+def _k_weighted_mean(y, r, rows, z):
+    """z = sum_k y_k / r_k / sum_k 1 / r_k over ``rows`` (out); returns sum_k 1 / r_k."""
+    w_sum = 0.0
+    z[:] = 0.0
+    for k in range(y.shape[0]):
+        if rows[k]:
+            w = 1.0 / r[k]
+            w_sum += w
+            for i in range(3):
+                z[i] += w * y[k, i]
+    for i in range(3):
+        z[i] /= w_sum
+    return w_sum
+
 
 class AttitudeFilter:
     """The root attitude filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
@@ -109,22 +194,11 @@ class AttitudeFilter:
     def _rates(self, t: float):
         """Bias-corrected body rates (N,3); rows without a usable gyro take a neighbour's, rotated."""
         m = self._mon["gyro"]
-        ok = m.fresh(t) & ~m.frozen
+        ok = m.live(t)
         m.used[:] = ok
-        bias = np.empty((self.n, 3))
-        bias[self.root] = self._b
-        bias[self._child] = self._jb
-        omega = self._gyro - bias
-        sub = ~ok
-        if sub.any() and ok.any():
-            good = np.flatnonzero(ok)
-            for k in np.flatnonzero(sub):
-                j = good[np.argmin(np.abs(good - k))]
-                omega[k] = self._A[k].T @ self._A[j] @ omega[j]
-        elif not ok.any():
-            omega[:] = 0.0
-        return omega, sub
-
+        omega = np.empty((self.n, 3))
+        _k_rates(self._gyro, self._b, self._jb, self._child, self.root, ok, self._A, omega)
+        return omega, ~ok
 
     def _set_q(self, q) -> None:
         """Set the root quaternion (normalised) and its DCM."""
@@ -141,12 +215,12 @@ class AttitudeFilter:
         """Tilt from the root accelerometer, heading from the mean tilt-compensated field of all aircraft."""
         ok = self._ok
         acc = self._mon["accel"]
-        if not (acc.fresh(t) & ~acc.frozen)[self.root]:
+        if not acc.live(t)[self.root]:
             return
         f = self._accel[self.root]
         phi, theta = math.atan2(-f[1], -f[2]), math.atan2(f[0], math.hypot(f[1], f[2]))
         mag = self._mon["mag"]
-        mrows = mag.fresh(t) & ~mag.frozen & ok
+        mrows = mag.live(t) & ok
         if not mrows.any() and t - self._t_start < MAG_INIT_WAIT_S:
             return
         C0 = euler_to_dcm(phi, theta, 0.0)
@@ -166,9 +240,9 @@ class AttitudeFilter:
     def _attitude_step(self, t: float, dt: float, omega: np.ndarray, sub: np.ndarray) -> None:
         att, r = self._att, self.root
         w = omega[r]
-        self._set_q(_qmul1(self._q, _qexp1(w * dt)))
+        self._q, self._Cr = _k_rotate_root(self._q, w * dt)
         q_att = self._sg ** 2 * self._dt_imu * dt + (SUBSTITUTE_RATE_STD_RAD_S * dt) ** 2 * float(sub[r])
-        # filterpy's predict with F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
+        # EKF predict P = F P F^T + Q, F = [[I - [w dt x], -I dt], [0, I]], Q = diag(q_att, walk); the error
         # state x is zero between updates (reset by every injection), so F x = 0 stays.
         _k_rot_predict(att.P, w, dt, q_att, self._sbw_root ** 2 * dt)
         ok = self._ok
@@ -176,27 +250,23 @@ class AttitudeFilter:
             self._vdot = 0.0
         self._accel_update(t, ok)
         mag = self._mon["mag"]
-        if (mag.fresh(t) & ~mag.frozen & ~mag.fault & ok).any():
+        if (mag.usable(t) & ok).any():
             self._mag_update(t, ok)
         else:
             self._course_update(t)
         # A gyro is faulty when its bias is beyond the limit with confidence (2 sigma of the error norm;
         # a child's absolute bias carries the root's uncertainty too).
-        bias, var = np.empty((self.n, 3)), np.empty(self.n)
-        bias[r], var[r] = self._b, np.trace(att.P[3:, 3:])
-        bias[self._child] = self._jb
-        var[self._child] = np.trace(self._jP[:, 3:, 3:], axis1=1, axis2=2) + var[r]
-        beyond = np.linalg.norm(bias, axis=1) - 2.0 * np.sqrt(np.abs(var)) > self._bias_limit
+        beyond = np.empty(self.n, dtype=np.bool_)
+        _k_gyro_beyond(self._b, att.P, self._jb, self._jP, self._child, r, self._bias_limit, beyond)
         self._mon["gyro"].fault = beyond | (t - self._blame_t < FAULT_HOLD_S)
 
     def _inject(self) -> None:
         """Move the error state into the nominal quaternion and bias; reset it to zero. The children's
         biases are estimated relative to the root's (joint filters), so they move with it: b_c += A_c^T db."""
         dx = self._att.x
-        self._set_q(_qmul1(self._q, _qexp1(dx[:3])))
+        self._q, self._Cr = _k_rotate_root(self._q, dx[:3])
         self._b = self._b + dx[3:]
-        if self._joints:
-            self._jb += np.einsum("jba,b->ja", self._A[self._child], dx[3:])
+        _k_child_bias_shift(self._jb, self._A, self._child, dx[3:])
         self._att.x = np.zeros(6)
 
     def _accel_update(self, t: float, ok: np.ndarray) -> None:
@@ -224,13 +294,13 @@ class AttitudeFilter:
             return
         if accept.any():
             acc.used |= accept
-            w = 1.0 / r_k[accept]
-            z = (w[:, None] * y[accept]).sum(axis=0) / w.sum()
-            if self._att_update(z, H, _E3 / w.sum(), acc, accept):
+            z = np.empty(3)
+            w_sum = _k_weighted_mean(y, r_k, accept, z)
+            if self._att_update(z, H, _E3 / w_sum, acc, accept):
                 self._inject()
 
     def _att_update(self, z, H, R, mon: "_Monitor", rows: np.ndarray) -> bool:
-        """filterpy's EKF update of the root attitude filter with h(x) = H x (x = 0 between updates, so
+        """The EKF update of the root attitude filter with h(x) = H x (x = 0 between updates, so
         the residual is z), written out (_k_ekf_update). An update that cannot be computed (singular
         innovation covariance, non-finite result) is skipped and faults the rows that fed it."""
         if _k_ekf_update(self._att.x, self._att.P, H, R, z - H @ self._att.x):
@@ -296,7 +366,7 @@ class AttitudeFilter:
         y = -v_b[1]
         if y ** 2 / (H @ self._att.P @ H.T + R)[0, 0] > self._gate_1dof and self._heading_known:
             return
-        if not _filterpy_update(self._att, np.array([y]), H, lambda x: H @ x, R):
+        if not _k_ekf_update(self._att.x, self._att.P, H, R, np.array([y]) - H @ self._att.x):
             self._att.x = np.zeros(6)
             return
         self._inject()

@@ -1,15 +1,13 @@
-"""Small kinematics of the estimator (docs/conventions.md): quaternion products and exponentials (scalar
-first), angle wrapping, covariance helpers, and the compiled kernels of the generic EKF arithmetic (numba,
-cached) that the filters share. The rotation conversions and gravity are the contract's
+"""Small kinematics of the estimator (docs/conventions.md): angle wrapping, the filters' state holder,
+covariance helpers, and the compiled kernels of the quaternion and generic EKF arithmetic (numba, cached)
+that the filters share. The rotation conversions and gravity are the contract's
 (:mod:`autopilot.interface.frames`, :func:`autopilot.interface.atmosphere.gravity_m_s2`)."""
 
 from __future__ import annotations
 
 import math
-from typing import Callable
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numba import njit
 
 
@@ -22,41 +20,19 @@ _ZERO3.flags.writeable = False
 
 
 # --------------------------------------------------------------------------- small kinematics
-def _qmul1(a, b):
-    """Hamilton product of two quaternions (4,) with float arithmetic (the root's, every step)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
-def _qexp1(v):
-    """Quaternion (4,) of one rotation vector (3,) rad."""
-    x, y, z = v
-    a = math.sqrt(x * x + y * y + z * z)
-    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
-    return (math.cos(0.5 * a), s * x, s * y, s * z)
-
-
 def _wrap(a):
     """Angle(s) wrapped to [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _filterpy_update(kf: ExtendedKalmanFilter, z, H, hx: Callable, R) -> bool:
-    """kf.update(z, H, hx, R) that never raises: a singular innovation covariance (LinAlgError) or a
-    non-finite result leaves the filter as it was and returns False."""
-    x, P = kf.x, kf.P
-    try:
-        kf.update(z, lambda _: H, hx, R)
-    except (np.linalg.LinAlgError, ValueError):
-        kf.x, kf.P = x, P
-        return False
-    if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
-        kf.x, kf.P = x, P
-        return False
-    kf.P = _sym(kf.P)
-    return True
+class _Gaussian:
+    """State ``x`` (n,) and covariance ``P`` (n, n) of one EKF (its arithmetic: the compiled kernels)."""
+
+    __slots__ = ("x", "P")
+
+    def __init__(self, n: int):
+        self.x = np.zeros(n)
+        self.P = np.eye(n)
 
 
 def _sym(P: np.ndarray) -> np.ndarray:
@@ -65,19 +41,9 @@ def _sym(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
-def _ro(a) -> np.ndarray:
-    """Read-only, NaN-free copy of an array."""
-    out = np.array(a)
-    # (a sum is non-finite when an element is, or on overflow; nan_to_num leaves finite values alone)
-    if out.dtype.kind == "f" and not math.isfinite(out.sum()):
-        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
-    out.flags.writeable = False
-    return out
-
-
 # --------------------------------------------------------------------------- compiled kernels (generic)
 # The per-step arithmetic of the filters, written out for the small fixed sizes (numba, cached): the
-# same equations as the numpy / filterpy formulation they replace (round-off aside), without the
+# same equations as the numpy / filterpy formulation they replaced (round-off aside), without the
 # per-call overhead of many small numpy operations.
 @njit(cache=True, inline="always", error_model="numpy")
 def _k_qexp(vx, vy, vz, out):
@@ -175,7 +141,7 @@ def _k_inv(S, Si):
 
 @njit(cache=True, error_model="numpy")
 def _k_ekf_update(x, P, H, R, y):
-    """filterpy's ExtendedKalmanFilter.update with the residual y = z - h(x) given, in place:
+    """The EKF update with the residual y = z - h(x) given, in place (filterpy's update, Joseph form):
     S = H P H^T + R, K = P H^T S^-1, x += K y, P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
     Returns False and leaves x, P untouched when S is singular or the result is not finite."""
     n, m = P.shape[0], H.shape[0]
@@ -215,4 +181,23 @@ def _k_rot_predict(P, w, dt, q_att, q_bias):
         Pn[i + 3, i + 3] += q_bias
     P[:, :] = Pn
     _k_sym(P)
+
+
+@njit(cache=True, error_model="numpy")
+def _k_quad(h, P):
+    """h^T P h of a vector h (m,) and the leading m x m block of P: the H P H^T of a one-row H."""
+    v = 0.0
+    for i in range(h.shape[0]):
+        for j in range(h.shape[0]):
+            v += h[i] * P[i, j] * h[j]
+    return v
+
+
+@njit(cache=True, error_model="numpy")
+def _k_sum(a):
+    """Sum of every element of an array (in order)."""
+    s = 0.0
+    for v in a.flat:
+        s += v
+    return s
 

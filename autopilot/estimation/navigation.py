@@ -1,15 +1,17 @@
-"""Navigation filter: an EKF (filterpy) of the root CG's position and velocity (NED), the horizontal wind and
+"""Navigation filter: an EKF of the root CG's position and velocity (NED), the horizontal wind and
 the baro altitude offset, driven by the accelerometers; GPS, baro, pitot and synthetic sideslip of every
 aircraft reduced to the root by the joint-chain kinematics (docs/estimator-notes.md, "Navigation filter")."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
 
 from autopilot.interface.atmosphere import R_AIR, altitude_from_pressure_m, density_kg_m3
 
-from .kinematics import _ZERO3, _filterpy_update, _k_ekf_update, _k_inv, _k_sym
+from .kinematics import _ZERO3, _k_ekf_update, _k_inv, _k_quad, _k_sym
 from .tuning import (ACCEL_MODEL_STD_M_S2, BARO_OFFSET_INIT_STD_M, BARO_OFFSET_WALK_M_SQRT_S, GPS_ACCEL_MAX_GAP_S, GPS_ACCEL_SETTLE_S,
                      GPS_ACCEL_TAU_S, AIRSPEED_RATE_TAU_S, MIN_AIRSPEED_M_S, NAV_POSITION_WALK_M_SQRT_S,
                      NAV_VELOCITY_WALK_M_S_SQRT_S, SIDESLIP_PERIOD_S, SIDESLIP_STD_RAD, SOURCE_HOLD_S,
@@ -71,6 +73,57 @@ def _k_offsets(C, omega, child, parent, r_pj, r_cj, root, dp, dv):
             dp[k, a], dv[k, a] = sp[a], sv[a]
 
 
+@njit(cache=True, error_model="numpy")
+def _k_accel_mean(A, f, rows, r0, acc_power, C, out):
+    """out = C sum_k w_k A_k f_k / sum_k w_k (m/s^2, NED) over ``rows``, w_k = 1 / max(r0, acc_power_k);
+    False (out untouched) without any row."""
+    s, m, w_sum = np.zeros(3), np.zeros(3), 0.0
+    for k in range(A.shape[0]):
+        if rows[k]:
+            w = 1.0 / max(r0, acc_power[k])
+            w_sum += w
+            for a in range(3):
+                s[a] += w * (A[k, a, 0] * f[k, 0] + A[k, a, 1] * f[k, 1] + A[k, a, 2] * f[k, 2])
+    if w_sum == 0.0:
+        return False
+    for a in range(3):
+        m[a] = s[a] / w_sum
+    for a in range(3):
+        out[a] = C[a, 0] * m[0] + C[a, 1] * m[1] + C[a, 2] * m[2]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _k_pitot(p, T, q, rho_std, V):
+    """V_k = sign(q_k) sqrt(2 |q_k| / rho_k) (m/s), rho_k = p_k / (R T_k) (kg/m^3) from the aircraft's own
+    static pressure p (Pa) and temperature T (K), else ``rho_std``; returns whether any row took rho_std."""
+    std = False
+    for k in range(q.shape[0]):
+        if p[k] > 0.0 and T[k] > 0.0:
+            rho = p[k] / (R_AIR * T[k])
+        else:
+            rho, std = rho_std, True
+        s = 1.0 if q[k] > 0.0 else -1.0 if q[k] < 0.0 else 0.0 if q[k] == 0.0 else q[k]
+        V[k] = s * math.sqrt(2.0 * abs(q[k]) / rho)
+    return std
+
+
+@njit(cache=True, error_model="numpy")
+def _k_airspeed_innovation(x, dv, P, sv2, root, V, V_hat, h, nis):
+    """V_hat_k = |v + dv_k - (w_N, w_E, 0)| (m/s) of every aircraft, h = [0, 0, 0, u, -u_N, -u_E, 0] with u
+    the root's unit air velocity, NIS_k = (V_k - V_hat_k)^2 / (h^T P h + sv2); returns the root's V_hat."""
+    u0 = u1 = u2 = 0.0
+    for k in range(dv.shape[0]):
+        a0, a1, a2 = x[3] + dv[k, 0] - x[6], x[4] + dv[k, 1] - x[7], x[5] + dv[k, 2]
+        V_hat[k] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        if k == root:
+            u0, u1, u2 = a0 / V_hat[k], a1 / V_hat[k], a2 / V_hat[k]
+    h[3], h[4], h[5], h[6], h[7] = u0, u1, u2, -u0, -u1
+    S = _k_quad(h, P) + sv2
+    for k in range(dv.shape[0]):
+        nis[k] = (V[k] - V_hat[k]) ** 2 / S
+    return V_hat[root]
+
 
 class NavigationFilter:
     """The navigation filter's steps of :class:`autopilot.estimation.Estimator` (its state is the
@@ -108,12 +161,11 @@ class NavigationFilter:
         last update), so that their fast part cancels in the update's weighted innovation; zero without any."""
         acc = self._mon["accel"]
         if rows is None:
-            rows = acc.fresh(t) & ~acc.frozen & ~acc.fault & self._ok
-        if not rows.any():
-            return np.zeros(3)
-        w = 1.0 / np.maximum(self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2, self._acc_power[rows])
-        f = np.einsum("k,kab,kb->a", w, self._A[rows], self._accel[rows]) / w.sum()
-        return C @ f + np.array([0.0, 0.0, self._gravity()])
+            rows = acc.usable(t) & self._ok
+        a = np.zeros(3)
+        if _k_accel_mean(self._A, self._accel, rows, self._sa ** 2 + ACCEL_MODEL_STD_M_S2 ** 2, self._acc_power, C, a):
+            a[2] += self._gravity()
+        return a
 
     def _restart_gps_acceleration(self) -> None:
         """Restart every receiver's derivative and its accelerometer twin together (an attitude or heading
@@ -123,16 +175,14 @@ class NavigationFilter:
 
     def _gps_usable(self, t: float) -> np.ndarray:
         m = self._mon["gps"]
-        return m.fresh(t) & ~m.frozen & ~m.fault
+        return m.usable(t)
 
     def _pitot_airspeeds(self) -> np.ndarray:
-        """True airspeed (N,) m/s of every pitot: V = sign(q) sqrt(2 |q| / rho)."""
-        p, T = self._pressure, self._temperature
-        own = (p > 0.0) & (T > 0.0)
-        rho = np.where(own, p / (R_AIR * np.where(own, T, 1.0)), 1.0)
-        if not own.all():
-            rho[~own] = density_kg_m3(self._altitude_guess())
-        return np.sign(self._diff) * np.sqrt(2.0 * np.abs(self._diff) / rho)
+        """True airspeed (N,) m/s of every pitot: V = sign(q) sqrt(2 |q| / rho) (_k_pitot)."""
+        V = np.empty(self.n)
+        if _k_pitot(self._pressure, self._temperature, self._diff, math.nan, V):
+            _k_pitot(self._pressure, self._temperature, self._diff, float(density_kg_m3(self._altitude_guess())), V)
+        return V
 
     def _nav_step(self, t: float, dt: float, omega: np.ndarray) -> None:
         if not self._att_ready:
@@ -144,7 +194,7 @@ class NavigationFilter:
         nav = self._nav
         C = self._dcm_root()
         acc = self._mon["accel"]
-        good = acc.fresh(t) & ~acc.frozen & ~acc.fault
+        good = acc.usable(t)
         if good[self.root]:
             f = self._accel[self.root]
         elif good.any():
@@ -155,15 +205,15 @@ class NavigationFilter:
         rx = self._gps_rows  # the accelerometers' mean over each receiver's fix interval (_gps_differentiate)
         self._acc_int[rx] += self._accel_mean_inertial_ned(t, C) * dt
         self._acc_int_s[rx] += dt
-        # filterpy's predict(u=a) with F = [[I, I dt, 0], [0, I, 0], [0, 0, I]], B = [I dt^2/2; I dt; 0],
-        # Q = diag of the walks (_k_nav_predict)
+        # EKF predict x = F x + B a, P = F P F^T + Q, F = [[I, I dt, 0], [0, I, 0], [0, 0, I]],
+        # B = [I dt^2/2; I dt; 0], Q = diag of the walks (_k_nav_predict)
         _k_nav_predict(nav.x, nav.P, a, dt, NAV_POSITION_WALK_M_SQRT_S ** 2 * dt, NAV_VELOCITY_WALK_M_S_SQRT_S ** 2 * dt,
                        WIND_WALK_M_S_SQRT_S ** 2 * dt, BARO_OFFSET_WALK_M_SQRT_S ** 2 * dt)
         self._gps_update(t, dp, dv)
         self._baro_update(t, dp)
         self._airspeed_update(t, dv)
         air = self._mon["airspeed"]
-        if not (air.fresh(t) & ~air.frozen & ~air.fault).any() and self._gps_usable(t).any():
+        if not air.usable(t).any() and self._gps_usable(t).any():
             x = nav.x  # no pitot: Vdot from the GPS-aided |v - w| (its high-frequency part is accelerometer)
             self._track_airspeed_rate(t, float(np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])))
         if self._mon["mag"].used.any() or t - self._mag_t < SOURCE_HOLD_S:
@@ -172,7 +222,7 @@ class NavigationFilter:
     def _nav_init(self, t: float, dp, dv) -> None:
         """Start from the GPS fixes (reduced to the root), wind from pitot and heading, baro offset."""
         gps = self._mon["gps"]
-        rows = gps.fresh(t) & ~gps.frozen
+        rows = gps.live(t)
         if not rows.any():
             return
         p = (self._gps_p[rows] - dp[rows]).mean(axis=0)
@@ -217,9 +267,8 @@ class NavigationFilter:
         if accept.any():
             gps.used |= accept
             self._gps_differentiate(accept)
-            if not _filterpy_update(nav, z[accept].mean(axis=0), self._H_gps, lambda x: self._H_gps @ x,
-                                    R1 / accept.sum()):
-                gps.fail(accept)
+            self._nav_update(z[accept].mean(axis=0) - self._H_gps @ nav.x, self._H_gps, R1 / accept.sum(), gps,
+                             accept)
 
     def _gps_differentiate(self, rows: np.ndarray) -> None:
         """Advance the velocity derivative of the receivers whose new fix passed its gate (a glitch that
@@ -258,7 +307,7 @@ class NavigationFilter:
         H = np.zeros((1, 9))
         H[0, 2], H[0, 8] = -1.0, 1.0
         h = self._origin[2] - nav.x[2] + nav.x[8]
-        S = (H @ nav.P @ H.T)[0, 0] + self._sh ** 2
+        S = _k_quad(H[0], nav.P) + self._sh ** 2
         accept, diverged = baro.gate(rows, (z - h) ** 2 / S)
         if diverged:  # baro offset lost: re-open it
             nav.x[8] += float((z[rows] - h).mean())
@@ -278,23 +327,17 @@ class NavigationFilter:
         if not rows.any():
             return
         nav = self._nav
-        x = nav.x
-        w3 = np.array([x[6], x[7], 0.0])
-        v_air = x[3:6] + dv - w3
-        V_hat = np.linalg.norm(v_air, axis=1)
-        Vr = V_hat[self.root]
+        # v_air,k = v + dv_k - (w_N, w_E, 0), V_hat,k = |v_air,k|, H = [0, u, -u_N, -u_E, 0] with u the root's
+        # v_air / V_hat, S = H P H^T + sv^2, NIS_k = (V_k - V_hat,k)^2 / S (_k_airspeed_innovation)
+        V_hat, H, nis = np.empty(self.n), np.zeros((1, 9)), np.empty(self.n)
+        Vr = _k_airspeed_innovation(nav.x, dv, nav.P, self._sv ** 2, self.root, V, V_hat, H[0], nis)
         if Vr < MIN_AIRSPEED_M_S:
             return
-        u = v_air[self.root] / Vr
         usable = rows & ~air.fault
         if usable.any():  # the root's (else the mean) pitot airspeed feeds Vdot of the accelerometer model
             v_src = V[self.root] if usable[self.root] else (V - (V_hat - Vr))[usable].mean()
             self._track_airspeed_rate(t, float(v_src))
-        H = np.zeros((1, 9))
-        H[0, 3:6] = u
-        H[0, 6:8] = -u[:2]
-        S = (H @ nav.P @ H.T)[0, 0] + self._sv ** 2
-        accept, diverged = air.gate(rows, (V - V_hat) ** 2 / S)
+        accept, diverged = air.gate(rows, nis)
         if diverged:  # wind lost: re-open it
             nav.P[6:8, :] = 0.0
             nav.P[:, 6:8] = 0.0
@@ -303,9 +346,7 @@ class NavigationFilter:
         if accept.any():
             air.used |= accept
             z = float((V - (V_hat - Vr))[accept].mean())
-            x = nav.x
-            self._nav_update(np.array([z]) - np.array([np.linalg.norm(x[3:6] - [x[6], x[7], 0.0])]), H,
-                             np.array([[self._sv ** 2 / accept.sum()]]), air, accept)
+            self._nav_update(np.array([z - Vr]), H, np.array([[self._sv ** 2 / accept.sum()]]), air, accept)
 
     def _track_airspeed_rate(self, t: float, v_m_s: float) -> None:
         """Dirty derivative Vdot = (V - V_lp) / tau, V_lp the first-order low pass of the airspeed V."""
@@ -331,15 +372,15 @@ class NavigationFilter:
         H = np.zeros((1, 9))
         H[0, 3:6] = e_y
         H[0, 6:8] = -e_y[:2]
-        yaw_var = float((C @ self._att.P[:3, :3] @ C.T)[2, 2])
+        yaw_var = _k_quad(C[2], self._att.P)  # (C P_att C^T)_22
         R = np.array([[V ** 2 * (SIDESLIP_STD_RAD ** 2 + yaw_var)]])
         y = -float(e_y @ v_air)
-        if y ** 2 / ((H @ nav.P @ H.T)[0, 0] + R[0, 0]) > self._gate_1dof:
+        if y ** 2 / (_k_quad(H[0], nav.P) + R[0, 0]) > self._gate_1dof:
             return
         self._nav_update(np.array([0.0]) - H @ nav.x, H, R, None, None)
 
     def _nav_update(self, y, H, R, mon: "_Monitor | None", rows) -> bool:
-        """filterpy's EKF update of the navigation filter with the residual y = z - h(x) given, written
+        """The EKF update of the navigation filter with the residual y = z - h(x) given, written
         out for the hot path (_k_ekf_update, same equations, Joseph form). An update that cannot be
         computed is skipped and faults the rows that fed it."""
         if _k_ekf_update(self._nav.x, self._nav.P, H, R, y):
