@@ -44,6 +44,23 @@ def test_ekf_update_is_the_joseph_form(n, m):
         np.testing.assert_allclose(Pk, 0.5 * (P_ref + P_ref.T), rtol=1e-9, atol=1e-12 * np.abs(P_ref).max())
 
 
+def test_ekf_update_equals_filterpys():
+    """The same update by filterpy's ExtendedKalmanFilter (an independent implementation: the estimator used
+    it before its update was compiled), measurement z = H x + y so that its residual is y."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    for n, m in ((6, 1), (6, 3), (9, 2)):
+        P, R = _spd(n), _spd(m)
+        H, x, y = RNG.normal(size=(m, n)), RNG.normal(size=n), RNG.normal(size=m)
+        ekf = ExtendedKalmanFilter(dim_x=n, dim_z=m)
+        ekf.x, ekf.P = x.copy(), P.copy()
+        ekf.update(H @ x + y, HJacobian=lambda _x: H, Hx=lambda xx: H @ xx, R=R)
+        xk, Pk = x.copy(), P.copy()
+        assert _k_ekf_update(xk, Pk, H, R, y)
+        np.testing.assert_allclose(xk, ekf.x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(Pk, 0.5 * (ekf.P + ekf.P.T), rtol=1e-9, atol=1e-12 * np.abs(ekf.P).max())
+
+
 def test_ekf_update_refuses_a_singular_innovation():
     P, H = np.zeros((6, 6)), np.zeros((3, 6))
     x = RNG.normal(size=6)
