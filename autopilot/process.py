@@ -102,7 +102,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
             signal.signal(s, h)
         if server is not None:
             server.close()
-    log(f"mba autopilot: {reason}; {json.dumps(result['loop'])}; peak RSS {result.get('peak_rss_mib', 0.0):.1f} MiB")
+    log(f"mba autopilot: {reason} (peak RSS {result.get('peak_rss_mib', 0.0):.1f} MiB); {json.dumps(result['loop'])}")
     return result
 
 

@@ -444,8 +444,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         truth_log.close()
         stats["log"] = str(log_path)
     stats["peak_rss_mib"] = round(peak_rss_mib(), 1)
-    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s; link {json.dumps(stats['link'])}; "
-        f"control {json.dumps({'rejected': rejected, 'forged': forged})}; peak RSS {stats['peak_rss_mib']:.1f} MiB")
+    log(f"mba sitl: {reason}; {sim.t_s:.2f} s simulated in {stats['wall_s']:.2f} s, peak RSS {stats['peak_rss_mib']:.1f} "
+        f"MiB; link {json.dumps(stats['link'])}; control {json.dumps({'rejected': rejected, 'forged': forged})}")
     return stats
 
 
