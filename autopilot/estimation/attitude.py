@@ -104,7 +104,7 @@ def _k_mag_innovation(C, A, m, P3, declination, sm2, rows, z, Hk, r_k, nis):
 @njit(cache=True, error_model="numpy")
 def _k_rotate_root(q, v):
     """(q (x) exp(v)) normalised and its DCM, as new arrays (v: rotation vector, rad; exp(v) = (cos a/2,
-    sin(a/2) v / a), a = |v|; the DCM as quat_to_dcm)."""
+    sin(a/2) v / a), a = |v|; the DCM by frames.quat_to_dcm)."""
     a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
     e = np.array([math.cos(0.5 * a), s * v[0], s * v[1], s * v[2]])
@@ -113,17 +113,7 @@ def _k_rotate_root(q, v):
     n = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3])
     for i in range(4):
         p[i] = p[i] / n
-    a, b, c, d = p[0], p[1], p[2], p[3]
-    C = np.empty((3, 3))
-    C[0, 0] = a * a + b * b - c * c - d * d
-    C[0, 1] = 2.0 * (b * c - a * d)
-    C[0, 2] = 2.0 * (b * d + a * c)
-    C[1, 0] = 2.0 * (b * c + a * d)
-    C[1, 1] = a * a - b * b + c * c - d * d
-    C[1, 2] = 2.0 * (c * d - a * b)
-    C[2, 0] = 2.0 * (b * d - a * c)
-    C[2, 1] = 2.0 * (c * d + a * b)
-    C[2, 2] = a * a - b * b - c * c + d * d
+    C = quat_to_dcm(p)
     return p, C
 
 
