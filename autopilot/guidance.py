@@ -21,7 +21,10 @@ Per loop of period dt (discretised exactly for the first-order parts):
   the heading hold in turbulence is unchanged; a stick command is passed at once): fed r - r_cmd, the law
   banks the formation by itself while the yaw rate builds up (hale10: 1.27 rad of bank per rad/s of that
   error at 15 s, 0.8 deg in a turn entry), so an unshaped reference adds to it and the bank, then the yaw
-  rate, overshoots (docs/design-notes.md).
+  rate, overshoots (docs/design-notes.md). Only the entry is lagged so: while |Phi_ff| falls (the turn's
+  stop, a reversal's first half) the lagged share decays toward Phi_ff with BANK_REF_TAU_OUT (0: at once;
+  through 0 first when the sign changes), since a share held up after the heading reference has stopped
+  keeps the formation banked while the turn loop stops the yaw (a skid, the bank overshooting).
   Otherwise (a law without ``e_phi``, e.g. the paper-literal design readings) the paper's bank loop:
   xi_bank = K_P (Phi_cmd - Phi_main) + x_i, dx_i/dt = K_I (Phi_cmd - Phi_main), the same limit; K_P, K_I
   from the summary (``bank_kp``, ``bank_ki``) or K_P = 0, K_I = BANK_K (Eq. 35).
@@ -217,15 +220,22 @@ class OuterLoops:
             v_ref = v_ref + max(-v_lim, min(v_lim, k_e * G * dh / v))
         # the law's bank reference (2-DOF: only the command's turn feed-forward is shaped, the heading
         # feedback never): Phi_ref = Phi_cmd - Phi_ff + LP(Phi_ff), LP a first-order lag of BANK_REF_TAU
-        # (exact), within the bank limit; Phi_cmd itself for a stick command or BANK_REF_TAU = 0
+        # (exact) while |Phi_ff| grows and of BANK_REF_TAU_OUT while it falls, within the bank limit;
+        # Phi_cmd itself for a stick command or BANK_REF_TAU = 0
         tau = self.p["BANK_REF_TAU"]
         if not shape_bank or tau <= 0.0:
             self.ff_lag = None
             bank_ref = bank_cmd
         else:
-            if self.ff_lag is None:
-                self.ff_lag = self.bank_ff
+            ff, lag = self.bank_ff, self.ff_lag
+            if lag is None:
+                lag = ff
+            elif lag * ff < 0.0 or abs(ff) < abs(lag):  # the magnitude falls: decays with BANK_REF_TAU_OUT
+                inner = ff if lag * ff > 0.0 else 0.0  # through 0 first when the sign changes
+                tau_out = self.p["BANK_REF_TAU_OUT"]
+                lag = inner + (lag - inner) * (math.exp(-dt_s / tau_out) if tau_out > 0.0 else 0.0)
             else:
-                self.ff_lag += (1.0 - math.exp(-dt_s / tau)) * (self.bank_ff - self.ff_lag)
+                lag += (1.0 - math.exp(-dt_s / tau)) * (ff - lag)
+            self.ff_lag = lag
             bank_ref = max(-self.bank_lim, min(self.bank_lim, bank_cmd - self.bank_ff + self.ff_lag))
         return OuterCommands(theta_cmd + xi, theta_cmd - xi, v_ref, r_w, theta_cmd, bank_cmd, xi, bank_ref)

@@ -85,6 +85,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "heading feedback is never lagged): the law's own yaw-rate channel banks the formation in a turn "
              "entry, and the sum then overshoots Phi_cmd; 0: Phi_cmd itself. Stick (FBWA) bank commands are "
              "never shaped"),
+    ParamDef("BANK_REF_TAU_OUT", "s", 0.0, 200.0, 0.0, "time constant of the same lag while the turn "
+             "feed-forward's magnitude falls (the turn's stop, a reversal's first half): the lagged share then "
+             "decays toward the feed-forward (toward 0 when its sign changes) with this; 0: it follows at once. "
+             "A lag as long on the stop as on the entry holds the law's bank reference up for BANK_REF_TAU after "
+             "the heading reference has stopped, while the turn loop stops the yaw: a skid"),
     ParamDef("RUDD_DT_K", "N/deg", 0.0, 100.0, 0.0, "yaw allocation: the rudder command beyond the rudder's "
              "travel is flown as differential thrust, this many N (each side, +-) per degree beyond it (the "
              "thrust difference of the same yaw moment; sitl.design.allocation); 0: off (autopilot.allocation)"),

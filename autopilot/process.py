@@ -64,6 +64,12 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     if loop_delay is not None and not realtime:
         raise ValueError("--test-loop-delay throttles the real-time loop: add --realtime")
     vehicle = build_vehicle(af, controller_path=controller_path, state_dir=state_dir, params_file=params_file)
+    if realtime:  # the kernels compiled (or loaded from the numba cache) before the clock starts
+        from .warmup import warm_up
+
+        took, engaged = warm_up(af, vehicle.params, controller_path=controller_path)
+        log(f"mba autopilot: flight code warmed up in {took:.1f} s on synthetic samples"
+            + ("" if engaged else " (its laws did not engage: they compile in flight)"))
     state = vehicle.state_dir
     rate_hz = vehicle.params["SCHED_LOOP_RATE"]  # read-only: FlightCode checked the controller runs at it
     throttle = loop_delay_hook(loop_delay, rate_hz) if loop_delay is not None else None

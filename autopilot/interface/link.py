@@ -300,6 +300,14 @@ class SitlLink(_Endpoint):
         self._frame = frame
         self.stats["frames"] += 1
 
+    def resend_frame(self, attempt: int) -> None:
+        """Send the last frame again as attempt ``attempt`` (> 0; the autopilot counts it a retry and resends
+        its answer, if it has one), e.g. the real-time SITL's first frame until the autopilot answers."""
+        if self._frame is None:
+            raise ValueError("no frame sent yet")
+        self._transmit(self._frame, int(attempt))
+        self.stats["resends"] += 1
+
     def _transmit(self, frame, attempt: int) -> None:
         frame_no, t_us, messages = frame
         self._send([*messages, dialect.MAVLink_mba_frame_message(frame_no, t_us, len(messages), attempt, self.token)])

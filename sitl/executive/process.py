@@ -315,6 +315,36 @@ class ControlChannel:
         self.sock.close()
 
 
+FIRST_ANSWER_WAIT_S = 120.0
+"""Real time: the longest the SITL holds its first frame for the autopilot's first answer (s; at least the
+link's timeout). The autopilot compiles its kernels before its clock starts (:mod:`autopilot.warmup`): tens
+of seconds on an empty numba cache, about a second on a warm one."""
+FIRST_FRAME_RESEND_S = 0.1
+"""Real time: the period (s) at which the held first frame is resent until the autopilot answers."""
+
+
+def _first_answer(link, wait_s: float, stopped, log):
+    """Real time: resend the first frame every FIRST_FRAME_RESEND_S until the autopilot's first commands arrive
+    (returned) or ``wait_s`` passes (None; the clock then starts anyway, announced): a paced flight does not
+    fly on uncontrolled through the autopilot's start-up."""
+    start, attempt = time.monotonic(), 0
+    while not stopped() and time.monotonic() - start < wait_s:
+        if attempt:
+            link.resend_frame(min(attempt, 255))  # MBA_FRAME.attempt is a uint8
+        attempt += 1
+        resend_at = time.monotonic() + FIRST_FRAME_RESEND_S
+        while time.monotonic() < resend_at:
+            cm = link.poll_commands()
+            if cm is not None:
+                if time.monotonic() - start > 1.0:
+                    log(f"mba sitl: the autopilot answered after {time.monotonic() - start:.1f} s; the clock starts")
+                return cm
+            time.sleep(0.002)
+    if not stopped():
+        log(f"mba sitl: no answer from the autopilot in {wait_s:g} s; the clock starts anyway")
+    return None
+
+
 def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int = 0,
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
         peer=(HOST, 9003), control_port: int | None = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
@@ -399,7 +429,11 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
                 commands = _commands(cm, af.n, commands)
             else:
                 exchange(frame, t_us, msgs)
-                cm = link.poll_commands()
+                if frame == 0:  # the clock starts when the autopilot answers (its start-up is not flown through)
+                    cm = _first_answer(link, max(timeout_s, FIRST_ANSWER_WAIT_S), lambda: stop["flag"], log)
+                    t_wall0 = time.monotonic()
+                else:
+                    cm = link.poll_commands()
                 if cm is not None:
                     commands = _commands(cm, af.n, commands)
                 target = t_wall0 + (sim.t_s + sim.dt_s) / speedup

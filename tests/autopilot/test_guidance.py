@@ -263,6 +263,48 @@ def test_the_bank_reference_lags_only_the_turn_feed_forward_and_never_a_stick_co
     assert c.bank_ref == phi
 
 
+def test_the_bank_references_lag_unwinds_with_bank_ref_tau_out_when_the_feed_forward_falls():
+    """BANK_REF_TAU_OUT: once the turn feed-forward Phi_ff falls (the turn's stop), its lagged share decays
+    toward it as exp(-t / tau_out) (closed form of the exact first-order step), at once for tau_out = 0; a
+    sign change (a reversal) takes it through 0 first, and the new turn's share then rises with BANK_REF_TAU
+    again; tau_out = tau is the symmetric lag."""
+    v, dt, tau = 33.15, 0.01, 30.0
+    G = 9.80665
+
+    def fly(tau_out, rates_deg_s, steps):
+        p = ParamStore()
+        p.set("BANK_REF_TAU", tau)
+        p.set("BANK_REF_TAU_OUT", tau_out)
+        ol = OuterLoops(p, 0.05, HALF_SPAN, bank_held=True, yaw_kp=-10.0, yaw_ki=0.0, yaw_ff=-0.85)
+        kw = dict(airspeed_m_s=v, theta_cmd=0.05, airspeed_cmd=v)
+        psi, out = 0.0, []
+        ol.bank_command(psi, psi, v, dt)
+        for r_deg, n in zip(rates_deg_s, steps):
+            for _ in range(n):
+                psi += math.radians(r_deg) * dt
+                phi = ol.bank_command(psi, psi, v, dt)  # no heading error: Phi_cmd = Phi_ff
+                c = ol.step(dt, yaw_rate=0.0, bank=0.0, bank_cmd=phi, **kw)
+                out.append((phi, c.bank_ref - phi + ol.bank_ff, ol.bank_ff))  # (Phi_cmd, LP(Phi_ff), Phi_ff)
+        return out
+
+    ff = lambda r_deg: ParamStore()["HDG_FF"] * math.atan(math.radians(r_deg) * v / G)
+    n_in, n_out = 6000, 1000  # 60 s at 0.6 deg/s, then 10 s at 0.2 deg/s
+    for tau_out in (0.0, 5.0, tau):
+        out = fly(tau_out, (0.0, 0.6, 0.2), (10, n_in, n_out))[10:]  # at rest first: the lag starts at 0
+        lag_in = out[n_in - 1][1]
+        assert lag_in == pytest.approx(ff(0.6) * (1.0 - math.exp(-n_in * dt / tau)), rel=1e-3)
+        for k in (1, 300, 999):
+            lag = out[n_in + k][1]
+            if tau_out == 0.0:
+                assert lag == pytest.approx(ff(0.2), rel=1e-9)
+            else:  # lag_in (1.75 deg) is above ff(0.2) (0.68 deg): it decays toward it all along
+                want = ff(0.2) + (lag_in - ff(0.2)) * math.exp(-(k + 1) * dt / tau_out)
+                assert lag == pytest.approx(want, rel=1e-6)
+    out = fly(0.0, (0.0, 0.6, -0.6), (10, n_in, 1000))[10:]  # a reversal: through 0, then the new turn's lag from 0
+    lag = out[n_in + 999][1]
+    assert lag == pytest.approx(ff(-0.6) * (1.0 - math.exp(-1000 * dt / tau)), rel=1e-3)
+
+
 def test_the_turn_loop_integrates_only_within_yaw_i_band():
     """YAW_I_BAND: beyond the band the integrator holds (xi = ff + kp e_r exactly), within it it integrates
     ki e_r dt; 0: always. The proportional part and the feed-forward are the same either way."""

@@ -282,13 +282,15 @@ LIVE_CHANGES = {
     "FS_POS_TIMEOUT": 10.0, "FS_GCS_ACTION": 2, "INITIAL_MODE": 12, "LOITER_CCW": 1, "RTL_ALT": 100.0,
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
     "ALT_RATE_MAX": 0.0, "TECS_SPDWEIGHT": 1.0, "TECS_THR_HGT": 1.0, "TECS_THR_HDOT": 10.0, "TECS_THR_VLIM": 0.5, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0,
-    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6, "BANK_REF_TAU": 5.0, "YAW_I_BAND": 0.01}
+    "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6, "BANK_REF_TAU": 5.0, "YAW_I_BAND": 0.01,
+    "BANK_REF_TAU_OUT": 20.0}
 _ALLOC = {"RUDD_DT_K", "RUDD_DT_MAX", "RUDD_DT_TRAVEL"}  # act only when both K and MAX are set
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
           "TURN_V_FF", "AIRSPD_DEC", "YAW_RATE_MAX", "AIRSPD_MARGIN", "TECS_SPDWEIGHT", "TECS_THR_HGT",
-          "TECS_THR_HDOT", "TECS_THR_VLIM", "BANK_REF_TAU", "YAW_I_BAND"}
+          "TECS_THR_HDOT", "TECS_THR_VLIM", "BANK_REF_TAU", "YAW_I_BAND", "BANK_REF_TAU_OUT"}
 _NEEDS_THR_HGT = {"TECS_THR_HDOT", "TECS_THR_VLIM"}  # act through TECS_THR_HGT (0 by default)
+_NEEDS_REF_TAU = {"BANK_REF_TAU_OUT"}  # acts only with a bank-reference lag (BANK_REF_TAU, 0 by default)
 
 
 def test_every_live_parameter_has_a_behaviour_probe():
@@ -314,6 +316,8 @@ def test_each_live_parameter_changes_behaviour(feed, name):
         p = ParamStore()
         if name in _NEEDS_THR_HGT:
             p.set("TECS_THR_HGT", 1.0)
+        if name in _NEEDS_REF_TAU:
+            p.set("BANK_REF_TAU", 5.0)
         if name in _ALLOC:
             p.set("RUDD_DT_K", 1.0)
             p.set("RUDD_DT_MAX", 0.5)

@@ -198,3 +198,33 @@ def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
     assert proc.returncode == 0, err
     assert t_first is not None and t_last is not None, "frames 100 and 299 did not arrive"
     assert 0.3 < t_last - t_first < 2.0  # 0.375 s nominal; never faster than the pacing allows
+
+
+def test_realtime_mode_holds_its_first_frame_until_the_autopilot_answers(tmp_path):
+    """--realtime: the SITL resends frame 0 (attempt 1, 2, ...) every FIRST_FRAME_RESEND_S and sends no
+    later frame until the autopilot's first commands arrive, however long its start-up (here 1 s without an
+    answer); from that answer the clock runs: frames 1..100 (1 s simulated at x4) follow in about 0.25 s."""
+    from sitl.executive.process import FIRST_FRAME_RESEND_S
+
+    proc, sitl_port, ap_port = start_sitl(tmp_path, "--realtime", "--speedup", "4", "--duration", "2.0")
+    try:
+        with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
+            fr = ap.receive_frame(60.0)
+            assert fr is not None and fr.frame_no == 0
+            silent_until = time.monotonic() + 1.0  # the autopilot's start-up: frames read, none answered
+            while (left := silent_until - time.monotonic()) > 0:
+                later = ap.receive_frame(left)
+                assert later is None, f"frame {later.frame_no} sent before the first answer"
+            assert ap.stats["retries"] >= 0.5 / FIRST_FRAME_RESEND_S, ap.stats  # frame 0 resent meanwhile
+            ap.send_commands(0, fr.t_us, TRIM)
+            t_answer = time.monotonic()
+            for k in range(1, 101):
+                fr = ap.receive_frame(10.0)
+                assert fr is not None and fr.frame_no == k
+                ap.send_commands(fr.frame_no, fr.t_us, TRIM)
+            t_100 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 0, err
+    assert 0.2 < t_100 - t_answer < 1.5  # 0.25 s nominal: the clock started at the answer, not at frame 0
