@@ -349,18 +349,27 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
         peer=(HOST, 9003), control_port: int | None = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
         log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, pipe=None,
-        answer=None, handle_signals: bool = True, log=print) -> dict:
+        answer=None, handle_signals: bool = True, pipelined: bool = False, log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM.
 
     In one process (:mod:`sitl.jobs.inprocess`): ``pipe`` (an in-memory
     :class:`autopilot.interface.link.MemoryPipe`) instead of the UDP socket, ``answer()`` called after every
     frame is sent, before its commands are awaited (the autopilot's loop on the other end of the pipe;
     lockstep only), ``control_port`` None (no control channel) and ``handle_signals`` False (a worker
-    thread cannot install signal handlers)."""
+    thread cannot install signal handlers).
+
+    ``pipelined`` (lockstep only): frame k is sent, then the plant steps from k to k + 1 with the commands
+    that answered frame k - 1 (the trim's before the first answer) and samples frame k + 1, while the
+    autopilot computes frame k's commands; they are awaited after that and act over [k + 1, k + 2]. One
+    frame of delay (dt), as on hardware where the commands of a loop leave at its end; the two processes
+    use the two cores; deterministic as the plain lockstep (each step's commands are fixed by the frames
+    before it, whatever the timing). The truth log records the commands each step used."""
     if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
         raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
     if answer is not None and not lockstep:
         raise ValueError("an in-process autopilot (answer) flies in lockstep only")
+    if pipelined and not lockstep:
+        raise ValueError("a pipelined lockstep is a lockstep: drop --realtime")
     sim = Simulator(af, seed=seed, scenario=scenario)
     truth_every_steps(sim, truth_rate_hz)  # refuse a bad rate before binding anything
     duration = duration_s if duration_s is not None else (scenario.duration_s if scenario else None)
@@ -405,8 +414,14 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
             answer()
         return link.wait_commands(frame_no) if lockstep else None
 
+    def next_frame():
+        """The sensor and truth messages of the present state, and its time (us)."""
+        msgs = sensor_messages(mav, sim, sim.sample_sensors()) + truth_messages(mav, sim, truth_rate_hz)
+        return msgs, int(round(sim.t_s * 1e6))
+
     try:
         frame = 0
+        ahead = None  # pipelined: the next frame, sampled while the autopilot computed the last one's commands
         while not stop["flag"] and (duration is None or sim.t_s < duration - 1e-9):
             released = True
             while released and lockstep and control is not None and control.due_hold(sim.t_s):
@@ -417,9 +432,34 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
             for ev in control.poll() if control is not None else ():
                 sim._events.append(ev)
                 sim._events.sort(key=lambda e: e.t_s)
-            samples = sim.sample_sensors()
-            msgs = sensor_messages(mav, sim, samples) + truth_messages(mav, sim, truth_rate_hz)
-            t_us = int(round(sim.t_s * 1e6))
+            msgs, t_us = ahead if ahead is not None else next_frame()
+            ahead = None
+            if pipelined:  # frame k sent; the plant steps with the commands of frame k - 1 meanwhile
+                link.send_frame(frame, t_us, msgs)
+                if answer is not None:
+                    answer()
+                if log_path:
+                    truth_log.record(sim.truth, commands)
+                try:
+                    sim.step(commands)
+                    dep = departure.check(sim)
+                except (ValueError, FloatingPointError) as exc:
+                    dep = departure.from_error(sim.t_s, exc)
+                if dep is None and (duration is None or sim.t_s < duration - 1e-9):
+                    ahead = next_frame()
+                try:
+                    commands = _commands(link.wait_commands(frame), af.n, commands)
+                except LinkTimeout as exc:
+                    reason = str(exc)
+                    break
+                frame += 1
+                if dep is not None:
+                    reason = dep.text
+                    log(f"mba sitl: {reason}")
+                    _announce(link, exchange, sim, frame, dep)
+                    truth_log.departure = dep.as_dict()
+                    break
+                continue
             if lockstep:
                 try:
                     cm = exchange(frame, t_us, msgs)
@@ -520,6 +560,8 @@ def main_from_args(args) -> int:
 
     if args.speedup is not None and not args.realtime:
         raise UsageError("--speedup paces real time only: it is ignored in lockstep (add --realtime, or drop it)")
+    if args.pipelined and args.realtime:
+        raise UsageError("--pipelined is a lockstep mode: drop --realtime")
     from autopilot.interface.link_key import LinkKeyError, load_link_key
 
     try:
@@ -531,7 +573,8 @@ def main_from_args(args) -> int:
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, resend_s=args.resend, log_path=args.log,
-                truth_rate_hz=args.truth_rate, link_token=token, log=lambda s: print(s, file=sys.stderr, flush=True))
+                truth_rate_hz=args.truth_rate, link_token=token, pipelined=args.pipelined,
+                log=lambda s: print(s, file=sys.stderr, flush=True))
     return exit_status(stats)
 
 
@@ -572,6 +615,9 @@ def add_arguments(p) -> None:
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="physics waits for the autopilot (default)")
     mode.add_argument("--realtime", action="store_true", help="paced to the wall clock times --speedup")
+    p.add_argument("--pipelined", action="store_true", help="lockstep, the plant stepping while the autopilot "
+                   "computes: the commands answering frame k act from frame k + 1 on (one frame of delay, as on "
+                   "hardware; deterministic)")
     p.add_argument("--speedup", type=at.speedup, default=None,
                    help=f"real-time pacing factor, > 0 and <= {at.MAX_SPEEDUP:g} (--realtime only; default 1)")
     p.add_argument("--seed", type=at.int_at_least(0), default=None, help="random seed (sensors, turbulence)")

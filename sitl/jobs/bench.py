@@ -376,14 +376,22 @@ def bench_autopilot(airframe: str = "hale10", compute_s: float = 20.0, jitter_s:
 def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: int = 200) -> list[dict]:
     """Both processes in lockstep with MAVLink and a ground station (``mba fly``'s set-up): simulated
     seconds per wall second once the laws are engaged, and the ground-station command latency
-    (COMMAND_LONG GET_MESSAGE_INTERVAL to its COMMAND_ACK, wall time)."""
+    (COMMAND_LONG GET_MESSAGE_INTERVAL to its COMMAND_ACK, wall time); then the same window in the
+    pipelined lockstep (``mba sitl --pipelined``: the plant steps while the autopilot computes)."""
+    rows = _closed_loop(airframe, sim_s, commands, pipelined=False)
+    piped = _closed_loop(airframe, sim_s, 0, pipelined=True)
+    return rows[:1] + [dict(piped[0], case=piped[0]["case"].replace("lockstep", "pipelined lockstep"))] + rows[1:]
+
+
+def _closed_loop(airframe: str, sim_s: float, commands: int, pipelined: bool) -> list[dict]:
     import tempfile
 
     from sitl.jobs.fly import FlightProcesses
     from autopilot.interface.mavlink import dialect as d
 
     with tempfile.TemporaryDirectory(prefix="mba-bench-") as tmp:
-        with FlightProcesses(airframe, Path(tmp), duration_s=sim_s + 60.0, truth_log=False, wait=False) as fp:
+        with FlightProcesses(airframe, Path(tmp), duration_s=sim_s + 60.0, truth_log=False, wait=False,
+                             pipelined=pipelined) as fp:
             g = fp.gcs
             g.wait_heartbeat(120.0)
             g.wait_ready(120.0)
@@ -397,9 +405,9 @@ def bench_closed_loop(airframe: str = "hale10", sim_s: float = 60.0, commands: i
                 lat.append(time.perf_counter() - t0)
         rss = {"autopilot": fp.autopilot_stats.get("peak_rss_mib", float("nan")),
                "SITL": _logged_peak_rss_mib(Path(tmp) / "sitl.log")}
-    lat_ms = np.asarray(lat) * 1e3
+    lat_ms = np.asarray(lat if lat else [math.nan]) * 1e3
     return [{"case": f"closed loop, lockstep, 2 processes + GCS, {sim_s:g} s simulated", "value": round(speed, 2),
-             "unit": "x real time", "target": ">= 20"},
+             "unit": "x real time", "target": {"hale10": ">= 50", "demo3": ">= 100"}.get(airframe, "-")},
             {"case": f"GCS command latency p50 ({commands} COMMAND_LONG)", "value": round(float(np.median(lat_ms)), 2),
              "unit": "ms", "target": "-"},
             {"case": "GCS command latency p99", "value": round(float(np.percentile(lat_ms, 99)), 2), "unit": "ms",

@@ -176,7 +176,7 @@ class FlightProcesses:
     def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
                  realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
                  extra_autopilot_args=(), wait: bool = True, aero: str | None = None,
-                 plant_airframe: str | None = None):
+                 plant_airframe: str | None = None, pipelined: bool = False):
         from sitl.jobs.autotest import GroundStation
 
         self.run_dir = Path(run_dir)
@@ -194,6 +194,10 @@ class FlightProcesses:
         if truth_log:
             self.sitl_cmd += ["--log", str(self.run_dir / TRUTH_FILE)]
         self.sitl_cmd += ["--realtime", "--speedup", f"{speedup or 1.0:g}"] if realtime or speedup else ["--lockstep"]
+        if pipelined:
+            if realtime or speedup:
+                raise ValueError("a pipelined lockstep is a lockstep: no --realtime or --speedup")
+            self.sitl_cmd += ["--pipelined"]
         if scenario_file:
             self.sitl_cmd += ["--scenario", str(scenario_file)]
         if aero:
@@ -242,13 +246,15 @@ class FlightProcesses:
 def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str | None = None,
         out: str | None = None, realtime: bool = False, speedup: float | None = None, seed: int = 1,
         duration_s: float | None = None, report: bool = True, controller: str | None = None, aero: str | None = None,
-        plant_airframe: str | None = None, engine: str = "processes", log=print, show_progress: bool = False) -> dict:
+        plant_airframe: str | None = None, engine: str = "processes", log=print, show_progress: bool = False,
+        pipelined: bool = False) -> dict:
     """Fly one scenario or mission; returns the summary (also written to ``out/summary.json``; ``run_dir`` and
     ``report`` absolute). ``show_progress``: the progress bar on stderr (:class:`Progress`).
     ``engine``: one of :data:`ENGINES` ('inprocess': lockstep, no mission and no ground-station commands).
     ``controller``: a controller file for the autopilot (default params/controllers/AIRFRAME.npz); ``aero``:
     the plant's aerodynamic model ('linear' | 'polar'; default the scenario's, else the airframe's);
-    ``plant_airframe``: an airframe file for the SITL only (a perturbed plant; the autopilot keeps ``airframe``)."""
+    ``plant_airframe``: an airframe file for the SITL only (a perturbed plant; the autopilot keeps ``airframe``);
+    ``pipelined``: the SITL's pipelined lockstep (one frame of command delay; processes engine, lockstep only)."""
     from sitl.jobs import report as rep
     from sitl.executive.scenario import load_scenario
 
@@ -268,6 +274,8 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
     flown: list[FlownCommand] = []
     script_error = None
     aero = aero or (scen.aero if scen is not None else None) or af.aero_model
+    if pipelined and (realtime or speedup or engine != "processes"):
+        raise UsageError("--pipelined is the processes engine's lockstep: no --realtime, --speedup or --engine inprocess")
     if engine == "inprocess":
         if mission or commands or realtime or speedup:
             what = "a mission" if mission else f"{len(commands)} ground-station command(s) of {scen_file}" \
@@ -285,7 +293,7 @@ def fly(airframe: str = "hale10", *, scenario: str | None = None, mission: str |
         flight = _fly_processes(airframe, run_dir, duration, af=af, scen_file=scen_file, scen_name=scen_name,
                                 commands=commands, mission=mission, realtime=realtime, speedup=speedup, seed=seed,
                                 controller=controller, aero=aero, plant_airframe=plant_airframe, log=log,
-                                show_progress=show_progress)
+                                show_progress=show_progress, pipelined=pipelined)
         flown, script_error = flight["flown"], flight["script_error"]
     if report and show_progress:
         log("mba fly: writing the report (metrics and plots) ...")
@@ -329,14 +337,15 @@ def _truth_rows(path: Path) -> int:
 
 
 def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_file, scen_name, commands, mission,
-                   realtime, speedup, seed, controller, aero, plant_airframe, log, show_progress) -> dict:
+                   realtime, speedup, seed, controller, aero, plant_airframe, log, show_progress,
+                   pipelined=False) -> dict:
     """The flight on the two processes with the scripted ground station (:class:`FlightProcesses`): what
     :func:`fly` summarises (``flown`` commands, ``script_error``, exits, statistics, STATUSTEXTs, ``wall_s``)."""
     flown: list[FlownCommand] = []
     script_error = None
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
                          seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
-                         aero=aero, plant_airframe=plant_airframe)
+                         aero=aero, plant_airframe=plant_airframe, pipelined=pipelined)
     progress = Progress(duration, len(commands) + (1 if mission else 0), enabled=show_progress)
     try:
         with fp:
@@ -488,7 +497,7 @@ def main_from_args(args) -> int:
         args.out = args.out or str(Path(args.case) / f"refly-{time.strftime('%Y%m%d-%H%M%S')}")
     s = fly(kw.pop("airframe"), mission=args.mission, out=args.out, realtime=args.realtime, speedup=args.speedup,
             duration_s=args.duration, engine=args.engine, log=(lambda s: None) if args.json else print,
-            show_progress=not args.json, **kw)
+            show_progress=not args.json, pipelined=args.pipelined, **kw)
     if args.json:
         print(json.dumps(s, default=_jsonable))
     else:
@@ -521,6 +530,8 @@ def add_arguments(p) -> None:
     pace.add_argument("--speedup", type=at.speedup,
                       help=f"pace the SITL at this multiple of real time (> 0, <= {at.MAX_SPEEDUP:g})")
     pace.add_argument("--realtime", action="store_true", help="1x wall clock; ground-station ports 14550/14540 open")
+    p.add_argument("--pipelined", action="store_true", help="the SITL's pipelined lockstep: the plant steps while "
+                   "the autopilot computes, its commands act one frame later (mba sitl --pipelined)")
     p.add_argument("--out", help="run folder (default runs/AIRFRAME-SCENARIO-TIME)")
     p.add_argument("--seed", type=at.int_at_least(0), default=1, help="random seed of sensors and turbulence")
     p.add_argument("--duration", type=at.positive, help="simulated seconds (default: the scenario's)")

@@ -56,12 +56,12 @@ def start_sitl(tmp_path, *extra, ctl_port=None):
     return proc, sitl_port, ap_port
 
 
-def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
+def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7, mode=()):
     """Run the SITL in lockstep against the stand-in autopilot; returns (log arrays, frames seen, stderr)."""
     scn = tmp_path / "scn.toml"
     scn.write_text(SCENARIO)
-    log = tmp_path / f"truth_{answer_delay_s}.npz"
-    extra = ["--duration", str(duration_s), "--seed", str(seed), "--log", str(log), "--timeout", "5"]
+    log = tmp_path / f"truth_{answer_delay_s}{''.join(mode)}.npz"
+    extra = ["--duration", str(duration_s), "--seed", str(seed), "--log", str(log), "--timeout", "5", *mode]
     if scenario:
         extra += ["--scenario", str(scn)]
     proc, sitl_port, ap_port = start_sitl(tmp_path, *extra)
@@ -100,6 +100,16 @@ def test_lockstep_truth_log_is_bit_identical_at_two_speeds(tmp_path):
     assert np.ptp(a["q"][:, 7:]) > 1e-4
     c, _, _ = fly(tmp_path, 3.0, seed=8)
     assert not np.array_equal(a["q"], c["q"])  # another seed, other turbulence
+
+
+def test_pipelined_lockstep_truth_log_is_bit_identical_at_two_speeds(tmp_path):
+    """--pipelined keeps the lockstep's determinism: a slowed autopilot changes nothing in the truth log."""
+    a, frames_a, _ = fly(tmp_path, 3.0, mode=("--pipelined",))
+    b, frames_b, _ = fly(tmp_path, 3.0, answer_delay_s=0.002, mode=("--pipelined",))
+    assert len(frames_a) == len(frames_b) == 300
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    assert np.abs(a["wind_ned_m_s"][:, :, 2]).max() > 1.0
 
 
 def test_scheduled_dropout_appears_in_the_sensor_stream_at_its_time(tmp_path):
@@ -228,3 +238,38 @@ def test_realtime_mode_holds_its_first_frame_until_the_autopilot_answers(tmp_pat
         stop(proc)
     assert proc.returncode == 0, err
     assert 0.2 < t_100 - t_answer < 1.5  # 0.25 s nominal: the clock started at the answer, not at frame 0
+
+
+def _fly_answering_with_frame_numbers(tmp_path, name, *extra):
+    """Lockstep SITL (demo3, 1 s, truth log every frame) against a stand-in autopilot that answers frame k with
+    the trim plus k * 1e-4 rad on the first channel; returns the logged commands (rows, channels)."""
+    log = tmp_path / f"{name}.npz"
+    proc, sitl_port, ap_port = start_sitl(tmp_path, "--duration", "1.0", "--log", str(log), "--timeout", "5", *extra)
+    try:
+        with AutopilotLink(("127.0.0.1", ap_port), ("127.0.0.1", sitl_port)) as ap:
+            first = True
+            while (fr := ap.receive_frame(60.0 if first else 10.0)) is not None:  # the first waits for numba
+                first = False
+                u = np.array(TRIM, float)
+                u[0] += fr.frame_no * 1e-4
+                ap.send_commands(fr.frame_no, fr.t_us, u)
+                if fr.t_us >= 990_000:
+                    break
+        _, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 0, err
+    with np.load(log) as data:
+        return data["commands"]
+
+
+def test_the_pipelined_lockstep_applies_each_answer_one_frame_later(tmp_path):
+    """--pipelined: the step from frame k to k + 1 uses the answer to frame k - 1 (the trim for the first),
+    the plain lockstep the answer to frame k itself (the stand-in encodes k in its commands)."""
+    plain = _fly_answering_with_frame_numbers(tmp_path, "plain")
+    piped = _fly_answering_with_frame_numbers(tmp_path, "piped", "--pipelined")
+    k = np.arange(plain.shape[0])
+    assert np.allclose(plain[:, 0] - TRIM[0], k * 1e-4, atol=1e-7)
+    assert piped.shape == plain.shape
+    assert piped[0, 0] == pytest.approx(TRIM[0], abs=1e-7)
+    assert np.allclose(piped[1:, 0] - TRIM[0], (k[1:] - 1) * 1e-4, atol=1e-7)
