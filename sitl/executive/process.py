@@ -193,7 +193,9 @@ class ControlChannel:
     has it taken by the autopilot before that frame's loop, whatever the wall-clock timing (``mba fly``
     flies its scenario commands so in lockstep). A release while nothing is held is refused (counted)."""
 
-    def __init__(self, port: int, n_aircraft: int, root: int, token: int = 0):
+    def __init__(self, port: int, n_aircraft: int, root: int, token: int = 0, holds=()):
+        """``holds``: (simulation time s, acknowledgement port on 127.0.0.1) of holds set at start (``mba sitl
+        --hold``), so that a hold early in the flight cannot arrive after its time."""
         self.token = token
         self.forged = 0
         """Events without the link token (a SITL started with a key)."""
@@ -205,7 +207,7 @@ class ControlChannel:
         self.n = n_aircraft
         self.root = root
         self.rejected = 0
-        self.holds: list[tuple[float, tuple]] = []
+        self.holds: list[tuple[float, tuple]] = sorted((float(t), (HOST, int(p))) for t, p in holds)
         """Pending holds: (simulation time s, sender address), in time order."""
         self._pending: list[Event] = []  # events that arrived while held
         self._released = False
@@ -349,7 +351,7 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         scenario: Scenario | None = None, duration_s: float | None = None, bind=(HOST, 9002),
         peer=(HOST, 9003), control_port: int | None = CONTROL_PORT, timeout_s: float = 10.0, resend_s: float = 1.0,
         log_path: str | None = None, truth_rate_hz: float = TRUTH_RATE_HZ, link_token: int = 0, pipe=None,
-        answer=None, handle_signals: bool = True, pipelined: bool = False, log=print) -> dict:
+        answer=None, handle_signals: bool = True, pipelined: bool = False, holds=(), log=print) -> dict:
     """Run the SITL until ``duration_s`` (or the scenario's), the autopilot goes away, or SIGINT/SIGTERM.
 
     In one process (:mod:`sitl.jobs.inprocess`): ``pipe`` (an in-memory
@@ -363,7 +365,10 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
     autopilot computes frame k's commands; they are awaited after that and act over [k + 1, k + 2]. One
     frame of delay (dt), as on hardware where the commands of a loop leave at its end; the two processes
     use the two cores; deterministic as the plain lockstep (each step's commands are fixed by the frames
-    before it, whatever the timing). The truth log records the commands each step used."""
+    before it, whatever the timing). The truth log records the commands each step used.
+
+    ``holds``: lockstep holds set at start, (simulation time s, 127.0.0.1 port their acknowledgement goes to)
+    (:class:`ControlChannel`)."""
     if not lockstep and not (math.isfinite(speedup) and speedup > 0.0):
         raise ValueError(f"speed-up {speedup!r}: must be finite and > 0")
     if answer is not None and not lockstep:
@@ -389,7 +394,8 @@ def run(af: Airframe, *, lockstep: bool = True, speedup: float = 1.0, seed: int 
         truth_log.close()
         raise OSError(f"cannot bind the SITL link to {bind[0]}:{bind[1]}: {exc.strerror}") from None
     try:
-        control = None if control_port is None else ControlChannel(control_port, af.n, af.root_index, link_token)
+        control = None if control_port is None else ControlChannel(control_port, af.n, af.root_index, link_token,
+                                                                   holds if lockstep else ())
     except OSError as exc:
         link.close()
         truth_log.close()
@@ -573,7 +579,7 @@ def main_from_args(args) -> int:
     stats = run(af, lockstep=not args.realtime, speedup=args.speedup or 1.0, seed=seed, scenario=scen,
                 duration_s=args.duration, bind=args.bind, peer=args.autopilot,
                 control_port=args.control_port, timeout_s=args.timeout, resend_s=args.resend, log_path=args.log,
-                truth_rate_hz=args.truth_rate, link_token=token, pipelined=args.pipelined,
+                truth_rate_hz=args.truth_rate, link_token=token, pipelined=args.pipelined, holds=args.hold,
                 log=lambda s: print(s, file=sys.stderr, flush=True))
     return exit_status(stats)
 
@@ -595,6 +601,19 @@ def _truth_rate(text: str) -> float:
     if rate > 100.0 + 1e-9:
         raise argparse.ArgumentTypeError(f"{text}: at most the physics rate, 100 Hz")
     return rate
+
+
+def _hold(text: str) -> tuple[float, int]:
+    import argparse
+
+    t, sep, port = text.partition("@")
+    try:
+        t_s, p = float(t), int(port)
+    except ValueError:
+        t_s, p = math.nan, -1
+    if not sep or not (math.isfinite(t_s) and t_s >= 0.0) or not 1 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"{text}: T@PORT, T >= 0 s of simulation time, PORT 1..65535")
+    return t_s, p
 
 
 def _log_path(text: str) -> str:
@@ -634,6 +653,10 @@ def add_arguments(p) -> None:
                    "or .npz (converted at the end); sitl.executive.truthlog")
     p.add_argument("--truth-rate", type=_truth_rate, default=TRUTH_RATE_HZ,
                    help=f"MBA_TRUTH snapshot rate in Hz (default {TRUTH_RATE_HZ:g}; 100 = every frame)")
+    p.add_argument("--hold", type=_hold, action="append", default=[], metavar="T@PORT",
+                   help="lockstep: hold before the first frame at or after T s of simulation time until a release, "
+                        "acknowledged to 127.0.0.1:PORT (as an MBA_SIM_EVENT HOLD on the control port, but set at "
+                        "start); repeatable")
     p.add_argument("--resend", type=at.positive, default=1.0, help="lockstep: seconds without an answer before a "
                    "frame is sent again (default 1)")
     p.add_argument("--link-key", help="link key file (mode 0600, written by mba fly): authenticates the link and "

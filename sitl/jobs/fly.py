@@ -176,7 +176,7 @@ class FlightProcesses:
     def __init__(self, airframe: str, run_dir: Path, duration_s: float, *, scenario_file: Path | None = None,
                  realtime: bool = False, speedup: float | None = None, seed: int = 1, truth_log: bool = True,
                  extra_autopilot_args=(), wait: bool = True, aero: str | None = None,
-                 plant_airframe: str | None = None, pipelined: bool = False):
+                 plant_airframe: str | None = None, pipelined: bool = False, holds_at=()):
         from sitl.jobs.autotest import GroundStation
 
         self.run_dir = Path(run_dir)
@@ -210,7 +210,11 @@ class FlightProcesses:
             self.ap_cmd += ["--realtime", "--gcs", "udpout:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14540"]
         self.gcs = GroundStation(f"udpin:127.0.0.1:{p_gcs}", wall_timeout_s=max(120.0, 4 * duration_s))
         self.holds = None if realtime or speedup else SitlHolds(p_ctl, self.link_token)
-        """Lockstep breakpoints on the SITL's control port (:mod:`sitl.jobs.holds`); None in real time."""
+        """Lockstep breakpoints on the SITL's control port (:mod:`sitl.jobs.holds`); None in real time.
+        ``holds_at``: hold times (s) set on the SITL's command line (lockstep), for holds too early in the
+        flight to be requested over the control port in time."""
+        if self.holds is not None:
+            self.sitl_cmd += [a for t in holds_at for a in ("--hold", f"{float(t):g}@{self.holds.ack_port}")]
         self.sitl = self.autopilot = None
         self.sitl_exit = self.autopilot_exit = None
         self.autopilot_stats: dict = {}
@@ -345,7 +349,8 @@ def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_fi
     script_error = None
     fp = FlightProcesses(airframe, run_dir, duration, scenario_file=scen_file, realtime=realtime, speedup=speedup,
                          seed=seed, extra_autopilot_args=("--controller", str(controller)) if controller else (),
-                         aero=aero, plant_airframe=plant_airframe, pipelined=pipelined)
+                         aero=aero, plant_airframe=plant_airframe, pipelined=pipelined,
+                         holds_at=(MISSION_HOLD_S,) if mission else ())
     progress = Progress(duration, len(commands) + (1 if mission else 0), enabled=show_progress)
     try:
         with fp:
@@ -355,9 +360,11 @@ def _fly_processes(airframe: str, run_dir: Path, duration: float, *, af, scen_fi
             progress.start(lambda: fp.gcs.sim_time_s)
             try:
                 fp.gcs.wait_heartbeat(timeout_s=120.0)
+                if mission and fp.holds is not None:  # lockstep: uploaded in a hold, AUTO engaged when ready
+                    flown += _fly_mission_held(fp.gcs, mission, fp.holds, progress.command)
                 fp.gcs.wait_ready(timeout_s=120.0)
                 progress.note(f"mba fly: vehicle ready at {fp.gcs.sim_time_s:.1f} s (armed, in its initial mode)")
-                if mission:
+                if mission and fp.holds is None:
                     flown += _fly_mission(fp.gcs, mission, progress.command)
                 flown += _fly_commands(fp.gcs, commands, progress.command, holds=fp.holds)
             except AssertionError as exc:  # WaitTimeout / CommandRefused: the script failed; the flight is kept
@@ -461,6 +468,33 @@ def _fly_commands(gcs, commands, done=lambda text: None, holds=None) -> list[Flo
         out.append(FlownCommand(c.type, c.value, c.t_s, t_sent, t_ack, "ACCEPTED"))
         done(f"{c.describe()}: sent at {t_sent:.1f} s, accepted at {t_ack:.1f} s")
     return out
+
+
+MISSION_HOLD_S = 5.0
+"""Lockstep ``mba fly --mission``: the simulation time (s) of the hold in which the mission is uploaded; before
+the estimate can be ready (EKF_SETTLE_S, 10 s by default, after the first valid estimate)."""
+
+
+def _fly_mission_held(gcs, path: str, holds, done=lambda text: None) -> list[FlownCommand]:
+    """Lockstep: the SITL held at MISSION_HOLD_S while the mission is uploaded and INITIAL_MODE set to AUTO,
+    so the vehicle engages AUTO by itself in the loop where its estimate becomes ready, on every run (without
+    the hold the upload and the mode change land on whichever frame the wall clock gives). A hold reached
+    late (the vehicle already armed then) commands AUTO inside the hold instead."""
+    from autopilot.interface.mavlink import dialect as d
+    from autopilot.mission import Mission
+    from sitl.jobs.autotest import MODES, CommandRefused
+
+    m = Mission.read_wpl(path)
+    with holds.held(MISSION_HOLD_S, gcs) as t_held:  # set on the SITL's command line (FlightProcesses)
+        gcs.upload_mission(list(m.items))
+        hb = gcs.last.get("HEARTBEAT")
+        if hb is not None and hb.base_mode & d.MAV_MODE_FLAG_SAFETY_ARMED:
+            gcs.run_cmd(d.MAV_CMD_DO_SET_MODE, d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES["AUTO"])
+        elif abs(gcs.set_parameter("INITIAL_MODE", MODES["AUTO"]) - MODES["AUTO"]) > 0.5:
+            raise CommandRefused(f"INITIAL_MODE {MODES['AUTO']} refused; last STATUSTEXT: {gcs.statustexts[-1:] or '-'}")
+    gcs.wait_mode("AUTO", timeout_s=120.0)
+    done(f"t = {t_held:.1f} s (held): mission of {len(m.items)} items uploaded, AUTO at ready ({gcs.sim_time_s:.1f} s)")
+    return [FlownCommand("mission", float(len(m.items)), MISSION_HOLD_S, t_held, gcs.sim_time_s, "ACCEPTED")]
 
 
 def _fly_mission(gcs, path: str, done=lambda text: None) -> list[FlownCommand]:

@@ -41,6 +41,11 @@ class SitlHolds:
         self.held_at_s: list[float] = []
         """Simulation times (s) of the frames the SITL was held before, in order."""
 
+    @property
+    def ack_port(self) -> int:
+        """The 127.0.0.1 port the SITL acknowledges holds to (``mba sitl --hold T@PORT``)."""
+        return self.sock.getsockname()[1]
+
     def close(self) -> None:
         self.sock.close()
 

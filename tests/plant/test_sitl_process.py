@@ -56,12 +56,12 @@ def start_sitl(tmp_path, *extra, ctl_port=None):
     return proc, sitl_port, ap_port
 
 
-def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7, mode=()):
+def fly(tmp_path, duration_s, answer_delay_s=0.0, scenario=True, seed=7):
     """Run the SITL in lockstep against the stand-in autopilot; returns (log arrays, frames seen, stderr)."""
     scn = tmp_path / "scn.toml"
     scn.write_text(SCENARIO)
-    log = tmp_path / f"truth_{answer_delay_s}{''.join(mode)}.npz"
-    extra = ["--duration", str(duration_s), "--seed", str(seed), "--log", str(log), "--timeout", "5", *mode]
+    log = tmp_path / f"truth_{answer_delay_s}.npz"
+    extra = ["--duration", str(duration_s), "--seed", str(seed), "--log", str(log), "--timeout", "5"]
     if scenario:
         extra += ["--scenario", str(scn)]
     proc, sitl_port, ap_port = start_sitl(tmp_path, *extra)
@@ -100,16 +100,6 @@ def test_lockstep_truth_log_is_bit_identical_at_two_speeds(tmp_path):
     assert np.ptp(a["q"][:, 7:]) > 1e-4
     c, _, _ = fly(tmp_path, 3.0, seed=8)
     assert not np.array_equal(a["q"], c["q"])  # another seed, other turbulence
-
-
-def test_pipelined_lockstep_truth_log_is_bit_identical_at_two_speeds(tmp_path):
-    """--pipelined keeps the lockstep's determinism: a slowed autopilot changes nothing in the truth log."""
-    a, frames_a, _ = fly(tmp_path, 3.0, mode=("--pipelined",))
-    b, frames_b, _ = fly(tmp_path, 3.0, answer_delay_s=0.002, mode=("--pipelined",))
-    assert len(frames_a) == len(frames_b) == 300
-    for key in a:
-        assert np.array_equal(a[key], b[key]), key
-    assert np.abs(a["wind_ned_m_s"][:, :, 2]).max() > 1.0
 
 
 def test_scheduled_dropout_appears_in_the_sensor_stream_at_its_time(tmp_path):
@@ -240,9 +230,10 @@ def test_realtime_mode_holds_its_first_frame_until_the_autopilot_answers(tmp_pat
     assert 0.2 < t_100 - t_answer < 1.5  # 0.25 s nominal: the clock started at the answer, not at frame 0
 
 
-def _fly_answering_with_frame_numbers(tmp_path, name, *extra):
+def _fly_answering_with_frame_numbers(tmp_path, name, *extra, answer_delay_s=0.0):
     """Lockstep SITL (demo3, 1 s, truth log every frame) against a stand-in autopilot that answers frame k with
-    the trim plus k * 1e-4 rad on the first channel; returns the logged commands (rows, channels)."""
+    the trim plus k * 1e-4 rad on the first channel, ``answer_delay_s`` of wall time after receiving it;
+    returns the logged commands (rows, channels)."""
     log = tmp_path / f"{name}.npz"
     proc, sitl_port, ap_port = start_sitl(tmp_path, "--duration", "1.0", "--log", str(log), "--timeout", "5", *extra)
     try:
@@ -252,6 +243,8 @@ def _fly_answering_with_frame_numbers(tmp_path, name, *extra):
                 first = False
                 u = np.array(TRIM, float)
                 u[0] += fr.frame_no * 1e-4
+                if answer_delay_s and fr.frame_no % 7 == 0:
+                    time.sleep(answer_delay_s)  # a slow autopilot on some frames: the pipeline must not care
                 ap.send_commands(fr.frame_no, fr.t_us, u)
                 if fr.t_us >= 990_000:
                     break
@@ -265,9 +258,11 @@ def _fly_answering_with_frame_numbers(tmp_path, name, *extra):
 
 def test_the_pipelined_lockstep_applies_each_answer_one_frame_later(tmp_path):
     """--pipelined: the step from frame k to k + 1 uses the answer to frame k - 1 (the trim for the first),
-    the plain lockstep the answer to frame k itself (the stand-in encodes k in its commands)."""
+    the plain lockstep the answer to frame k itself (the stand-in encodes k in its commands). The pipelined
+    stand-in answers some frames 20 ms late (longer than the SITL's own step): which answer acts on which
+    step does not depend on the timing, so the flight is as deterministic as the plain lockstep."""
     plain = _fly_answering_with_frame_numbers(tmp_path, "plain")
-    piped = _fly_answering_with_frame_numbers(tmp_path, "piped", "--pipelined")
+    piped = _fly_answering_with_frame_numbers(tmp_path, "piped", "--pipelined", answer_delay_s=0.02)
     k = np.arange(plain.shape[0])
     assert np.allclose(plain[:, 0] - TRIM[0], k * 1e-4, atol=1e-7)
     assert piped.shape == plain.shape
