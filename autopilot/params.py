@@ -122,6 +122,10 @@ DEFINITIONS: tuple[ParamDef, ...] = (
              "span x the coordinated yaw rate at the commanded bank (keeps the inner wing tip's airspeed)"),
     ParamDef("AIRSPD_DEC", "m/s/s", 0.0, 10.0, 0.01, "largest rate at which the airspeed reference comes back "
              "down (after a turn's feed-forward or a lower speed command); 0: no limit"),
+    ParamDef("NAV_WIND_TAU", "s", 0.0, 3600.0, 120.0, "time constant of the lag on the wind estimate guidance "
+             "crabs into (track following, loiter): the estimator reads sideslip as wind, and an unfiltered crab "
+             "closes a heading -> skid -> wind loop (hale10's mission legs oscillated, 80 s period); 0: the "
+             "estimate itself"),
     ParamDef("TURN_ACC", "deg/s/s", 0.0, 10.0, 0.1, "largest change of the heading reference's rate (its turn "
              "starts and stops in YAW_RATE_MAX / TURN_ACC seconds); 0: the rate jumps to the turn rate"),
     ParamDef("YAW_RATE_MAX", "deg/s", 0.05, 5.0, 0.64, "largest formation yaw rate (local-airspeed margin)"),

@@ -68,6 +68,7 @@ class ModeManager:
         self._est: Estimate | None = None
         self._ready = False
         self._t = None
+        self._wind_lp: tuple[float, float] | None = None  # the guidance's wind (m/s N, E), _filter_wind
         self.targets = GuidanceTargets()
         self._sticks = (0.0, 0.0, 0.0, 0.0)
         self._rc_last: float | None = None  # time of the last RC_CHANNELS_OVERRIDE (s), None: none active
@@ -240,6 +241,7 @@ class ModeManager:
         self._est, self._ready = est, bool(ready) and est is not None
         if est is None:
             return Demand("trim")
+        self._filter_wind(est, dt)
         if self.home is None and self._ready and est.position_valid:
             self.home = (est.lat_rad, est.lon_rad, est.altitude_m)
             self.event(INFO, f"home set: {math.degrees(est.lat_rad):.7f} {math.degrees(est.lon_rad):.7f} "
@@ -332,10 +334,29 @@ class ModeManager:
         return est.airspeed_m_s if est.airspeed_valid and est.airspeed_m_s > 1.0 else self.speed_target_m_s
 
     def wind(self, est) -> tuple[float, float]:
-        """The estimated horizontal wind (north, east; m/s), zero without one."""
-        if not est.wind_valid:
+        """The horizontal wind guidance crabs into and lays its circles out for (north, east; m/s): the
+        estimate through a first-order lag of NAV_WIND_TAU (:meth:`_filter_wind`), zero without one."""
+        if not est.wind_valid or self._wind_lp is None:
             return 0.0, 0.0
-        return float(est.wind_ned_m_s[0]), float(est.wind_ned_m_s[1])
+        return self._wind_lp
+
+    def _filter_wind(self, est, dt: float) -> None:
+        """Advance the guidance's wind by one loop of ``dt`` s: w_lp += (1 - exp(-dt / tau)) (w_est - w_lp),
+        from the first valid estimate. Why a lag: the estimator reads the formation's sideslip as wind (its
+        synthetic zero-sideslip update), so an unfiltered crab correction closes a loop heading -> skid ->
+        wind estimate -> crab -> heading; on hale10's straight mission legs it oscillated with a period of about
+        80 s (sideslip +-8 deg, heading +-7 deg, the rudder banging between its stops). A steady skid read as
+        wind is still corrected (at DC the crab puts the course on the track)."""
+        if not est.wind_valid:
+            self._wind_lp = None
+            return
+        w = (float(est.wind_ned_m_s[0]), float(est.wind_ned_m_s[1]))
+        tau = self.p["NAV_WIND_TAU"]
+        if self._wind_lp is None or tau <= 0.0:
+            self._wind_lp = w
+            return
+        a = 1.0 - math.exp(-dt / tau)
+        self._wind_lp = (self._wind_lp[0] + a * (w[0] - self._wind_lp[0]), self._wind_lp[1] + a * (w[1] - self._wind_lp[1]))
 
     def min_radius(self) -> float:
         """The tightest circle the formation can fly now (m; :func:`autopilot.navigation.min_turn_radius`)."""

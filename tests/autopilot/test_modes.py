@@ -584,3 +584,21 @@ def test_rc_override_is_the_sticks_in_fbwa_and_manual_until_it_times_out():
     assert r.mm.set_mode(M.MANUAL, r.t)[0]
     r.mm.rc_override([65535, 65535, 65535, 1750] + [0] * 14, r.t)  # yaw channel: rudder (right pedal -> negative)
     assert r.step().manual[2] == pytest.approx(-0.5 * 0.1)
+
+
+def test_guidance_crabs_into_the_wind_estimate_through_a_lag_of_nav_wind_tau():
+    """The wind guidance uses (ModeManager.wind) starts at the first valid estimate (a steady wind is crabbed
+    into at once) and follows a change as 1 - exp(-t / NAV_WIND_TAU) (the exact first-order step); 0 is the
+    estimate itself. The point mass's estimate is its true wind."""
+    for tau in (120.0, 0.0):
+        p = ParamStore()
+        p.set("NAV_WIND_TAU", tau)
+        r = Run(p, wind=(0.0, -3.0))
+        r.step()
+        assert r.mm.wind(r.sim.estimate(r.t)) == pytest.approx((0.0, -3.0))
+        r.sim.wind = np.array([2.0, -3.0, 0.0])  # a 2 m/s wind from the south joins
+        for _ in range(60):
+            r.t += r.dt
+            r.step()
+        want = 2.0 * (1.0 - math.exp(-60.0 / tau)) if tau else 2.0
+        assert r.mm.wind(r.sim.estimate(r.t)) == pytest.approx((want, -3.0), abs=1e-9)

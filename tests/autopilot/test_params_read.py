@@ -225,6 +225,25 @@ def _mode_probe(p):
     return np.array(rows), texts
 
 
+def _wind_probe(p):
+    """AUTO along a 3 km leg north while the wind steps from calm to 5 m/s from the east at 40 s: the
+    headings guidance demands (the crab into the wind it uses)."""
+    sim = PointMass(ParamStore())
+    mission = Mission([home_item(), item(1, dialect.MAV_CMD_NAV_WAYPOINT, north=30000.0)])
+    mm = M.ModeManager(p, HALF_SPAN, mission=mission, theta_trim_rad=0.05)
+    rows = []
+    for k in range(120):
+        t = float(k)
+        sim.wind = np.array([0.0, -5.0 if k >= 40 else 0.0, 0.0])
+        mm.gcs_heartbeat(t)
+        dem = mm.step(t, sim.estimate(t), t >= 10.0)
+        if k == 12:
+            mm.mission_start(0, 0)
+        rows.append([mm.mode, dem.heading_rad or 0.0])
+        sim.advance(1.0, dem)
+    return np.array(rows)
+
+
 def _rc_probe(p):
     """RC_CHANNELS_OVERRIDE with a distinct value on every channel, each second from 12 to 24 s, in FBWA
     then (from 18 s) MANUAL; the demands until 50 s (the override given up after RC_OVERRIDE_TIME)."""
@@ -283,7 +302,7 @@ LIVE_CHANGES = {
     "AIRSPD_DEV_MAX": 0.5, "NAV_ALT_MIN": 20200.0, "NAV_ALT_MAX": 20050.0, "EKF_SETTLE_S": 0.0,
     "ALT_RATE_MAX": 0.0, "TECS_SPDWEIGHT": 1.0, "TECS_THR_HGT": 1.0, "TECS_THR_HDOT": 10.0, "TECS_THR_VLIM": 0.5, "RCMAP_ROLL": 5, "RCMAP_PITCH": 6, "RCMAP_THROTTLE": 7, "RCMAP_YAW": 8, "RC_OVERRIDE_TIME": 20.0,
     "RUDD_DT_K": 2.0, "RUDD_DT_MAX": 0.2, "RUDD_DT_TRAVEL": 0.6, "BANK_REF_TAU": 5.0, "YAW_I_BAND": 0.01,
-    "BANK_REF_TAU_OUT": 20.0}
+    "BANK_REF_TAU_OUT": 20.0, "NAV_WIND_TAU": 0.0}
 _ALLOC = {"RUDD_DT_K", "RUDD_DT_MAX", "RUDD_DT_TRAVEL"}  # act only when both K and MAX are set
 _RC = {"RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "RC_OVERRIDE_TIME"}
 _OUTER = {"WASHOUT_TD", "BANK_K", "BANK_LIM", "XI_BANK_LIM", "PITCH_LIM", "ALT_ERR_FULL", "HDG_K", "HDG_FF",
@@ -310,6 +329,8 @@ def test_each_live_parameter_changes_behaviour(feed, name):
             return _rc_probe(p)
         if name in _ALLOC:
             return _alloc_probe(p), []
+        if name == "NAV_WIND_TAU":
+            return _wind_probe(p), []
         return _mode_probe(p)
 
     def base():
