@@ -41,6 +41,11 @@ BAD_ARGS = [
     ["sitl", "--seed", "-1"],
     ["sitl", "--log", "truth.txt"],
     ["sitl", "--log", "/nonexistent-folder/truth.h5"],
+    ["sitl", "--hold", "5"],
+    ["sitl", "--hold", "-1@5000"],
+    ["sitl", "--hold", "nan@5000"],
+    ["sitl", "--hold", "5@0"],
+    ["sitl", "--hold", "5@x"],
     ["fly", "--speedup", "0"],
     ["fly", "--speedup", "nan"],
     ["fly", "--duration", "-5"],
@@ -72,6 +77,12 @@ def test_good_numbers_pass():
                                    "127.0.0.1:9100", "--control-port", "9104"])
     assert (a.speedup, a.duration, a.bind, a.control_port) == (2.5, 3.0, ("127.0.0.1", 9100), 9104)
     assert build_parser().parse_args(["sitl"]).bind == ("127.0.0.1", 9002)  # the default goes through the check
+
+
+def test_pipelined_in_real_time_is_refused(capsys):
+    assert main(["sitl", "--airframe", "demo3", "--realtime", "--pipelined", "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--pipelined is a lockstep mode" in err
 
 
 def test_speedup_in_lockstep_is_refused(capsys):
