@@ -209,7 +209,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                control_boost=None, disk_margin_weight: float | None | str = "default", max_order: int | None = MAX_ORDER, margin_target: float = MARGIN_TARGET,
                gamma_start: float = 100.0, gtol: float = 0.02, envelope: bool = False,
                differential_thrust: bool = DIFFERENTIAL_THRUST, gust_front: bool | None = None,
-               main_elevator_weight: float | None = None, mapper=map, log=print) -> dict:
+               main_elevator_weight: float | None = None, turn_grids: dict | None = None, mapper=map,
+               log=print) -> dict:
     """Run the pipeline; writes the report folder and (if ``export``) params/controllers/NAME.npz.
 
     Defaults are the configuration of the module docstring ("Design configuration"); the paper-literal
@@ -231,6 +232,9 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     a Dask cluster's); ``differential_thrust``: the law has the input thrust_diff (:data:`DIFFERENTIAL_THRUST`);
     ``gust_front``: the synthesis plant's gusts are fronts, the tail meeting them tail arm / V after the wing
     (sitl.design.design_plant.with_gust_front; False: a uniform vertical wind on the aircraft);
+    ``turn_grids``: the turn-loop stage's candidate grids (``kp_grid``, ``ki_grid``, ``k_grid`` of
+    :func:`sitl.design.heading.choose_turn_gains`; None: its defaults; a test's one candidate keeps the stage
+    run at a fraction of its time, 106 s of demo3's 132 s with the defaults);
     ``main_elevator_weight``: the factor on the main aircraft's elevator weight; None (both): the airframe's
     choice in weights.AIRFRAME_TUNING (else GUST_FRONT and 1)."""
     if gamma_factor is not None and gamma_factor < 1.0:
@@ -423,7 +427,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
         paths = hd.lateral_paths(Gn, K_d, D_e, controls, outputs, f"Phi_{af.root_index + 1}")
         # with the airframe's parameter defaults (params/airframes/NAME.parm), the outer loops it will fly
         turn = hd.choose_turn_gains(paths, ParamStore.for_airframe(af.name), af.design_point.airspeed_m_s,
-                                    af.n * af.wing.span_m / 2.0)
+                                    af.n * af.wing.span_m / 2.0, **(turn_grids or {}))
         times["8a turn loop"] = time.perf_counter() - t
         log(f"turn loop: xi_bank = {turn['yaw_ff']:.3g} r_cmd + {turn['yaw_kp']:.3g} e_r + {turn['yaw_ki']:.3g} "
             f"int e_r, heading gain {turn['heading_k']:.3g} (limits {'met' if turn['criterion_met'] else 'NOT met'}): "

@@ -132,6 +132,7 @@ def test_discrete_closed_loop_is_stable(demo3):
 
 def test_run_design_end_to_end(tmp_path):
     s = pl.run_design(load_airframe("demo3"), tmp_path, n_models=300, progress=False, export=False,
+                      turn_grids={"kp_grid": (2.0,), "ki_grid": (0.0,), "k_grid": (0.1,)},  # one candidate
                       log=lambda *_: None)
     saved = json.loads((tmp_path / "summary.json").read_text())
     for key in ("gamma", "full_order", "reduced_order", "robust_peak", "closed_loop_max_real", "uncertain_A",
@@ -143,6 +144,7 @@ def test_run_design_end_to_end(tmp_path):
     assert s["discrete_spectral_radius"] < 1.0
     assert s["gamma"] == pytest.approx(1.2 * s["gamma_opt"])
     assert s["samples"] == 300
+    assert abs(saved["yaw_kp"]) == pytest.approx(2.0) and saved["heading_k"] == pytest.approx(0.1)  # the one flown
 
 
 def test_shaped_reading_holds_the_shape_and_slows_the_airspeed():
