@@ -103,7 +103,7 @@ class FlightCode:
         self.trim = np.asarray(s["trim_controls"], float)
         if self.trim.size != CHANNELS_PER_AIRCRAFT * af.n or list(s.get("control_names", channel_names(af.n))) != channel_names(af.n):
             raise ValueError(f"{path}: its trim does not fit the {af.n} aircraft of {af.name}")
-        self.names = [str(x) for x in self.controller.K.output_labels]
+        self.names = [str(x) for x in self.controller.outputs]
         lo, hi = law_limits(af, self.names, self.trim)
         self.law = InnerLoop.from_file(self.controller, lo, hi)
         self.yaw_alloc = YawAllocator(af, self.p, self.names, self.trim, lo, hi)
@@ -117,7 +117,7 @@ class FlightCode:
         self.stall = StallMarginEstimator(af)  # c_l / c_l,max per aircraft, for the telemetry only
         # the outer loops designed with this law (mba design's summary: turn or bank loop gains, heading gain)
         self.outer = OuterLoops.from_summary(self.p, self.theta_trim, af.n * af.wing.span_m / 2.0, s,
-                                             self.controller.K.input_labels)
+                                             self.controller.inputs)
         self.targets: Targets | None = None
         self.engaged = False
         self.commands = self.trim.copy()

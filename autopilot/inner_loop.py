@@ -76,10 +76,9 @@ class InnerLoop:
     @classmethod
     def from_file(cls, cf, u_min=None, u_max=None, **kw) -> "InnerLoop":
         """From a loaded :class:`autopilot.interface.controller_file.ControllerFile` (must be discrete)."""
-        K = cf.K
-        if not K.isdtime(strict=True):
+        if not cf.dt_s > 0.0:
             raise ValueError(f"{cf.path}: the controller is continuous; the autopilot needs the discrete law")
-        return cls(K.A, K.B, K.C, K.D, list(K.input_labels), list(K.output_labels), cf.D_u, cf.D_e, float(K.dt),
+        return cls(cf.A, cf.B, cf.C, cf.D, list(cf.inputs), list(cf.outputs), cf.D_u, cf.D_e, cf.dt_s,
                    u_min, u_max, **kw)
 
     def errors_vector(self, errors: dict) -> np.ndarray:

@@ -85,7 +85,7 @@ def run(af, *, bind=(HOST, 9003), sitl=(HOST, 9002), duration_s: float | None = 
     try:
         with AutopilotLink(bind, sitl, token=link_token) as link:
             fc = vehicle.fc
-            log(f"mba autopilot: {af.name}, controller {fc.controller.path.name} (order {fc.controller.K.nstates}, "
+            log(f"mba autopilot: {af.name}, controller {fc.controller.path.name} (order {fc.controller.nstates}, "
                 f"dt {fc.dt_s:g} s), {'real time' if realtime else 'lockstep'}, link {link.address[0]}:"
                 f"{link.address[1]} <-> {sitl[0]}:{sitl[1]} ({'authenticated' if link_token else 'NOT authenticated: no --link-key'})"
                 + (f", ground stations {', '.join(server.describe())}" if server else ""))

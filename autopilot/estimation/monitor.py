@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from ..messages import SensorHealth
 from .tuning import FLAT_FRACTION, NIS_LOWPASS
@@ -15,10 +15,13 @@ from .tuning import FLAT_FRACTION, NIS_LOWPASS
 
 def gate_value(sigma: float, dof: int) -> float:
     """Chi-square gate of an innovation with ``dof`` degrees of freedom for a gate of ``sigma`` standard
-    deviations: the quantile of the probability P(|N(0,1)| < sigma) = erf(sigma / sqrt 2)."""
+    deviations: the quantile of the probability P(|N(0,1)| < sigma) = erf(sigma / sqrt 2).
+
+    chi2 with k dof is Gamma(k / 2, scale 2): its quantile is 2 P^-1(k / 2, p), P the regularised lower
+    incomplete gamma function (scipy.special, not scipy.stats: 1 s less of an autopilot's start-up)."""
     if not dof:
         return math.inf
-    return float(chi2.ppf(math.erf(sigma / math.sqrt(2.0)), dof))
+    return float(2.0 * gammaincinv(0.5 * dof, math.erf(sigma / math.sqrt(2.0))))
 
 
 @njit(cache=True, error_model="numpy")

@@ -18,11 +18,14 @@ import os
 import zipfile
 import zlib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
+
+if TYPE_CHECKING:
+    import control as ct
 
 from autopilot.interface.atomic import atomic_write
 
@@ -46,15 +49,39 @@ def controllers_dir() -> Path:
 
 @dataclass(frozen=True)
 class ControllerFile:
-    """A loaded controller: the named StateSpace K, normalisation, design summary and airframe."""
+    """A loaded controller: the law's matrices and signal names, normalisation, design summary and airframe.
 
-    K: ct.StateSpace
+    Plain arrays, so that the flight code loads a law without python-control (whose import, with
+    scipy.signal and matplotlib behind it, costs an autopilot process about 2 s of start-up);
+    :attr:`K` builds the named ``control.StateSpace`` for the design and analysis tools on first use."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt_s: float               # sample time (s), 0 for a continuous law
+    inputs: tuple[str, ...]   # e_<y> names, the law's inputs
+    outputs: tuple[str, ...]  # control names, the law's outputs
+    states: tuple[str, ...]
     D_u: np.ndarray
     D_e: np.ndarray
     summary: dict[str, Any]
     config_hash: str
     airframe: str
     path: Path
+
+    @property
+    def nstates(self) -> int:
+        """Order of the law."""
+        return self.A.shape[0]
+
+    @cached_property
+    def K(self) -> ct.StateSpace:
+        """The law as a named ``control.StateSpace`` (discrete with dt_s, or continuous if dt_s is 0)."""
+        import control as ct
+
+        return ct.ss(self.A, self.B, self.C, self.D, self.dt_s if self.dt_s > 0 else 0, inputs=list(self.inputs),
+                     outputs=list(self.outputs), states=list(self.states), name=self.path.stem)
 
 
 def save_controller(name: str, K: ct.StateSpace, D_u: np.ndarray, D_e: np.ndarray, summary: dict[str, Any],
@@ -121,7 +148,7 @@ def load_controller(path: str | os.PathLike[str], expected_hash: str, expected_a
         expected_name = "" if expected_airframe is None else f"{expected_airframe!r} "
         raise ControllerMismatch(f"{path}: expected a controller for airframe {expected_name}with config hash "
                                  f"{expected_hash}, got one designed for airframe {airframe!r} with config hash {got}")
-    K = ct.ss(A, B, C, D, dt if dt > 0 else 0, inputs=[str(s) for s in data["inputs"]],
-              outputs=[str(s) for s in data["outputs"]], states=[str(s) for s in data["states"]],
-              name=path.stem)
-    return ControllerFile(K, data["D_u"], data["D_e"], summary, got, airframe, path)
+    names = {k: tuple(str(s) for s in data[k]) for k in ("inputs", "outputs", "states")}
+    return ControllerFile(A.astype(float), B.astype(float), C.astype(float), D.astype(float), dt,
+                          names["inputs"], names["outputs"], names["states"], data["D_u"], data["D_e"], summary, got,
+                          airframe, path)

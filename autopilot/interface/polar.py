@@ -18,9 +18,54 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 COLUMNS = ("alpha_deg", "cl", "cd", "cm_c4", "confidence")
+
+
+def pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Node slopes dy/dx of the monotone cubic (PCHIP, Fritsch-Butland) through (x, y), x increasing.
+
+    Interior: the weighted harmonic mean of the neighbouring secant slopes m, (w1 + w2) / (w1 / m_(k-1) +
+    w2 / m_k) with w1 = 2 h_k + h_(k-1), w2 = h_k + 2 h_(k-1), or 0 at a local extremum (m changes sign or
+    vanishes); ends: the three-point formula, set to 0 against the secant's sign and limited to 3 m at a turn.
+    (The curve of scipy.interpolate.PchipInterpolator, coded here so that the flight code and the plant need
+    not import scipy.interpolate, 0.7 s of every process's start-up; tests compare the two.)"""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    h = np.diff(x)
+    m = np.diff(y) / h
+    if m.size == 1:
+        return np.array([m[0], m[0]])
+    d = np.zeros_like(y)
+    w1, w2 = 2.0 * h[1:] + h[:-1], h[1:] + 2.0 * h[:-1]
+    same = (np.sign(m[:-1]) == np.sign(m[1:])) & (m[:-1] != 0.0) & (m[1:] != 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d[1:-1] = np.where(same, (w1 + w2) / (w1 / m[:-1] + w2 / m[1:]), 0.0)
+
+    def edge(h0, h1, m0, m1):
+        d0 = ((2.0 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+        if np.sign(d0) != np.sign(m0):
+            return 0.0
+        if np.sign(m0) != np.sign(m1) and abs(d0) > abs(3.0 * m0):
+            return 3.0 * m0
+        return d0
+
+    d[0] = edge(h[0], h[1], m[0], m[1])
+    d[-1] = edge(h[-1], h[-2], m[-1], m[-2])
+    return d
+
+
+def pchip(x: np.ndarray, y: np.ndarray, xq) -> np.ndarray:
+    """The monotone cubic through (x, y) at ``xq`` (within [x_0, x_-1]): cubic Hermite on each interval with
+    the node slopes of :func:`pchip_slopes`, y = h00 y_i + h10 h d_i + h01 y_(i+1) + h11 h d_(i+1)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    d = pchip_slopes(x, y)
+    xq = np.asarray(xq, float)
+    i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, x.size - 2)
+    h = x[i + 1] - x[i]
+    t = (xq - x[i]) / h
+    t2, t3 = t * t, t * t * t
+    return ((2 * t3 - 3 * t2 + 1) * y[i] + (t3 - 2 * t2 + t) * h * d[i] + (-2 * t3 + 3 * t2) * y[i + 1]
+            + (t3 - t2) * h * d[i + 1])
 
 
 class PolarError(ValueError):
@@ -76,15 +121,14 @@ class SectionPolar:
     def lift_coefficient(self, alpha_rad):
         """c_l(alpha) with the interpolation and extrapolation of the module docstring."""
         a = np.asarray(alpha_rad, float)
-        f = PchipInterpolator(self.alpha_rad, self.cl)
-        inside = f(np.clip(a, self.alpha_rad[0], self.alpha_rad[-1]))
-        below = self.cl[0] + float(f.derivative()(self.alpha_rad[0])) * (a - self.alpha_rad[0])
+        inside = pchip(self.alpha_rad, self.cl, np.clip(a, self.alpha_rad[0], self.alpha_rad[-1]))
+        below = self.cl[0] + float(pchip_slopes(self.alpha_rad, self.cl)[0]) * (a - self.alpha_rad[0])
         return np.where(a < self.alpha_rad[0], below, inside)
 
     def drag_coefficient(self, alpha_rad):
         """Profile drag c_d(alpha), held outside the table."""
         a = np.clip(np.asarray(alpha_rad, float), self.alpha_rad[0], self.alpha_rad[-1])
-        return PchipInterpolator(self.alpha_rad, self.cd)(a)
+        return pchip(self.alpha_rad, self.cd, a)
 
     def drag_at_lift(self, cl: float) -> float:
         """c_d at a lift coefficient on the rising branch (the polar c_d(c_l))."""

@@ -156,14 +156,22 @@ def _gamma_factor(text: str) -> float:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``mba`` parser. With ``command`` given, only that subcommand gets its arguments (the others are
+    listed by name): building ``sitl``'s, ``autopilot``'s or ``design``'s imports their modules, and a
+    process of one should not pay for importing the others (seconds of start-up per process)."""
     from autopilot.interface import argtypes as at
 
     p = _Parser(prog="mba", description="Multi-Body HALE aircraft SITL, autopilot and design tools")
     sub = p.add_subparsers(dest="command", required=True)
 
+    def wanted(name: str) -> bool:
+        return command is None or command == name
+
     def cmd(name, func, help_):
         s = sub.add_parser(name, help=help_)
+        if not wanted(name):
+            return None
         s.add_argument("--airframe", default="hale10", help="airframe name in params/airframes or a TOML path")
         s.add_argument("--json", action="store_true", help="print one JSON object")
         if name != "autopilot":  # a choice of plant model: the flight code has none
@@ -173,25 +181,38 @@ def build_parser() -> argparse.ArgumentParser:
         s.set_defaults(func=func)
         return s
 
-    b = cmd("bench", _bench, "benchmarks: print a table (or JSON)")
-    b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "scaling", "startup", "autopilot", "closedloop", "design", "flood", "robustness", "all"])
-    a = cmd("aero", _aero, "aerodynamic coefficients of the rigid formation")
-    a.add_argument("--alpha", type=at.angle_deg, required=True, help="angle of attack (deg, -90..90)")
-    a.add_argument("--beta", type=at.angle_deg, default=0.0, help="sideslip (deg, -90..90)")
+    if b := cmd("bench", _bench, "benchmarks: print a table (or JSON)"):
+        b.add_argument("what", nargs="?", default="all", choices=["plant", "sitl", "scaling", "startup", "autopilot",
+                                                                  "closedloop", "design", "flood", "robustness", "all"])
+    if a := cmd("aero", _aero, "aerodynamic coefficients of the rigid formation"):
+        a.add_argument("--alpha", type=at.angle_deg, required=True, help="angle of attack (deg, -90..90)")
+        a.add_argument("--beta", type=at.angle_deg, default=0.0, help="sideslip (deg, -90..90)")
     cmd("trim", _trim, "trim in straight level flight at the design point")
-    lz = cmd("linearize", _linearize, "linear model about trim")
-    lz.add_argument("--out", help="write the model to this .npz file")
-    from sitl.executive.process import add_arguments
+    if lz := cmd("linearize", _linearize, "linear model about trim"):
+        lz.add_argument("--out", help="write the model to this .npz file")
+    if s := cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"):
+        from sitl.executive.process import add_arguments
 
-    add_arguments(cmd("sitl", _sitl, "run the plant as a SITL process (MAVLink on 127.0.0.1)"))
-    from autopilot.process import add_arguments as add_autopilot_arguments
+        add_arguments(s)
+    if s := cmd("autopilot", _autopilot, "run the flight code on the SITL link"):
+        from autopilot.process import add_arguments as add_autopilot_arguments
 
-    add_autopilot_arguments(cmd("autopilot", _autopilot, "run the flight code on the SITL link"))
-    from sitl.jobs.fly import add_arguments as add_fly_arguments
+        add_autopilot_arguments(s)
+    if s := cmd("fly", _fly, "fly a scenario or mission headless (SITL + autopilot + scripted GCS) and write a report"):
+        from sitl.jobs.fly import add_arguments as add_fly_arguments
 
-    add_fly_arguments(cmd("fly", _fly, "fly a scenario or mission headless (SITL + autopilot + scripted GCS) "
-                                       "and write a report"))
-    ds = cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)")
+        add_fly_arguments(s)
+    if ds := cmd("design", _design, "the control-law design pipeline (H-infinity inner loop, outer loops, export)"):
+        _design_arguments(ds, at)
+    cp = sub.add_parser("campaign", help="many nonlinear flights on a Dask cluster (spec TOML), with a report")
+    if wanted("campaign"):
+        _campaign_arguments(cp, at)
+    if md := cmd("modes", _modes, "modal analysis of the linear model"):
+        md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
+    return p
+
+
+def _design_arguments(ds: argparse.ArgumentParser, at) -> None:
     ds.add_argument("--out", help="report folder (default design_NAME)")
     ds.add_argument("--points", type=at.int_at_least(2), default=24, help="operating points for the extreme slopes")
     ds.add_argument("--models", type=at.int_at_least(1), default=7210, help="random perturbed models")
@@ -216,9 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
     dwhere.add_argument("--workers", type=at.int_at_least(1), help="spread the uncertainty sampling and the envelope "
                                                               "checks over a local Dask cluster of N workers")
     dwhere.add_argument("--scheduler", help="spread them over this Dask scheduler (tcp://HOST:PORT)")
+
+
+def _campaign_arguments(cp: argparse.ArgumentParser, at) -> None:
     from sitl.jobs.fly import ENGINES
 
-    cp = sub.add_parser("campaign", help="many nonlinear flights on a Dask cluster (spec TOML), with a report")
     cp.add_argument("spec", help="campaign spec TOML (sitl/jobs/campaign/spec.py)")
     where = cp.add_mutually_exclusive_group()
     where.add_argument("--workers", type=at.int_at_least(1), help="local Dask workers (default: the number of cores)")
@@ -230,9 +253,6 @@ def build_parser() -> argparse.ArgumentParser:
                          "lockstep stack, or the same flight code in one process over the same wire (faster)")
     cp.add_argument("--json", action="store_true", help="print one JSON object")
     cp.set_defaults(func=_campaign)
-    md = cmd("modes", _modes, "modal analysis of the linear model")
-    md.add_argument("--plot", help="folder for the pole map and mode-shape PNGs")
-    return p
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
@@ -252,7 +272,9 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv and not argv[0].startswith("-") else None
+    args = build_parser(command).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except user_errors() as exc:  # bad input: a clear message, no traceback

@@ -52,7 +52,7 @@ def fly_in_process(airframe: str, run_dir, duration_s: float, *, scenario_file=N
     lines: dict[str, list[str]] = {"sitl": [], "autopilot": []}
     fc = vehicle.fc
     lines["autopilot"].append(
-        f"mba autopilot: {fc.af.name}, controller {fc.controller.path.name} (order {fc.controller.K.nstates}, "
+        f"mba autopilot: {fc.af.name}, controller {fc.controller.path.name} (order {fc.controller.nstates}, "
         f"dt {fc.dt_s:g} s), lockstep in process, link {ap_link.address[0]}:{ap_link.address[1]}")
 
     def answer() -> None:

@@ -17,9 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
-from scipy.interpolate import PchipInterpolator
 from numba import njit
 
+from autopilot.interface.polar import pchip_slopes
 from sitl.models.vlm_geometry import LiftingSurface, _panel_surface, _unit
 from sitl.models.vlm_products import _fast_matvec, _matvec, _mirror_split
 
@@ -250,8 +250,8 @@ class Lattice:
             self._pol_cl[i, :k], self._pol_cd[i, :k] = p.cl, p.cd
             self._pol_cl[i, k:], self._pol_cd[i, k:] = p.cl[-1], p.cd[-1]
             # monotone cubic (PCHIP) node slopes, per rad
-            self._pol_scl[i, :k] = PchipInterpolator(p.alpha_rad, p.cl).derivative()(p.alpha_rad)
-            self._pol_scd[i, :k] = PchipInterpolator(p.alpha_rad, p.cd).derivative()(p.alpha_rad)
+            self._pol_scl[i, :k] = pchip_slopes(p.alpha_rad, p.cl)
+            self._pol_scd[i, :k] = pchip_slopes(p.alpha_rad, p.cd)
         panel_polar = strip_polar[self.strip] >= 0
         self._cd0w = np.where(panel_polar, 0.0, self._cd0w)  # the polar's c_d replaces the C_D0 share
         self._a0_lat = np.ascontiguousarray(a0_lat[self.polar_strips])

@@ -14,7 +14,7 @@ import pytest
 import scipy.optimize as so
 
 from autopilot.interface.airframe import AirframeError, load_airframe, with_aero
-from autopilot.interface.polar import PolarError, SectionPolar, load_polar
+from autopilot.interface.polar import PolarError, SectionPolar, load_polar, pchip, pchip_slopes, polars_dir
 from sitl.analysis.trim import trim
 import sitl.models.vlm as vlm
 from sitl.plant import FlightModel
@@ -104,6 +104,32 @@ def test_zero_lift_angle_is_the_thin_airfoil_one_less_the_boundary_layer_decambe
     a_thin = _thin_airfoil_zero_lift_angle(_coordinates(table))
     assert a_thin < p.zero_lift_angle_rad < a_thin + math.radians(2.5), (math.degrees(a_thin),
                                                                           math.degrees(p.zero_lift_angle_rad))
+
+
+@pytest.mark.parametrize("source", ["tables", "random"])
+def test_the_monotone_cubic_is_scipys_pchip(source):
+    """pchip / pchip_slopes (coded so that no process imports scipy.interpolate) against
+    scipy.interpolate.PchipInterpolator: the committed polar tables, and random data with extrema, flat runs
+    and uneven spacing; values between the nodes and the node slopes."""
+    from scipy.interpolate import PchipInterpolator
+
+    rng = np.random.default_rng(3)
+    if source == "tables":
+        cases = [(p.alpha_rad, c) for f in sorted(polars_dir().glob("*.csv")) for p in [load_polar(f)]
+                 for c in (p.cl, p.cd, p.cm_c4)]
+    else:
+        cases = []
+        for n in (2, 3, 4, 7, 30):
+            x = np.cumsum(rng.uniform(0.1, 2.0, n))
+            y = rng.normal(size=n)
+            y[n // 2:n // 2 + 2] = y[n // 2]  # a flat run
+            cases.append((x, y))
+    assert cases
+    for x, y in cases:
+        ref = PchipInterpolator(x, y)
+        xq = np.linspace(x[0], x[-1], 7 * x.size + 1)
+        np.testing.assert_allclose(pchip(x, y, xq), ref(xq), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(pchip_slopes(x, y), ref.derivative()(x), rtol=1e-12, atol=1e-12)
 
 
 def test_polar_figures_are_those_of_a_cambered_high_lift_section():

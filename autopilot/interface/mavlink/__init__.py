@@ -21,7 +21,15 @@ Identities on the link: both ends are system ``SYSTEM_ID`` (one vehicle); the SI
 autopilot as ``AUTOPILOT_COMPONENT_ID`` (MAV_COMP_ID_AUTOPILOT1).
 """
 
-from autopilot.interface.mavlink import mba_dialect as dialect
+import sys
+
+# The generated dialect is 1.8 MB of source: compiling it costs every process 0.6 s, reading its cached
+# bytecode 0.06 s. So its bytecode is cached (__pycache__, beside it) even where PYTHONDONTWRITEBYTECODE
+# is set, as it is on the project's machines; the flag is restored at once (a failed import ends the process).
+_dont_write_bytecode, sys.dont_write_bytecode = sys.dont_write_bytecode, False
+from autopilot.interface.mavlink import mba_dialect as dialect  # noqa: E402
+
+sys.dont_write_bytecode = _dont_write_bytecode
 
 SYSTEM_ID = 1
 """MAVLink system id of the vehicle (SITL and autopilot alike)."""
