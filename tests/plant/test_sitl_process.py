@@ -266,5 +266,8 @@ def test_the_pipelined_lockstep_applies_each_answer_one_frame_later(tmp_path):
     k = np.arange(plain.shape[0])
     assert np.allclose(plain[:, 0] - TRIM[0], k * 1e-4, atol=1e-7)
     assert piped.shape == plain.shape
-    assert piped[0, 0] == pytest.approx(TRIM[0], abs=1e-7)
+    # the first step flies the SITL's own trim, which once (a full-suite run, not reproduced alone) came out
+    # 2.4e-5 rad from this process's: a minimum-norm Gauss-Newton trim of an underdetermined system ends at a
+    # point of its solution set that a last-bit difference can move; within half an answer step it is no later answer
+    assert piped[0, 0] == pytest.approx(TRIM[0], abs=0.5e-4)
     assert np.allclose(piped[1:, 0] - TRIM[0], (k[1:] - 1) * 1e-4, atol=1e-7)
