@@ -173,6 +173,16 @@ def bench_startup(airframe: str = "hale10") -> list[dict]:
             out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
             rows.append({"case": case, "in_process_s": round(float(out.stdout.split()[-1]), 2),
                          "with_interpreter_s": round(time.perf_counter() - t0, 2)})
+        # each process's command line to its parsed arguments: the imports every test flight pays twice
+        for command in ("sitl", "autopilot"):
+            best = math.inf
+            for _ in range(3):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "sitl", command, "--help"], env=env, capture_output=True,
+                               check=True)
+                best = min(best, time.perf_counter() - t0)
+            rows.append({"case": f"mba {command} --help (its imports; best of 3)", "in_process_s": "-",
+                         "with_interpreter_s": round(best, 2)})
     return rows
 
 
@@ -520,7 +530,8 @@ def run(what: str, as_json: bool, airframe: str = "hale10") -> int:
                              "the generalized accelerations, lattice_us = one of the vortex lattice (both inside "
                              "compiled code), step_us = the whole 100 Hz step with sensors; best of batches",
                   "startup": "a fresh interpreter to the first step of the plant (import, Simulator with its trim, "
-                             "one step), with an empty numba cache and then with that cache",
+                             "one step), with an empty numba cache and then with that cache; and each process's "
+                             "command line to its parsed arguments",
                   "sitl": "the SITL at 100 Hz (step_us per physics step, plant+sensors: best of 5 batches; rtf = simulated / "
                           "wall time); the "
                           "link case includes the MAVLink frames to a stand-in autopilot thread in this process"}

@@ -9,7 +9,7 @@ import pytest
 from autopilot.interface.airframe import load_airframe
 from sitl.jobs.flood import _frames, flood_case
 
-pytestmark = pytest.mark.slow  # three processes, seconds of real time
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]  # three processes, seconds of real time
 
 
 def test_a_flooding_peer_does_not_starve_the_loop_or_the_other_ground_station():

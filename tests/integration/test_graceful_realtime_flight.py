@@ -31,7 +31,7 @@ from autopilot.interface.mavlink import dialect
 
 from processes import free_ports, stop
 
-pytestmark = pytest.mark.slow  # two real-time flights of 30 s (up to three pairs on a stalling machine)
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]  # two real-time flights of 30 s (up to three pairs on a stalling machine)
 
 HOST = "127.0.0.1"
 DURATION_S = 30.0

@@ -58,6 +58,7 @@ def _attack(ports, token):
     return {"frames": len(frames), "commands": len(commands), "events": len(events)}
 
 
+@pytest.mark.realtime  # counts what the kernel drops from a full socket: not beside another flight
 def test_attacks_change_nothing_and_are_counted(clean, tmp_path):
     hit = fly_pair(tmp_path, DURATION_S, SEED, attack=_attack, name="attacked")
     sent = hit["attack"]

@@ -17,7 +17,7 @@ from autopilot.executive import RealTimeScheduler
 
 from processes import free_ports, stop
 
-pytestmark = pytest.mark.slow  # whole flights or processes
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]  # processes on the wall clock
 
 
 def test_real_time_at_speedup_1_holds_the_loop_rate(tmp_path):

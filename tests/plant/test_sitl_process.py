@@ -174,6 +174,7 @@ def test_control_channel_injects_a_fault_at_its_time(tmp_path):
     assert t_ac3 and max(t_ac3) < 1.0 and max(t_ac2) > 1.5
 
 
+@pytest.mark.realtime
 def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
     """--realtime --speedup 4: frames 100..299 (1.5 s simulated) take about 0.375 s (bounded loosely)."""
     proc, sitl_port, ap_port = start_sitl(tmp_path, "--realtime", "--speedup", "4", "--duration", "3.0")
@@ -200,6 +201,7 @@ def test_realtime_mode_paces_to_the_wall_clock(tmp_path):
     assert 0.3 < t_last - t_first < 2.0  # 0.375 s nominal; never faster than the pacing allows
 
 
+@pytest.mark.realtime
 def test_realtime_mode_holds_its_first_frame_until_the_autopilot_answers(tmp_path):
     """--realtime: the SITL resends frame 0 (attempt 1, 2, ...) every FIRST_FRAME_RESEND_S and sends no
     later frame until the autopilot's first commands arrive, however long its start-up (here 1 s without an
