@@ -42,6 +42,7 @@ def _statustexts_after(gcs, start, settle_s=2.0):
     return gcs.statustexts[start:]
 
 
+@pytest.mark.realtime  # the parameter list within 2 s of wall time (MAVProxy's wait): not beside another flight
 def test_connect_parameters_streams_modes_and_rc_override(flight):
     f, gcs = flight
     mav = gcs.conn.mav
@@ -117,7 +118,8 @@ def test_guided_targets_orbit_heading_mission_and_rtl(flight):
     start = len(gcs.statustexts)
     mav.set_position_target_local_ned_send(0, 1, 1, d.MAV_FRAME_LOCAL_OFFSET_NED, 0xFFF8, 0, 0, -15.0,
                                            0, 0, 0, 0, 0, 0, 0, 0)
-    texts = _statustexts_after(gcs, start)
+    # (the announcement of the previous test's change to CRUISE can arrive after its heartbeat, in this window)
+    texts = [t for t in _statustexts_after(gcs, start) if not t.startswith("mode ")]
     assert len(texts) == 1 and "GUIDED" in texts[0] and f.vehicle.modes.altitude_target_m == target0
     # QGC "Change altitude": DO_SET_MODE GUIDED, then LOCAL_OFFSET_NED z = -15 m: the vehicle climbs 15 m
     gcs.run_cmd(d.MAV_CMD_DO_SET_MODE, d.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15)
