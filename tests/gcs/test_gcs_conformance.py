@@ -26,7 +26,10 @@ from autopilot.params import DEFINITIONS
 
 from flight_harness import flying_with_gcs
 
-pytestmark = pytest.mark.slow
+# realtime: the parameter list within 2 s of wall time (MAVProxy's wait), and a ground station on UDP beside a
+# flight thread running faster than real time: with the other test worker's flight on the second core, the
+# test thread fell behind: a late STATUSTEXT, then a lost one (two .ci/run failures, session 15)
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +45,6 @@ def _statustexts_after(gcs, start, settle_s=2.0):
     return gcs.statustexts[start:]
 
 
-@pytest.mark.realtime  # the parameter list within 2 s of wall time (MAVProxy's wait): not beside another flight
 def test_connect_parameters_streams_modes_and_rc_override(flight):
     f, gcs = flight
     mav = gcs.conn.mav
