@@ -120,7 +120,10 @@ def test_guided_targets_orbit_heading_mission_and_rtl(flight):
     start = len(gcs.statustexts)
     mav.set_position_target_local_ned_send(0, 1, 1, d.MAV_FRAME_LOCAL_OFFSET_NED, 0xFFF8, 0, 0, -15.0,
                                            0, 0, 0, 0, 0, 0, 0, 0)
-    # (the announcement of the previous test's change to CRUISE can arrive after its heartbeat, in this window)
+    # the refusal first (the flight thread runs free: on a loaded machine 2 simulated seconds can pass before the
+    # ground station's thread has read it), then 2 s more for any other; the announcement of the previous
+    # test's change to CRUISE can arrive after its heartbeat, in this window, and is not counted
+    gcs.wait("the refusal", lambda g: any("refused" in t for t in g.statustexts[start:]), 60.0)
     texts = [t for t in _statustexts_after(gcs, start) if not t.startswith("mode ")]
     assert len(texts) == 1 and "GUIDED" in texts[0] and f.vehicle.modes.altitude_target_m == target0
     # QGC "Change altitude": DO_SET_MODE GUIDED, then LOCAL_OFFSET_NED z = -15 m: the vehicle climbs 15 m
