@@ -103,7 +103,7 @@ class FlightCode:
         self.trim = np.asarray(s["trim_controls"], float)
         if self.trim.size != CHANNELS_PER_AIRCRAFT * af.n or list(s.get("control_names", channel_names(af.n))) != channel_names(af.n):
             raise ValueError(f"{path}: its trim does not fit the {af.n} aircraft of {af.name}")
-        self.names = [str(x) for x in self.controller.outputs]
+        self.names = list(self.controller.outputs)
         lo, hi = law_limits(af, self.names, self.trim)
         self.law = InnerLoop.from_file(self.controller, lo, hi)
         self.yaw_alloc = YawAllocator(af, self.p, self.names, self.trim, lo, hi)
