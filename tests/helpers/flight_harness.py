@@ -8,6 +8,7 @@ A failure inside the thread is kept in ``error`` and re-raised by ``stop()`` and
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -43,6 +44,16 @@ class InProcessFlight:
         self._thread = threading.Thread(target=self._run, name="in-process-flight", daemon=True)
         self.worst_alt_dev_m = 0.0
         self.altitude0_m = self.sim.home.alt_m - float(self.sim.q[2])
+        self._follower = None
+        self._lead_s = math.inf
+
+    def follow(self, clock, lead_s: float = 3.0) -> "InProcessFlight":
+        """Pace the flight to a reader: step only while the simulated time ``clock()`` (s) that the reader has
+        seen is within ``lead_s`` of the plant's. Without it the thread runs free, and a ground station that
+        stops reading for a while (between tests, waiting for a lock) falls minutes behind, its socket buffer
+        fills and datagrams are lost (a STATUSTEXT in three .ci/run runs, sessions 15-16)."""
+        self._follower, self._lead_s = clock, float(lead_s)
+        return self
 
     # ------------------------------------------------------------------ the flight
     def _run(self) -> None:
@@ -51,6 +62,9 @@ class InProcessFlight:
         n = self.af.n
         try:
             while not self._stop.is_set() and self.sim.t_s < self.max_time_s:
+                if self._follower is not None and self.sim.t_s - self._follower() > self._lead_s:
+                    self._stop.wait(0.0005)  # the reader is behind: wait for it (or for stop)
+                    continue
                 samples = self.sim.sample_sensors()
                 wire = b"".join(m.pack(tx) for m in sensor_messages(tx, self.sim, samples))
                 self.vehicle.push([s for m in rx.parse_buffer(wire) or [] for s in decode(m, n)])
@@ -102,7 +116,8 @@ def flying_with_gcs(state_dir, **flight_kw):
 
     port = free_ports(1)[0]
     gcs = GroundStation(f"udpin:127.0.0.1:{port}", wall_timeout_s=240.0)
-    f = InProcessFlight(port, state_dir=state_dir, **flight_kw).start()
+    f = InProcessFlight(port, state_dir=state_dir, **flight_kw)
+    f.follow(lambda: gcs.sim_time_s).start()
     gcs.alive = lambda: f.alive
     try:
         gcs.wait_heartbeat(60.0)
