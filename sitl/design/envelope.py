@@ -48,8 +48,9 @@ def normalised_plant(af, scale: float = 1.0) -> ct.StateSpace:
     from sitl.analysis.linearize import linearize
     from sitl.plant import FlightModel
 
-    from . import normalise as nm
     from . import design_plant as dp
+    from . import normalise as nm
+    from . import weights as wt
 
     lm = linearize(af, FlightModel(af))
     G = dp.inner_loop_plant(lm, af)
@@ -60,7 +61,7 @@ def normalised_plant(af, scale: float = 1.0) -> ct.StateSpace:
         D[:, :n_u] *= scale
         G = ct.ss(G.A, B, G.C, D, inputs=list(G.input_labels), outputs=list(G.output_labels),
                   states=list(G.state_labels))
-    Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    Gn, _, _ = nm.normalise(G, *wt.normalisation_maxima(af.name))
     return Gn
 
 

@@ -257,7 +257,8 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
     n_law = len(law_input_names(n, differential_thrust))
     controls = list(G.input_labels[:n_law])
     disturbances = list(G.input_labels[n_law:])
-    Gn, D_u, D_e = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    u_max, e_max = wt.normalisation_maxima(af.name)
+    Gn, D_u, D_e = nm.normalise(G, u_max, e_max)
     outputs = list(Gn.output_labels)
     surfaces = [controls[i] for i in nm.select(controls, nm.SURFACE_PATTERN)]
     rates = [outputs[i] for i in nm.select(outputs, nm.RATE_PATTERN)]
@@ -296,7 +297,7 @@ def run_design(af: Airframe, out_dir: Path, *, n_points: int = 24, n_models: int
                                     scale=(main_elevator,) if main_elevator_weight != 1.0 else ())
     in_rules = (wt.INPUT_WEIGHT if input_weight is None else input_weight) if a_reading == "margin" else ()
     # the gusts the synthesis sees: fronts (the tail after the wing) as the SITL flies them, or uniform
-    Gn_gust = nm.normalise(front_plant(G, lm, model, af), nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)[0] \
+    Gn_gust = nm.normalise(front_plant(G, lm, model, af), u_max, e_max)[0] \
         if gust_front else Gn
     G_design = mg.actuated_plant(Gn_gust, controls) if actuators else Gn_gust
     design_disturbances = list(disturbances)

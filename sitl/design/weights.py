@@ -34,7 +34,7 @@ import control as ct
 import numpy as np
 import scipy.linalg as sla
 
-from .normalise import lookup
+from .normalise import DEG, PAPER_INPUT_MAX, PAPER_OUTPUT_MAX, Maxima, lookup
 
 OMEGA_ACTUATOR = 18.95
 """Actuator bandwidth of every surface (rad/s), paper Sect. 3.2.1."""
@@ -257,10 +257,18 @@ def control_weights(controls: Sequence[str], w_act: float = OMEGA_ACTUATOR, thru
 
 
 AIRFRAME_TUNING: dict[str, dict[str, float | bool]] = {
-    "hale10": {"main_elevator_weight": 3.0},
+    "hale10": {"main_elevator_weight": 3.0, "gust_max_m_s": 2.0, "shape_max_deg": 3.0},
 }
 """Per-airframe design choices of the pipeline (sitl.design.pipeline.run_design's defaults for that airframe;
-an airframe not listed takes main_elevator_weight 1 and design_plant.GUST_FRONT):
+an airframe not listed takes main_elevator_weight 1, design_plant.GUST_FRONT and the paper's maxima):
+
+* ``gust_max_m_s``, ``shape_max_deg``: the normalisation's D_u of the vertical gusts (paper 7 m/s) and D_e of
+  the shape outputs dphi_i, dtheta_i and theta_left/right (paper 5 deg), :func:`normalisation_maxima`. With
+  the paper's, hale10's law met S2 on the aircraft the acceptance names (AC1, AC2, AC5) but not on AC4-AC7
+  (the gust on AC7 took a joint to its pitch stop on the full stack) and lost the formation in 1.5 m/s rms
+  turbulence; a gust of 2 m/s normalised (3.5x heavier) and the shapes held to 3 deg: every aircraft's
+  gust within 6.3 deg of bank difference with truth feedback, 7.5 m/s gusts without a departure
+  (docs/design-notes.md, "Gusts on every aircraft");
 
 * ``main_elevator_weight``: factor on the main aircraft's elevator weight in the 'margin' reading (the
   pipeline passes ``scale=((f"elevator_{m}", factor),)``). The main aircraft's pitch is the law's pitch
@@ -277,6 +285,23 @@ an airframe not listed takes main_elevator_weight 1 and design_plant.GUST_FRONT)
 def airframe_tuning(name: str, key: str, default):
     """The airframe's design choice ``key`` from :data:`AIRFRAME_TUNING`, else ``default``."""
     return AIRFRAME_TUNING.get(name, {}).get(key, default)
+
+
+SHAPE_PATTERN = r"d(phi|theta)_\d+|theta_(left|right)"
+"""The shape outputs of the paper's D_e rules (normalise.PAPER_OUTPUT_MAX: 5 deg)."""
+
+
+def normalisation_maxima(name: str) -> tuple[Maxima, Maxima]:
+    """The D_u and D_e rules (normalise.normalise) the design of airframe ``name`` normalises with: the
+    paper's (normalise.PAPER_INPUT_MAX, PAPER_OUTPUT_MAX), the gusts' and the shape outputs' maxima replaced
+    by the airframe's ``gust_max_m_s`` (m/s) and ``shape_max_deg`` (deg) of :data:`AIRFRAME_TUNING` where it
+    has them. The exported law carries its D_u and D_e, so the flight code needs nothing of this."""
+    gust = airframe_tuning(name, "gust_max_m_s", None)
+    shape = airframe_tuning(name, "shape_max_deg", None)
+    u_max = tuple((p, float(gust) if gust is not None and p.startswith("w_gust") else v) for p, v in PAPER_INPUT_MAX)
+    e_max = tuple((p, float(shape) * DEG if shape is not None and p == SHAPE_PATTERN else v)
+                  for p, v in PAPER_OUTPUT_MAX)
+    return u_max, e_max
 
 
 def design_control_weights(controls: Sequence[str], a_reading: str,

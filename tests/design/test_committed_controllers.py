@@ -19,6 +19,7 @@ from sitl.design import normalise as nm
 from sitl.design import design_plant as dp
 from sitl.design import pipeline as pl
 from sitl.design import robustness as rb
+from sitl.design import weights as wt
 from sitl.plant import FlightModel
 
 pytestmark = pytest.mark.slow  # whole flights or processes
@@ -49,7 +50,7 @@ def test_committed_controller_matches_its_airframe(name):
         ex.load_controller(path, other.config_hash, other.name)
     lm = linearize(af, FlightModel(af))
     G = dp.inner_loop_plant(lm, af)
-    Gn, _, _ = nm.normalise(G, nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    Gn, _, _ = nm.normalise(G, *wt.normalisation_maxima(name))
     controls = [str(u) for u in cf.K.output_labels]
     outputs = [str(e).removeprefix("e_") for e in cf.K.input_labels]
     # the law is designed on the plant with the actuators (sitl.design.margins.actuated_plant), as it flies

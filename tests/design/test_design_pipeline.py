@@ -8,6 +8,7 @@ end to end with fewer random models.
 from __future__ import annotations
 
 import json
+import math
 
 import control as ct
 import numpy as np
@@ -214,3 +215,18 @@ def test_hale10_shaped_reading_fails_the_small_gain_test_on_the_rudder_and_robus
     # the reason: the rudder's normalised authority over the formation yaw rate is below |w_a| there
     g_r_rudder = abs(rb.freqresp(Gn, w)[0, list(Gn.output_labels).index("r"), list(Gn.input_labels).index("rudder")])
     assert g_r_rudder < abs(rb.freqresp(wt.additive_weight(), w)[0, 0, 0])
+
+
+def test_normalisation_maxima_replace_only_the_gusts_and_the_shapes():
+    """weights.normalisation_maxima: an airframe without tuning normalises with the paper's D_u and D_e; hale10's
+    gust and shape maxima (AIRFRAME_TUNING) change the gusts' and the shape outputs' scale and nothing else."""
+    assert wt.normalisation_maxima("demo3") == (nm.PAPER_INPUT_MAX, nm.PAPER_OUTPUT_MAX)
+    u_max, e_max = wt.normalisation_maxima("hale10")
+    tuning = wt.AIRFRAME_TUNING["hale10"]
+    inputs = ["elevator_3", "aileron_10", "rudder", "thrust", "w_gust_1", "w_gust_10"]
+    outputs = ["q_1", "p_2", "r", "dphi_3", "dtheta_4", "theta_left", "theta_right", "V", "phi"]
+    paper_u = [nm.lookup(u, nm.PAPER_INPUT_MAX) for u in inputs]
+    paper_e = [nm.lookup(e, nm.PAPER_OUTPUT_MAX) for e in outputs]
+    assert [nm.lookup(u, u_max) for u in inputs] == paper_u[:4] + [tuning["gust_max_m_s"]] * 2
+    shape = math.radians(tuning["shape_max_deg"])
+    assert [nm.lookup(e, e_max) for e in outputs] == pytest.approx(paper_e[:3] + [shape] * 4 + paper_e[7:])
