@@ -38,10 +38,13 @@ PAPER_INPUT_MAX: tuple[tuple[str, float], ...] = (
 """D_u (paper Sect. 3.2.1): 10 deg for every surface, 50 N for thrust, 7 m/s for the vertical gusts; ours:
 50 N for the differential thrust (by side)."""
 
+SHAPE_PATTERN = r"d(phi|theta)_\d+|theta_(left|right)"
+"""The shape outputs: shape differences (Eqs. 17-18) and the left/right pitch."""
+
 PAPER_OUTPUT_MAX: tuple[tuple[str, float], ...] = (
     (r"[pq]_\d+", 5.0 * DEG),
     (r"r", 0.64 * DEG),
-    (r"d(phi|theta)_\d+|theta_(left|right)", 5.0 * DEG),
+    (SHAPE_PATTERN, 5.0 * DEG),
     (r"V", 1.198),
     (r"phi", 2.0 * DEG),
 )

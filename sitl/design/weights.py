@@ -34,7 +34,7 @@ import control as ct
 import numpy as np
 import scipy.linalg as sla
 
-from .normalise import DEG, PAPER_INPUT_MAX, PAPER_OUTPUT_MAX, Maxima, lookup
+from .normalise import DEG, PAPER_INPUT_MAX, PAPER_OUTPUT_MAX, SHAPE_PATTERN, Maxima, lookup
 
 OMEGA_ACTUATOR = 18.95
 """Actuator bandwidth of every surface (rad/s), paper Sect. 3.2.1."""
@@ -285,10 +285,6 @@ an airframe not listed takes main_elevator_weight 1, design_plant.GUST_FRONT and
 def airframe_tuning(name: str, key: str, default):
     """The airframe's design choice ``key`` from :data:`AIRFRAME_TUNING`, else ``default``."""
     return AIRFRAME_TUNING.get(name, {}).get(key, default)
-
-
-SHAPE_PATTERN = r"d(phi|theta)_\d+|theta_(left|right)"
-"""The shape outputs of the paper's D_e rules (normalise.PAPER_OUTPUT_MAX: 5 deg)."""
 
 
 def normalisation_maxima(name: str) -> tuple[Maxima, Maxima]:

@@ -26,9 +26,8 @@ from autopilot.params import DEFINITIONS
 
 from flight_harness import flying_with_gcs
 
-# realtime: the parameter list within 2 s of wall time (MAVProxy's wait), and a ground station on UDP beside a
-# flight thread running faster than real time: with the other test worker's flight on the second core, the
-# test thread fell behind: a late STATUSTEXT, then a lost one (two .ci/run failures, session 15)
+# realtime: the parameter list within 2 s of wall time (MAVProxy's wait), which the other test worker's flight on
+# the second core would take
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
@@ -120,9 +119,8 @@ def test_guided_targets_orbit_heading_mission_and_rtl(flight):
     start = len(gcs.statustexts)
     mav.set_position_target_local_ned_send(0, 1, 1, d.MAV_FRAME_LOCAL_OFFSET_NED, 0xFFF8, 0, 0, -15.0,
                                            0, 0, 0, 0, 0, 0, 0, 0)
-    # the refusal first (the flight thread runs free: on a loaded machine 2 simulated seconds can pass before the
-    # ground station's thread has read it), then 2 s more for any other; the announcement of the previous
-    # test's change to CRUISE can arrive after its heartbeat, in this window, and is not counted
+    # the refusal first (within 60 simulated seconds), then 2 s more for any other; the announcement of the
+    # previous test's change to CRUISE can arrive after its heartbeat, in this window, and is not counted
     gcs.wait("the refusal", lambda g: any("refused" in t for t in g.statustexts[start:]), 60.0)
     texts = [t for t in _statustexts_after(gcs, start) if not t.startswith("mode ")]
     assert len(texts) == 1 and "GUIDED" in texts[0] and f.vehicle.modes.altitude_target_m == target0
